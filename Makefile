@@ -1,0 +1,29 @@
+# Set-up and the two entry points of the README: `make demo` and `make test`.
+PYTHON ?= python3.11
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: demo test sweep bench clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/rover-ipp demo --out results/demo
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -n 2 -q
+
+sweep: $(STAMP)
+	$(BIN)/rover-ipp sweep --objectives all --seeds 20 --workers 2 --out results/sweep
+	$(BIN)/rover-ipp plot results/sweep
+
+bench: $(STAMP)
+	$(BIN)/rover-ipp bench --out results/bench.json
+
+clean:
+	rm -rf $(VENV) build *.egg-info results

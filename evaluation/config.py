@@ -1,0 +1,87 @@
+"""Episode settings: the paper's defaults, validated with one-line errors."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+
+from planners import METHODS, PLANNERS
+
+WORLDS = ("kinematic",)
+
+
+class ConfigError(ValueError):
+    """A setting outside what is allowed; the message is one line saying both."""
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    """Everything that determines an episode (with the seed, its results are bit-for-bit fixed).
+
+    Distances in metres, the sensor noise in field units.
+    """
+
+    objective: str = "aefe"
+    planner: str = "de"
+    world: str = "kinematic"
+    seed: int = 0
+    budget: float = 200.0
+    field: str = "default"
+    start: tuple[float, float] | None = None  # None: the domain's centre
+    max_segment_length: float = 5.0
+    horizon: int = 3
+    min_segment_length: float = 0.3
+    num_initial: int = 3
+    sensor_noise_std: float = 0.3
+    refit_every: int = 5
+    fixed_noise: bool = False
+    de_maxiter: int = 12
+    de_popsize: int = 5
+    metric_resolution: int = 100
+
+    def validate(self) -> "EpisodeConfig":
+        """Return self, or raise :class:`ConfigError` on the first bad setting."""
+        if self.objective not in METHODS:
+            raise ConfigError(f"unknown objective {self.objective!r}; allowed: {', '.join(METHODS)}")
+        if self.planner not in PLANNERS:
+            raise ConfigError(f"unknown planner {self.planner!r}; allowed: {', '.join(PLANNERS)}")
+        if self.world not in WORLDS:
+            raise ConfigError(f"unknown world {self.world!r}; allowed: {', '.join(WORLDS)}")
+        if not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError(f"seed must be an integer >= 0, got {self.seed}")
+        _positive("budget", self.budget, "m")
+        _positive("max_segment_length (L_max)", self.max_segment_length, "m")
+        _positive("min_segment_length (delta)", self.min_segment_length, "m")
+        _positive("sensor_noise_std", self.sensor_noise_std, "")
+        for name, low in (("horizon", 1), ("num_initial", 1), ("refit_every", 1),
+                          ("de_maxiter", 1), ("de_popsize", 1), ("metric_resolution", 2)):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < low:
+                raise ConfigError(f"{name} must be an integer >= {low}, got {value}")
+        if self.start is not None and (
+            len(self.start) != 2 or not all(math.isfinite(v) for v in self.start)
+        ):
+            raise ConfigError(f"start must be two finite numbers X,Y in metres, got {self.start}")
+        return self
+
+    def to_dict(self) -> dict:
+        data = asdict(self)
+        data["start"] = None if self.start is None else list(self.start)
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "EpisodeConfig":
+        known = {f.name for f in fields(cls)}
+        values = {k: v for k, v in data.items() if k in known}
+        if values.get("start") is not None:
+            values["start"] = tuple(values["start"])
+        return cls(**values)
+
+    @property
+    def run_name(self) -> str:
+        return f"{self.objective}_{self.planner}_{self.world}_seed{self.seed:03d}"
+
+
+def _positive(name: str, value, unit: str) -> None:
+    if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise ConfigError(f"{name} must be a finite number > 0{(' ' + unit) if unit else ''}, got {value}")

@@ -1,0 +1,55 @@
+"""Map quality of a belief against the truth on a fixed grid: RMSE and simple regret."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planners.gp import GPPosterior, normalise, se_kernel
+
+
+class MapMetrics:
+    """RMSE of the posterior mean and simple regret on a ``resolution^2`` grid (edges included).
+
+    * ``rmse = sqrt(mean_g (mu(g) - f(g))^2)``, field units;
+    * ``simple_regret = max_g f(g) - f(argmax_g mu(g))``, field units.
+
+    Episodes only ever extend the training set between refits, so the grid-to-data kernel
+    matrix is cached and grown by the new columns; a new hyperparameter set recomputes it.
+    """
+
+    def __init__(self, field, resolution: int = 100):
+        self.xs, self.ys, truth = field.grid(resolution)
+        gx, gy = np.meshgrid(self.xs, self.ys)
+        self.points = np.stack([gx.ravel(), gy.ravel()], axis=-1)
+        self.truth = truth.ravel()
+        self.best_truth = float(self.truth.max())
+        self._key = None
+        self._inputs = np.empty((0, 2))
+        self._cross = np.empty((len(self.points), 0))
+
+    def posterior_mean(self, posterior: GPPosterior) -> np.ndarray:
+        """``(resolution^2,)`` posterior mean on the grid, field units."""
+        key = (posterior.hyperparameters, id(posterior.domain))
+        n, m = posterior.num_observations, self._inputs.shape[0]
+        reusable = key == self._key and m <= n and np.array_equal(posterior.train_inputs[:m], self._inputs)
+        ls = np.asarray(posterior.hyperparameters.lengthscales)
+        if not reusable:
+            self._key, m = key, 0
+            self._grid_inputs = normalise(self.points, posterior.domain)
+            self._cross = np.empty((len(self.points), max(2 * n, 64)))
+        if n > self._cross.shape[1]:
+            grown = np.empty((len(self.points), 2 * n))
+            grown[:, :m] = self._cross[:, :m]
+            self._cross = grown
+        if n > m:
+            self._cross[:, m:n] = se_kernel(self._grid_inputs, posterior.train_inputs[m:n], ls)
+        self._inputs = np.array(posterior.train_inputs)
+        s = posterior.standardisation
+        return (self._cross[:, :n] @ posterior.alpha) * s.std + s.mean
+
+    def evaluate(self, posterior: GPPosterior) -> tuple[float, float]:
+        """``(rmse, simple_regret)`` of ``posterior``."""
+        mean = self.posterior_mean(posterior)
+        rmse = float(np.sqrt(np.mean((mean - self.truth) ** 2)))
+        regret = self.best_truth - float(self.truth[np.argmax(mean)])
+        return rmse, regret

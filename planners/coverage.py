@@ -1,0 +1,84 @@
+"""The lawnmower Coverage baseline: a fixed boustrophedon route, sampled every step.
+
+Rows run along x at ``y = y_min + margin + k * spacing`` (``k = 0, 1, ...`` while inside
+``y_max - margin``), alternating direction, between ``x_min + margin`` and ``x_max - margin``
+(2 m margin, 1.5 m row spacing: 11 rows of 16 m on the default domain). The rover first drives
+from its start to the row corner nearest to it, then follows the rows; after the last row it
+turns back along the route. Each step advances ``min(L_max, B - l)`` metres along the route
+and measures where it stops, so Coverage samples every 5 m of route (the same per-step cap as
+every other method); it uses no objective and no optimiser.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .paths import densify_polyline
+from .result import PlanResult
+from .trajectory import TrajectoryScorer
+
+
+def lawnmower_waypoints(domain: np.ndarray, margin: float = 2.0, spacing: float = 1.5) -> np.ndarray:
+    """``(2 * rows, 2)`` row end points of the boustrophedon, metres."""
+    (x0, x1), (y0, y1) = np.asarray(domain, dtype=float)
+    rows = np.arange(y0 + margin, y1 - margin + 1e-9, spacing)
+    points = []
+    for k, y in enumerate(rows):
+        xs = (x0 + margin, x1 - margin) if k % 2 == 0 else (x1 - margin, x0 + margin)
+        points += [(xs[0], y), (xs[1], y)]
+    return np.array(points)
+
+
+class CoveragePlanner:
+    """Follows :func:`lawnmower_waypoints`; keeps its own cursor along the route."""
+
+    name = "lawnmower"
+
+    def __init__(self, margin: float = 2.0, spacing: float = 1.5, segment_samples: int = 32):
+        self.margin = margin
+        self.spacing = spacing
+        self.segment_samples = segment_samples
+        self._route: np.ndarray | None = None
+        self._cursor = 0.0
+
+    def reset(self) -> None:
+        self._route, self._cursor = None, 0.0
+
+    def _build_route(self, domain: np.ndarray, start: np.ndarray) -> np.ndarray:
+        rows = lawnmower_waypoints(domain, self.margin, self.spacing)
+        (x0, x1), (y0, y1) = np.asarray(domain, dtype=float)
+        # The four mirror images of the route; start at the one whose first corner is nearest.
+        variants = [rows * [sx, sy] + [x0 + x1 if sx < 0 else 0.0, y0 + y1 if sy < 0 else 0.0]
+                    for sx in (1, -1) for sy in (1, -1)]
+        rows = min(variants, key=lambda r: float(np.linalg.norm(r[0] - start)))
+        return np.vstack([start, rows, rows[-2::-1], rows[1:]])  # there, back, there again
+
+    def plan(self, scorer: TrajectoryScorer, rng: np.random.Generator) -> PlanResult:
+        t0 = time.perf_counter()
+        problem = scorer.problem
+        if self._route is None:
+            self._route = self._build_route(problem.domain, problem.start)
+            self._cursor = 0.0
+        step = min(problem.max_segment_length, problem.remaining)
+        segment = self._route_piece(self._cursor, self._cursor + step)
+        segment[0] = problem.start  # start from where the rover really is
+        self._cursor += step
+        return PlanResult(
+            via_points=segment[[-1]].repeat(problem.horizon, axis=0),
+            first_segment=densify_polyline(segment, self.segment_samples),
+            score=float("nan"), feasible=True, nfev=0,
+            time_s=time.perf_counter() - t0, message="lawnmower",
+        )
+
+    def _route_piece(self, a: float, b: float) -> np.ndarray:
+        route = self._route
+        cumulative = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(route, axis=0), axis=1))])
+        b = min(b, cumulative[-1])
+        inside = (cumulative > a) & (cumulative < b)
+        ends = [np.array([np.interp(t, cumulative, route[:, d]) for d in range(2)]) for t in (a, b)]
+        return np.vstack([ends[0], route[inside], ends[1]])
+
+
+__all__ = ["CoveragePlanner", "lawnmower_waypoints"]

@@ -1,0 +1,74 @@
+"""The paper's planner: differential evolution over the via-points, one batched score per
+generation (``scipy.optimize.differential_evolution`` with ``vectorized=True``)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.optimize
+
+from .paths import SplineBasis, straight_plan
+from .result import PlanResult
+from .trajectory import TrajectoryScorer
+
+# Any infeasible plan costs more than any feasible one: feasible costs are -J, |J| << 1e6.
+INFEASIBLE_COST = 1e6
+
+
+class DEPlanner:
+    """Differential evolution (maxiter 12, popsize 5, no polish) over ``[V_1..V_n]``.
+
+    Each generation's population is scored in one call to the shared
+    :class:`~planners.trajectory.TrajectoryScorer`. Infeasible plans are rejected by ranking
+    them below every feasible plan (cost ``1e6 + violation``, which still steers the search
+    toward feasibility). The search box per via-point is the smallest that contains every
+    feasible plan (:meth:`~planners.paths.PlanningProblem.search_bounds`). If no member is
+    feasible, the plan is the straight line toward the best member's first via-point.
+    """
+
+    name = "de"
+
+    def __init__(self, maxiter: int = 12, popsize: int = 5, segment_samples: int = 32):
+        self.maxiter = maxiter
+        self.popsize = popsize
+        self.segment_samples = segment_samples
+        self.last_population: np.ndarray | None = None
+
+    def plan(self, scorer: TrajectoryScorer, rng: np.random.Generator) -> PlanResult:
+        t0 = time.perf_counter()
+        problem, basis = scorer.problem, scorer.basis
+        n = problem.horizon
+        nfev = 0
+
+        def cost(flat: np.ndarray) -> np.ndarray:  # flat: (2n, S) as scipy passes it
+            nonlocal nfev
+            nfev += flat.shape[1]
+            scores = scorer.score(flat.T.reshape(-1, n, 2))
+            return np.where(scores.feasible, -scores.values, INFEASIBLE_COST + scores.violation)
+
+        bounds = problem.search_bounds().reshape(-1, 2)
+        fixed = bounds[:, 1] - bounds[:, 0] <= 1e-12
+        bounds[fixed, 1] = bounds[fixed, 0] + 1e-12  # scipy needs lo < hi
+        result = scipy.optimize.differential_evolution(
+            cost, bounds, maxiter=self.maxiter, popsize=self.popsize, polish=False,
+            vectorized=True, updating="deferred", rng=rng,
+        )
+        self.last_population = result.population.reshape(-1, n, 2)
+        via_points = result.x.reshape(n, 2)
+        best = scorer.score(via_points[None])
+        message = "de"
+        if not best.feasible[0]:
+            via_points = straight_plan(problem, via_points[0])
+            best = scorer.score(via_points[None])
+            message = "fallback: no feasible DE member; straight line toward its best V_1"
+        control = basis.control_points(problem.start, via_points)
+        return PlanResult(
+            via_points=via_points,
+            first_segment=basis.sample_segment(control, 0, self.segment_samples),
+            score=float(best.values[0]),
+            feasible=bool(best.feasible[0]),
+            nfev=nfev,
+            time_s=time.perf_counter() - t0,
+            message=message,
+        )

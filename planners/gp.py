@@ -1,0 +1,386 @@
+"""The GP belief over the hidden field: an immutable posterior, its MAP fit and its fantasies.
+
+Model (as BoTorch's ``SingleTaskGP`` with its default priors):
+
+* inputs normalised to the unit cube by the planning domain, ``u = (x - lo) / (hi - lo)``;
+* outputs standardised, ``z = (y - mean) / std`` with the ``n - 1`` std; the standardisation is
+  computed at each fit and frozen until the next one;
+* ARD squared-exponential kernel ``k(u, u') = exp(-0.5 sum_k (u_k - u'_k)^2 / l_k^2)`` with unit
+  signal variance in standardised units (no output scale, as BoTorch's default), Gaussian
+  likelihood with noise variance ``s2`` in standardised units;
+* MAP hyperparameters with the priors ``l_k ~ LogNormal(sqrt(2) + 0.5 ln d, sqrt(3))`` and
+  ``s2 ~ LogNormal(-4, 1)``, ``l_k >= 0.025`` and ``s2 >= 1e-4`` (BoTorch's constraints), or
+  ``s2`` fixed to the known sensor noise.
+
+The posterior stores the inverse ``L^-1`` of the Cholesky factor of ``K + s2 I`` and
+``alpha = K^-1 z`` (Rasmussen & Williams, Algorithm 2.1, with ``V = L^-1 K(X, X*)`` as one matrix
+product). Conditioning returns a new posterior via an O(N^2 m) block extension of ``L^-1``; it
+never mutates, so a fantasy cannot leak into the belief.
+
+Shapes: ``points: (..., 2)`` metres in the domain; predictions ``(...)`` in field units.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+import scipy.optimize
+
+LENGTHSCALE_PRIOR_SCALE = math.sqrt(3.0)
+NOISE_PRIOR_LOC, NOISE_PRIOR_SCALE = -4.0, 1.0
+LENGTHSCALE_BOUNDS = (0.025, 100.0)  # unit-cube units
+NOISE_BOUNDS = (1e-4, 10.0)  # standardised units
+MIN_STD = 1e-8
+
+
+def lengthscale_prior_loc(dim: int) -> float:
+    """BoTorch's dimension-scaled LogNormal location for the lengthscales."""
+    return math.sqrt(2.0) + 0.5 * math.log(dim)
+
+
+@dataclass(frozen=True)
+class GPHyperparameters:
+    """Kernel lengthscales ``(d,)`` in unit-cube units and noise variance in standardised units."""
+
+    lengthscales: tuple[float, ...]
+    noise_variance: float
+
+    def to_log(self) -> np.ndarray:
+        return np.log(np.array([*self.lengthscales, self.noise_variance]))
+
+    @classmethod
+    def from_log(cls, theta: np.ndarray) -> "GPHyperparameters":
+        values = np.exp(np.asarray(theta, dtype=float))
+        return cls(tuple(float(v) for v in values[:-1]), float(values[-1]))
+
+    @classmethod
+    def prior_mode(cls, dim: int) -> "GPHyperparameters":
+        """The mode of each prior, BoTorch's initial values."""
+        ls = math.exp(lengthscale_prior_loc(dim) - LENGTHSCALE_PRIOR_SCALE**2)
+        noise = math.exp(NOISE_PRIOR_LOC - NOISE_PRIOR_SCALE**2)
+        return cls((ls,) * dim, noise)
+
+
+@dataclass(frozen=True)
+class Standardisation:
+    """Output standardisation ``z = (y - mean) / std``; field units are those of ``y``."""
+
+    mean: float
+    std: float
+
+    @classmethod
+    def of(cls, values: np.ndarray) -> "Standardisation":
+        values = np.asarray(values, dtype=float)
+        std = float(values.std(ddof=1)) if values.size > 1 else 1.0
+        return cls(float(values.mean()), max(std, MIN_STD))
+
+
+def se_kernel(a: np.ndarray, b: np.ndarray, lengthscales: np.ndarray) -> np.ndarray:
+    """ARD squared-exponential kernel between ``a: (..., Na, d)`` and ``b: (..., Nb, d)``."""
+    a = a / lengthscales
+    b = b / lengthscales
+    d2 = (
+        np.sum(a * a, axis=-1)[..., :, None]
+        + np.sum(b * b, axis=-1)[..., None, :]
+        - 2.0 * a @ np.swapaxes(b, -1, -2)
+    )
+    return np.exp(-0.5 * np.maximum(d2, 0.0))
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    array = np.ascontiguousarray(array, dtype=float)
+    array.setflags(write=False)
+    return array
+
+
+def _inverse_cholesky(matrix: np.ndarray) -> np.ndarray:
+    """``L^-1`` for ``matrix = L L^T``."""
+    chol = np.linalg.cholesky(matrix)
+    return scipy.linalg.solve_triangular(chol, np.eye(len(matrix)), lower=True)
+
+
+@dataclass(frozen=True, eq=False)
+class GPPosterior:
+    """An exact GP posterior; immutable (its arrays are read-only).
+
+    Attributes:
+        domain: ``(d, 2)`` bounds used to normalise inputs, metres.
+        train_inputs: ``(N, d)`` normalised inputs.
+        train_targets: ``(N,)`` standardised targets.
+        observed_values: ``(N,)`` targets in field units, as measured.
+        hyperparameters: kernel and noise.
+        standardisation: frozen output standardisation.
+        chol_inv: ``(N, N)`` lower-triangular ``L^-1``, ``L L^T = K + s2 I``.
+        alpha: ``(N,)`` ``(K + s2 I)^-1 z``.
+    """
+
+    domain: np.ndarray
+    train_inputs: np.ndarray
+    train_targets: np.ndarray
+    observed_values: np.ndarray
+    hyperparameters: GPHyperparameters
+    standardisation: Standardisation
+    chol_inv: np.ndarray
+    alpha: np.ndarray
+    _lengthscales: np.ndarray = field(repr=False, default=None)
+
+    # ----------------------------------------------------------------------------------------
+    # construction
+    @classmethod
+    def from_data(
+        cls,
+        domain: np.ndarray,
+        points: np.ndarray,
+        values: np.ndarray,
+        hyperparameters: GPHyperparameters,
+        standardisation: Standardisation | None = None,
+    ) -> "GPPosterior":
+        """The exact posterior on ``points: (N, d)`` metres and ``values: (N,)`` field units.
+
+        The standardisation is computed from ``values`` unless given.
+        """
+        domain = _frozen(domain)
+        values = np.asarray(values, dtype=float).reshape(-1)
+        standardisation = standardisation or Standardisation.of(values)
+        inputs = normalise(points, domain)
+        targets = (values - standardisation.mean) / standardisation.std
+        ls = np.asarray(hyperparameters.lengthscales, dtype=float)
+        gram = se_kernel(inputs, inputs, ls) + hyperparameters.noise_variance * np.eye(len(inputs))
+        chol_inv = _inverse_cholesky(gram)
+        alpha = chol_inv.T @ (chol_inv @ targets)
+        return cls(
+            domain, _frozen(inputs), _frozen(targets), _frozen(values), hyperparameters,
+            standardisation, _frozen(chol_inv), _frozen(alpha), _frozen(ls),
+        )
+
+    def condition(self, points: np.ndarray, values: np.ndarray) -> "GPPosterior":
+        """A new posterior that also conditions on ``points: (m, d)``, ``values: (m,)``.
+
+        Same hyperparameters and standardisation; ``L^-1`` is extended block-wise in
+        O(N^2 m): with ``c = L^-1 k(X, X_new)`` and ``S = k(X_new, X_new) + s2 I - c^T c``,
+        the new factor is ``[[L^-1, 0], [-S_L^-1 c^T L^-1, S_L^-1]]``.
+        """
+        points = np.asarray(points, dtype=float).reshape(-1, self.domain.shape[0])
+        values = np.asarray(values, dtype=float).reshape(-1)
+        new_inputs = normalise(points, self.domain)
+        new_targets = (values - self.standardisation.mean) / self.standardisation.std
+        noise = self.hyperparameters.noise_variance
+        cross = self.chol_inv @ se_kernel(self.train_inputs, new_inputs, self._lengthscales)
+        schur = se_kernel(new_inputs, new_inputs, self._lengthscales) + noise * np.eye(len(points))
+        schur_inv = _inverse_cholesky(schur - cross.T @ cross)
+        n, m = len(self.train_inputs), len(points)
+        chol_inv = np.zeros((n + m, n + m))
+        chol_inv[:n, :n] = self.chol_inv
+        chol_inv[n:, :n] = -schur_inv @ cross.T @ self.chol_inv
+        chol_inv[n:, n:] = schur_inv
+        targets = np.concatenate([self.train_targets, new_targets])
+        alpha = chol_inv.T @ (chol_inv @ targets)
+        return GPPosterior(
+            self.domain,
+            _frozen(np.vstack([self.train_inputs, new_inputs])),
+            _frozen(targets),
+            _frozen(np.concatenate([self.observed_values, values])),
+            self.hyperparameters,
+            self.standardisation,
+            _frozen(chol_inv),
+            _frozen(alpha),
+            self._lengthscales,
+        )
+
+    # ----------------------------------------------------------------------------------------
+    # prediction
+    @property
+    def num_observations(self) -> int:
+        return len(self.train_inputs)
+
+    @property
+    def train_points(self) -> np.ndarray:
+        """``(N, d)`` training inputs in metres."""
+        lo, hi = self.domain[:, 0], self.domain[:, 1]
+        return lo + self.train_inputs * (hi - lo)
+
+    @property
+    def best_observed_value(self) -> float:
+        """``y_best = max_i y_i``, field units."""
+        return float(self.observed_values.max())
+
+    def _to_field_units(self, mean_std: np.ndarray, var_std: np.ndarray):
+        s = self.standardisation
+        return mean_std * s.std + s.mean, var_std * s.std**2
+
+    def predict(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Posterior mean and latent variance at ``points: (..., d)``; field units, ``(...)``."""
+        points = np.asarray(points, dtype=float)
+        shape = points.shape[:-1]
+        query = normalise(points.reshape(-1, points.shape[-1]), self.domain)
+        cross = se_kernel(query, self.train_inputs, self._lengthscales)
+        mean = cross @ self.alpha
+        v = cross @ self.chol_inv.T
+        var = np.maximum(1.0 - np.einsum("qn,qn->q", v, v), 0.0)
+        mean, var = self._to_field_units(mean, var)
+        return mean.reshape(shape), var.reshape(shape)
+
+    def predict_mean(self, points: np.ndarray) -> np.ndarray:
+        """Posterior mean only (O(N) per point), field units."""
+        points = np.asarray(points, dtype=float)
+        query = normalise(points.reshape(-1, points.shape[-1]), self.domain)
+        mean = se_kernel(query, self.train_inputs, self._lengthscales) @ self.alpha
+        s = self.standardisation
+        return (mean * s.std + s.mean).reshape(points.shape[:-1])
+
+    def fantasy_path_moments(self, via_points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Means and fantasy variances along a batch of paths.
+
+        Each path ``p`` visits ``via_points[p, 0], ..., via_points[p, n-1]``; at each via-point
+        the GP is conditioned on its own predicted mean (with the likelihood noise) before the
+        next is scored. Conditioning on the predicted mean leaves the posterior mean unchanged,
+        so only the covariance shrinks: with the joint posterior covariance ``C`` of a path's
+        via-points, the variance at point ``i`` is ``C_ii`` after the rank-one noisy updates
+        ``C <- C - C[:, j] C[j, :] / (C_jj + s2)`` for ``j < i``.
+
+        Args:
+            via_points: ``(P, n, d)`` metres.
+
+        Returns:
+            ``(means (P, n), variances (P, n))``, field units.
+        """
+        via_points = np.asarray(via_points, dtype=float)
+        num_paths, horizon, dim = via_points.shape
+        query = normalise(via_points, self.domain)
+        cross = se_kernel(query.reshape(-1, dim), self.train_inputs, self._lengthscales)
+        mean = (cross @ self.alpha).reshape(num_paths, horizon)
+        v = (cross @ self.chol_inv.T).reshape(num_paths, horizon, -1)
+        cov = se_kernel(query, query, self._lengthscales) - v @ np.swapaxes(v, 1, 2)
+        noise = self.hyperparameters.noise_variance
+        var = np.empty((num_paths, horizon))
+        for i in range(horizon):  # the horizon (n = 3), never the paths
+            var[:, i] = cov[:, i, i]
+            column = cov[:, :, i]
+            cov = cov - column[:, :, None] * column[:, None, :] / (cov[:, i, i] + noise)[:, None, None]
+        return self._to_field_units(mean, np.maximum(var, 0.0))
+
+
+def normalise(points: np.ndarray, domain: np.ndarray) -> np.ndarray:
+    """Metres to unit-cube coordinates of ``domain: (d, 2)``."""
+    lo, hi = domain[:, 0], domain[:, 1]
+    return (np.asarray(points, dtype=float) - lo) / (hi - lo)
+
+
+# --------------------------------------------------------------------------------------------
+# MAP fit
+def _log_normal_log_density(log_x: np.ndarray, loc: float, scale: float):
+    """log p(x) for x ~ LogNormal(loc, scale) as a function of log x, and its d/d(log x)."""
+    z = (log_x - loc) / scale
+    value = -log_x - math.log(scale * math.sqrt(2.0 * math.pi)) - 0.5 * z**2
+    return value, -1.0 - z / scale
+
+
+def negative_log_posterior(
+    theta: np.ndarray, inputs: np.ndarray, targets: np.ndarray, fixed_noise: float | None = None
+) -> tuple[float, np.ndarray]:
+    """The MAP loss ``-log p(z | theta) - log p(theta)`` and its exact gradient.
+
+    Args:
+        theta: ``(d + 1,)`` log lengthscales then log noise variance (``(d,)`` when the noise is
+            fixed).
+        inputs: ``(N, d)`` normalised; targets: ``(N,)`` standardised.
+        fixed_noise: noise variance in standardised units, or None to fit it.
+
+    The gradient is ``0.5 tr((K^-1 - alpha alpha^T) dK/dtheta)`` minus the priors' gradients,
+    with ``dK/dlog l_k = K_f * (u_ik - u_jk)^2 / l_k^2`` and ``dK/dlog s2 = s2 I``; the inverse
+    comes from LAPACK ``potri`` on the Cholesky factor (O(N^3), no per-dimension N x N arrays).
+    """
+    n, dim = inputs.shape
+    log_ls = theta[:dim]
+    ls = np.exp(log_ls)
+    noise = float(np.exp(theta[dim])) if fixed_noise is None else fixed_noise
+    kf = se_kernel(inputs, inputs, ls)
+    gram = kf + noise * np.eye(n)
+    chol, info = scipy.linalg.lapack.dpotrf(gram, lower=1, clean=1)
+    if info != 0:
+        return 1e25, np.zeros_like(theta)
+    alpha = scipy.linalg.cho_solve((chol, True), targets)
+    nll = 0.5 * targets @ alpha + np.log(np.diag(chol)).sum() + 0.5 * n * math.log(2 * math.pi)
+    inv, _ = scipy.linalg.lapack.dpotri(chol, lower=1)
+    inv = np.tril(inv) + np.tril(inv, -1).T
+    w = inv - np.outer(alpha, alpha)
+    m = w * kf
+    row = m.sum(axis=1)
+    grad = np.empty_like(theta)
+    for k in range(dim):
+        x = inputs[:, k]
+        grad[k] = (x * x @ row - x @ m @ x) / ls[k] ** 2  # 0.5 * sum_ij m_ij (x_i - x_j)^2 / l^2
+    lp, dlp = _log_normal_log_density(log_ls, lengthscale_prior_loc(dim), LENGTHSCALE_PRIOR_SCALE)
+    loss = nll - lp.sum()
+    grad[:dim] -= dlp
+    if fixed_noise is None:
+        grad[dim] = 0.5 * noise * np.trace(w)
+        lpn, dlpn = _log_normal_log_density(theta[dim], NOISE_PRIOR_LOC, NOISE_PRIOR_SCALE)
+        loss -= lpn
+        grad[dim] -= dlpn
+    return float(loss), grad
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """A fitted posterior with the loss it reached and the evaluations spent."""
+
+    posterior: GPPosterior
+    loss: float
+    nfev: int
+
+
+def fit_gp(
+    domain: np.ndarray,
+    points: np.ndarray,
+    values: np.ndarray,
+    *,
+    fixed_noise_variance: float | None = None,
+    warm_start: GPHyperparameters | None = None,
+    maxiter: int = 200,
+) -> FitResult:
+    """MAP-fit the hyperparameters by L-BFGS-B and return the exact posterior.
+
+    Args:
+        domain: ``(d, 2)`` bounds, metres.
+        points: ``(N, d)`` metres; values: ``(N,)`` field units.
+        fixed_noise_variance: the sensor noise variance in field units to fix the likelihood
+            noise to, or None to fit it (the default, as ``SingleTaskGP``).
+        warm_start: previous hyperparameters; a start of its own beside the fixed ones.
+
+    Starts (deterministic): the warm start if given, the priors' mode, and unit-cube
+    lengthscale 0.2 with noise 0.05. The lowest loss wins.
+    """
+    domain = np.asarray(domain, dtype=float)
+    points = np.asarray(points, dtype=float)
+    values = np.asarray(values, dtype=float)
+    dim = domain.shape[0]
+    standardisation = Standardisation.of(values)
+    inputs = normalise(points, domain)
+    targets = (values - standardisation.mean) / standardisation.std
+    fixed = None
+    if fixed_noise_variance is not None:
+        fixed = max(fixed_noise_variance / standardisation.std**2, NOISE_BOUNDS[0])
+    starts = [GPHyperparameters.prior_mode(dim), GPHyperparameters((0.2,) * dim, 0.05)]
+    if warm_start is not None:
+        starts.insert(0, warm_start)
+    bounds = [tuple(np.log(LENGTHSCALE_BOUNDS))] * dim
+    if fixed is None:
+        bounds.append(tuple(np.log(NOISE_BOUNDS)))
+    best, nfev = None, 0
+    for start in starts:
+        theta0 = np.clip(start.to_log()[: len(bounds)], *np.array(bounds).T)
+        result = scipy.optimize.minimize(
+            negative_log_posterior, theta0, args=(inputs, targets, fixed), jac=True,
+            method="L-BFGS-B", bounds=bounds, options={"maxiter": maxiter},
+        )
+        nfev += result.nfev
+        if best is None or result.fun < best.fun:
+            best = result
+    theta = best.x if fixed is None else np.append(best.x, math.log(fixed))
+    hyper = GPHyperparameters.from_log(theta)
+    posterior = GPPosterior.from_data(domain, points, values, hyper, standardisation)
+    return FitResult(posterior, float(best.fun), nfev)

@@ -1,0 +1,64 @@
+"""The dm_env interface of the ``explore`` task, shared by the kinematic and MuJoCo worlds.
+
+Action: ``(SEGMENT_SAMPLES, 2)`` waypoints in metres inside the domain; the rover drives from
+where it is through each in order (a sampled plan segment), stops, and takes one reading.
+
+Observations (all float64):
+
+* ``position (2,)`` metres and ``heading (1,)`` rad (direction of travel, 0 along +x);
+* ``measurement (1,)``: the noisy reading ``y = f(x) + N(0, sigma_n^2)`` taken at the stopped
+  position ``measurement_position (2,)``; ``measurement_valid (1,)`` is 1 when this step took a
+  reading, 0 at reset (then the two hold 0 and the start position);
+* ``initial_positions (N0, 2)`` and ``initial_values (N0,)``: the scrambled-Sobol seed
+  readings, free of travel;
+* ``traveled_distance (1,)`` and ``remaining_budget (1,)`` metres; ``step_distance (1,)``
+  metres moved in this step.
+
+Reward: the reading ``y`` when one was taken, else 0 (a return that favours sampling high
+values). Discount: 1, and the episode ends (LAST) when the remaining budget falls below
+``delta`` (the objective's 0.3 m arc floor: no worthwhile segment is that short).
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import numpy as np
+from dm_env import specs
+
+SEGMENT_SAMPLES = 32
+
+
+def explore_action_spec(domain: np.ndarray) -> specs.BoundedArray:
+    domain = np.asarray(domain, dtype=float)
+    lo = np.broadcast_to(domain[:, 0], (SEGMENT_SAMPLES, 2))
+    hi = np.broadcast_to(domain[:, 1], (SEGMENT_SAMPLES, 2))
+    return specs.BoundedArray((SEGMENT_SAMPLES, 2), np.float64, lo, hi, name="segment_waypoints")
+
+
+def explore_observation_spec(num_initial: int) -> "OrderedDict[str, specs.Array]":
+    shapes = OrderedDict(
+        position=(2,), heading=(1,), measurement=(1,), measurement_position=(2,),
+        measurement_valid=(1,), initial_positions=(num_initial, 2),
+        initial_values=(num_initial,), traveled_distance=(1,), remaining_budget=(1,),
+        step_distance=(1,),
+    )
+    return OrderedDict((k, specs.Array(s, np.float64, name=k)) for k, s in shapes.items())
+
+
+def validate_action(spec: specs.BoundedArray, action) -> np.ndarray:
+    """The action as a fresh float array, or a ValueError naming the spec and what is allowed."""
+    try:
+        array = np.array(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"action for {spec.name!r} must be a numeric array of shape {spec.shape}") from None
+    if array.shape != spec.shape:
+        raise ValueError(f"action for {spec.name!r} must have shape {spec.shape}, got {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"action for {spec.name!r} must be finite")
+    if np.any(array < spec.minimum - 1e-9) or np.any(array > spec.maximum + 1e-9):
+        raise ValueError(
+            f"action for {spec.name!r} must lie inside the domain "
+            f"[{spec.minimum[0, 0]}, {spec.maximum[0, 0]}] x [{spec.minimum[0, 1]}, {spec.maximum[0, 1]}] m"
+        )
+    return np.clip(array, spec.minimum, spec.maximum)

@@ -1,0 +1,212 @@
+"""The hidden scalar field the rover measures: the world's ground truth.
+
+Every field is a function of position ``points: (..., 2) array, metres`` on an axis-aligned
+rectangular domain, standardised to zero mean and unit variance over that domain (computed on a
+``STANDARDISATION_GRID x STANDARDISATION_GRID`` grid of cell centres), so that scores and errors
+are comparable across fields.
+
+Three sources, one class:
+
+* the paper's default, :func:`default_field`: two Gaussian bumps on the 20 m x 20 m domain,
+* a JSON file ``{"domain": [[x0, x1], [y0, y1]], "bumps": [{"center": [x, y], "sigma": s,
+  "height": h}, ...]}``,
+* a ``.npy`` grid of shape ``(rows, cols)`` covering the default domain, row ``i`` at
+  ``y = y0 + i * (y1 - y0) / (rows - 1)`` and column ``j`` at ``x = x0 + j * (x1 - x0) / (cols -
+  1)``; values between grid nodes by bilinear interpolation.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+DEFAULT_DOMAIN = ((0.0, 20.0), (0.0, 20.0))
+STANDARDISATION_GRID = 256
+
+# The paper's field: peaks at (5, 6) m and (5, 16) m. Unequal heights make the global maximum
+# unique (at the (5, 6) bump); the bumps are 10 m apart, so each peak stays within a few
+# millimetres of its centre.
+DEFAULT_BUMPS = (
+    {"center": (5.0, 6.0), "sigma": 2.5, "height": 1.0},
+    {"center": (5.0, 16.0), "sigma": 3.0, "height": 0.7},
+)
+
+
+class FieldError(ValueError):
+    """A field specification that cannot be used; the message says what is allowed."""
+
+
+@dataclass(frozen=True, eq=False)
+class ScalarField:
+    """A standardised scalar field on a rectangular domain.
+
+    Attributes:
+        domain: ``(2, 2)`` array ``[[x_min, x_max], [y_min, y_max]]``, metres.
+        raw: the unstandardised field, ``(..., 2) -> (...)``.
+        offset, scale: standardisation, ``f(x) = (raw(x) - offset) / scale``.
+        description: where the field came from, for the results' config.
+    """
+
+    domain: np.ndarray
+    raw: Callable[[np.ndarray], np.ndarray]
+    offset: float
+    scale: float
+    description: str
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        """Field values at ``points: (..., 2)`` metres; returns ``(...)``, standardised units."""
+        points = np.asarray(points, dtype=float)
+        return (self.raw(points) - self.offset) / self.scale
+
+    def grid(self, resolution: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Values on a ``resolution x resolution`` grid including the domain edges.
+
+        Returns ``(xs (r,), ys (r,), values (r, r))`` with ``values[i, j] = f(xs[j], ys[i])``.
+        """
+        xs = np.linspace(self.domain[0, 0], self.domain[0, 1], resolution)
+        ys = np.linspace(self.domain[1, 0], self.domain[1, 1], resolution)
+        gx, gy = np.meshgrid(xs, ys)
+        return xs, ys, self(np.stack([gx, gy], axis=-1))
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """Whether each of ``points: (..., 2)`` lies inside the closed domain."""
+        points = np.asarray(points, dtype=float)
+        lo, hi = self.domain[:, 0], self.domain[:, 1]
+        return np.all((points >= lo) & (points <= hi), axis=-1)
+
+
+def _standardised(domain: np.ndarray, raw, description: str) -> ScalarField:
+    """Wrap ``raw`` with the mean and population std over the domain's cell centres."""
+    n = STANDARDISATION_GRID
+    xs = domain[0, 0] + (np.arange(n) + 0.5) * (domain[0, 1] - domain[0, 0]) / n
+    ys = domain[1, 0] + (np.arange(n) + 0.5) * (domain[1, 1] - domain[1, 0]) / n
+    gx, gy = np.meshgrid(xs, ys)
+    values = raw(np.stack([gx, gy], axis=-1))
+    scale = float(values.std())
+    if not math.isfinite(scale) or scale <= 0.0:
+        raise FieldError(f"field {description} is constant over its domain; it needs variation")
+    return ScalarField(domain, raw, float(values.mean()), scale, description)
+
+
+def _check_domain(domain, source: str) -> np.ndarray:
+    try:
+        domain = np.asarray(domain, dtype=float)
+    except (TypeError, ValueError):
+        domain = None
+    if domain is None or domain.shape != (2, 2) or not np.all(np.isfinite(domain)):
+        raise FieldError(
+            f"field {source}: 'domain' must be [[x_min, x_max], [y_min, y_max]] of finite numbers"
+        )
+    if np.any(domain[:, 1] <= domain[:, 0]):
+        raise FieldError(
+            f"field {source}: domain {domain.tolist()} is empty; each max must exceed its min"
+        )
+    domain.setflags(write=False)
+    return domain
+
+
+def gaussian_bumps_field(domain, bumps, description: str = "bumps") -> ScalarField:
+    """Sum of isotropic Gaussian bumps ``h * exp(-|x - c|^2 / (2 s^2))``, standardised.
+
+    Args:
+        domain: ``[[x_min, x_max], [y_min, y_max]]``, metres.
+        bumps: sequence of ``{"center": (x, y) m, "sigma": s > 0 m, "height": h}``.
+    """
+    domain = _check_domain(domain, description)
+    if not isinstance(bumps, (list, tuple)) or not bumps:
+        raise FieldError(f"field {description}: 'bumps' must be a non-empty list")
+    centers, sigmas, heights = [], [], []
+    for k, bump in enumerate(bumps):
+        try:
+            center = np.asarray(bump["center"], dtype=float)
+            sigma, height = float(bump["sigma"]), float(bump["height"])
+        except (KeyError, TypeError, ValueError):
+            raise FieldError(
+                f"field {description}: bump {k} must be {{'center': [x, y], 'sigma': s > 0, "
+                "'height': h}} with numbers"
+            ) from None
+        if center.shape != (2,) or not (np.all(np.isfinite(center)) and math.isfinite(height)):
+            raise FieldError(f"field {description}: bump {k} needs a finite 2-D center and height")
+        if not (math.isfinite(sigma) and sigma > 0):
+            raise FieldError(f"field {description}: bump {k} sigma must be > 0 m, got {sigma}")
+        centers.append(center), sigmas.append(sigma), heights.append(height)
+    centers, sigmas, heights = np.array(centers), np.array(sigmas), np.array(heights)
+
+    def raw(points: np.ndarray) -> np.ndarray:
+        d2 = np.sum((points[..., None, :] - centers) ** 2, axis=-1)
+        return np.exp(-0.5 * d2 / sigmas**2) @ heights
+
+    return _standardised(domain, raw, description)
+
+
+def grid_field(values, domain=DEFAULT_DOMAIN, description: str = "grid") -> ScalarField:
+    """Bilinear interpolation of ``values: (rows, cols)`` spanning ``domain`` edge to edge."""
+    domain = _check_domain(domain, description)
+    values = np.asarray(values)
+    if values.ndim != 2 or min(values.shape) < 2 or not np.issubdtype(values.dtype, np.number):
+        raise FieldError(
+            f"field {description}: a grid must be a 2-D numeric array of at least 2 x 2, "
+            f"got shape {values.shape} and dtype {values.dtype}"
+        )
+    values = values.astype(float)
+    if not np.all(np.isfinite(values)):
+        raise FieldError(f"field {description}: the grid holds NaN or infinite values")
+    rows, cols = values.shape
+    x0, y0 = domain[0, 0], domain[1, 0]
+    dx = (domain[0, 1] - x0) / (cols - 1)
+    dy = (domain[1, 1] - y0) / (rows - 1)
+
+    def raw(points: np.ndarray) -> np.ndarray:
+        u = np.clip((points[..., 0] - x0) / dx, 0.0, cols - 1)
+        v = np.clip((points[..., 1] - y0) / dy, 0.0, rows - 1)
+        j = np.minimum(np.floor(u).astype(int), cols - 2)
+        i = np.minimum(np.floor(v).astype(int), rows - 2)
+        fu, fv = u - j, v - i
+        return (
+            values[i, j] * (1 - fu) * (1 - fv)
+            + values[i, j + 1] * fu * (1 - fv)
+            + values[i + 1, j] * (1 - fu) * fv
+            + values[i + 1, j + 1] * fu * fv
+        )
+
+    return _standardised(domain, raw, description)
+
+
+def default_field() -> ScalarField:
+    """The paper's two-bump field on the 20 m x 20 m domain."""
+    return gaussian_bumps_field(DEFAULT_DOMAIN, DEFAULT_BUMPS, description="default")
+
+
+def load_field(spec: str | Path | None) -> ScalarField:
+    """A field from ``"default"`` (or None), a ``.json`` bump file or a ``.npy`` grid file.
+
+    Raises:
+        FieldError: one line naming the field and what is allowed.
+    """
+    if spec is None or str(spec) == "default":
+        return default_field()
+    path = Path(spec)
+    if path.suffix not in (".json", ".npy"):
+        raise FieldError(f"field {path}: expected 'default', a .json bump file or a .npy grid")
+    if not path.is_file():
+        raise FieldError(f"field {path}: no such file")
+    if path.suffix == ".npy":
+        try:
+            values = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as err:
+            raise FieldError(f"field {path}: not a readable .npy array ({err})") from None
+        return grid_field(values, DEFAULT_DOMAIN, description=str(path))
+    try:
+        spec_dict = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise FieldError(f"field {path}: not valid JSON ({err})") from None
+    if not isinstance(spec_dict, dict) or set(spec_dict) != {"domain", "bumps"}:
+        raise FieldError(
+            f"field {path}: expected an object with exactly the keys 'domain' and 'bumps'"
+        )
+    return gaussian_bumps_field(spec_dict["domain"], spec_dict["bumps"], description=str(path))

@@ -1,0 +1,136 @@
+"""The kinematic world: the rover moves exactly along the commanded waypoints.
+
+A ``dm_env.Environment`` with the ``explore`` interface of :mod:`rover_env.explore_interface`,
+the same one the MuJoCo ``explore`` task provides, so one episode loop drives either world.
+The budget is hard: a segment longer than the remaining budget is cut where the budget ends.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+
+import dm_env
+import numpy as np
+from scipy.stats import qmc
+
+from .explore_interface import explore_action_spec, explore_observation_spec, validate_action
+from .fields import ScalarField
+
+SENSOR_NOISE_STD = 0.3
+
+
+def sobol_points(domain: np.ndarray, num: int, rng: np.random.Generator) -> np.ndarray:
+    """``(num, 2)`` scrambled-Sobol points in ``domain``, metres (the first of a 2^m draw)."""
+    sampler = qmc.Sobol(d=2, scramble=True, rng=rng)
+    unit = sampler.random_base2(max(math.ceil(math.log2(max(num, 1))), 0))[:num]
+    return qmc.scale(unit, domain[:, 0], domain[:, 1])
+
+
+def walk_polyline(start: np.ndarray, waypoints: np.ndarray, max_distance: float):
+    """Move from ``start`` through ``waypoints: (K, 2)``, stopping after ``max_distance`` m.
+
+    Returns ``(end (2,), distance moved, heading of the last motion or None)``.
+    """
+    points = np.vstack([start, waypoints])
+    edges = np.diff(points, axis=0)
+    lengths = np.linalg.norm(edges, axis=1)
+    position, moved, heading = points[0].copy(), 0.0, None
+    for edge, length, target in zip(edges, lengths, points[1:]):
+        if length <= 0.0:
+            continue
+        heading = math.atan2(edge[1], edge[0])
+        if moved + length >= max_distance:
+            position = position + edge * ((max_distance - moved) / length)
+            return position, max_distance, heading
+        position, moved = target.copy(), moved + length
+    return position, moved, heading
+
+
+class KinematicExploreEnv(dm_env.Environment):
+    """IPP in a kinematic world.
+
+    Args:
+        field: the hidden field (ground truth).
+        budget: travel budget ``B``, metres (> 0).
+        start: ``(2,)`` start position in the domain, metres; default the domain's centre.
+        num_initial: ``N0`` scrambled-Sobol seed readings, free of travel.
+        sensor_noise_std: ``sigma_n`` of the readings, field units.
+        min_step_length: the episode ends once less budget than this remains, metres.
+        seed: seeds the Sobol scramble and the sensor noise.
+    """
+
+    def __init__(self, field: ScalarField, budget: float = 200.0, start=None, num_initial: int = 3,
+                 sensor_noise_std: float = SENSOR_NOISE_STD, min_step_length: float = 0.3,
+                 seed: int = 0):
+        if not (math.isfinite(budget) and budget > 0):
+            raise ValueError(f"budget must be a finite number > 0 m, got {budget}")
+        self.field = field
+        self.domain = np.asarray(field.domain, dtype=float)
+        self.budget = float(budget)
+        self.start = self.domain.mean(axis=1) if start is None else np.asarray(start, dtype=float)
+        if not field.contains(self.start):
+            raise ValueError(f"start {self.start.tolist()} is outside the domain {self.domain.tolist()}")
+        self.num_initial = num_initial
+        self.sensor_noise_std = sensor_noise_std
+        self.min_step_length = min_step_length
+        self._seed = seed
+        self._action_spec = explore_action_spec(self.domain)
+        self._observation_spec = explore_observation_spec(num_initial)
+        self._rng = np.random.default_rng(seed)
+        self._needs_reset = True
+
+    # dm_env API ----------------------------------------------------------------------------
+    def action_spec(self):
+        return self._action_spec
+
+    def observation_spec(self):
+        return self._observation_spec
+
+    def reset(self) -> dm_env.TimeStep:
+        self._position = self.start.copy()
+        self._heading = 0.0
+        self._traveled = 0.0
+        self._initial_positions = sobol_points(self.domain, self.num_initial, self._rng)
+        self._initial_values = self._read(self._initial_positions)
+        self._needs_reset = False
+        return dm_env.restart(self._observation(0.0, self._position, False, 0.0))
+
+    def step(self, action) -> dm_env.TimeStep:
+        if self._needs_reset:
+            return self.reset()
+        waypoints = validate_action(self._action_spec, action)
+        remaining = self.budget - self._traveled
+        end, moved, heading = walk_polyline(self._position, waypoints, remaining)
+        self._position = end
+        self._heading = self._heading if heading is None else heading
+        self._traveled = min(self._traveled + moved, self.budget)
+        value = float(self._read(end[None])[0])
+        observation = self._observation(value, end, True, moved)
+        if self.budget - self._traveled < self.min_step_length:
+            self._needs_reset = True
+            return dm_env.termination(value, observation)
+        return dm_env.transition(value, observation)
+
+    # helpers --------------------------------------------------------------------------------
+    @property
+    def traveled_distance(self) -> float:
+        return self._traveled
+
+    def _read(self, points: np.ndarray) -> np.ndarray:
+        noise = self._rng.normal(0.0, self.sensor_noise_std, size=len(points))
+        return self.field(points) + noise
+
+    def _observation(self, value, where, valid, moved):
+        return OrderedDict(
+            position=self._position.copy(),
+            heading=np.array([self._heading]),
+            measurement=np.array([value]),
+            measurement_position=np.array(where, dtype=float),
+            measurement_valid=np.array([1.0 if valid else 0.0]),
+            initial_positions=self._initial_positions.copy(),
+            initial_values=self._initial_values.copy(),
+            traveled_distance=np.array([self._traveled]),
+            remaining_budget=np.array([self.budget - self._traveled]),
+            step_distance=np.array([moved]),
+        )
