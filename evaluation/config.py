@@ -5,7 +5,10 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, fields
 
+import numpy as np
+
 from planners import METHODS, PLANNERS
+from rover_env import load_field
 
 WORLDS = ("kinematic",)
 
@@ -62,6 +65,17 @@ class EpisodeConfig:
             len(self.start) != 2 or not all(math.isfinite(v) for v in self.start)
         ):
             raise ConfigError(f"start must be two finite numbers X,Y in metres, got {self.start}")
+        return self
+
+    def validate_with_field(self) -> "EpisodeConfig":
+        """:meth:`validate`, then load the field (FieldError if bad) and check the start is
+        inside its domain."""
+        self.validate()
+        field = load_field(self.field)
+        if self.start is not None and not field.contains(np.asarray(self.start)):
+            raise ConfigError(
+                f"start {list(self.start)} is outside the field's domain {field.domain.tolist()} m"
+            )
         return self
 
     def to_dict(self) -> dict:

@@ -90,7 +90,9 @@ def run_episode(config: EpisodeConfig, progress=None) -> dict:
         timestep = env.step(plan.first_segment)
         obs = timestep.observation
         plan_times.append(plan.time_s)
-        plans.append({"via_points": plan.via_points.tolist(), "score": _finite_or_none(plan.score),
+        plans.append({"via_points": plan.via_points.tolist(),
+                      "first_segment": plan.first_segment[::4].tolist() + [plan.first_segment[-1].tolist()],
+                      "score": _finite_or_none(plan.score),
                       "feasible": plan.feasible, "nfev": plan.nfev, "message": plan.message})
         executed.append(obs["position"].tolist())
         traveled = float(obs["traveled_distance"][0])

@@ -13,6 +13,7 @@ from .result import PlanResult
 from .trajectory import TrajectoryScorer
 
 # Any infeasible plan costs more than any feasible one: feasible costs are -J, |J| << 1e6.
+# (A violation within FEASIBILITY_TOLERANCE counts as feasible.)
 INFEASIBLE_COST = 1e6
 
 

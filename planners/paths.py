@@ -24,6 +24,7 @@ from functools import cached_property
 import numpy as np
 
 QUADRATURE_ORDER = 24
+FEASIBILITY_TOLERANCE = 1e-9  # metres: rounding, not slack
 DOMAIN_CHECKS_PER_SEGMENT = 12
 
 
@@ -122,11 +123,15 @@ class SplineBasis:
 
     @cached_property
     def quadrature_derivative_basis(self) -> np.ndarray:
-        return self.derivative_basis(self.quadrature_nodes)
+        """``(n * Q, n + 1)``: derivative rows at every segment's quadrature nodes."""
+        basis = self.derivative_basis(self.quadrature_nodes)
+        return basis.reshape(-1, basis.shape[-1])
 
     @cached_property
     def domain_check_basis(self) -> np.ndarray:
-        return self.position_basis(self.domain_check_params)
+        """``(n * S, n + 1)``: position rows at every segment's domain-check parameters."""
+        basis = self.position_basis(self.domain_check_params)
+        return basis.reshape(-1, basis.shape[-1])
 
     # ------------------------------------------------------------------------------------
     def control_points(self, start: np.ndarray, via_points: np.ndarray) -> np.ndarray:
@@ -137,14 +142,13 @@ class SplineBasis:
 
     def segment_lengths(self, control: np.ndarray) -> np.ndarray:
         """``(..., n)`` arc length of each segment, metres (Gauss-Legendre quadrature)."""
-        velocity = np.einsum("iqk,...kd->...iqd", self.quadrature_derivative_basis, control)
-        speed = np.sqrt(np.sum(velocity**2, axis=-1))
-        return speed @ self.quadrature_weights
+        velocity = self.quadrature_derivative_basis @ control  # (..., n * Q, 2)
+        speed = np.sqrt(velocity[..., 0] ** 2 + velocity[..., 1] ** 2)
+        return speed.reshape(*speed.shape[:-1], self.horizon, -1) @ self.quadrature_weights
 
     def domain_check_points(self, control: np.ndarray) -> np.ndarray:
         """``(..., n * S, 2)`` points along every segment at which the domain is enforced."""
-        points = np.einsum("isk,...kd->...isd", self.domain_check_basis, control)
-        return points.reshape(*points.shape[:-3], -1, points.shape[-1])
+        return self.domain_check_basis @ control
 
     def evaluate(self, control: np.ndarray, segment: int, params: np.ndarray) -> np.ndarray:
         """``(..., S, 2)`` positions on ``segment`` at local ``params: (S,)``."""
@@ -179,21 +183,22 @@ def constraint_violation(problem: PlanningProblem, basis: SplineBasis,
 
 
 def straight_plan(problem: PlanningProblem, toward: np.ndarray) -> np.ndarray:
-    """``(n, 2)`` equally spaced via-points on the straight line toward ``toward``.
+    """``(n, 2)`` equally spaced via-points on the straight line from the start toward ``toward``.
 
-    Collinear, equally spaced control points make the spline that very line at constant speed,
-    so the plan is feasible: total length ``min(B - l, |toward - start|, n L_max)`` stays on
-    the chord inside the (convex) domain.
+    Collinear, equally spaced control points make the spline that very line at constant speed.
+    Its total length is ``min(B - l, n L_max, distance to the domain's edge)``, so the plan is
+    feasible and spends as much of the remaining budget as it may.
     """
     direction = np.asarray(toward, dtype=float) - problem.start
-    distance = float(np.linalg.norm(direction))
-    if distance < 1e-9:
+    if np.linalg.norm(direction) < 1e-9:
         direction = problem.domain.mean(axis=1) - problem.start
-        distance = float(np.linalg.norm(direction))
-    if distance < 1e-9:
-        direction, distance = np.array([1.0, 0.0]), 0.0
-    total = min(problem.remaining, distance, problem.horizon * problem.max_segment_length)
-    unit = direction / max(distance, 1e-12)
+    if np.linalg.norm(direction) < 1e-9:
+        direction = np.array([1.0, 0.0])
+    unit = direction / np.linalg.norm(direction)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        exits = np.where(unit > 0, (problem.domain[:, 1] - problem.start) / unit,
+                         np.where(unit < 0, (problem.domain[:, 0] - problem.start) / unit, np.inf))
+    total = max(min(problem.remaining, problem.horizon * problem.max_segment_length, float(exits.min())), 0.0)
     steps = np.arange(1, problem.horizon + 1) / problem.horizon
     return problem.start + np.outer(steps * total, unit)
 
@@ -229,6 +234,6 @@ def arc_length_floor(lengths: np.ndarray, delta: float) -> np.ndarray:
 
 
 __all__ = [
-    "PlanningProblem", "SplineBasis", "constraint_violation", "straight_plan",
+    "FEASIBILITY_TOLERANCE", "PlanningProblem", "SplineBasis", "constraint_violation", "straight_plan",
     "polyline_length", "densify_polyline", "arc_length_floor",
 ]

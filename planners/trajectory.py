@@ -13,12 +13,13 @@ import numpy as np
 
 from .gp import GPPosterior
 from .objectives import ObjectiveState
-from .paths import PlanningProblem, SplineBasis, arc_length_floor, constraint_violation
+from .paths import FEASIBILITY_TOLERANCE, PlanningProblem, SplineBasis, arc_length_floor, constraint_violation
 
 
 @dataclass(frozen=True)
 class PlanScores:
-    """Scores of ``P`` plans: ``values (P,)`` J, ``violation (P,)`` metres (0 when feasible),
+    """Scores of ``P`` plans: ``values (P,)`` J, ``violation (P,)`` metres (feasible up to
+    ``FEASIBILITY_TOLERANCE``, 1 nm of rounding),
     ``segment_lengths (P, n)`` metres."""
 
     values: np.ndarray
@@ -27,7 +28,7 @@ class PlanScores:
 
     @property
     def feasible(self) -> np.ndarray:
-        return self.violation <= 0.0
+        return self.violation <= FEASIBILITY_TOLERANCE
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,0 +1,118 @@
+"""``rover-ipp bench``: speed figures as JSON, medians of repeats.
+
+* ``de_plan_cycle``: one DE plan (390 scored paths, paper settings) at N observations;
+* ``fantasy_matmul``: the scoring's dominant product ``(P n, N) x (N, N)`` in GFLOP/s, beside a
+  plain square numpy matmul on this machine;
+* ``gp_gradient``: the MAP loss + gradient, hand-written numpy against ``jax.jit(value_and_grad)``;
+* ``kinematic_episode``: one 200 m aEFE episode;
+* ``sweep``: the full 7 methods x 20 seeds with 2 workers (skippable: it takes minutes).
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+
+import numpy as np
+
+from planners import (DEPlanner, ObjectiveState, PlanningProblem, SplineBasis, TrajectoryScorer,
+                      fit_gp, make_objective)
+from planners.gp import negative_log_posterior, normalise
+from rover_env import default_field
+
+from .config import EpisodeConfig
+from .episode import run_episode
+from .sweep import run_sweep
+
+
+def _median_time(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def _belief(num_observations: int, seed: int = 0):
+    field = default_field()
+    rng = np.random.default_rng(seed)
+    points = rng.uniform(0.0, 20.0, (num_observations, 2))
+    values = field(points) + 0.3 * rng.normal(size=num_observations)
+    return field, fit_gp(np.asarray(field.domain), points, values).posterior
+
+
+def bench_de_plan_cycle(sizes=(20, 60, 150, 500), repeats: int = 21) -> dict:
+    out = {}
+    for n in sizes:
+        field, posterior = _belief(n)
+        problem = PlanningProblem(np.asarray(field.domain), np.array([10.0, 10.0]), 50.0, 200.0)
+        state = ObjectiveState(posterior.best_observed_value, problem.progress)
+        scorer = TrajectoryScorer(posterior, make_objective("aefe"), state, problem, SplineBasis(3))
+        planner, rng = DEPlanner(), np.random.default_rng(0)
+        planner.plan(scorer, rng)
+        times = [planner.plan(scorer, rng).time_s for _ in range(repeats)]
+        out[str(n)] = {"median_s": float(np.median(times)), "p90_s": float(np.percentile(times, 90)),
+                       "scored_paths": planner.plan(scorer, rng).nfev}
+    return out
+
+
+def bench_fantasy_matmul(sizes=(60, 500), queries: int = 90, repeats: int = 201) -> dict:
+    out = {}
+    rng = np.random.default_rng(0)
+    for n in sizes:
+        cross, inv = rng.normal(size=(queries, n)), np.tril(rng.normal(size=(n, n)))
+        seconds = _median_time(lambda: cross @ inv.T, repeats)
+        out[str(n)] = {"median_s": seconds, "gflops": 2.0 * queries * n * n / seconds / 1e9}
+    a, b = rng.normal(size=(1024, 1024)), rng.normal(size=(1024, 1024))
+    seconds = _median_time(lambda: a @ b, 15)
+    out["numpy_matmul_1024"] = {"median_s": seconds, "gflops": 2.0 * 1024**3 / seconds / 1e9}
+    return out
+
+
+def bench_gp_gradient(sizes=(20, 50, 100, 200), repeats: int = 51) -> dict:
+    from planners.gp_jax import value_and_grad_jit
+
+    jitted = value_and_grad_jit()
+    out = {}
+    for n in sizes:
+        field, posterior = _belief(n)
+        inputs = normalise(posterior.train_points, posterior.domain)
+        targets = np.asarray(posterior.train_targets)
+        theta = posterior.hyperparameters.to_log()
+        jax_call = lambda: [np.asarray(v) for v in jitted(theta, inputs, targets)]  # noqa: E731
+        jax_call()  # compile for this N
+        out[str(n)] = {
+            "numpy_s": _median_time(lambda: negative_log_posterior(theta, inputs, targets), repeats),
+            "jax_s": _median_time(jax_call, repeats),
+        }
+    return out
+
+
+def bench_kinematic_episode(repeats: int = 3) -> dict:
+    times = [run_episode(EpisodeConfig(objective="aefe", seed=s))["wall_time_s"] for s in range(repeats)]
+    return {"median_s": float(np.median(times)), "seeds": list(range(repeats))}
+
+
+def bench_sweep(seeds: int = 20, workers: int = 2) -> dict:
+    from planners import METHODS
+
+    configs = [EpisodeConfig(objective=m, seed=s) for m in METHODS for s in range(seeds)]
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        summary = run_sweep(configs, tmp, workers=workers, show_progress=False)
+        seconds = time.perf_counter() - t0
+    return {"wall_s": seconds, "runs": len(summary.ran), "failed": len(summary.failed),
+            "workers": workers}
+
+
+def run_benchmarks(include_sweep: bool = True) -> dict:
+    results = {
+        "de_plan_cycle": bench_de_plan_cycle(),
+        "fantasy_matmul": bench_fantasy_matmul(),
+        "gp_gradient": bench_gp_gradient(),
+        "kinematic_episode": bench_kinematic_episode(),
+    }
+    if include_sweep:
+        results["sweep"] = bench_sweep()
+    return results

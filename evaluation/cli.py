@@ -1,0 +1,216 @@
+"""The ``rover-ipp`` command line: run, sweep, plot, bench, demo.
+
+Bad input ends with one line on stderr saying what is wrong and what is allowed, and exit
+status 2, before anything is written.
+"""
+
+from __future__ import annotations
+
+import os
+
+# One BLAS thread: faster for the small matrices of planning, and bit-identical results
+# whether a run happens here or in a sweep worker. Set before numpy loads.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from planners import METHODS, PLANNERS  # noqa: E402
+from rover_env import FieldError  # noqa: E402
+
+from .config import WORLDS, ConfigError, EpisodeConfig  # noqa: E402
+from .results_io import OutputError, ensure_writable_dir, read_result, result_files, write_json_atomic  # noqa: E402
+
+
+class UsageError(Exception):
+    """Bad command-line input: printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, no usage dump
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def _start(text: str):
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"start must be X,Y in metres, got {text!r}") from None
+    return (x, y)
+
+
+def _add_settings(p: argparse.ArgumentParser) -> None:
+    d = EpisodeConfig()
+    p.add_argument("--planner", default=d.planner, help=f"optimiser: {', '.join(PLANNERS)} (default %(default)s)")
+    p.add_argument("--world", default=d.world, help=f"world: {', '.join(WORLDS)} (default %(default)s)")
+    p.add_argument("--budget", type=float, default=d.budget, help="travel budget B, m (default %(default)s)")
+    p.add_argument("--field", default=d.field, help="'default', a .json bump file or a .npy grid")
+    p.add_argument("--start", type=_start, default=None, help="start X,Y in m (default: domain centre)")
+    p.add_argument("--max-segment-length", type=float, default=d.max_segment_length,
+                   help="L_max, cap on the first segment, m (default %(default)s)")
+    p.add_argument("--horizon", type=int, default=d.horizon, help="via-points n (default %(default)s)")
+    p.add_argument("--min-segment-length", type=float, default=d.min_segment_length,
+                   help="arc floor delta, m (default %(default)s)")
+    p.add_argument("--num-initial", type=int, default=d.num_initial, help="Sobol seed readings N0 (default %(default)s)")
+    p.add_argument("--sensor-noise", type=float, default=d.sensor_noise_std, help="sigma_n (default %(default)s)")
+    p.add_argument("--refit-every", type=int, default=d.refit_every, help="refit the GP every k readings (default %(default)s)")
+    p.add_argument("--fixed-noise", action="store_true", help="fix the GP noise to sigma_n^2 instead of fitting it")
+    p.add_argument("--de-maxiter", type=int, default=d.de_maxiter, help="DE generations (default %(default)s)")
+    p.add_argument("--de-popsize", type=int, default=d.de_popsize, help="DE popsize multiplier (default %(default)s)")
+
+
+def _config(args, objective: str, seed: int) -> EpisodeConfig:
+    return EpisodeConfig(
+        objective=objective, planner=args.planner, world=args.world, seed=seed, budget=args.budget,
+        field=args.field, start=args.start, max_segment_length=args.max_segment_length,
+        horizon=args.horizon, min_segment_length=args.min_segment_length,
+        num_initial=args.num_initial, sensor_noise_std=args.sensor_noise,
+        refit_every=args.refit_every, fixed_noise=args.fixed_noise,
+        de_maxiter=args.de_maxiter, de_popsize=args.de_popsize,
+    ).validate_with_field()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="rover-ipp", description="Informative path planning by Expected Free Energy.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    run = sub.add_parser("run", help="one episode, one results JSON")
+    run.add_argument("--objective", default="aefe", help=f"one of {', '.join(METHODS)} (default %(default)s)")
+    run.add_argument("--seed", type=int, default=0, help="episode seed >= 0 (default %(default)s)")
+    run.add_argument("--out", type=Path, default=Path("results/run"), help="output directory (default %(default)s)")
+    run.add_argument("--figure", action="store_true", help="also write the single-run figure")
+    _add_settings(run)
+
+    sweep = sub.add_parser("sweep", help="every objective x seed in local processes, resumable")
+    sweep.add_argument("--objectives", default="all", help=f"'all' or a comma list of {', '.join(METHODS)}")
+    sweep.add_argument("--seeds", type=int, default=20, help="seeds 0..S-1 (default %(default)s)")
+    sweep.add_argument("--workers", type=int, default=2, help="worker processes (default %(default)s)")
+    sweep.add_argument("--out", type=Path, default=Path("results/sweep"), help="output directory (default %(default)s)")
+    sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_settings(sweep)
+
+    plot = sub.add_parser("plot", help="comparison figure, final table and a single-run figure")
+    plot.add_argument("directory", type=Path, help="a directory of results JSON files")
+    plot.add_argument("--run", default=None, help="run name for the single-run figure "
+                      "(default: the first aefe run)")
+
+    bench = sub.add_parser("bench", help="speed figures as JSON (medians)")
+    bench.add_argument("--out", type=Path, default=None, help="also write the JSON here")
+    bench.add_argument("--skip-sweep", action="store_true", help="leave out the 7 x 20 sweep (minutes)")
+
+    demo = sub.add_parser("demo", help="one aEFE episode with its figure and results JSON")
+    demo.add_argument("--out", type=Path, default=Path("results/demo"), help="output directory (default %(default)s)")
+    demo.add_argument("--seed", type=int, default=0, help="episode seed (default %(default)s)")
+    return parser
+
+
+# --------------------------------------------------------------------------------------------
+def _cmd_run(args) -> int:
+    from .episode import run_episode
+    from .plots import run_figure
+
+    config = _config(args, args.objective, args.seed)
+    out = ensure_writable_dir(args.out)
+    result = run_episode(config)
+    path = out / f"{config.run_name}.json"
+    write_json_atomic(path, result)
+    print(f"{config.run_name}: {result['status']}, {len(result['samples'])} samples, "
+          f"{result['path_length']:.1f} m, final RMSE {result['metrics']['rmse'][-1]:.3f}, "
+          f"regret {result['metrics']['simple_regret'][-1]:.3f} -> {path}")
+    if args.figure:
+        print(f"figure -> {run_figure(result, out / f'{config.run_name}.png')}")
+    return 0
+
+
+def _cmd_sweep(args) -> int:
+    from .sweep import run_sweep
+
+    names = list(METHODS) if args.objectives == "all" else [o.strip() for o in args.objectives.split(",")]
+    for name in names:
+        if name not in METHODS:
+            raise ConfigError(f"unknown objective {name!r}; allowed: all or a comma list of {', '.join(METHODS)}")
+    if args.seeds < 1:
+        raise ConfigError(f"--seeds must be >= 1, got {args.seeds}")
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+    configs = [_config(args, name, seed) for name in names for seed in range(args.seeds)]
+    summary = run_sweep(configs, args.out, workers=args.workers, show_progress=not args.no_progress)
+    print(f"sweep: {len(summary.ran)} ran, {len(summary.skipped)} already finished, "
+          f"{len(summary.failed)} failed -> {args.out}")
+    for name, why in summary.failed.items():
+        print(f"failed: {name}: {why}", file=sys.stderr)
+    return 1 if summary.failed else 0
+
+
+def _cmd_plot(args) -> int:
+    from .plots import comparison_figure, final_table, run_figure
+
+    if not args.directory.is_dir():
+        raise UsageError(f"rover-ipp plot: {args.directory} is not a directory of results")
+    files = result_files(args.directory)
+    if not files:
+        raise UsageError(f"rover-ipp plot: no results JSON files in {args.directory}")
+    results = [read_result(p) for p in files]
+    names = [p.stem for p in files]
+    if args.run is not None and args.run not in names:
+        raise UsageError(f"rover-ipp plot: no run named {args.run!r} in {args.directory}")
+    ensure_writable_dir(args.directory)
+    figure = comparison_figure(results, args.directory / "comparison.png")
+    table = final_table(results)
+    (args.directory / "comparison.md").write_text(table)
+    chosen = args.run or next((n for n, r in zip(names, results) if r["config"]["objective"] == "aefe"), names[0])
+    single = run_figure(results[names.index(chosen)], args.directory / f"{chosen}.png")
+    print(table, end="")
+    print(f"figures -> {figure}, {single}; table -> {args.directory / 'comparison.md'}")
+    return 0
+
+
+def _cmd_bench(args) -> int:
+    from .bench import run_benchmarks
+
+    if args.out is not None:
+        ensure_writable_dir(args.out.parent)
+    results = run_benchmarks(include_sweep=not args.skip_sweep)
+    text = json.dumps(results, indent=2)
+    print(text)
+    if args.out is not None:
+        write_json_atomic(args.out, results)
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    from .episode import run_episode
+    from .plots import run_figure
+
+    config = EpisodeConfig(objective="aefe", seed=args.seed).validate_with_field()
+    out = ensure_writable_dir(args.out)
+    result = run_episode(config)
+    json_path = out / f"{config.run_name}.json"
+    write_json_atomic(json_path, result)
+    figure = run_figure(result, out / f"{config.run_name}.png")
+    print(f"demo: {result['status']}, {len(result['samples'])} samples over {result['path_length']:.1f} m, "
+          f"final RMSE {result['metrics']['rmse'][-1]:.3f}, regret {result['metrics']['simple_regret'][-1]:.3f}")
+    print(f"results -> {json_path}\nfigure  -> {figure}")
+    return 0
+
+
+COMMANDS = {"run": _cmd_run, "sweep": _cmd_sweep, "plot": _cmd_plot, "bench": _cmd_bench, "demo": _cmd_demo}
+
+
+def main(argv=None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        return COMMANDS[args.command](args)
+    except (UsageError, ConfigError, FieldError, OutputError) as err:
+        print(f"rover-ipp: error: {err}" if not str(err).startswith("rover-ipp") else str(err), file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("rover-ipp: interrupted; finished results are kept, rerun to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

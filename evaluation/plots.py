@@ -1,0 +1,175 @@
+"""Paper-style figures and tables from results files.
+
+* :func:`comparison_figure`: RMSE and simple regret against path length, mean +- SEM over
+  seeds, one line per method (the paper's Figure 4);
+* :func:`final_table`: final values per method as markdown;
+* :func:`run_figure`: one run like the paper's Figure 2 (truth, posterior mean, posterior std
+  with the path, the objective map, the sample order, the error curves).
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from planners import GPHyperparameters, GPPosterior, ObjectiveState, Standardisation, make_objective  # noqa: E402
+from rover_env import load_field  # noqa: E402
+
+METHOD_ORDER = ("aefe", "efe", "ei", "ucb", "mi", "var", "coverage")
+METHOD_LABELS = {"aefe": "aEFE", "efe": "EFE", "ei": "EI", "ucb": "UCB", "mi": "MI",
+                 "var": "VAR", "coverage": "Coverage"}
+
+
+def method_label(config: dict) -> str:
+    label = METHOD_LABELS.get(config["objective"], config["objective"])
+    if config["objective"] != "coverage" and config.get("planner", "de") != "de":
+        label += f" ({config['planner']})"
+    if config.get("world", "kinematic") != "kinematic":
+        label += f" [{config['world']}]"
+    return label
+
+
+def group_runs(results: list[dict]) -> dict[str, list[dict]]:
+    """Runs grouped by method label, in the paper's order."""
+    groups = defaultdict(list)
+    for r in results:
+        groups[method_label(r["config"])].append(r)
+    def order(label):
+        base = label.split(" ")[0]
+        keys = [METHOD_LABELS[m] for m in METHOD_ORDER]
+        return (keys.index(base) if base in keys else len(keys), label)
+    return {k: groups[k] for k in sorted(groups, key=order)}
+
+
+def curves_on_grid(runs: list[dict], metric: str, grid: np.ndarray) -> np.ndarray:
+    """``(runs, len(grid))``: each run's metric after its last measurement at or before each
+    path length (a step function; the initial fit holds at length 0)."""
+    out = np.empty((len(runs), len(grid)))
+    for k, r in enumerate(runs):
+        lengths = np.asarray(r["metrics"]["path_length"])
+        values = np.asarray(r["metrics"][metric])
+        index = np.searchsorted(lengths, grid, side="right") - 1
+        out[k] = values[np.clip(index, 0, len(values) - 1)]
+    return out
+
+
+def mean_sem(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and standard error over axis 0 (SEM 0 for a single run)."""
+    mean = values.mean(axis=0)
+    if len(values) < 2:
+        return mean, np.zeros_like(mean)
+    return mean, values.std(axis=0, ddof=1) / np.sqrt(len(values))
+
+
+def comparison_figure(results: list[dict], path: Path) -> Path:
+    budget = max(r["config"]["budget"] for r in results)
+    grid = np.linspace(0.0, budget, 201)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for label, runs in group_runs(results).items():
+        for ax, metric in zip(axes, ("rmse", "simple_regret")):
+            mean, sem = mean_sem(curves_on_grid(runs, metric, grid))
+            (line,) = ax.plot(grid, mean, label=f"{label} (n={len(runs)})")
+            ax.fill_between(grid, mean - sem, mean + sem, color=line.get_color(), alpha=0.2)
+    for ax, title in zip(axes, ("Map RMSE", "Simple regret")):
+        ax.set_xlabel("path length [m]")
+        ax.set_title(f"{title} (mean $\\pm$ SEM)")
+        ax.grid(alpha=0.3)
+    axes[1].set_yscale("symlog", linthresh=1e-2)
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def final_table(results: list[dict]) -> str:
+    """Markdown: final RMSE, simple regret (mean +- SEM), samples and path length per method."""
+    rows = ["| method | runs | final RMSE | final simple regret | samples | path length [m] |",
+            "|---|---|---|---|---|---|"]
+    for label, runs in group_runs(results).items():
+        rm, rs = mean_sem(np.array([r["metrics"]["rmse"][-1] for r in runs]))
+        gm, gs = mean_sem(np.array([r["metrics"]["simple_regret"][-1] for r in runs]))
+        samples = np.mean([len(r["samples"]) for r in runs])
+        length = np.mean([r["path_length"] for r in runs])
+        rows.append(f"| {label} | {len(runs)} | {rm:.3f} ± {rs:.3f} | {gm:.3f} ± {gs:.3f} "
+                    f"| {samples:.0f} | {length:.1f} |")
+    return "\n".join(rows) + "\n"
+
+
+def final_posterior(result: dict) -> GPPosterior:
+    """The run's final belief, rebuilt from its samples and final hyperparameters."""
+    gp = result["final_gp"]
+    points = np.array([[s["x"], s["y"]] for s in result["samples"]])
+    values = np.array([s["value"] for s in result["samples"]])
+    return GPPosterior.from_data(
+        np.array(gp["domain"]), points, values,
+        GPHyperparameters(tuple(gp["lengthscales"]), gp["noise_variance"]),
+        Standardisation(gp["y_mean"], gp["y_std"]),
+    )
+
+
+def run_figure(result: dict, path: Path, resolution: int = 100) -> Path:
+    config = result["config"]
+    field = load_field(config["field"])
+    xs, ys, truth = field.grid(resolution)
+    gx, gy = np.meshgrid(xs, ys)
+    grid = np.stack([gx, gy], axis=-1)
+    posterior = final_posterior(result)
+    mean, var = posterior.predict(grid)
+    samples = np.array([[s["x"], s["y"]] for s in result["samples"]])
+    initial = np.array([s["initial"] for s in result["samples"]])
+    executed = np.array(result["executed_path"])
+    extent = (xs[0], xs[-1], ys[0], ys[-1])
+
+    fig, axes = plt.subplots(2, 3, figsize=(14, 8.4))
+    panels = [(truth, "Ground truth f"), (mean, "Posterior mean"), (np.sqrt(var), "Posterior std")]
+    vmin, vmax = truth.min(), truth.max()
+    for ax, (image, title) in zip(axes[0], panels):
+        kwargs = {"vmin": vmin, "vmax": vmax} if title != "Posterior std" else {}
+        im = ax.imshow(image, origin="lower", extent=extent, cmap="viridis", **kwargs)
+        fig.colorbar(im, ax=ax, fraction=0.046)
+        ax.set_title(title)
+    for plan in result["plans"]:
+        segment = np.array(plan["first_segment"])
+        axes[0, 2].plot(segment[:, 0], segment[:, 1], "w-", lw=0.8)
+    axes[0, 2].plot(samples[~initial, 0], samples[~initial, 1], "r.", ms=3)
+    axes[0, 2].plot(samples[initial, 0], samples[initial, 1], "c^", ms=6, label="Sobol seeds")
+    axes[0, 2].legend(fontsize=7, loc="upper right")
+
+    if config["objective"] != "coverage":
+        objective = make_objective(config["objective"])
+        state = ObjectiveState(posterior.best_observed_value, min(result["path_length"] / config["budget"], 1.0),
+                               config["sensor_noise_std"])
+        im = axes[1, 0].imshow(objective(mean, var, state), origin="lower", extent=extent, cmap="magma")
+        fig.colorbar(im, ax=axes[1, 0], fraction=0.046)
+        axes[1, 0].set_title(f"{METHOD_LABELS[config['objective']]} objective (final belief)")
+    else:
+        axes[1, 0].set_title("Coverage: no objective")
+    order = np.arange(len(samples))
+    sc = axes[1, 1].scatter(samples[:, 0], samples[:, 1], c=order, cmap="plasma", s=12)
+    axes[1, 1].plot(executed[:, 0], executed[:, 1], "k-", lw=0.4, alpha=0.4)
+    axes[1, 1].set_xlim(extent[:2]), axes[1, 1].set_ylim(extent[2:])
+    axes[1, 1].set_aspect("equal")
+    fig.colorbar(sc, ax=axes[1, 1], fraction=0.046, label="sample order")
+    axes[1, 1].set_title("Sample order")
+    lengths = result["metrics"]["path_length"]
+    axes[1, 2].plot(lengths, result["metrics"]["rmse"], label="map RMSE")
+    axes[1, 2].plot(lengths, result["metrics"]["simple_regret"], label="simple regret")
+    axes[1, 2].set_xlabel("path length [m]")
+    axes[1, 2].legend()
+    axes[1, 2].grid(alpha=0.3)
+    axes[1, 2].set_title("Errors against path length")
+    for ax in list(axes[0]) + [axes[1, 0]]:
+        ax.set_xlabel("x [m]"), ax.set_ylabel("y [m]")
+    fig.suptitle(f"{method_label(config)}, seed {config['seed']}: {len(samples)} samples, "
+                 f"{result['path_length']:.1f} m")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

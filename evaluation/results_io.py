@@ -1,0 +1,58 @@
+"""Results files: one JSON per run, written atomically (temp file, fsync, rename)."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+TEMP_MARKER = ".tmp-"
+
+
+class OutputError(OSError):
+    """An output location that cannot be written; the message says which and why."""
+
+
+def ensure_writable_dir(path: Path) -> Path:
+    """Create ``path`` if needed and check that a file can be written in it."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / f"{TEMP_MARKER}probe-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise OutputError(f"output directory {path} cannot be written: {err.strerror or err}") from None
+    return path
+
+
+def write_json_atomic(path: Path, data) -> None:
+    """Write ``data`` to ``path`` so that readers see the old file or the whole new one."""
+    path = Path(path)
+    temp = path.with_name(f"{path.name}{TEMP_MARKER}{os.getpid()}")
+    try:
+        with open(temp, "w") as handle:
+            json.dump(data, handle, indent=1, allow_nan=False)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(temp, path)
+    except BaseException:
+        temp.unlink(missing_ok=True)
+        raise
+
+
+def read_result(path: Path) -> dict | None:
+    """A results dict, or None if the file is missing, partial or not a result."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(data, dict) or not {"config", "status", "metrics"} <= data.keys():
+        return None
+    return data
+
+
+def result_files(directory: Path) -> list[Path]:
+    """Finished results in ``directory``, sorted by name (temp files excluded)."""
+    return sorted(p for p in Path(directory).glob("*.json") if TEMP_MARKER not in p.name
+                  and read_result(p) is not None)

@@ -1,0 +1,96 @@
+"""The command line: results on disk, and one-line errors with exit status 2 for bad input."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from evaluation.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def bad_field_files(tmp_path):
+    broken = tmp_path / "broken.json"
+    broken.write_text("{not json")
+    empty = tmp_path / "empty.json"
+    empty.write_text(json.dumps({"domain": [[0, 0], [0, 20]], "bumps": [{"center": [1, 1], "sigma": 1, "height": 1}]}))
+    grid = tmp_path / "flat.npy"
+    np.save(grid, np.zeros(5))
+    return {"broken": broken, "empty": empty, "grid": grid}
+
+
+BAD_RUNS = [
+    (["--budget", "-5"], "budget must be a finite number > 0"),
+    (["--budget", "inf"], "budget must be a finite number > 0"),
+    (["--budget", "nan"], "budget must be a finite number > 0"),
+    (["--max-segment-length", "0"], "L_max"),
+    (["--horizon", "0"], "horizon must be an integer >= 1"),
+    (["--objective", "greedy"], "unknown objective 'greedy'; allowed: aefe"),
+    (["--planner", "cmaes"], "unknown planner 'cmaes'; allowed: de"),
+    (["--start", "25,3"], "outside the field's domain"),
+    (["--start", "3"], "start must be X,Y"),
+    (["--seed", "-1"], "seed must be an integer >= 0"),
+    (["--field", "missing.json"], "no such file"),
+    (["--field", "{broken}"], "not valid JSON"),
+    (["--field", "{empty}"], "is empty"),
+    (["--field", "{grid}"], "2-D numeric array"),
+    (["--budget", "lots"], "invalid float value"),
+]
+
+
+@pytest.mark.parametrize("args, message", BAD_RUNS)
+def test_bad_run_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, args, message):
+    files = bad_field_files(tmp_path)
+    args = [a.format(**files) for a in args]
+    out = tmp_path / "out"
+    assert main(["run", "--out", str(out), *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_unwritable_output_directory_is_a_clear_error(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("I am a file")
+    assert main(["run", "--budget", "5", "--out", str(blocker / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "cannot be written" in err and err.count("\n") == 1
+    assert blocker.read_text() == "I am a file"
+
+
+def test_sweep_rejects_unknown_objectives_before_running(tmp_path, capsys):
+    assert main(["sweep", "--objectives", "aefe,nope", "--seeds", "2", "--out", str(tmp_path / "s")]) == 2
+    assert "unknown objective 'nope'" in capsys.readouterr().err
+    assert not (tmp_path / "s").exists()
+
+
+def test_plot_of_an_empty_directory_is_a_clear_error(tmp_path, capsys):
+    assert main(["plot", str(tmp_path)]) == 2
+    assert "no results JSON files" in capsys.readouterr().err
+
+
+def test_run_then_plot_writes_results_figures_and_table(tmp_path, capsys):
+    for objective in ("aefe", "coverage"):
+        for seed in (0, 1):
+            assert main(["run", "--objective", objective, "--seed", str(seed), "--budget", "20",
+                         "--out", str(tmp_path)]) == 0
+    result = json.loads((tmp_path / "aefe_de_kinematic_seed001.json").read_text())
+    assert result["config"]["budget"] == 20.0 and result["config"]["seed"] == 1
+    assert main(["plot", str(tmp_path)]) == 0
+    table = (tmp_path / "comparison.md").read_text()
+    assert "| aEFE | 2 |" in table and "| Coverage | 2 |" in table
+    for name in ("comparison.png", "aefe_de_kinematic_seed000.png"):
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_console_script_help_and_error_exit_codes():
+    exe = Path(sys.executable).with_name("rover-ipp")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "evaluation.cli"]
+    help_text = subprocess.run([*cmd, "run", "--help"], capture_output=True, text=True, cwd=ROOT)
+    assert help_text.returncode == 0 and "--objective" in help_text.stdout
+    bad = subprocess.run([*cmd, "run", "--budget", "0"], capture_output=True, text=True, cwd=ROOT)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "Traceback" not in bad.stderr
