@@ -81,8 +81,11 @@ def bench_gp_gradient(sizes=(20, 50, 100, 200), repeats: int = 51) -> dict:
         targets = np.asarray(posterior.train_targets)
         theta = posterior.hyperparameters.to_log()
         jax_call = lambda: [np.asarray(v) for v in jitted(theta, inputs, targets)]  # noqa: E731
-        jax_call()  # compile for this N
+        t0 = time.perf_counter()
+        jax_call()  # compiles for this N: every refit at a new N pays this once
+        compile_s = time.perf_counter() - t0
         out[str(n)] = {
+            "jax_first_call_s": compile_s,
             "numpy_s": _median_time(lambda: negative_log_posterior(theta, inputs, targets), repeats),
             "jax_s": _median_time(jax_call, repeats),
         }

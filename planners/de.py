@@ -20,6 +20,10 @@ INFEASIBLE_COST = 1e6
 class DEPlanner:
     """Differential evolution (maxiter 12, popsize 5, no polish) over ``[V_1..V_n]``.
 
+    Every generation runs (``tol = atol = 0``): 390 scored plans per cycle at ``n = 3``. With
+    scipy's default ``tol``, a population that is all infeasible (all costs near ``1e6``) would
+    look converged and stop after one generation.
+
     Each generation's population is scored in one call to the shared
     :class:`~planners.trajectory.TrajectoryScorer`. Infeasible plans are rejected by ranking
     them below every feasible plan (cost ``1e6 + violation``, which still steers the search
@@ -53,22 +57,26 @@ class DEPlanner:
         bounds[fixed, 1] = bounds[fixed, 0] + 1e-12  # scipy needs lo < hi
         result = scipy.optimize.differential_evolution(
             cost, bounds, maxiter=self.maxiter, popsize=self.popsize, polish=False,
-            vectorized=True, updating="deferred", rng=rng,
+            vectorized=True, updating="deferred", rng=rng, tol=0.0, atol=0.0,
         )
         self.last_population = result.population.reshape(-1, n, 2)
         via_points = result.x.reshape(n, 2)
-        best = scorer.score(via_points[None])
-        message = "de"
-        if not best.feasible[0]:
+        score, feasible, message = -float(result.fun), bool(result.fun < INFEASIBLE_COST), "de"
+        if not feasible:
             via_points = straight_plan(problem, via_points[0])
             best = scorer.score(via_points[None])
+            score, feasible = float(best.values[0]), bool(best.feasible[0])
             message = "fallback: no feasible DE member; straight line toward its best V_1"
         control = basis.control_points(problem.start, via_points)
+        # Between domain-check points the curve may graze past the edge by millimetres;
+        # projecting onto the (convex) domain can only shorten the segment.
+        segment = np.clip(basis.sample_segment(control, 0, self.segment_samples),
+                          problem.domain[:, 0], problem.domain[:, 1])
         return PlanResult(
             via_points=via_points,
-            first_segment=basis.sample_segment(control, 0, self.segment_samples),
-            score=float(best.values[0]),
-            feasible=bool(best.feasible[0]),
+            first_segment=segment,
+            score=score,
+            feasible=feasible,
             nfev=nfev,
             time_s=time.perf_counter() - t0,
             message=message,

@@ -91,7 +91,8 @@ def se_kernel(a: np.ndarray, b: np.ndarray, lengthscales: np.ndarray) -> np.ndar
 
 
 def _frozen(array: np.ndarray) -> np.ndarray:
-    array = np.ascontiguousarray(array, dtype=float)
+    """A read-only private copy (never a view of the caller's array)."""
+    array = np.array(array, dtype=float, order="C", copy=True)
     array.setflags(write=False)
     return array
 
@@ -249,17 +250,21 @@ class GPPosterior:
         """
         via_points = np.asarray(via_points, dtype=float)
         num_paths, horizon, dim = via_points.shape
-        query = normalise(via_points, self.domain)
-        cross = se_kernel(query.reshape(-1, dim), self.train_inputs, self._lengthscales)
+        query = normalise(via_points, self.domain) / self._lengthscales  # scaled inputs
+        train = self.train_inputs / self._lengthscales
+        flat = query.reshape(-1, dim)
+        sq = np.sum(flat * flat, axis=1)
+        cross = np.exp(np.minimum(flat @ train.T - 0.5 * sq[:, None] - 0.5 * np.sum(train * train, axis=1), 0.0))
         mean = (cross @ self.alpha).reshape(num_paths, horizon)
         v = (cross @ self.chol_inv.T).reshape(num_paths, horizon, -1)
-        cov = se_kernel(query, query, self._lengthscales) - v @ np.swapaxes(v, 1, 2)
+        within = query[:, :, None, :] - query[:, None, :, :]
+        cov = np.exp(-0.5 * np.sum(within * within, axis=-1)) - np.einsum("pik,pjk->pij", v, v)
         noise = self.hyperparameters.noise_variance
         var = np.empty((num_paths, horizon))
         for i in range(horizon):  # the horizon (n = 3), never the paths
             var[:, i] = cov[:, i, i]
             column = cov[:, :, i]
-            cov = cov - column[:, :, None] * column[:, None, :] / (cov[:, i, i] + noise)[:, None, None]
+            cov = cov - column[:, :, None] * (column / (cov[:, i, i] + noise)[:, None])[:, None, :]
         return self._to_field_units(mean, np.maximum(var, 0.0))
 
 

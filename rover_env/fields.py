@@ -29,8 +29,8 @@ DEFAULT_DOMAIN = ((0.0, 20.0), (0.0, 20.0))
 STANDARDISATION_GRID = 256
 
 # The paper's field: peaks at (5, 6) m and (5, 16) m. Unequal heights make the global maximum
-# unique (at the (5, 6) bump); the bumps are 10 m apart, so each peak stays within a few
-# millimetres of its centre.
+# unique (at the (5, 6) bump); the bumps are 10 m apart, so the other bump pulls the global
+# maximum only to (5, 6.019) m.
 DEFAULT_BUMPS = (
     {"center": (5.0, 6.0), "sigma": 2.5, "height": 1.0},
     {"center": (5.0, 16.0), "sigma": 3.0, "height": 0.7},

@@ -1,0 +1,338 @@
+"""The GP belief against textbook computations written out here, independently of planners.gp."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import jax.scipy.linalg
+import numpy as np
+import pytest
+import scipy.stats
+
+from planners.gp import (
+    GPHyperparameters,
+    GPPosterior,
+    Standardisation,
+    fit_gp,
+    negative_log_posterior,
+)
+
+jax.config.update("jax_enable_x64", True)
+
+DOMAIN = np.array([[0.0, 20.0], [-5.0, 15.0]])
+HYPER = GPHyperparameters((0.23, 0.31), 0.02)
+
+
+# ------------------------------------------------------------------------------------------
+# independent reference implementations
+def ref_kernel(a, b, lengthscales):
+    """ARD SE kernel by explicit pairwise differences (no expansion of the square)."""
+    diff = (a[:, None, :] - b[None, :, :]) / np.asarray(lengthscales)
+    return np.exp(-0.5 * np.sum(diff**2, axis=-1))
+
+
+def ref_normalise(points, domain):
+    lo, hi = domain[:, 0], domain[:, 1]
+    return (points - lo) / (hi - lo)
+
+
+def ref_predict(domain, x, y, xs, lengthscales, noise, mean=None, std=None):
+    """Rasmussen & Williams Algorithm 2.1 on normalised inputs and standardised outputs."""
+    mean = y.mean() if mean is None else mean
+    std = y.std(ddof=1) if std is None else std
+    u, us = ref_normalise(x, domain), ref_normalise(xs, domain)
+    z = (y - mean) / std
+    chol = np.linalg.cholesky(ref_kernel(u, u, lengthscales) + noise * np.eye(len(u)))
+    alpha = np.linalg.solve(chol.T, np.linalg.solve(chol, z))
+    k_star = ref_kernel(u, us, lengthscales)
+    f_mean = k_star.T @ alpha
+    v = np.linalg.solve(chol, k_star)
+    f_var = np.diag(ref_kernel(us, us, lengthscales)) - np.sum(v * v, axis=0)
+    return f_mean * std + mean, f_var * std**2
+
+
+def random_data(rng, n, domain=DOMAIN):
+    x = rng.uniform(domain[:, 0], domain[:, 1], size=(n, 2))
+    y = 3.0 + 2.0 * np.sin(x[:, 0] / 3.0) * np.cos(x[:, 1] / 4.0) + 0.1 * rng.normal(size=n)
+    return x, y
+
+
+def ref_loss(theta, inputs, targets, fixed_noise=None):
+    """The MAP loss with scipy.stats densities (multivariate normal and log-normal)."""
+    dim = inputs.shape[1]
+    ls = np.exp(theta[:dim])
+    noise = np.exp(theta[dim]) if fixed_noise is None else fixed_noise
+    gram = ref_kernel(inputs, inputs, ls) + noise * np.eye(len(inputs))
+    nll = -scipy.stats.multivariate_normal(np.zeros(len(inputs)), gram).logpdf(targets)
+    loc = math.sqrt(2.0) + 0.5 * math.log(dim)
+    prior = scipy.stats.lognorm(s=math.sqrt(3.0), scale=math.exp(loc)).logpdf(ls).sum()
+    if fixed_noise is None:
+        prior += scipy.stats.lognorm(s=1.0, scale=math.exp(-4.0)).logpdf(noise)
+    return nll - prior
+
+
+def jax_loss(theta, inputs, targets, fixed_noise=None):
+    """The same loss in jax, for jax.grad."""
+    n, dim = inputs.shape
+    ls = jnp.exp(theta[:dim])
+    noise = jnp.exp(theta[dim]) if fixed_noise is None else fixed_noise
+    diff = (inputs[:, None, :] - inputs[None, :, :]) / ls
+    gram = jnp.exp(-0.5 * jnp.sum(diff**2, axis=-1)) + noise * jnp.eye(n)
+    chol = jnp.linalg.cholesky(gram)
+    alpha = jax.scipy.linalg.cho_solve((chol, True), targets)
+    nll = 0.5 * targets @ alpha + jnp.sum(jnp.log(jnp.diag(chol))) + 0.5 * n * jnp.log(2 * jnp.pi)
+
+    def log_lognormal(x, loc, scale):
+        return -jnp.log(x) - jnp.log(scale * jnp.sqrt(2 * jnp.pi)) - 0.5 * ((jnp.log(x) - loc) / scale) ** 2
+
+    loss = nll - jnp.sum(log_lognormal(ls, jnp.sqrt(2.0) + 0.5 * jnp.log(dim), jnp.sqrt(3.0)))
+    if fixed_noise is None:
+        loss = loss - log_lognormal(noise, -4.0, 1.0)
+    return loss
+
+
+# ------------------------------------------------------------------------------------------
+# exact posterior
+def test_from_data_predictions_match_rasmussen_williams_algorithm_2_1():
+    rng = np.random.default_rng(0)
+    x, y = random_data(rng, 30)
+    xs = rng.uniform(DOMAIN[:, 0], DOMAIN[:, 1], size=(50, 2))
+    post = GPPosterior.from_data(DOMAIN, x, y, HYPER)
+    mean, var = post.predict(xs)
+    ref_mean, ref_var = ref_predict(DOMAIN, x, y, xs, HYPER.lengthscales, HYPER.noise_variance)
+    np.testing.assert_allclose(mean, ref_mean, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(var, ref_var, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(post.predict_mean(xs), ref_mean, rtol=0, atol=1e-10)
+    assert post.standardisation.mean == pytest.approx(y.mean(), abs=1e-14)
+    assert post.standardisation.std == pytest.approx(y.std(ddof=1), rel=1e-14)
+
+
+def test_predict_keeps_leading_batch_shape():
+    rng = np.random.default_rng(1)
+    x, y = random_data(rng, 12)
+    post = GPPosterior.from_data(DOMAIN, x, y, HYPER)
+    xs = rng.uniform(DOMAIN[:, 0], DOMAIN[:, 1], size=(3, 4, 2))
+    mean, var = post.predict(xs)
+    assert mean.shape == var.shape == (3, 4)
+    flat_mean, flat_var = post.predict(xs.reshape(-1, 2))
+    np.testing.assert_array_equal(mean.reshape(-1), flat_mean)
+    np.testing.assert_array_equal(var.reshape(-1), flat_var)
+
+
+def test_train_points_and_best_value_round_trip_to_field_units():
+    rng = np.random.default_rng(2)
+    x, y = random_data(rng, 9)
+    post = GPPosterior.from_data(DOMAIN, x, y, HYPER)
+    np.testing.assert_allclose(post.train_points, x, rtol=0, atol=1e-12)
+    assert post.best_observed_value == y.max()
+    assert post.num_observations == 9
+
+
+@pytest.mark.parametrize("num_new", [1, 4])
+def test_condition_equals_from_data_on_concatenated_data(num_new):
+    rng = np.random.default_rng(10 + num_new)
+    x, y = random_data(rng, 25 + num_new)
+    stdz = Standardisation(mean=1.7, std=2.3)
+    base = GPPosterior.from_data(DOMAIN, x[:25], y[:25], HYPER, stdz)
+    conditioned = base.condition(x[25:], y[25:])
+    full = GPPosterior.from_data(DOMAIN, x, y, HYPER, stdz)
+    for name in ("train_inputs", "train_targets", "observed_values", "chol_inv", "alpha"):
+        np.testing.assert_allclose(getattr(conditioned, name), getattr(full, name),
+                                   rtol=0, atol=1e-9, err_msg=name)
+    xs = rng.uniform(DOMAIN[:, 0], DOMAIN[:, 1], size=(40, 2))
+    for a, b in zip(conditioned.predict(xs), full.predict(xs)):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+    assert conditioned.standardisation == stdz
+    assert conditioned.hyperparameters == HYPER
+
+
+def test_condition_returns_new_posterior_and_leaves_original_unchanged_and_read_only():
+    rng = np.random.default_rng(3)
+    x, y = random_data(rng, 15)
+    post = GPPosterior.from_data(DOMAIN, x[:12], y[:12], HYPER)
+    names = ("domain", "train_inputs", "train_targets", "observed_values", "chol_inv", "alpha")
+    before = {name: np.array(getattr(post, name), copy=True) for name in names}
+    xs = rng.uniform(DOMAIN[:, 0], DOMAIN[:, 1], size=(10, 2))
+    prediction_before = post.predict(xs)
+    new = post.condition(x[12:], y[12:])
+    assert new is not post
+    assert post.num_observations == 12 and new.num_observations == 15
+    for name in names:
+        np.testing.assert_array_equal(getattr(post, name), before[name], err_msg=name)
+        for obj in (post, new):
+            array = getattr(obj, name)
+            with pytest.raises(ValueError):
+                array[(0,) * array.ndim] = 123.0
+    for a, b in zip(post.predict(xs), prediction_before):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_from_data_does_not_freeze_the_callers_domain_array():
+    rng = np.random.default_rng(4)
+    x, y = random_data(rng, 10)
+    domain = DOMAIN.copy()
+    GPPosterior.from_data(domain, x, y, HYPER)
+    assert domain.flags.writeable, "from_data made the caller's domain array read-only"
+
+
+def test_from_data_does_not_alias_the_callers_values():
+    """An immutable posterior must not change when the caller reuses its values buffer."""
+    rng = np.random.default_rng(4)
+    x, y = random_data(rng, 10)
+    post = GPPosterior.from_data(DOMAIN, x, y, HYPER)
+    best = post.best_observed_value
+    y[np.argmax(y)] = 1e6
+    assert post.best_observed_value == best, "observed_values aliases the caller's values"
+    assert not np.shares_memory(post.observed_values, y)
+
+
+def test_fantasy_path_moments_match_sequential_refit_on_fantasised_means():
+    rng = np.random.default_rng(5)
+    x, y = random_data(rng, 20)
+    post = GPPosterior.from_data(DOMAIN, x, y, HYPER)
+    paths = rng.uniform(DOMAIN[:, 0], DOMAIN[:, 1], size=(7, 3, 2))
+    paths[0, 1] = paths[0, 0] + 0.3  # strongly correlated consecutive via-points
+    means, variances = post.fantasy_path_moments(paths)
+    assert means.shape == variances.shape == (7, 3)
+    stdz = post.standardisation
+    for p, path in enumerate(paths):
+        points, values = x.copy(), y.copy()
+        for i, via in enumerate(path):
+            fresh = GPPosterior.from_data(DOMAIN, points, values, HYPER, stdz)
+            mean, var = fresh.predict(via[None])
+            assert means[p, i] == pytest.approx(mean[0], abs=1e-9)
+            assert variances[p, i] == pytest.approx(var[0], abs=1e-9)
+            points = np.vstack([points, via])
+            values = np.append(values, mean[0])
+
+
+def test_fantasy_variances_shrink_along_a_path_revisiting_the_same_point():
+    """Revisiting a point after a noisy fantasy reading: s2' = s2 - s2^2 / (s2 + noise)."""
+    rng = np.random.default_rng(6)
+    x, y = random_data(rng, 10)
+    post = GPPosterior.from_data(DOMAIN, x, y, HYPER)
+    point = np.array([7.0, 3.0])
+    _, variances = post.fantasy_path_moments(np.tile(point, (1, 2, 1)))
+    _, prior_var = post.predict(point[None])
+    s2 = prior_var[0] / post.standardisation.std**2
+    expected = s2 - s2**2 / (s2 + HYPER.noise_variance)
+    assert variances[0, 0] == pytest.approx(prior_var[0], abs=1e-12)
+    assert variances[0, 1] == pytest.approx(expected * post.standardisation.std**2, abs=1e-10)
+
+
+# ------------------------------------------------------------------------------------------
+# MAP loss
+def _loss_problem(seed, n=25):
+    rng = np.random.default_rng(seed)
+    x, y = random_data(rng, n)
+    inputs = ref_normalise(x, DOMAIN)
+    targets = (y - y.mean()) / y.std(ddof=1)
+    return rng, inputs, targets
+
+
+@pytest.mark.parametrize("theta", [[-1.3, -0.9, -3.5], [0.2, -2.0, -1.0], [-2.5, 0.5, -6.0]])
+def test_negative_log_posterior_value_matches_scipy_densities(theta):
+    _, inputs, targets = _loss_problem(20)
+    theta = np.array(theta)
+    loss, _ = negative_log_posterior(theta, inputs, targets)
+    assert loss == pytest.approx(ref_loss(theta, inputs, targets), rel=1e-10, abs=1e-9)
+    loss_fixed, _ = negative_log_posterior(theta[:2], inputs, targets, fixed_noise=0.07)
+    assert loss_fixed == pytest.approx(ref_loss(theta[:2], inputs, targets, 0.07), rel=1e-10, abs=1e-9)
+
+
+@pytest.mark.parametrize("theta", [[-1.3, -0.9, -3.5], [0.2, -2.0, -1.0], [-2.5, 0.5, -6.0]])
+def test_negative_log_posterior_gradient_matches_central_differences(theta):
+    _, inputs, targets = _loss_problem(21)
+    theta = np.array(theta)
+    for th, fixed in ((theta, None), (theta[:2], 0.05)):
+        _, grad = negative_log_posterior(th, inputs, targets, fixed)
+        assert grad.shape == th.shape
+        h = 1e-5
+        fd = np.empty_like(th)
+        for k in range(len(th)):
+            step = np.zeros_like(th)
+            step[k] = h
+            fd[k] = (negative_log_posterior(th + step, inputs, targets, fixed)[0]
+                     - negative_log_posterior(th - step, inputs, targets, fixed)[0]) / (2 * h)
+        np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.parametrize("fixed", [None, 0.05])
+def test_negative_log_posterior_value_and_gradient_match_jax_autodiff(fixed):
+    rng, inputs, targets = _loss_problem(22)
+    value_and_grad = jax.jit(jax.value_and_grad(jax_loss), static_argnums=3)
+    for _ in range(4):
+        theta = rng.uniform([-2.5, -2.5, -6.0], [0.5, 0.5, 0.0])
+        if fixed is not None:
+            theta = theta[:2]
+        loss, grad = negative_log_posterior(theta, inputs, targets, fixed)
+        ref_value, ref_grad = value_and_grad(jnp.asarray(theta), jnp.asarray(inputs),
+                                             jnp.asarray(targets), fixed)
+        assert loss == pytest.approx(float(ref_value), rel=1e-10, abs=1e-9)
+        np.testing.assert_allclose(grad, np.asarray(ref_grad), rtol=1e-8, atol=1e-8)
+
+
+# ------------------------------------------------------------------------------------------
+# fit
+def _gp_sample(seed, n=40, lengthscale=0.25, noise_std=0.05):
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(DOMAIN[:, 0], DOMAIN[:, 1], size=(n, 2))
+    u = ref_normalise(x, DOMAIN)
+    cov = ref_kernel(u, u, (lengthscale, lengthscale)) + 1e-10 * np.eye(n)
+    f = np.linalg.cholesky(cov) @ rng.normal(size=n)
+    return x, 5.0 + 2.0 * f + noise_std * rng.normal(size=n)
+
+
+def test_fit_gp_reaches_a_loss_no_worse_than_each_start_and_reports_it():
+    x, y = _gp_sample(30)
+    fit = fit_gp(DOMAIN, x, y)
+    inputs = ref_normalise(x, DOMAIN)
+    targets = (y - y.mean()) / y.std(ddof=1)
+    theta = fit.posterior.hyperparameters.to_log()
+    assert fit.loss == pytest.approx(negative_log_posterior(theta, inputs, targets)[0], abs=1e-8)
+    for start in (GPHyperparameters.prior_mode(2), GPHyperparameters((0.2, 0.2), 0.05)):
+        assert fit.loss <= negative_log_posterior(start.to_log(), inputs, targets)[0]
+    # the data came from lengthscale 0.25 (unit cube): the MAP should be of that order
+    assert all(0.1 < ls < 0.6 for ls in fit.posterior.hyperparameters.lengthscales)
+    assert fit.posterior.standardisation == Standardisation.of(y)
+    ref_mean, ref_var = ref_predict(DOMAIN, x, y, x[:5], fit.posterior.hyperparameters.lengthscales,
+                                    fit.posterior.hyperparameters.noise_variance)
+    np.testing.assert_allclose(fit.posterior.predict(x[:5])[0], ref_mean, atol=1e-10)
+    assert fit.nfev > 0
+
+
+def test_fit_gp_is_a_local_minimum_of_the_map_loss():
+    x, y = _gp_sample(31)
+    fit = fit_gp(DOMAIN, x, y)
+    inputs = ref_normalise(x, DOMAIN)
+    targets = (y - y.mean()) / y.std(ddof=1)
+    theta = fit.posterior.hyperparameters.to_log()
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        perturbed = theta + 0.05 * rng.normal(size=theta.shape)
+        assert negative_log_posterior(perturbed, inputs, targets)[0] >= fit.loss - 1e-6
+
+
+def test_fit_gp_warm_start_is_no_worse_than_the_warm_start():
+    x, y = _gp_sample(32)
+    inputs = ref_normalise(x, DOMAIN)
+    targets = (y - y.mean()) / y.std(ddof=1)
+    warm = GPHyperparameters((0.3, 0.2), 0.003)
+    fit = fit_gp(DOMAIN, x, y, warm_start=warm)
+    assert fit.loss <= negative_log_posterior(warm.to_log(), inputs, targets)[0]
+
+
+def test_fit_gp_with_fixed_noise_uses_sensor_variance_over_y_variance():
+    x, y = _gp_sample(33, noise_std=0.3)
+    fit = fit_gp(DOMAIN, x, y, fixed_noise_variance=0.09)
+    expected = 0.09 / y.std(ddof=1) ** 2
+    assert fit.posterior.hyperparameters.noise_variance == pytest.approx(expected, rel=1e-12)
+    inputs = ref_normalise(x, DOMAIN)
+    targets = (y - y.mean()) / y.std(ddof=1)
+    log_ls = np.log(fit.posterior.hyperparameters.lengthscales)
+    assert fit.loss == pytest.approx(
+        negative_log_posterior(log_ls, inputs, targets, fixed_noise=expected)[0], abs=1e-8)
+    start = np.log(GPHyperparameters.prior_mode(2).lengthscales)
+    assert fit.loss <= negative_log_posterior(start, inputs, targets, fixed_noise=expected)[0]
