@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import scipy.linalg
@@ -193,6 +194,12 @@ class GPPosterior:
 
     # ----------------------------------------------------------------------------------------
     # prediction
+    @cached_property
+    def _scaled_train(self) -> tuple[np.ndarray, np.ndarray]:
+        """Training inputs over the lengthscales, and half their squared norms."""
+        train = self.train_inputs / self._lengthscales
+        return train, 0.5 * np.sum(train * train, axis=1)
+
     @property
     def num_observations(self) -> int:
         return len(self.train_inputs)
@@ -240,7 +247,8 @@ class GPPosterior:
         next is scored. Conditioning on the predicted mean leaves the posterior mean unchanged,
         so only the covariance shrinks: with the joint posterior covariance ``C`` of a path's
         via-points, the variance at point ``i`` is ``C_ii`` after the rank-one noisy updates
-        ``C <- C - C[:, j] C[j, :] / (C_jj + s2)`` for ``j < i``.
+        ``C <- C - C[:, j] C[j, :] / (C_jj + s2)`` for ``j < i``, which is the Cholesky
+        factorisation of ``C + s2 I`` (one batched ``n x n`` factorisation, no loop).
 
         Args:
             via_points: ``(P, n, d)`` metres.
@@ -251,20 +259,20 @@ class GPPosterior:
         via_points = np.asarray(via_points, dtype=float)
         num_paths, horizon, dim = via_points.shape
         query = normalise(via_points, self.domain) / self._lengthscales  # scaled inputs
-        train = self.train_inputs / self._lengthscales
         flat = query.reshape(-1, dim)
-        sq = np.sum(flat * flat, axis=1)
-        cross = np.exp(np.minimum(flat @ train.T - 0.5 * sq[:, None] - 0.5 * np.sum(train * train, axis=1), 0.0))
+        train, train_sq = self._scaled_train
+        half_d2 = 0.5 * np.sum(flat * flat, axis=1)[:, None] + train_sq - flat @ train.T
+        cross = np.exp(-np.maximum(half_d2, 0.0))
         mean = (cross @ self.alpha).reshape(num_paths, horizon)
         v = (cross @ self.chol_inv.T).reshape(num_paths, horizon, -1)
         within = query[:, :, None, :] - query[:, None, :, :]
-        cov = np.exp(-0.5 * np.sum(within * within, axis=-1)) - np.einsum("pik,pjk->pij", v, v)
         noise = self.hyperparameters.noise_variance
-        var = np.empty((num_paths, horizon))
-        for i in range(horizon):  # the horizon (n = 3), never the paths
-            var[:, i] = cov[:, i, i]
-            column = cov[:, :, i]
-            cov = cov - column[:, :, None] * (column / (cov[:, i, i] + noise)[:, None])[:, None, :]
+        # Joint covariance of the path's noisy fantasy readings, C + s2 I = R R^T. Sequential
+        # conditioning is its Cholesky factorisation: R_ii^2 is the variance of reading i given
+        # readings 0..i-1, and the latent variance is that minus s2.
+        noisy = np.exp(-0.5 * np.sum(within * within, axis=-1)) - np.einsum("pik,pjk->pij", v, v)
+        noisy = noisy + noise * np.eye(horizon)
+        var = np.diagonal(np.linalg.cholesky(noisy), axis1=1, axis2=2) ** 2 - noise
         return self._to_field_units(mean, np.maximum(var, 0.0))
 
 

@@ -71,7 +71,7 @@ class AdaptiveEFE:
     name = "aefe"
 
     def tau2(self, progress: float) -> float:
-        return float(logistic_tau2(progress, self.tau2_max, self.tau2_min, self.p0, self.k))
+        return self.tau2_min + (self.tau2_max - self.tau2_min) / (1.0 + math.exp(self.k * (progress - self.p0)))
 
     def __call__(self, mean, variance, state: ObjectiveState):
         return efe_score(mean, variance, state.best_value + self.kappa,

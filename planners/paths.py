@@ -30,10 +30,11 @@ from functools import cached_property
 
 import numpy as np
 
-# The graded rule: on random plans its worst relative error is 3e-8 (120 nodes a segment).
-QUADRATURE_ORDER = 5  # Gauss-Legendre nodes per panel
-GRADING_RATIO = 0.25  # panel widths shrink by this factor toward a speed minimum
-GRADING_LEVELS = 4  # graded panels per side; the innermost spans 0.25^4 of it
+# The graded rule (96 nodes a segment): on 4,500 random segments, sharp turns included, its
+# worst relative error is 1.4e-7 against adaptive quadrature.
+QUADRATURE_ORDER = 6  # Gauss-Legendre nodes per panel
+GRADING_RATIO = 0.1  # panel widths shrink by this factor toward a speed minimum
+GRADING_LEVELS = 2  # graded panels per side beyond the outermost; the innermost spans 0.01
 MAX_PANEL = 0.5  # no panel wider than half its side
 SLOWEST_POINT_GRID = 33
 NEWTON_STEPS = 1
@@ -242,7 +243,8 @@ class SplineBasis:
         half = 0.5 * (s2 - s1)
         sides = np.concatenate([s1, half, half, 1.0 - s2], axis=1)
         origins = np.concatenate([s1, s1, s2, s2], axis=1)
-        nodes = origins[:, :, None] + (sides * self._side_signs)[:, :, None] * self.graded_distances
+        nodes = (sides * self._side_signs)[:, :, None] * self.graded_distances
+        nodes += origins[:, :, None]
         return nodes, sides
 
     def segment_lengths(self, control: np.ndarray) -> np.ndarray:
@@ -250,8 +252,14 @@ class SplineBasis:
         c = self.speed_polynomials(self.velocity_coefficients(control))
         nodes, sides = self.quadrature_rule(c)
         c = c[:, :, None, None]
-        speed2 = c[:, 0] + nodes * (c[:, 1] + nodes * (c[:, 2] + nodes * (c[:, 3] + nodes * c[:, 4])))
-        per_side = np.sqrt(np.maximum(speed2, 0.0)) @ self.graded_weights
+        speed = nodes * c[:, 4]  # Horner for |x'|^2, in place: these are the big arrays
+        for k in (3, 2, 1):
+            speed += c[:, k]
+            speed *= nodes
+        speed += c[:, 0]
+        np.maximum(speed, 0.0, out=speed)
+        np.sqrt(speed, out=speed)
+        per_side = speed @ self.graded_weights
         return np.sum(per_side * sides, axis=1).reshape(control.shape[:-2] + (self.horizon,))
 
     def domain_check_points(self, control: np.ndarray) -> np.ndarray:
