@@ -1,0 +1,35 @@
+"""The lawnmower Coverage baseline."""
+
+import numpy as np
+
+from evaluation.config import EpisodeConfig
+from evaluation.episode import run_episode
+from planners.coverage import lawnmower_waypoints
+
+DOMAIN = np.array([[0.0, 20.0], [0.0, 20.0]])
+
+
+def test_lawnmower_rows_have_the_paper_margin_and_spacing():
+    points = lawnmower_waypoints(DOMAIN, margin=2.0, spacing=1.5)
+    rows = points[::2, 1]
+    np.testing.assert_allclose(rows, 2.0 + 1.5 * np.arange(11))  # 2, 3.5, ..., 17 (<= 18)
+    np.testing.assert_array_equal(points[:, 1].reshape(-1, 2)[:, 0], points[:, 1].reshape(-1, 2)[:, 1])
+    np.testing.assert_allclose(np.sort(np.unique(points[:, 0])), [2.0, 18.0])
+    # boustrophedon: each row starts where the previous one ended
+    np.testing.assert_array_equal(points[1::2, 0][:-1], points[2::2, 0])
+
+
+def test_coverage_episode_drives_the_route_in_steps_of_l_max_and_samples_at_each_stop():
+    result = run_episode(EpisodeConfig(objective="coverage", seed=0, budget=60.0))
+    stops = np.array(result["executed_path"])
+    steps = [p["first_segment"] for p in result["plans"]]
+    traveled = [s["path_length"] for s in result["samples"] if not s["initial"]]
+    np.testing.assert_allclose(np.diff([0.0, *traveled]), 5.0, atol=1e-9)  # min(L_max, B - l)
+    assert abs(result["path_length"] - 60.0) < 1e-9 and len(result["samples"]) == 3 + 12
+    # from the centre it heads for the nearest row corner, (2, 2) by symmetry of the tie-break
+    route = np.vstack([np.array(s) for s in steps])
+    corner_hit = np.min(np.linalg.norm(route - [2.0, 2.0], axis=1))
+    assert corner_hit < 1e-9 or np.min(np.linalg.norm(route - [18.0, 2.0], axis=1)) < 1e-9
+    # after the corner it runs along the first row, y = 2
+    on_rows = stops[4:]
+    assert np.all(np.isclose(on_rows[:, 1] % 1.5, 0.5) | np.isclose(on_rows[:, 0] % 16, 2.0))
