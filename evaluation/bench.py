@@ -5,7 +5,10 @@
   plain square numpy matmul on this machine;
 * ``gp_gradient``: the MAP loss + gradient, hand-written numpy against ``jax.jit(value_and_grad)``;
 * ``kinematic_episode``: one 200 m aEFE episode;
-* ``sweep``: the full 7 methods x 20 seeds with 2 workers (skippable: it takes minutes).
+* ``sweep``: the full 7 methods x 20 seeds with 2 workers (skippable: it takes minutes);
+* ``explore_physics``: the MuJoCo ``explore`` task driving scripted segments, no video:
+  simulated seconds per wall-clock second;
+* ``rendering``: offscreen EGL frames at 640 x 480 from each camera, frames per second.
 """
 
 from __future__ import annotations
@@ -109,12 +112,52 @@ def bench_sweep(seeds: int = 20, workers: int = 2) -> dict:
             "workers": workers}
 
 
+def _scripted_segments(env, rng: np.random.Generator):
+    """Yield straight 32-waypoint segments of 2-5 m from the rover's position, in the domain."""
+    while True:
+        position = env.physics.position()
+        angle, length = rng.uniform(0, 2 * np.pi), rng.uniform(2.0, 5.0)
+        target = np.clip(position + length * np.array([np.cos(angle), np.sin(angle)]), 0.5, 19.5)
+        yield np.linspace(position, target, 32)
+
+
+def bench_explore_physics(budget: float = 60.0, repeats: int = 3) -> dict:
+    import rover_env
+
+    factors = []
+    for seed in range(repeats):
+        env = rover_env.load("explore", task_kwargs={"random": seed, "budget": budget})
+        timestep, segments = env.reset(), _scripted_segments(env, np.random.default_rng(seed))
+        sim0, t0 = env.physics.data.time, time.perf_counter()
+        while not timestep.last():
+            timestep = env.step(next(segments))
+        factors.append((env.physics.data.time - sim0) / (time.perf_counter() - t0))
+    return {"realtime_factor_median": float(np.median(factors)), "budget_m": budget,
+            "episodes": repeats}
+
+
+def bench_rendering(frames: int = 20, width: int = 640, height: int = 480) -> dict:
+    import rover_env
+    from rover_env.rendering import CAMERAS, render_frame
+
+    env = rover_env.load("explore", task_kwargs={"random": 0})
+    env.reset()
+    out = {}
+    for camera in CAMERAS:
+        render_frame(env.physics, camera, width, height)  # context and first upload
+        seconds = _median_time(lambda: render_frame(env.physics, camera, width, height), frames)
+        out[camera] = {"median_s": seconds, "fps": 1.0 / seconds, "size": [width, height]}
+    return out
+
+
 def run_benchmarks(include_sweep: bool = True) -> dict:
     results = {
         "de_plan_cycle": bench_de_plan_cycle(),
         "fantasy_matmul": bench_fantasy_matmul(),
         "gp_gradient": bench_gp_gradient(),
         "kinematic_episode": bench_kinematic_episode(),
+        "explore_physics": bench_explore_physics(),
+        "rendering": bench_rendering(),
     }
     if include_sweep:
         results["sweep"] = bench_sweep()

@@ -12,7 +12,10 @@ Observations (all float64):
 * ``initial_positions (N0, 2)`` and ``initial_values (N0,)``: the scrambled-Sobol seed
   readings, free of travel;
 * ``traveled_distance (1,)`` and ``remaining_budget (1,)`` metres; ``step_distance (1,)``
-  metres moved in this step.
+  metres moved in this step;
+* ``step_status (1,)``: how the step ended, a code of :data:`STEP_STATUS`: 0 reached the last
+  waypoint, 1 stopped by the budget, 2 timeout, 3 stuck, 4 flipped (the MuJoCo world only; a
+  flipped rover ends the episode without a reading).
 
 Reward: the reading ``y`` when one was taken, else 0 (a return that favours sampling high
 values). Discount: 1, and the episode ends (LAST) when the remaining budget falls below
@@ -27,6 +30,8 @@ import numpy as np
 from dm_env import specs
 
 SEGMENT_SAMPLES = 32
+STEP_STATUS = {"reached": 0, "budget": 1, "timeout": 2, "stuck": 3, "flipped": 4}
+STEP_STATUS_NAMES = {code: name for name, code in STEP_STATUS.items()}
 
 
 def explore_action_spec(domain: np.ndarray) -> specs.BoundedArray:
@@ -41,7 +46,7 @@ def explore_observation_spec(num_initial: int) -> "OrderedDict[str, specs.Array]
         position=(2,), heading=(1,), measurement=(1,), measurement_position=(2,),
         measurement_valid=(1,), initial_positions=(num_initial, 2),
         initial_values=(num_initial,), traveled_distance=(1,), remaining_budget=(1,),
-        step_distance=(1,),
+        step_distance=(1,), step_status=(1,),
     )
     return OrderedDict((k, specs.Array(s, np.float64, name=k)) for k, s in shapes.items())
 
@@ -56,9 +61,11 @@ def validate_action(spec: specs.BoundedArray, action) -> np.ndarray:
         raise ValueError(f"action for {spec.name!r} must have shape {spec.shape}, got {array.shape}")
     if not np.all(np.isfinite(array)):
         raise ValueError(f"action for {spec.name!r} must be finite")
-    if np.any(array < spec.minimum - 1e-9) or np.any(array > spec.maximum + 1e-9):
-        raise ValueError(
-            f"action for {spec.name!r} must lie inside the domain "
-            f"[{spec.minimum[0, 0]}, {spec.maximum[0, 0]}] x [{spec.minimum[0, 1]}, {spec.maximum[0, 1]}] m"
-        )
-    return np.clip(array, spec.minimum, spec.maximum)
+    lo, hi = np.broadcast_to(spec.minimum, spec.shape), np.broadcast_to(spec.maximum, spec.shape)
+    if np.any(array < lo - 1e-9) or np.any(array > hi + 1e-9):
+        if array.ndim == 2 and array.shape[1] == 2:
+            allowed = f"inside [{lo[0, 0]}, {hi[0, 0]}] x [{lo[0, 1]}, {hi[0, 1]}] m"
+        else:
+            allowed = f"within [{lo.min()}, {hi.max()}]"
+        raise ValueError(f"action for {spec.name!r} must lie {allowed}")
+    return np.clip(array, lo, hi)

@@ -157,24 +157,26 @@ def grid_field(values, domain=DEFAULT_DOMAIN, description: str = "grid") -> Scal
     if not np.all(np.isfinite(values)):
         raise FieldError(f"field {description}: the grid holds NaN or infinite values")
     rows, cols = values.shape
-    x0, y0 = domain[0, 0], domain[1, 0]
-    dx = (domain[0, 1] - x0) / (cols - 1)
-    dy = (domain[1, 1] - y0) / (rows - 1)
+    origin = (domain[0, 0], domain[1, 0])
+    spacing = ((domain[0, 1] - origin[0]) / (cols - 1), (domain[1, 1] - origin[1]) / (rows - 1))
+    return _standardised(domain, lambda points: bilinear(values, origin, spacing, points), description)
 
-    def raw(points: np.ndarray) -> np.ndarray:
-        u = np.clip((points[..., 0] - x0) / dx, 0.0, cols - 1)
-        v = np.clip((points[..., 1] - y0) / dy, 0.0, rows - 1)
-        j = np.minimum(np.floor(u).astype(int), cols - 2)
-        i = np.minimum(np.floor(v).astype(int), rows - 2)
-        fu, fv = u - j, v - i
-        return (
-            values[i, j] * (1 - fu) * (1 - fv)
-            + values[i, j + 1] * fu * (1 - fv)
-            + values[i + 1, j] * (1 - fu) * fv
-            + values[i + 1, j + 1] * fu * fv
-        )
 
-    return _standardised(domain, raw, description)
+def bilinear(values: np.ndarray, origin, spacing, points: np.ndarray) -> np.ndarray:
+    """Bilinear interpolation of a grid at ``points: (..., 2)`` (clamped to the grid).
+
+    ``values[i, j]`` sits at ``(origin[0] + j * spacing[0], origin[1] + i * spacing[1])``:
+    rows along y, columns along x.
+    """
+    points = np.asarray(points, dtype=float)
+    rows, cols = values.shape
+    u = np.clip((points[..., 0] - origin[0]) / spacing[0], 0.0, cols - 1)
+    v = np.clip((points[..., 1] - origin[1]) / spacing[1], 0.0, rows - 1)
+    j = np.minimum(np.floor(u).astype(int), cols - 2)
+    i = np.minimum(np.floor(v).astype(int), rows - 2)
+    fu, fv = u - j, v - i
+    return (values[i, j] * (1 - fu) * (1 - fv) + values[i, j + 1] * fu * (1 - fv)
+            + values[i + 1, j] * (1 - fu) * fv + values[i + 1, j + 1] * fu * fv)
 
 
 def default_field() -> ScalarField:

@@ -14,7 +14,8 @@ import dm_env
 import numpy as np
 from scipy.stats import qmc
 
-from .explore_interface import explore_action_spec, explore_observation_spec, validate_action
+from .explore_interface import (STEP_STATUS, explore_action_spec, explore_observation_spec,
+                                validate_action)
 from .fields import ScalarField
 
 SENSOR_NOISE_STD = 0.3
@@ -94,6 +95,7 @@ class KinematicExploreEnv(dm_env.Environment):
         self._initial_positions = sobol_points(self.domain, self.num_initial, self._rng)
         self._initial_values = self._read(self._initial_positions)
         self._needs_reset = False
+        self._status = STEP_STATUS["reached"]
         return dm_env.restart(self._observation(0.0, self._position, False, 0.0))
 
     def step(self, action) -> dm_env.TimeStep:
@@ -102,6 +104,8 @@ class KinematicExploreEnv(dm_env.Environment):
         waypoints = validate_action(self._action_spec, action)
         remaining = self.budget - self._traveled
         end, moved, heading = walk_polyline(self._position, waypoints, remaining)
+        cut = moved >= remaining and not np.allclose(end, waypoints[-1])
+        self._status = STEP_STATUS["budget"] if cut else STEP_STATUS["reached"]
         self._position = end
         self._heading = self._heading if heading is None else heading
         self._traveled = min(self._traveled + moved, self.budget)
@@ -133,4 +137,5 @@ class KinematicExploreEnv(dm_env.Environment):
             traveled_distance=np.array([self._traveled]),
             remaining_budget=np.array([self.budget - self._traveled]),
             step_distance=np.array([moved]),
+            step_status=np.array([float(self._status)]),
         )

@@ -1,0 +1,100 @@
+"""The paper's proportional heading-and-speed controller for a skid-steer rover.
+
+It tracks a commanded segment given as waypoints (a sampled plan curve):
+
+* look-ahead: the target is the point ``LOOKAHEAD`` metres further along the polyline than the
+  rover's projection onto it (the projection only moves forward);
+* heading: yaw rate ``omega = HEADING_GAIN * e`` with ``e`` the wrapped angle to the target;
+* speed: ``v = min(V_MAX, GOAL_GAIN * d_goal, sqrt(2 A_BRAKE (budget_left - BUDGET_MARGIN)))
+  * max(cos e, 0)``: it slows near the goal, turns in place when facing away, and can always
+  stop within the travel budget it has left;
+* wheels: ``v -+ omega * EFFECTIVE_TRACK / 2``, scaled together so neither exceeds ``V_MAX``
+  (1.0 m/s, the Husky's top speed).
+
+It reports the goal reached once within ``GOAL_TOLERANCE`` = 0.10 m of the last waypoint, or
+the rover past the polyline's end; the task then brakes to a stop (speed below 0.02 m/s).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+V_MAX = 1.0  # m/s
+LOOKAHEAD = 0.6  # m
+HEADING_GAIN = 1.5  # 1/s
+GOAL_GAIN = 1.2  # 1/s
+GOAL_TOLERANCE = 0.10  # m
+A_BRAKE = 0.8  # m/s^2, well inside what the wheels achieve on Mars gravity
+BUDGET_MARGIN = 0.03  # m
+# Skid steering scrubs: full opposite rim speeds (+-1 m/s) turn the simulated Husky in place at
+# about 0.47 rad/s on Mars gravity, not the 3.5 rad/s of its 0.5708 m track; the controller
+# uses the track that matches, 2 * 1.0 / 0.47 ~ 4 m.
+EFFECTIVE_TRACK = 4.0  # m
+
+
+@dataclass(frozen=True)
+class WheelCommand:
+    """Left and right rim speeds in m/s, and whether the goal is reached."""
+
+    left: float
+    right: float
+    reached: bool
+
+
+class HeadingSpeedController:
+    """Tracks one segment; call :meth:`reset` with its waypoints, then :meth:`command`."""
+
+    def reset(self, start: np.ndarray, waypoints: np.ndarray) -> None:
+        points = np.vstack([np.asarray(start, dtype=float)[None], np.asarray(waypoints, dtype=float)])
+        keep = np.concatenate([[True], np.linalg.norm(np.diff(points, axis=0), axis=1) > 1e-9])
+        self.points = points[keep]
+        self.cumulative = np.concatenate(
+            [[0.0], np.cumsum(np.linalg.norm(np.diff(self.points, axis=0), axis=1))])
+        self.length = float(self.cumulative[-1])
+        self.progress = 0.0
+
+    def _project(self, position: np.ndarray) -> float:
+        """Arc length of the nearest polyline point at or after the current progress."""
+        if len(self.points) < 2:
+            return 0.0
+        a, b = self.points[:-1], self.points[1:]
+        edge = b - a
+        t = np.clip(np.einsum("kd,kd->k", position - a, edge) / np.maximum(np.einsum("kd,kd->k", edge, edge), 1e-18), 0, 1)
+        foot = a + t[:, None] * edge
+        s = self.cumulative[:-1] + t * (self.cumulative[1:] - self.cumulative[:-1])
+        distance = np.linalg.norm(position - foot, axis=1)
+        distance[s < self.progress - 1e-9] = np.inf  # never backwards
+        if not np.isfinite(distance).any():
+            return self.progress
+        return float(s[np.argmin(distance)])
+
+    def point_at(self, s: float) -> np.ndarray:
+        s = min(max(s, 0.0), self.length)
+        return np.array([np.interp(s, self.cumulative, self.points[:, d]) for d in range(2)])
+
+    def command(self, position: np.ndarray, yaw: float, budget_left: float) -> WheelCommand:
+        """Wheel speeds for the rover at ``position (2,)`` m, ``yaw`` rad."""
+        goal = self.points[-1]
+        to_goal = float(np.linalg.norm(goal - position))
+        self.progress = max(self.progress, self._project(position))
+        if to_goal < GOAL_TOLERANCE or self.length == 0.0:
+            return WheelCommand(0.0, 0.0, True)
+        target = self.point_at(self.progress + LOOKAHEAD)
+        if np.linalg.norm(target - position) < 1e-6:
+            target = goal
+        bearing = math.atan2(target[1] - position[1], target[0] - position[0])
+        error = math.atan2(math.sin(bearing - yaw), math.cos(bearing - yaw))
+        remaining_path = max(self.length - self.progress, to_goal)
+        speed = min(V_MAX, GOAL_GAIN * remaining_path,
+                    math.sqrt(2.0 * A_BRAKE * max(budget_left - BUDGET_MARGIN, 0.0)))
+        speed *= max(math.cos(error), 0.0)
+        omega = HEADING_GAIN * error
+        left = speed - omega * EFFECTIVE_TRACK / 2.0
+        right = speed + omega * EFFECTIVE_TRACK / 2.0
+        scale = max(abs(left), abs(right), V_MAX) / V_MAX
+        if budget_left <= BUDGET_MARGIN:  # out of budget: no more motion of any kind
+            return WheelCommand(0.0, 0.0, False)
+        return WheelCommand(left / scale, right / scale, False)

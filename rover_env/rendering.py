@@ -1,0 +1,187 @@
+"""Offscreen rendering of the rover world (EGL by default) and mp4 video through imageio-ffmpeg.
+
+Frames come from the ``top_down`` camera (the whole domain) or the rover's ``chase`` camera.
+The traveled trail and the measurement points are drawn into the scene as extra geoms: the
+trail as thin capsules just above the ground, the readings as spheres coloured by value.
+
+``MUJOCO_GL=egl`` is chosen on import of :mod:`rover_env` when no display is set. If no GL
+backend can start, :class:`RenderError` says so in one line.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import mujoco as mj
+import numpy as np
+
+CAMERAS = ("top_down", "chase")
+TRAIL_RGBA = np.array([1.0, 1.0, 1.0, 0.9], dtype=np.float32)
+
+
+class RenderError(RuntimeError):
+    """No OpenGL backend could start; the message says what to install or set."""
+
+
+def no_backend_message(err: Exception) -> str:
+    backend = os.environ.get("MUJOCO_GL", "egl")
+    return (f"cannot start MuJoCo's {backend} renderer ({type(err).__name__}: {err}); install Mesa's EGL "
+            "(apt-get install libegl1 libgl1-mesa-dri) or set MUJOCO_GL=osmesa (with libosmesa6) "
+            "or MUJOCO_GL=glfw on a machine with a display")
+
+
+def _value_rgba(value: float, lo: float, hi: float) -> np.ndarray:
+    """Blue (low) to yellow (high)."""
+    t = float(np.clip((value - lo) / max(hi - lo, 1e-9), 0.0, 1.0))
+    return np.array([t, 0.35 + 0.6 * t, 1.0 - t, 1.0], dtype=np.float32)
+
+
+class SceneDecorations:
+    """The trail and readings to draw: a ``scene_callback`` for ``Physics.render``.
+
+    Args:
+        ground: callable ``(points (..., 2)) -> heights`` for placing marks on the terrain.
+        value_range: readings mapped to colour from ``lo`` to ``hi``.
+    """
+
+    def __init__(self, ground, value_range=(-1.0, 3.0), max_trail: int = 600):
+        self.ground = ground
+        self.value_range = value_range
+        self.max_trail = max_trail
+        self.trail: list[np.ndarray] = []
+        self.samples: list[tuple[np.ndarray, float]] = []
+
+    def add_trail_point(self, position: np.ndarray, min_spacing: float = 0.15) -> None:
+        if not self.trail or np.linalg.norm(position - self.trail[-1]) >= min_spacing:
+            self.trail.append(np.asarray(position, dtype=float).copy())
+
+    def add_sample(self, position: np.ndarray, value: float) -> None:
+        self.samples.append((np.asarray(position, dtype=float).copy(), float(value)))
+
+    def __call__(self, physics, scene: mj.MjvScene) -> None:
+        trail = self.trail[-self.max_trail:]
+        if len(trail) >= 2:
+            pts = np.array(trail)
+            z = self.ground(pts) + 0.04
+            for a, b, za, zb in zip(pts[:-1], pts[1:], z[:-1], z[1:]):
+                geom = _new_geom(scene)
+                if geom is None:
+                    return
+                mj.mjv_initGeom(geom, mj.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3),
+                                np.eye(3).ravel(), TRAIL_RGBA)
+                mj.mjv_connector(geom, mj.mjtGeom.mjGEOM_CAPSULE, 0.05,
+                                 np.array([a[0], a[1], za]), np.array([b[0], b[1], zb]))
+        for position, value in self.samples:
+            geom = _new_geom(scene)
+            if geom is None:
+                return
+            z = float(self.ground(position[None])[0]) + 0.15
+            mj.mjv_initGeom(geom, mj.mjtGeom.mjGEOM_SPHERE, np.array([0.14, 0.0, 0.0]),
+                            np.array([position[0], position[1], z]), np.eye(3).ravel(),
+                            _value_rgba(value, *self.value_range))
+
+
+def _new_geom(scene: mj.MjvScene):
+    """Append a geom slot to the scene (``scene.geoms`` spans the first ``ngeom``), or None."""
+    if scene.ngeom >= scene.maxgeom:
+        return None
+    scene.ngeom += 1
+    return scene.geoms[scene.ngeom - 1]
+
+
+def render_frame(physics, camera: str = "top_down", width: int = 640, height: int = 480,
+                 decorations: SceneDecorations | None = None) -> np.ndarray:
+    """``(height, width, 3)`` uint8 RGB from ``camera``; RenderError when GL cannot start."""
+    if camera not in CAMERAS:
+        raise ValueError(f"camera must be one of {', '.join(CAMERAS)}, got {camera!r}")
+    ensure_gl_context(physics)
+
+    def callback(physics, scene):
+        # Shadows cost half the frame rate in software GL; from straight above they add little.
+        scene.flags[mj.mjtRndFlag.mjRND_SHADOW] = camera != "top_down"
+        if decorations is not None:
+            decorations(physics, scene)
+
+    return physics.render(height=height, width=width, camera_id=camera, scene_callback=callback)
+
+
+def ensure_gl_context(physics) -> None:
+    """Create the physics' GL context if needed; RenderError (one line) if none can start."""
+    try:
+        physics.contexts  # noqa: B018 - the first access creates the context
+    except Exception as err:  # dm_control raises ImportError, RuntimeError or its own Error
+        raise RenderError(no_backend_message(err)) from None
+
+
+class VideoWriter:
+    """mp4 (H.264, yuv420p) through imageio-ffmpeg; ``append(frame)``, then ``close()``."""
+
+    def __init__(self, path: Path, width: int, height: int, fps: float = 30.0):
+        import imageio_ffmpeg
+
+        self.path = Path(path)
+        self.frames = 0
+        self._writer = imageio_ffmpeg.write_frames(str(self.path), (width, height), fps=fps,
+                                                   macro_block_size=16, quality=7)
+        self._writer.send(None)
+
+    def append(self, frame: np.ndarray) -> None:
+        self._writer.send(np.ascontiguousarray(frame, dtype=np.uint8))
+        self.frames += 1
+
+    def close(self) -> None:
+        self._writer.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class ExploreVideo:
+    """Records an ``explore`` environment's drive to mp4, time-lapsed.
+
+    Every ``every``-th control period (25 Hz) while the rover drives becomes a frame from
+    ``camera`` (``top_down``, ``chase`` or ``both`` side by side), with the trail and the
+    readings drawn in. Call :meth:`add_sample` after each step's reading, then :meth:`close`.
+    """
+
+    def __init__(self, env, path: Path, camera: str = "chase", width: int = 640, height: int = 480,
+                 fps: float = 30.0, every: int = 5):
+        if camera not in (*CAMERAS, "both"):
+            raise ValueError(f"camera must be one of top_down, chase, both; got {camera!r}")
+        from .terrain import height_at
+
+        self.env, self.camera, self.width, self.height, self.every = env, camera, width, height, every
+        physics = env.physics
+        ensure_gl_context(physics)
+        self.decorations = SceneDecorations(lambda p: height_at(physics.terrain_heights(), p))
+        frame_width = 2 * width if camera == "both" else width
+        self.writer = VideoWriter(path, frame_width, height, fps)
+        self._ticks = 0
+        env.task.tick_callbacks.append(self._tick)
+
+    def _render(self, physics) -> np.ndarray:
+        cameras = CAMERAS if self.camera == "both" else (self.camera,)
+        frames = [render_frame(physics, c, self.width, self.height, self.decorations) for c in cameras]
+        return np.concatenate(frames, axis=1)
+
+    def _tick(self, physics) -> None:
+        self.decorations.add_trail_point(physics.position())
+        if self._ticks % self.every == 0:
+            self.writer.append(self._render(physics))
+        self._ticks += 1
+
+    def add_sample(self, position: np.ndarray, value: float) -> None:
+        self.decorations.add_sample(position, value)
+        self.writer.append(self._render(self.env.physics))
+
+    @property
+    def frames(self) -> int:
+        return self.writer.frames
+
+    def close(self) -> None:
+        self.env.task.tick_callbacks.remove(self._tick)
+        self.writer.close()

@@ -1,0 +1,392 @@
+"""The MuJoCo rover domain, in the style of dm-control's suite: a Husky-like skid-steer rover on
+a procedural Mars heightfield, with two tasks.
+
+* ``drive``: low-level control. Action: left and right rim speeds in m/s, in [-1, 1].
+  Observations: position, yaw, body velocities, wheel speeds, the field value under the rover,
+  traveled distance. Reward: the (noise-free) field value under the rover.
+* ``explore``: the IPP task, with the ``explore`` interface of the kinematic world
+  (:mod:`rover_env.explore_interface`). One step drives the commanded waypoints with the
+  heading-and-speed controller, stops, and takes one reading ``y = f(x) + N(0, sigma_n^2)``
+  at the stopped pose. The budget is what the chassis really moved: the integral of its
+  horizontal speed, accumulated every physics step (``Physics.traveled_distance``), the same
+  measure as the planner's 2-D arc lengths. The controller brakes so the rover never travels
+  past the budget. Reward: the reading. ``step_status`` says how a step ended: reached,
+  timeout (the segment took longer than its allowance), stuck (wheels turning, under 5 cm of
+  progress in 3 s) or flipped (which ends the episode); a step that did not reach its goal
+  still measures where the rover stopped.
+
+Build either with :func:`load` (``rover_env.load("explore", task_kwargs={"random": 3})``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from pathlib import Path
+
+import numpy as np
+from dm_control import mujoco
+from dm_control.rl import control
+from dm_control.suite import base
+from dm_control.utils import containers
+from dm_env import specs
+
+from . import terrain as terrain_lib
+from .controller import HeadingSpeedController
+from .explore_interface import (STEP_STATUS, explore_action_spec, explore_observation_spec,
+                                validate_action)
+from .fields import ScalarField, default_field
+from .kinematic import SENSOR_NOISE_STD, sobol_points
+
+ASSETS = Path(__file__).resolve().parent.parent / "assets"
+WORLD_XML = ASSETS / "mars_world.xml"
+WHEEL_RADIUS = 0.1651  # m
+MAX_RIM_SPEED = 1.0  # m/s
+CONTROL_PERIOD = 0.04  # s: 25 Hz control, 10 physics steps
+SETTLE_TIME = 1.0  # s the rover rests on the terrain before an episode starts
+STOP_SPEED = 0.02  # m/s: the rover counts as stopped below this
+FLIPPED_UPRIGHT = 0.3  # the chassis' z axis' vertical component below which it has flipped
+STUCK_WINDOW, STUCK_PROGRESS = 3.0, 0.05  # s, m
+
+SUITE = containers.TaggedTasks()
+
+
+class ModelError(RuntimeError):
+    """A missing or broken MJCF file; the message names the file."""
+
+
+def read_model(path: Path = WORLD_XML) -> "Physics":
+    """Compile the world MJCF (it includes ``husky.xml``) into a :class:`Physics`."""
+    path = Path(path)
+    if not path.is_file():
+        raise ModelError(f"MJCF file {path} is missing; reinstall rover-ipp (assets ship with it)")
+    try:
+        physics = Physics.from_xml_path(str(path))
+    except Exception as err:  # dm_control wraps MuJoCo's compiler errors in several types
+        message = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise ModelError(f"MJCF file {path} does not compile: {message}") from None
+    physics.set_albedo(terrain_lib.albedo_texture())
+    return physics
+
+
+class Physics(mujoco.Physics):
+    """The rover's physics with named accessors. Positions in metres, world frame."""
+
+    def position(self) -> np.ndarray:
+        """``(2,)`` chassis position x, y."""
+        return self.data.qpos[0:2].copy()
+
+    def height(self) -> float:
+        return float(self.data.qpos[2])
+
+    def yaw(self) -> float:
+        """Heading of the chassis' x axis in the horizontal plane, rad."""
+        xmat = self.named.data.xmat["chassis"]
+        return math.atan2(xmat[3], xmat[0])
+
+    def upright(self) -> float:
+        """Vertical component of the chassis' z axis: 1 upright, < 0 upside down."""
+        return float(self.named.data.xmat["chassis", "zz"])
+
+    def body_velocity(self) -> np.ndarray:
+        """``(3,)`` linear velocity in the chassis frame, m/s (x forward)."""
+        return self.named.data.sensordata["chassis_velocity"].copy()
+
+    def body_angular_velocity(self) -> np.ndarray:
+        """``(3,)`` angular velocity in the chassis frame, rad/s."""
+        return self.named.data.sensordata["chassis_gyro"].copy()
+
+    def speed(self) -> float:
+        """Horizontal speed of the chassis, m/s."""
+        return float(np.hypot(self.data.qvel[0], self.data.qvel[1]))
+
+    def wheel_speeds(self) -> np.ndarray:
+        """``(4,)`` rim speeds m/s: front-left, rear-left, front-right, rear-right."""
+        names = ("front_left_speed", "rear_left_speed", "front_right_speed", "rear_right_speed")
+        return np.array([self.named.data.sensordata[n][0] for n in names]) * WHEEL_RADIUS
+
+    def traveled_distance(self) -> float:
+        """Horizontal distance the chassis has moved since the episode began, m."""
+        return float(self.data.userdata[0])
+
+    def set_rim_speeds(self, left: float, right: float) -> None:
+        """Command left and right rim speeds in m/s (clipped to +-1 m/s)."""
+        self.named.data.ctrl["left"] = np.clip(left, -MAX_RIM_SPEED, MAX_RIM_SPEED) / WHEEL_RADIUS
+        self.named.data.ctrl["right"] = np.clip(right, -MAX_RIM_SPEED, MAX_RIM_SPEED) / WHEEL_RADIUS
+
+    def step(self, nstep: int = 1) -> None:
+        """Advance ``nstep`` physics steps, integrating the horizontal distance moved."""
+        qpos = self.data.qpos
+        for _ in range(nstep):
+            x, y = qpos[0], qpos[1]
+            super().step()
+            self.data.userdata[0] += math.hypot(qpos[0] - x, qpos[1] - y)
+
+    # terrain ----------------------------------------------------------------------------------
+    def set_terrain(self, heights: np.ndarray) -> None:
+        """Write ``heights: (128, 128)`` metres into the heightfield (rows along +y), and upload
+        it to the render context if one exists (never creating one)."""
+        heights = np.asarray(heights, dtype=float)
+        if heights.shape != (terrain_lib.GRID, terrain_lib.GRID):
+            raise ValueError(f"terrain must be {terrain_lib.GRID} x {terrain_lib.GRID} heights, got {heights.shape}")
+        if heights.min() < 0.0 or heights.max() > terrain_lib.ELEVATION_RANGE:
+            raise ValueError(f"terrain heights must lie in [0, {terrain_lib.ELEVATION_RANGE}] m")
+        hfield = self.model.name2id("terrain", "hfield")
+        start = self.model.hfield_adr[hfield]
+        self.model.hfield_data[start:start + heights.size] = (heights / terrain_lib.ELEVATION_RANGE).ravel()
+        if self._contexts is not None:  # reading physics.contexts would create one
+            with self.contexts.gl.make_current() as ctx:
+                ctx.call(mujoco.wrapper.mjbindings.mjlib.mjr_uploadHField, self.model.ptr,
+                         self.contexts.mujoco.ptr, hfield)
+
+    def set_albedo(self, rgb: np.ndarray) -> None:
+        """Replace the terrain texture's pixels with ``rgb: (H, W, 3)`` uint8 (its size)."""
+        tex = self.model.name2id("regolith", "texture")
+        h, w = self.model.tex_height[tex], self.model.tex_width[tex]
+        channels = self.model.tex_nchannel[tex]
+        if rgb.shape != (h, w, 3) or channels != 3:
+            raise ValueError(f"albedo must be ({h}, {w}, 3) uint8 for a {channels}-channel texture")
+        start = self.model.tex_adr[tex]
+        self.model.tex_data[start:start + rgb.size] = rgb.ravel()
+
+    def terrain_heights(self) -> np.ndarray:
+        """``(128, 128)`` current heightfield in metres."""
+        hfield = self.model.name2id("terrain", "hfield")
+        start = self.model.hfield_adr[hfield]
+        n = terrain_lib.GRID
+        return self.model.hfield_data[start:start + n * n].reshape(n, n) * terrain_lib.ELEVATION_RANGE
+
+    def place_rover(self, position, yaw: float) -> None:
+        """Put the rover at rest on the ground at ``position (2,)``, facing ``yaw``."""
+        ground = float(terrain_lib.height_at(self.terrain_heights(), np.asarray(position)))
+        with self.reset_context():
+            self.data.qpos[0:3] = [position[0], position[1], ground + WHEEL_RADIUS + 0.08]
+            self.data.qpos[3:7] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+            self.data.qvel[:] = 0.0
+            self.data.ctrl[:] = 0.0
+
+    def settle(self, seconds: float = SETTLE_TIME) -> None:
+        self.set_rim_speeds(0.0, 0.0)
+        self.step(int(round(seconds / self.timestep())))
+        self.data.userdata[0] = 0.0
+
+
+def _terrain_for(spec, random: np.random.RandomState) -> np.ndarray:
+    if isinstance(spec, str):
+        if spec == "procedural":
+            return terrain_lib.procedural_heights(random)
+        if spec == "flat":
+            return np.zeros((terrain_lib.GRID, terrain_lib.GRID))
+        raise ValueError(f"terrain must be 'procedural', 'flat' or a 128 x 128 array, got {spec!r}")
+    return np.asarray(spec, dtype=float)
+
+
+class Drive(base.Task):
+    """Low-level driving: wheel speeds in, pose and velocities out.
+
+    Args:
+        field: the hidden field, for the ``field_value`` observation and the reward.
+        terrain: ``"procedural"``, ``"flat"`` or ``(128, 128)`` heights in metres.
+        start: ``(2,)`` start position, m; yaw: start heading, rad.
+    """
+
+    def __init__(self, field: ScalarField | None = None, terrain="procedural", start=(10.0, 10.0),
+                 yaw: float = 0.0, random=None):
+        self.field = field or default_field()
+        self.terrain = terrain
+        self.start = np.asarray(start, dtype=float)
+        self.start_yaw = yaw
+        super().__init__(random=random)
+
+    def initialize_episode(self, physics: Physics) -> None:
+        physics.set_terrain(_terrain_for(self.terrain, self.random))
+        physics.place_rover(self.start, self.start_yaw)
+        physics.settle()
+        super().initialize_episode(physics)
+
+    def action_spec(self, physics):
+        return specs.BoundedArray((2,), np.float64, -MAX_RIM_SPEED, MAX_RIM_SPEED, name="rim_speeds")
+
+    def before_step(self, action, physics: Physics) -> None:
+        left, right = validate_action(self.action_spec(physics), action)
+        physics.set_rim_speeds(left, right)
+
+    def get_observation(self, physics: Physics) -> OrderedDict:
+        return OrderedDict(
+            position=physics.position(),
+            yaw=np.array([physics.yaw()]),
+            body_velocity=physics.body_velocity(),
+            body_angular_velocity=physics.body_angular_velocity(),
+            wheel_speeds=physics.wheel_speeds(),
+            field_value=np.array([float(self.field(physics.position()))]),
+            traveled_distance=np.array([physics.traveled_distance()]),
+        )
+
+    def get_reward(self, physics: Physics) -> float:
+        return float(self.field(physics.position()))
+
+
+class Explore(base.Task):
+    """IPP on the rover: drive a commanded segment, stop, measure (see the module docstring).
+
+    Args:
+        field: the hidden field; budget: ``B`` in metres; start: ``(2,)`` m, default the
+        domain's centre; num_initial: ``N0`` Sobol seed readings; sensor_noise_std:
+        ``sigma_n``; min_step_length: the episode ends once less budget remains, m;
+        terrain: ``"procedural"``, ``"flat"`` or ``(128, 128)`` heights.
+    """
+
+    def __init__(self, field: ScalarField | None = None, budget: float = 200.0, start=None,
+                 num_initial: int = 3, sensor_noise_std: float = SENSOR_NOISE_STD,
+                 min_step_length: float = 0.3, terrain="procedural", random=None):
+        if not (math.isfinite(budget) and budget > 0):
+            raise ValueError(f"budget must be a finite number > 0 m, got {budget}")
+        self.field = field or default_field()
+        self.domain = np.asarray(self.field.domain, dtype=float)
+        self.budget = float(budget)
+        self.start = self.domain.mean(axis=1) if start is None else np.asarray(start, dtype=float)
+        if not self.field.contains(self.start):
+            raise ValueError(f"start {self.start.tolist()} is outside the domain {self.domain.tolist()}")
+        self.num_initial = num_initial
+        self.sensor_noise_std = sensor_noise_std
+        self.min_step_length = min_step_length
+        self.terrain = terrain
+        self.controller = HeadingSpeedController()
+        self.tick_callbacks: list = []  # called as f(physics) every control period while driving
+        super().__init__(random=random)
+
+    def action_spec(self, physics):
+        return explore_action_spec(self.domain)
+
+    def observation_spec(self, physics):
+        return explore_observation_spec(self.num_initial)
+
+    def initialize_episode(self, physics: Physics) -> None:
+        physics.set_terrain(_terrain_for(self.terrain, self.random))
+        physics.place_rover(self.start, 0.0)
+        physics.settle()
+        sobol_rng = np.random.default_rng(self.random.randint(2**31))
+        self._initial_positions = sobol_points(self.domain, self.num_initial, sobol_rng)
+        self._initial_values = self._read(self._initial_positions)
+        self._measurement, self._measurement_position = 0.0, physics.position()
+        self._measured, self._moved, self._status = False, 0.0, STEP_STATUS["reached"]
+        super().initialize_episode(physics)
+
+    def _read(self, points: np.ndarray) -> np.ndarray:
+        return self.field(points) + self.random.normal(0.0, self.sensor_noise_std, size=len(points))
+
+    def before_step(self, action, physics: Physics) -> None:
+        waypoints = validate_action(self.action_spec(physics), action)
+        start_distance = physics.traveled_distance()
+        self._status = self.drive(physics, waypoints)
+        self._moved = physics.traveled_distance() - start_distance
+        if self._status == STEP_STATUS["flipped"]:
+            self._measured = False
+            return
+        self._measurement_position = physics.position()
+        self._measurement = float(self._read(self._measurement_position[None])[0])
+        self._measured = True
+
+    def drive(self, physics: Physics, waypoints: np.ndarray) -> int:
+        """Run the controller until the rover has stopped at the goal, or cannot; a status."""
+        self.controller.reset(physics.position(), waypoints)
+        substeps = int(round(CONTROL_PERIOD / physics.timestep()))
+        allowance = 3.0 * self.controller.length / (0.5 * MAX_RIM_SPEED) + 10.0
+        t0 = physics.data.time
+        history = [(0.0, physics.position(), physics.yaw())]
+        status = None
+        while True:
+            budget_left = self.budget - physics.traveled_distance()
+            command = self.controller.command(physics.position(), physics.yaw(), budget_left)
+            physics.set_rim_speeds(command.left, command.right)
+            physics.step(substeps)
+            for callback in self.tick_callbacks:
+                callback(physics)
+            if physics.upright() < FLIPPED_UPRIGHT:
+                status = STEP_STATUS["flipped"]
+                break
+            if command.reached or budget_left <= 0.03 + 1e-9:
+                status = STEP_STATUS["reached"] if command.reached else STEP_STATUS["budget"]
+                break
+            elapsed = physics.data.time - t0
+            history.append((elapsed, physics.position(), physics.yaw()))
+            if elapsed > allowance:
+                status = STEP_STATUS["timeout"]
+                break
+            while len(history) > 1 and history[1][0] <= elapsed - STUCK_WINDOW:
+                history.pop(0)
+            if history[0][0] <= elapsed - STUCK_WINDOW and self._stuck(physics, history[0]):
+                status = STEP_STATUS["stuck"]
+                break
+        self._brake(physics)
+        return status
+
+    @staticmethod
+    def _stuck(physics: Physics, then) -> bool:
+        """Wheels turning, yet in the last STUCK_WINDOW the chassis neither moved 5 cm nor
+        turned 0.1 rad."""
+        _, position, yaw = then
+        moved = np.linalg.norm(physics.position() - position)
+        turned = abs(math.atan2(math.sin(physics.yaw() - yaw), math.cos(physics.yaw() - yaw)))
+        return moved < STUCK_PROGRESS and turned < 0.1 and np.abs(physics.wheel_speeds()).max() > 0.1
+
+    def _brake(self, physics: Physics, max_seconds: float = 5.0) -> None:
+        physics.set_rim_speeds(0.0, 0.0)
+        substeps = int(round(CONTROL_PERIOD / physics.timestep()))
+        for _ in range(int(max_seconds / CONTROL_PERIOD)):
+            if physics.speed() < STOP_SPEED and abs(physics.body_angular_velocity()[2]) < 0.05:
+                return
+            physics.step(substeps)
+            for callback in self.tick_callbacks:
+                callback(physics)
+
+    def get_observation(self, physics: Physics) -> OrderedDict:
+        traveled = physics.traveled_distance()
+        return OrderedDict(
+            position=physics.position(),
+            heading=np.array([physics.yaw()]),
+            measurement=np.array([self._measurement]),
+            measurement_position=np.array(self._measurement_position, dtype=float),
+            measurement_valid=np.array([1.0 if self._measured else 0.0]),
+            initial_positions=self._initial_positions.copy(),
+            initial_values=self._initial_values.copy(),
+            traveled_distance=np.array([traveled]),
+            remaining_budget=np.array([self.budget - traveled]),
+            step_distance=np.array([self._moved]),
+            step_status=np.array([float(self._status)]),
+        )
+
+    def get_reward(self, physics: Physics) -> float:
+        return self._measurement if self._measured else 0.0
+
+    def get_termination(self, physics: Physics):
+        if self._status == STEP_STATUS["flipped"]:
+            return 0.0
+        if self.budget - physics.traveled_distance() < self.min_step_length:
+            return 0.0  # the discount of a terminal step
+        return None
+
+
+@SUITE.add("benchmarking")
+def drive(time_limit: float = 60.0, random=None, environment_kwargs=None, **task_kwargs):
+    """Low-level wheel-speed control for ``time_limit`` seconds at 25 Hz."""
+    physics = read_model()
+    task = Drive(random=random, **task_kwargs)
+    return control.Environment(physics, task, time_limit=time_limit, control_timestep=CONTROL_PERIOD,
+                               **(environment_kwargs or {}))
+
+
+@SUITE.add("ipp")
+def explore(random=None, environment_kwargs=None, **task_kwargs):
+    """IPP under a travel budget; the episode ends when the budget is spent."""
+    physics = read_model()
+    task = Explore(random=random, **task_kwargs)
+    return control.Environment(physics, task, time_limit=float("inf"), n_sub_steps=1,
+                               **(environment_kwargs or {}))
+
+
+def load(task_name: str, task_kwargs: dict | None = None, environment_kwargs: dict | None = None):
+    """Build the rover task ``task_name`` (``drive`` or ``explore``) as a dm-control Environment."""
+    if task_name not in SUITE:
+        raise ValueError(f"unknown rover task {task_name!r}; allowed: {', '.join(SUITE)}")
+    return SUITE[task_name](environment_kwargs=environment_kwargs, **(task_kwargs or {}))

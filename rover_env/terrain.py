@@ -1,0 +1,110 @@
+"""Procedural Mars terrain for the MuJoCo world's 128 x 128 heightfield.
+
+The heightfield covers world ``x, y in [-3, 23]`` m: the 20 m x 20 m planning domain plus a 3 m
+margin. ``heights[i, j]`` (metres) is the ground at ``x = xs[j], y = ys[i]``: rows run along
++y and columns along +x, as MuJoCo lays out ``hfield_data``.
+
+Each episode draws, from the task's random state, a few smooth dunes (sinusoidal ridges of
+6-14 m wavelength) and a few craters (bowls of 1.5-3 m radius with raised rims), then scales
+the relief so that its steepest slope, measured by finite differences on the grid, is
+``MAX_SLOPE_DEG`` = 12 degrees. A Husky climbs that with margin in Mars gravity (the physics
+tests drive one up a 12 degree ramp). The lowest point is at height 0 and MuJoCo's
+normalised data is ``heights / ELEVATION_RANGE`` (in [0, 1]; the relief never exceeds the
+range).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .fields import bilinear
+
+GRID = 128
+EXTENT = (-3.0, 23.0)  # metres, both axes
+ELEVATION_RANGE = 2.0  # metres: hfield size[2]
+MAX_SLOPE_DEG = 12.0
+
+
+def grid_axes() -> tuple[np.ndarray, np.ndarray]:
+    """``(xs (128,), ys (128,))`` world coordinates of the heightfield's columns and rows, m."""
+    axis = np.linspace(EXTENT[0], EXTENT[1], GRID)
+    return axis, axis.copy()
+
+
+SPACING = (EXTENT[1] - EXTENT[0]) / (GRID - 1)  # metres between grid nodes
+
+
+def max_slope_deg(heights: np.ndarray) -> float:
+    """Steepest slope in degrees of any triangle the grid's cells can be split into.
+
+    Each cell's triangles have gradients made of one x-edge and one y-edge difference; the
+    maximum over the four corner pairings bounds both diagonal splits.
+    """
+    dx = np.diff(heights, axis=1) / SPACING  # (128, 127): along x, per row
+    dy = np.diff(heights, axis=0) / SPACING  # (127, 128): along y, per column
+    steepest = 0.0
+    for row in (slice(None, -1), slice(1, None)):
+        for col in (slice(None, -1), slice(1, None)):
+            steepest = max(steepest, float(np.sqrt(dx[row, :] ** 2 + dy[:, col] ** 2).max()))
+    return math.degrees(math.atan(steepest))
+
+
+def procedural_heights(random: np.random.RandomState, num_dunes: int = 3,
+                       num_craters: int = 3) -> np.ndarray:
+    """``(128, 128)`` heights in metres: dunes and craters, slope-bounded, minimum at 0."""
+    xs, ys = grid_axes()
+    gx, gy = np.meshgrid(xs, ys)
+    heights = np.zeros_like(gx)
+    for _ in range(num_dunes):
+        angle = random.uniform(0.0, math.pi)
+        wavelength = random.uniform(6.0, 14.0)
+        along = gx * math.cos(angle) + gy * math.sin(angle)
+        heights += random.uniform(0.5, 1.0) * np.sin(2 * math.pi * along / wavelength + random.uniform(0, 2 * math.pi))
+    for _ in range(num_craters):
+        cx, cy = random.uniform(0.0, 20.0, size=2)
+        radius = random.uniform(1.5, 3.0)
+        depth = random.uniform(0.5, 1.0)
+        r = np.hypot(gx - cx, gy - cy) / radius
+        heights += depth * (-np.clip(1.0 - r**2, 0.0, None) + 0.35 * np.exp(-((r - 1.0) / 0.3) ** 2))
+    return bounded(heights, MAX_SLOPE_DEG)
+
+
+def bounded(heights: np.ndarray, slope_deg: float) -> np.ndarray:
+    """``heights`` rescaled to steepest slope ``slope_deg`` (never steeper), shifted to min 0."""
+    heights = heights - heights.min()
+    steepest = max_slope_deg(heights)
+    if steepest > 0.0:
+        heights = heights * (math.tan(math.radians(slope_deg)) / math.tan(math.radians(steepest)))
+    if heights.max() > ELEVATION_RANGE:
+        heights = heights * (ELEVATION_RANGE / heights.max())
+    return heights
+
+
+def ramp_heights(slope_deg: float, start_x: float = 8.0) -> np.ndarray:
+    """A plane rising along +x at ``slope_deg`` from ``x = start_x`` (flat before), min 0."""
+    xs, ys = grid_axes()
+    profile = np.clip(xs - start_x, 0.0, None) * math.tan(math.radians(slope_deg))
+    return np.broadcast_to(profile, (GRID, GRID)).copy()
+
+
+def height_at(heights: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Ground height at world ``points: (..., 2)`` by bilinear interpolation, metres."""
+    return bilinear(heights, (EXTENT[0], EXTENT[0]), (SPACING, SPACING), points)
+
+
+def albedo_texture(size: int = 512, seed: int = 7) -> np.ndarray:
+    """``(size, size, 3)`` uint8 Mars-like albedo: multi-octave value noise mapped from dark
+    basalt to bright dust, with fine speckle. Procedural (fixed seed), nothing downloaded."""
+    random = np.random.RandomState(seed)
+    noise = np.zeros((size, size))
+    for octave, weight in ((4, 1.0), (8, 0.5), (16, 0.3), (32, 0.2), (64, 0.12)):
+        coarse = random.uniform(-1.0, 1.0, size=(octave + 1, octave + 1))
+        axis = np.linspace(0.0, octave, size)
+        noise += weight * bilinear(coarse, (0.0, 0.0), (1.0, 1.0), np.stack(np.meshgrid(axis, axis), axis=-1))
+    noise = (noise - noise.min()) / (noise.max() - noise.min())
+    noise = np.clip(0.75 * noise + 0.25 * random.uniform(0.0, 1.0, size=(size, size)) ** 2, 0.0, 1.0)
+    dark, bright = np.array([0.36, 0.2, 0.13]), np.array([0.86, 0.56, 0.36])
+    rgb = dark + noise[..., None] * (bright - dark)
+    return (255.0 * rgb).astype(np.uint8)
