@@ -5,11 +5,11 @@ It tracks a commanded segment given as waypoints (a sampled plan curve):
 * look-ahead: the target is the point ``LOOKAHEAD`` metres further along the polyline than the
   rover's projection onto it (the projection only moves forward);
 * heading: yaw rate ``omega = HEADING_GAIN * e`` with ``e`` the wrapped angle to the target;
-* speed: ``v = min(V_MAX, GOAL_GAIN * d_goal, sqrt(2 A_BRAKE (budget_left - BUDGET_MARGIN)))
-  * max(cos e, 0)``: it slows near the goal, turns in place when facing away, and can always
-  stop within the travel budget it has left;
+* speed: ``v = min(V_MAX, GOAL_GAIN * d_goal) * max(cos e, 0)``: it slows near the goal and
+  turns in place when facing away;
 * wheels: ``v -+ omega * EFFECTIVE_TRACK / 2``, scaled together so neither exceeds ``V_MAX``
-  (1.0 m/s, the Husky's top speed).
+  (1.0 m/s, the Husky's top speed) nor ``sqrt(2 A_BRAKE (budget_left - BUDGET_MARGIN))``, so
+  the rover can always stop within the travel budget it has left.
 
 It reports the goal reached once within ``GOAL_TOLERANCE`` = 0.10 m of the last waypoint, or
 the rover past the polyline's end; the task then brakes to a stop (speed below 0.02 m/s).
@@ -88,13 +88,15 @@ class HeadingSpeedController:
         bearing = math.atan2(target[1] - position[1], target[0] - position[0])
         error = math.atan2(math.sin(bearing - yaw), math.cos(bearing - yaw))
         remaining_path = max(self.length - self.progress, to_goal)
-        speed = min(V_MAX, GOAL_GAIN * remaining_path,
-                    math.sqrt(2.0 * A_BRAKE * max(budget_left - BUDGET_MARGIN, 0.0)))
-        speed *= max(math.cos(error), 0.0)
+        budget_speed = math.sqrt(2.0 * A_BRAKE * max(budget_left - BUDGET_MARGIN, 0.0))
+        speed = min(V_MAX, GOAL_GAIN * remaining_path) * max(math.cos(error), 0.0)
         omega = HEADING_GAIN * error
         left = speed - omega * EFFECTIVE_TRACK / 2.0
         right = speed + omega * EFFECTIVE_TRACK / 2.0
-        scale = max(abs(left), abs(right), V_MAX) / V_MAX
-        if budget_left <= BUDGET_MARGIN:  # out of budget: no more motion of any kind
+        # Neither rim faster than V_MAX, nor than the speed that can still stop within the
+        # budget (a turning rover's chassis moves too).
+        cap = min(V_MAX, budget_speed)
+        if cap <= 0.0:
             return WheelCommand(0.0, 0.0, False)
+        scale = max(abs(left), abs(right), cap) / cap
         return WheelCommand(left / scale, right / scale, False)

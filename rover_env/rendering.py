@@ -24,9 +24,15 @@ class RenderError(RuntimeError):
     """No OpenGL backend could start; the message says what to install or set."""
 
 
+GL_STARTUP_ERROR: list = []  # set by rover_env's import when the chosen GL backend failed
+
+
 def no_backend_message(err: Exception) -> str:
     backend = os.environ.get("MUJOCO_GL", "egl")
-    return (f"cannot start MuJoCo's {backend} renderer ({type(err).__name__}: {err}); install Mesa's EGL "
+    if backend in ("off", "disable", "disabled", "false", "0") and GL_STARTUP_ERROR:
+        backend = GL_STARTUP_ERROR[0][0]
+    cause = (str(err).strip().splitlines() or [""])[0]
+    return (f"cannot start MuJoCo's {backend} renderer ({type(err).__name__}: {cause}); install Mesa's EGL "
             "(apt-get install libegl1 libgl1-mesa-dri) or set MUJOCO_GL=osmesa (with libosmesa6) "
             "or MUJOCO_GL=glfw on a machine with a display")
 
@@ -108,6 +114,8 @@ def render_frame(physics, camera: str = "top_down", width: int = 640, height: in
 
 def ensure_gl_context(physics) -> None:
     """Create the physics' GL context if needed; RenderError (one line) if none can start."""
+    if GL_STARTUP_ERROR:
+        raise RenderError(no_backend_message(GL_STARTUP_ERROR[0][1]))
     try:
         physics.contexts  # noqa: B018 - the first access creates the context
     except Exception as err:  # dm_control raises ImportError, RuntimeError or its own Error

@@ -63,10 +63,20 @@ def read_model(path: Path = WORLD_XML) -> "Physics":
     try:
         physics = Physics.from_xml_path(str(path))
     except Exception as err:  # dm_control wraps MuJoCo's compiler errors in several types
-        message = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise ModelError(f"MJCF file {path} does not compile: {message}") from None
-    physics.set_albedo(terrain_lib.albedo_texture())
+        raise ModelError(f"MJCF file {path} does not compile: {_first_line(err)}") from None
+    try:
+        physics.set_albedo(terrain_lib.albedo_texture())
+        for name, kind in (("terrain", "hfield"), ("chassis", "body"), ("left", "actuator"),
+                           ("right", "actuator"), ("top_down", "camera"), ("chase", "camera")):
+            physics.model.name2id(name, kind)
+    except Exception as err:
+        raise ModelError(f"MJCF file {path} is not a rover world: {_first_line(err)}") from None
     return physics
+
+
+def _first_line(err: Exception) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
 
 
 class Physics(mujoco.Physics):
@@ -381,7 +391,9 @@ def explore(random=None, environment_kwargs=None, **task_kwargs):
     """IPP under a travel budget; the episode ends when the budget is spent."""
     physics = read_model()
     task = Explore(random=random, **task_kwargs)
-    return control.Environment(physics, task, time_limit=float("inf"), n_sub_steps=1,
+    # n_sub_steps=0: the task's before_step drives the whole segment; dm-control must not step
+    # the physics again after the reading.
+    return control.Environment(physics, task, time_limit=float("inf"), n_sub_steps=0,
                                **(environment_kwargs or {}))
 
 

@@ -83,9 +83,10 @@ def bounded(heights: np.ndarray, slope_deg: float) -> np.ndarray:
 
 
 def ramp_heights(slope_deg: float, start_x: float = 8.0) -> np.ndarray:
-    """A plane rising along +x at ``slope_deg`` from ``x = start_x`` (flat before), min 0."""
+    """A ramp rising along +x at ``slope_deg`` from ``x = start_x``: flat before it, a plateau
+    at the elevation range after it."""
     xs, ys = grid_axes()
-    profile = np.clip(xs - start_x, 0.0, None) * math.tan(math.radians(slope_deg))
+    profile = np.clip((xs - start_x) * math.tan(math.radians(slope_deg)), 0.0, ELEVATION_RANGE)
     return np.broadcast_to(profile, (GRID, GRID)).copy()
 
 
