@@ -244,3 +244,20 @@ def test_without_a_gl_backend_render_frame_raises_a_one_line_render_error(backen
     assert report["type"] == "RenderError", (
         f"MUJOCO_GL={backend}: {report['type']} at {report['stage']}: {report['message']}")
     assert_one_line_install_hint(report["message"])
+
+
+def test_new_terrain_reaches_an_existing_render_context_and_creates_none():
+    import rover_env
+    from rover_env.rendering import render_frame
+    from rover_env.terrain import ramp_heights
+
+    env = rover_env.load("explore", task_kwargs={"random": 0, "terrain": "flat"})
+    env.reset()
+    physics = env.physics
+    physics.set_terrain(ramp_heights(12.0))
+    assert physics._contexts is None  # writing terrain never creates a GL context
+    physics.set_terrain(np.zeros_like(physics.terrain_heights()))
+    flat_frame = render_frame(physics, "chase", 160, 120).astype(int)
+    physics.set_terrain(ramp_heights(12.0, start_x=9.0))  # uploaded to the live context
+    ramp_frame = render_frame(physics, "chase", 160, 120).astype(int)
+    assert np.abs(ramp_frame - flat_frame).mean() > 2.0
