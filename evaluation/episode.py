@@ -50,8 +50,9 @@ def run_episode(config: EpisodeConfig, progress=None) -> dict:
     env = make_world(config, field, world_seed)
     objective = None if config.objective == "coverage" else make_objective(config.objective)
     planner = make_planner(config.planner, config.objective)
-    if isinstance(planner, DEPlanner):
-        planner.maxiter, planner.popsize = config.de_maxiter, config.de_popsize
+    de = planner if isinstance(planner, DEPlanner) else getattr(planner, "de", None)
+    if de is not None:
+        de.maxiter, de.popsize = config.de_maxiter, config.de_popsize
     basis = SplineBasis(config.horizon)
     metrics = MapMetrics(field, config.metric_resolution)
     fixed_noise = config.sensor_noise_std**2 if config.fixed_noise else None

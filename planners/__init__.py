@@ -1,6 +1,7 @@
 """Planners: the GP belief, per-point objectives, spline paths, the trajectory scorer and the
 optimisers. Sees observations only; never imports ``rover_env``."""
 
+from .casadi_planner import CasadiPlanner, CasadiTrajectory
 from .coverage import CoveragePlanner, lawnmower_waypoints
 from .de import DEPlanner
 from .gp import FitResult, GPHyperparameters, GPPosterior, Standardisation, fit_gp
@@ -9,11 +10,15 @@ from .paths import PlanningProblem, SplineBasis
 from .result import PlanResult
 from .trajectory import PlanScores, TrajectoryScorer
 
-PLANNERS = {"de": DEPlanner}
+PLANNERS = {
+    "de": DEPlanner,
+    "casadi": lambda: CasadiPlanner(seed_with_de=False),
+    "de+casadi": lambda: CasadiPlanner(seed_with_de=True),
+}
 
 
 def make_planner(name: str, objective: str):
-    """The planner for ``name`` (``de``); the ``coverage`` objective always gets the lawnmower."""
+    """The planner called ``name``; the ``coverage`` objective always gets the lawnmower."""
     if objective == "coverage":
         return CoveragePlanner()
     if name not in PLANNERS:
@@ -22,7 +27,7 @@ def make_planner(name: str, objective: str):
 
 
 __all__ = [
-    "CoveragePlanner", "DEPlanner", "FitResult", "GPHyperparameters", "GPPosterior",
+    "CasadiPlanner", "CasadiTrajectory", "CoveragePlanner", "DEPlanner", "FitResult", "GPHyperparameters", "GPPosterior",
     "METHODS", "OBJECTIVES", "ObjectiveState", "PLANNERS", "PlanResult", "PlanScores",
     "PlanningProblem", "SplineBasis", "Standardisation", "TrajectoryScorer", "fit_gp",
     "lawnmower_waypoints", "make_objective", "make_planner",

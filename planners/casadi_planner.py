@@ -1,0 +1,318 @@
+"""A gradient-based planner over the same objective: CasADi + IPOPT, multi-start.
+
+The via-points ``V (n, 2)`` are the decision variables. Everything the numpy scorer computes is
+written symbolically, from the same basis matrices and the same GP state:
+
+* the spline: control points ``[start; V]`` times :class:`~planners.paths.SplineBasis`'s
+  matrices; arc lengths by the same graded Gauss-Legendre rule, whose split points (the speed
+  minima) come from the same grid search and Newton step, written with ``if_else``;
+* the fantasy path: ``k(V, X) alpha`` for the means, ``L^-1 k(X, V)`` for the joint covariance,
+  the sequential noisy conditioning for the variances (field units as the numpy GP);
+* the per-point objective and ``J = sum_i score_i / max(dl_i, delta)``.
+
+The GP state enters as NLP parameters, padded to a multiple of ``PAD`` observations (padded
+inputs sit far outside the domain, their kernel row is 0), so an NLP is built once per padded
+size and objective kind, not per cycle (:attr:`CasadiPlanner.builds` counts).
+
+``max(dl, delta)``: the NLP uses the smooth ``0.5 (dl + delta + sqrt((dl - delta)^2 + eps^2))``
+with eps = 1 cm (at most 5 mm above the true max, equal away from the kink), so IPOPT sees
+continuous second derivatives; :meth:`CasadiTrajectory.objective` with ``smooth=False`` is the
+exact floor, equal to the numpy score. Whatever the NLP uses, every plan is finally scored and
+checked by the shared numpy scorer: the planner returns the best plan that scorer calls
+feasible, and never an infeasible one.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import casadi as ca
+import numpy as np
+from scipy.stats import qmc
+
+from .de import DEPlanner
+from .objectives import (EFE, AdaptiveEFE, ExpectedImprovement, MutualInformation,
+                         PosteriorVariance, UpperConfidenceBound)
+from .paths import NEWTON_STEPS, SplineBasis, straight_plan
+from .result import PlanResult
+from .trajectory import TrajectoryScorer
+
+PAD = 32
+FAR = 1e3  # padded inputs, in lengthscale units: exp(-0.5 * FAR^2) == 0
+SMOOTH_FLOOR_EPS = 0.01  # m
+
+
+def _objective_kind(objective) -> str:
+    for kind, cls in (("efe", (EFE, AdaptiveEFE)), ("ei", ExpectedImprovement),
+                      ("ucb", UpperConfidenceBound), ("mi", MutualInformation),
+                      ("var", PosteriorVariance)):
+        if isinstance(objective, cls):
+            return kind
+    raise ValueError(f"the CasADi planner has no symbolic form of {type(objective).__name__}")
+
+
+def objective_parameters(objective, state) -> np.ndarray:
+    """``[a, b, c]`` of the symbolic objective: EFE ``(y*, tau^2, sigma_n)``, EI ``(y_best,
+    -, -)``, UCB ``(sqrt(beta), -, -)``, MI ``(sigma_n, -, -)``."""
+    if isinstance(objective, AdaptiveEFE):
+        return np.array([state.best_value + objective.kappa, objective.tau2(state.progress), state.sensor_noise_std])
+    if isinstance(objective, EFE):
+        return np.array([state.best_value + objective.kappa, objective.tau2, state.sensor_noise_std])
+    if isinstance(objective, ExpectedImprovement):
+        return np.array([state.best_value, 0.0, 0.0])
+    if isinstance(objective, UpperConfidenceBound):
+        return np.array([math.sqrt(objective.beta), 0.0, 0.0])
+    if isinstance(objective, MutualInformation):
+        return np.array([state.sensor_noise_std, 0.0, 0.0])
+    return np.zeros(3)
+
+
+def _symbolic_score(kind: str, mean, var, a, b, c):
+    if kind == "efe":
+        return -((mean - a) ** 2 + var) / (2.0 * b) + 0.5 * ca.log1p(var / c**2)
+    if kind == "ei":
+        std = ca.sqrt(ca.fmax(var, 1e-300))
+        z = (mean - a) / std
+        return (mean - a) * 0.5 * (1.0 + ca.erf(z / math.sqrt(2.0))) + std * ca.exp(-0.5 * z**2) / math.sqrt(2 * math.pi)
+    if kind == "ucb":
+        return mean + a * ca.sqrt(var)
+    if kind == "mi":
+        return 0.5 * ca.log1p(var / a**2)
+    return var + 0.0 * mean
+
+
+class CasadiTrajectory:
+    """The symbolic objective and constraints for one horizon, padded size and objective kind.
+
+    Parameters (one vector ``p``): padded scaled inputs ``(M, 2)``, their half squared norms
+    ``(M,)``, padded ``L^-1 (M, M)``, ``alpha (M,)``, ``1 / lengthscales (2,)``, noise
+    variance, output mean and std, domain ``lo, hi (2,)`` each, start ``(2,)``, remaining
+    budget, ``L_max``, ``delta``, objective parameters ``(3,)``.
+    """
+
+    def __init__(self, basis: SplineBasis, padded: int, kind: str, max_iter: int = 15):
+        n, m = basis.horizon, padded
+        self.basis, self.padded, self.kind = basis, m, kind
+        x = ca.MX.sym("x", 2 * n)  # [V_1x, V_1y, V_2x, ...], the DE planner's flat layout
+        V = ca.reshape(x, 2, n).T
+        shapes = [(m, 2), (m, 1), (m, m), (m, 1), (2, 1), (3, 1), (2, 1), (2, 1), (2, 1), (3, 1), (3, 1)]
+        p = ca.MX.sym("p", sum(r * c for r, c in shapes))
+        parts, offset = [], 0
+        for rows, cols in shapes:  # column-major blocks, as parameters() writes them
+            parts.append(ca.reshape(p[offset:offset + rows * cols], rows, cols))
+            offset += rows * cols
+        train, train_sq, chol_inv, alpha, inv_ls, scalars, lo, hi, start, limits, obj = parts
+
+        control = ca.vertcat(start.T, V)  # (n + 1, 2)
+        lengths = self._segment_lengths(control)
+        checks = ca.mtimes(ca.DM(basis.domain_check_basis), control)  # (n S, 2)
+
+        # GP fantasy path
+        scale = inv_ls.T / (hi - lo).T
+        query = (V - ca.repmat(lo.T, n, 1)) * ca.repmat(scale, n, 1)  # (n, 2) scaled
+        half_d2 = ca.repmat(0.5 * ca.sum2(query**2), 1, m) + ca.repmat(train_sq.T, n, 1) - ca.mtimes(query, train.T)
+        cross = ca.exp(-ca.fmax(half_d2, 0.0))
+        mean = ca.mtimes(cross, alpha)
+        v = ca.mtimes(cross, chol_inv.T)
+        noise, y_mean, y_std = scalars[0], scalars[1], scalars[2]
+        cov = [[None] * n for _ in range(n)]
+        for i in range(n):
+            for j in range(n):
+                d = query[i, :] - query[j, :]
+                cov[i][j] = ca.exp(-0.5 * ca.sumsqr(d)) - ca.dot(v[i, :], v[j, :])
+        var = []
+        for i in range(n):  # sequential noisy conditioning on the fantasies before i
+            var.append(cov[i][i])
+            pivot = cov[i][i] + noise
+            cov = [[cov[a][b] - cov[a][i] * cov[i][b] / pivot for b in range(n)] for a in range(n)]
+        var = ca.fmax(ca.vertcat(*var), 0.0)
+        mean_f = mean * y_std + y_mean
+        var_f = var * y_std**2
+        scores = _symbolic_score(kind, mean_f, var_f, obj[0], obj[1], obj[2])
+
+        remaining, l_max, delta = limits[0], limits[1], limits[2]
+        exact = ca.sum1(scores / ca.fmax(lengths, delta))
+        smooth_floor = 0.5 * (lengths + delta + ca.sqrt((lengths - delta) ** 2 + SMOOTH_FLOOR_EPS**2))
+        smooth = ca.sum1(scores / smooth_floor)
+        g = ca.vertcat(lengths[0] - l_max, ca.sum1(lengths) - remaining,
+                       ca.vec(checks - ca.repmat(lo.T, checks.shape[0], 1)),
+                       ca.vec(ca.repmat(hi.T, checks.shape[0], 1) - checks))
+        self.num_constraints = g.shape[0]
+        self.num_checks = checks.shape[0]
+        self.objective_function = ca.Function("J", [x, p], [exact, smooth])
+        self.gradient_function = ca.Function("dJ", [x, p], [ca.gradient(exact, x)])
+        self.solver = ca.nlpsol("plan", "ipopt", {"x": x, "p": p, "f": -smooth, "g": g}, {
+            "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+            "ipopt.max_iter": max_iter, "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4,
+            "error_on_fail": False, "expand": True,
+        })
+
+    def _segment_lengths(self, control):
+        """Arc lengths by the numpy rule (:meth:`SplineBasis.segment_lengths`), symbolically."""
+        basis = self.basis
+        coefficients = ca.mtimes(ca.DM(basis.velocity_coefficient_basis), control)  # (3n, 2)
+        grid = basis.slowest_point_grid
+        d, w = basis.graded_distances, basis.graded_weights
+        lengths = []
+        for i in range(basis.horizon):
+            b0, b1, b2 = (coefficients[3 * i + k, :] for k in range(3))
+            c = [ca.dot(b0, b0), 2 * ca.dot(b0, b1), ca.dot(b1, b1) + 2 * ca.dot(b0, b2),
+                 2 * ca.dot(b1, b2), ca.dot(b2, b2)]
+            q = [sum(c[k] * s**k for k in range(5)) for s in grid]
+            best1, s1, best2, s2 = ca.inf, 0.0, ca.inf, 0.0
+            for k, s in enumerate(grid):
+                left = q[k] <= q[k - 1] if k > 0 else True
+                right = q[k] <= q[k + 1] if k < len(grid) - 1 else True
+                is_min = ca.logic_and(left, right) if k not in (0, len(grid) - 1) else (right if k == 0 else left)
+                value = ca.if_else(is_min, q[k], ca.inf)
+                better1 = value < best1
+                better2 = ca.logic_and(ca.logic_not(better1), value < best2)
+                best2, s2 = (ca.if_else(better1, best1, ca.if_else(better2, value, best2)),
+                             ca.if_else(better1, s1, ca.if_else(better2, s, s2)))
+                best1, s1 = ca.if_else(better1, value, best1), ca.if_else(better1, s, s1)
+            s2 = ca.if_else(best2 < ca.inf, s2, s1)
+            pts = []
+            for s in (s1, s2):
+                for _ in range(NEWTON_STEPS):
+                    slope = c[1] + s * (2 * c[2] + s * (3 * c[3] + s * 4 * c[4]))
+                    curvature = 2 * c[2] + s * (2.0 * 3 * c[3] + s * 3.0 * 4 * c[4])
+                    s = ca.fmin(ca.fmax(s - slope / (ca.fabs(curvature) + 1e-300), 0.0), 1.0)
+                pts.append(s)
+            s1, s2 = ca.fmin(pts[0], pts[1]), ca.fmax(pts[0], pts[1])
+            half = 0.5 * (s2 - s1)
+            total = 0
+            for origin, side, sign in ((s1, s1, -1.0), (s1, half, 1.0), (s2, half, -1.0), (s2, 1.0 - s2, 1.0)):
+                nodes = origin + sign * side * ca.DM(d)
+                speed2 = c[0] + nodes * (c[1] + nodes * (c[2] + nodes * (c[3] + nodes * c[4])))
+                total += side * ca.dot(ca.sqrt(ca.fmax(speed2, 0.0)), ca.DM(w))
+            lengths.append(total)
+        return ca.vertcat(*lengths)
+
+    # ----------------------------------------------------------------------------------------
+    def parameters(self, scorer: TrajectoryScorer) -> np.ndarray:
+        """The NLP parameter vector for one planning cycle."""
+        posterior, problem = scorer.posterior, scorer.problem
+        n_obs, m = posterior.num_observations, self.padded
+        if n_obs > m:
+            raise ValueError(f"{n_obs} observations exceed this NLP's padded size {m}")
+        ls = np.asarray(posterior.hyperparameters.lengthscales)
+        train = np.full((m, 2), FAR)
+        train[:n_obs] = posterior.train_inputs / ls
+        train_sq = 0.5 * np.sum(train**2, axis=1)
+        chol_inv = np.eye(m)
+        chol_inv[:n_obs, :n_obs] = posterior.chol_inv
+        alpha = np.zeros(m)
+        alpha[:n_obs] = posterior.alpha
+        s = posterior.standardisation
+        values = [train, train_sq, chol_inv, alpha, 1.0 / ls,
+                  np.array([posterior.hyperparameters.noise_variance, s.mean, s.std]),
+                  problem.domain[:, 0], problem.domain[:, 1], problem.start,
+                  np.array([problem.remaining, problem.max_segment_length, problem.min_segment_length]),
+                  objective_parameters(scorer.objective, scorer.state)]
+        return np.concatenate([np.asarray(v, dtype=float).reshape(-1, order="F") for v in values])
+
+    def objective(self, via_points: np.ndarray, params: np.ndarray, smooth: bool = False) -> float:
+        exact, smoothed = self.objective_function(np.asarray(via_points, dtype=float).reshape(-1), params)
+        return float(smoothed if smooth else exact)
+
+    def gradient(self, via_points: np.ndarray, params: np.ndarray) -> np.ndarray:
+        return np.asarray(self.gradient_function(np.asarray(via_points, dtype=float).reshape(-1), params)).reshape(-1, 2)
+
+
+class CasadiPlanner:
+    """Multi-start IPOPT refinement of the via-points; ``seed_with_de`` makes it ``de+casadi``.
+
+    IPOPT runs at most ``max_iter`` iterations a start (a refinement, not always to
+    convergence: from DE's plan the objective climbs for about 40 iterations on this
+    non-convex landscape; 15 keep a cycle short).
+
+    Starts: for ``de+casadi``, DE's plan and the best members of DE's last population; then
+    scrambled-Sobol points in the search box, up to ``starts`` in all. Each start and each
+    IPOPT solution is scored by the numpy scorer; the best feasible one wins (with DE's plan
+    among the candidates, ``de+casadi`` never scores below DE). IPOPT failures (iteration
+    limit, restoration failure, NaN, exceptions) only lose that start; their messages are
+    counted in the result's message.
+    """
+
+    def __init__(self, starts: int = 8, seed_with_de: bool = False, de_planner: DEPlanner | None = None,
+                 segment_samples: int = 32, max_iter: int = 15):
+        self.starts = starts
+        self.max_iter = max_iter
+        self.seed_with_de = seed_with_de
+        self.de = de_planner or DEPlanner(segment_samples=segment_samples)
+        self.segment_samples = segment_samples
+        self.name = "de+casadi" if seed_with_de else "casadi"
+        self._models: dict = {}
+        self.builds = 0
+
+    def model(self, basis: SplineBasis, num_observations: int, objective) -> CasadiTrajectory:
+        padded = PAD * max(1, math.ceil(num_observations / PAD))
+        key = (basis.horizon, padded, _objective_kind(objective))
+        if key not in self._models:
+            self._models[key] = CasadiTrajectory(basis, padded, key[2], self.max_iter)
+            self.builds += 1
+        return self._models[key]
+
+    def plan(self, scorer: TrajectoryScorer, rng: np.random.Generator) -> PlanResult:
+        t0 = time.perf_counter()
+        problem, basis = scorer.problem, scorer.basis
+        n = problem.horizon
+        candidates, nfev, failures = [], 0, {}
+        de_result = None
+        if self.seed_with_de:
+            de_result = self.de.plan(scorer, rng)
+            nfev += de_result.nfev
+            population = self.de.last_population
+            candidates.append(de_result.via_points)
+            candidates += [p for p in population[1:self.starts]]
+        bounds = problem.search_bounds()  # (n, 2, 2)
+        lo, hi = bounds[..., 0].reshape(-1), bounds[..., 1].reshape(-1)
+        missing = self.starts - len(candidates)
+        if missing > 0:
+            sobol = qmc.Sobol(2 * n, scramble=True, rng=rng).random_base2(max(math.ceil(math.log2(missing)), 0))[:missing]
+            candidates += list((lo + sobol * (hi - lo)).reshape(-1, n, 2))
+        starts = np.array(candidates[: self.starts])
+        model = self.model(basis, scorer.posterior.num_observations, scorer.objective)
+        params = model.parameters(scorer)
+        glo = np.concatenate([[-np.inf, -np.inf], np.zeros(2 * 2 * model.num_checks)])
+        ghi = np.concatenate([[0.0, 0.0], np.full(2 * 2 * model.num_checks, np.inf)])
+        solutions = []
+        for start in starts:
+            try:
+                sol = model.solver(x0=start.reshape(-1), p=params, lbx=lo, ubx=hi, lbg=glo, ubg=ghi)
+                status = model.solver.stats()["return_status"]
+                x = np.asarray(sol["x"]).reshape(n, 2)
+                if not np.all(np.isfinite(x)):
+                    status = "NaN in the solution"
+                else:
+                    solutions.append(np.clip(x, bounds[..., 0], bounds[..., 1]))
+            except Exception as err:  # a solver crash loses this start only
+                status = f"{type(err).__name__}"
+            if status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+                failures[status] = failures.get(status, 0) + 1
+        pool = np.concatenate([starts, np.array(solutions).reshape(-1, n, 2)]) if solutions else starts
+        scores = scorer.score(pool)
+        nfev += len(pool)
+        message = f"{self.name}: {len(solutions)} of {len(starts)} starts solved"
+        if failures:
+            message += "; " + ", ".join(f"{k} x{v}" for k, v in sorted(failures.items()))
+        if scores.feasible.any():
+            best = int(np.argmax(np.where(scores.feasible, scores.values, -np.inf)))
+            via_points, score, feasible = pool[best], float(scores.values[best]), True
+            if de_result is not None and de_result.feasible and de_result.score >= score:
+                via_points, score = de_result.via_points, de_result.score
+                message += "; DE's plan kept"
+        elif de_result is not None and de_result.feasible:
+            via_points, score, feasible = de_result.via_points, de_result.score, True
+        else:
+            via_points = straight_plan(problem, pool[0][0])
+            fallback = scorer.score(via_points[None])
+            score, feasible = float(fallback.values[0]), bool(fallback.feasible[0])
+            message += "; fallback: no feasible start or solution, straight line"
+        control = basis.control_points(problem.start, via_points)
+        segment = np.clip(basis.sample_segment(control, 0, self.segment_samples),
+                          problem.domain[:, 0], problem.domain[:, 1])
+        return PlanResult(via_points=np.asarray(via_points), first_segment=segment, score=score,
+                          feasible=feasible, nfev=nfev, time_s=time.perf_counter() - t0,
+                          message=message)

@@ -1,0 +1,113 @@
+"""The CasADi/IPOPT planner: the same objective as the numpy scorer, feasible plans, never
+worse than DE when seeded from it, and solver failures that never escape."""
+
+import numpy as np
+import pytest
+
+from planners import (CasadiPlanner, DEPlanner, GPHyperparameters, GPPosterior, ObjectiveState,
+                      PlanningProblem, SplineBasis, TrajectoryScorer, make_objective)
+from planners.casadi_planner import PAD
+from planners.paths import FEASIBILITY_TOLERANCE, constraint_violation
+
+DOMAIN = np.array([[0.0, 20.0], [0.0, 20.0]])
+OBJECTIVES = ("aefe", "efe", "ei", "ucb", "mi", "var")
+
+
+def posterior(n=25, seed=0):
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(0.0, 20.0, (n, 2))
+    y = np.exp(-0.5 * np.sum((x - [5.0, 6.0]) ** 2, axis=1) / 2.5**2) + 0.1 * rng.normal(size=n)
+    return GPPosterior.from_data(DOMAIN, x, y, GPHyperparameters((0.2, 0.3), 0.02))
+
+
+def scorer_for(objective, post=None, start=(10.0, 10.0), traveled=60.0):
+    post = post or posterior()
+    problem = PlanningProblem(DOMAIN, np.array(start), traveled, 200.0)
+    state = ObjectiveState(post.best_observed_value, problem.progress)
+    return TrajectoryScorer(post, make_objective(objective), state, problem, SplineBasis(3))
+
+
+def feasible_plans(scorer, count, seed=1):
+    rng = np.random.default_rng(seed)
+    bounds = scorer.problem.search_bounds()
+    plans = rng.uniform(bounds[..., 0], bounds[..., 1], size=(40 * count, 3, 2))
+    return plans[scorer.score(plans).feasible][:count]
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return CasadiPlanner(starts=4, seed_with_de=True)
+
+
+@pytest.mark.parametrize("objective", OBJECTIVES)
+def test_symbolic_objective_equals_the_numpy_score(planner, objective):
+    scorer = scorer_for(objective)
+    model = planner.model(scorer.basis, scorer.posterior.num_observations, scorer.objective)
+    params = model.parameters(scorer)
+    plans = feasible_plans(scorer, 12)
+    assert len(plans) >= 8
+    symbolic = np.array([model.objective(v, params) for v in plans])
+    np.testing.assert_allclose(symbolic, scorer.score(plans).values, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("objective", ("aefe", "ei", "mi"))
+def test_symbolic_gradient_matches_central_differences_of_the_numpy_score(planner, objective):
+    scorer = scorer_for(objective)
+    model = planner.model(scorer.basis, scorer.posterior.num_observations, scorer.objective)
+    params = model.parameters(scorer)
+    h = 1e-6
+    for plan in feasible_plans(scorer, 3, seed=2):
+        gradient = model.gradient(plan, params)
+        numeric = np.zeros_like(plan)
+        for index in np.ndindex(plan.shape):
+            up, down = plan.copy(), plan.copy()
+            up[index] += h
+            down[index] -= h
+            numeric[index] = (scorer.score(up[None]).values[0] - scorer.score(down[None]).values[0]) / (2 * h)
+        np.testing.assert_allclose(gradient, numeric, rtol=1e-4, atol=1e-6)
+
+
+@pytest.mark.parametrize("seeded", (False, True))
+@pytest.mark.parametrize("state", ({"start": (10.0, 10.0), "traveled": 60.0},
+                                   {"start": (0.5, 19.5), "traveled": 190.0}))
+def test_plans_satisfy_every_constraint_by_the_numpy_path_code(seeded, state):
+    scorer = scorer_for("aefe", **state)
+    result = CasadiPlanner(starts=4, seed_with_de=seeded).plan(scorer, np.random.default_rng(0))
+    control = scorer.basis.control_points(scorer.problem.start, result.via_points)
+    violation, _ = constraint_violation(scorer.problem, scorer.basis, control)
+    assert result.feasible and violation <= FEASIBILITY_TOLERANCE, result.message
+    assert result.score == pytest.approx(scorer.score(result.via_points[None]).values[0], abs=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_de_plus_casadi_never_scores_below_de_on_the_same_state(seed):
+    scorer = scorer_for("aefe", post=posterior(seed=seed))
+    de = DEPlanner().plan(scorer, np.random.default_rng(seed))
+    refined = CasadiPlanner(starts=4, seed_with_de=True).plan(scorer, np.random.default_rng(seed))
+    assert refined.score >= de.score - 1e-12
+
+
+def test_the_nlp_is_built_once_per_padded_size(planner):
+    fresh = CasadiPlanner(starts=2)
+    for n in (5, 9, PAD):  # one padded size
+        fresh.plan(scorer_for("mi", post=posterior(n)), np.random.default_rng(n))
+    assert fresh.builds == 1
+    fresh.plan(scorer_for("mi", post=posterior(PAD + 1)), np.random.default_rng(0))
+    assert fresh.builds == 2
+
+
+def test_solver_failures_never_escape_and_are_recorded():
+    scorer = scorer_for("efe")
+    starved = CasadiPlanner(starts=3, max_iter=1)
+    result = starved.plan(scorer, np.random.default_rng(0))
+    assert result.feasible and "Maximum_Iterations_Exceeded" in result.message
+
+    broken = CasadiPlanner(starts=3)
+    model = broken.model(scorer.basis, scorer.posterior.num_observations, scorer.objective)
+
+    def crash(**kwargs):
+        raise RuntimeError("solver crashed")
+
+    model.solver = crash  # every start fails: the best feasible start (or the fallback) wins
+    result = broken.plan(scorer, np.random.default_rng(0))
+    assert result.feasible and "RuntimeError x3" in result.message
