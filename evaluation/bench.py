@@ -1,6 +1,7 @@
 """``rover-ipp bench``: speed figures as JSON, medians of repeats.
 
 * ``de_plan_cycle``: one DE plan (390 scored paths, paper settings) at N observations;
+* ``casadi_plan_cycle``: one ``de+casadi`` plan at N = 60 with 8 starts, and NLP builds;
 * ``fantasy_matmul``: the scoring's dominant product ``(P n, N) x (N, N)`` in GFLOP/s, beside a
   plain square numpy matmul on this machine;
 * ``gp_gradient``: the MAP loss + gradient, hand-written numpy against ``jax.jit(value_and_grad)``;
@@ -58,6 +59,27 @@ def bench_de_plan_cycle(sizes=(20, 60, 150, 500), repeats: int = 21) -> dict:
         out[str(n)] = {"median_s": float(np.median(times)), "p90_s": float(np.percentile(times, 90)),
                        "scored_paths": planner.plan(scorer, rng).nfev}
     return out
+
+
+def bench_casadi_plan_cycle(num_observations: int = 60, starts: int = 8, repeats: int = 9) -> dict:
+    """``de+casadi`` at N observations with ``starts`` starts; NLP builds counted."""
+    from planners import CasadiPlanner
+
+    field, posterior = _belief(num_observations)
+    problem = PlanningProblem(np.asarray(field.domain), np.array([10.0, 10.0]), 50.0, 200.0)
+    state = ObjectiveState(posterior.best_observed_value, problem.progress)
+    scorer = TrajectoryScorer(posterior, make_objective("aefe"), state, problem, SplineBasis(3))
+    planner, rng = CasadiPlanner(starts=starts, seed_with_de=True), np.random.default_rng(0)
+    t0 = time.perf_counter()
+    planner.plan(scorer, rng)  # builds the NLP for this padded size
+    first = time.perf_counter() - t0
+    results = [planner.plan(scorer, rng) for _ in range(repeats)]
+    de = [DEPlanner().plan(scorer, np.random.default_rng(k)).score for k in range(repeats)]
+    return {"num_observations": num_observations, "starts": starts,
+            "median_s": float(np.median([r.time_s for r in results])),
+            "p90_s": float(np.percentile([r.time_s for r in results], 90)),
+            "first_call_with_build_s": first, "nlp_builds": planner.builds,
+            "median_score_ratio_to_de": float(np.median([r.score for r in results]) / np.median(de))}
 
 
 def bench_fantasy_matmul(sizes=(60, 500), queries: int = 90, repeats: int = 201) -> dict:
@@ -153,6 +175,7 @@ def bench_rendering(frames: int = 20, width: int = 640, height: int = 480) -> di
 def run_benchmarks(include_sweep: bool = True) -> dict:
     results = {
         "de_plan_cycle": bench_de_plan_cycle(),
+        "casadi_plan_cycle": bench_casadi_plan_cycle(),
         "fantasy_matmul": bench_fantasy_matmul(),
         "gp_gradient": bench_gp_gradient(),
         "kinematic_episode": bench_kinematic_episode(),

@@ -1,4 +1,4 @@
-"""The ``rover-ipp`` command line: run, sweep, plot, bench, demo.
+"""The ``rover-ipp`` command line: run, sweep, plot, compare-planners, bench, demo.
 
 Bad input ends with one line on stderr saying what is wrong and what is allowed, and exit
 status 2, before anything is written.
@@ -101,6 +101,14 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     bench.add_argument("--skip-sweep", action="store_true", help="leave out the 7 x 20 sweep (minutes)")
 
+    compare = sub.add_parser("compare-planners", help="DE, casadi and de+casadi on the identical "
+                             "beliefs of DE episodes' planning cycles")
+    compare.add_argument("--objectives", default="aefe,efe", help="comma list (default %(default)s)")
+    compare.add_argument("--seeds", type=int, default=5, help="seeds 0..S-1 (default %(default)s)")
+    compare.add_argument("--starts", type=int, default=8, help="CasADi starts (default %(default)s)")
+    compare.add_argument("--budget", type=float, default=EpisodeConfig().budget, help="travel budget B, m")
+    compare.add_argument("--out", type=Path, default=Path("results/compare"), help="output directory (default %(default)s)")
+
     demo = sub.add_parser("demo", help="one aEFE episode with its figure and results JSON")
     demo.add_argument("--out", type=Path, default=Path("results/demo"), help="output directory (default %(default)s)")
     demo.add_argument("--seed", type=int, default=0, help="episode seed (default %(default)s)")
@@ -181,6 +189,42 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+def _cmd_compare(args) -> int:
+    from .compare import replay_cycles, summarise, summary_table
+
+    names = [o.strip() for o in args.objectives.split(",")]
+    allowed = [m for m in METHODS if m != "coverage"]
+    for name in names:
+        if name not in allowed:
+            raise ConfigError(f"unknown objective {name!r} for compare-planners; allowed: {', '.join(allowed)}")
+    if args.seeds < 1 or args.starts < 1:
+        raise ConfigError("--seeds and --starts must be >= 1")
+    configs = [EpisodeConfig(objective=n, seed=s, budget=args.budget).validate() for n in names for s in range(args.seeds)]
+    out = ensure_writable_dir(args.out)
+    every = []
+    for config in configs:
+        path = out / f"replay_{config.objective}_seed{config.seed:03d}.json"
+        data = read_json(path)
+        if data is None or data.get("config") != config.to_dict():
+            data = {"config": config.to_dict(), "cycles": replay_cycles(config, starts=args.starts)}
+            write_json_atomic(path, data)
+        every += data["cycles"]
+        print(f"{path.name}: {len(data['cycles'])} cycles")
+    summary = summarise(every)
+    write_json_atomic(out / "summary.json", summary)
+    table = summary_table(summary)
+    (out / "summary.md").write_text(table)
+    print(table, end="")
+    return 0
+
+
+def read_json(path: Path):
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+
+
 def _cmd_demo(args) -> int:
     from .episode import run_episode
     from .plots import run_figure
@@ -197,7 +241,8 @@ def _cmd_demo(args) -> int:
     return 0
 
 
-COMMANDS = {"run": _cmd_run, "sweep": _cmd_sweep, "plot": _cmd_plot, "bench": _cmd_bench, "demo": _cmd_demo}
+COMMANDS = {"run": _cmd_run, "sweep": _cmd_sweep, "plot": _cmd_plot, "bench": _cmd_bench,
+            "compare-planners": _cmd_compare, "demo": _cmd_demo}
 
 
 def main(argv=None) -> int:

@@ -35,12 +35,14 @@ def episode_seeds(seed: int) -> tuple[int, np.random.Generator]:
     return int(world_seq.generate_state(1)[0]), np.random.default_rng(planner_seq)
 
 
-def run_episode(config: EpisodeConfig, progress=None) -> dict:
+def run_episode(config: EpisodeConfig, progress=None, on_cycle=None) -> dict:
     """Run one episode and return its results (JSON-ready).
 
     Args:
         config: the settings (validated here).
         progress: optional callable ``progress(traveled_m, budget_m)`` after each step.
+        on_cycle: optional callable ``on_cycle(scorer, plan)`` after each planning cycle, with
+            the cycle's scorer (belief, pose, budget) and the plan that will be executed.
     """
     config.validate()
     t_start = time.perf_counter()
@@ -87,7 +89,10 @@ def run_episode(config: EpisodeConfig, progress=None) -> dict:
             config.horizon, config.min_segment_length,
         )
         state = ObjectiveState(posterior.best_observed_value, problem.progress, config.sensor_noise_std)
-        plan = planner.plan(TrajectoryScorer(posterior, objective, state, problem, basis), planner_rng)
+        scorer = TrajectoryScorer(posterior, objective, state, problem, basis)
+        plan = planner.plan(scorer, planner_rng)
+        if on_cycle is not None:
+            on_cycle(scorer, plan)
         timestep = env.step(plan.first_segment)
         obs = timestep.observation
         plan_times.append(plan.time_s)

@@ -2,7 +2,8 @@
 
 * :func:`comparison_figure`: RMSE and simple regret against path length, mean +- SEM over
   seeds, one line per method (the paper's Figure 4);
-* :func:`final_table`: final values per method as markdown;
+* :func:`final_table`: final values per method as markdown (with the mean total planning time
+  of a run);
 * :func:`run_figure`: one run like the paper's Figure 2 (truth, posterior mean, posterior std
   with the path, the objective map, the sample order, the error curves).
 """
@@ -90,15 +91,16 @@ def comparison_figure(results: list[dict], path: Path) -> Path:
 
 def final_table(results: list[dict]) -> str:
     """Markdown: final RMSE, simple regret (mean +- SEM), samples and path length per method."""
-    rows = ["| method | runs | final RMSE | final simple regret | samples | path length [m] |",
-            "|---|---|---|---|---|---|"]
+    rows = ["| method | runs | final RMSE | final simple regret | samples | path length [m] | planning time [s] |",
+            "|---|---|---|---|---|---|---|"]
     for label, runs in group_runs(results).items():
         rm, rs = mean_sem(np.array([r["metrics"]["rmse"][-1] for r in runs]))
         gm, gs = mean_sem(np.array([r["metrics"]["simple_regret"][-1] for r in runs]))
         samples = np.mean([len(r["samples"]) for r in runs])
         length = np.mean([r["path_length"] for r in runs])
+        planning = np.mean([sum(r["plan_times_s"]) for r in runs])
         rows.append(f"| {label} | {len(runs)} | {rm:.3f} ± {rs:.3f} | {gm:.3f} ± {gs:.3f} "
-                    f"| {samples:.0f} | {length:.1f} |")
+                    f"| {samples:.0f} | {length:.1f} | {planning:.1f} |")
     return "\n".join(rows) + "\n"
 
 

@@ -91,7 +91,7 @@ class CasadiTrajectory:
     budget, ``L_max``, ``delta``, objective parameters ``(3,)``.
     """
 
-    def __init__(self, basis: SplineBasis, padded: int, kind: str, max_iter: int = 15):
+    def __init__(self, basis: SplineBasis, padded: int, kind: str, max_iter: int = 4):
         n, m = basis.horizon, padded
         self.basis, self.padded, self.kind = basis, m, kind
         x = ca.MX.sym("x", 2 * n)  # [V_1x, V_1y, V_2x, ...], the DE planner's flat layout
@@ -135,9 +135,9 @@ class CasadiTrajectory:
         exact = ca.sum1(scores / ca.fmax(lengths, delta))
         smooth_floor = 0.5 * (lengths + delta + ca.sqrt((lengths - delta) ** 2 + SMOOTH_FLOOR_EPS**2))
         smooth = ca.sum1(scores / smooth_floor)
-        g = ca.vertcat(lengths[0] - l_max, ca.sum1(lengths) - remaining,
-                       ca.vec(checks - ca.repmat(lo.T, checks.shape[0], 1)),
-                       ca.vec(ca.repmat(hi.T, checks.shape[0], 1) - checks))
+        # g: dl_1 - L_max <= 0, sum dl - (B - l) <= 0, and the domain-check points' x then y
+        # coordinates between the domain's bounds (two-sided rows, bounds set per cycle).
+        g = ca.vertcat(lengths[0] - l_max, ca.sum1(lengths) - remaining, ca.vec(checks))
         self.num_constraints = g.shape[0]
         self.num_checks = checks.shape[0]
         self.objective_function = ca.Function("J", [x, p], [exact, smooth])
@@ -223,9 +223,12 @@ class CasadiTrajectory:
 class CasadiPlanner:
     """Multi-start IPOPT refinement of the via-points; ``seed_with_de`` makes it ``de+casadi``.
 
-    IPOPT runs at most ``max_iter`` iterations a start (a refinement, not always to
-    convergence: from DE's plan the objective climbs for about 40 iterations on this
-    non-convex landscape; 15 keep a cycle short).
+    IPOPT (exact Hessian) runs at most ``max_iter`` iterations a start: a refinement, not
+    always to convergence. From DE's plan the objective keeps climbing for about 40 iterations
+    on this non-convex landscape. At N = 60 with 8 starts, 4 iterations a start take about
+    80 ms a cycle on the 2-core machine (each iteration about 2 ms, most of it IPOPT's own
+    work and the Hessian); 15 iterations find 1.5-1.9 x DE's J on four test states, at 2.5
+    times the time.
 
     Starts: for ``de+casadi``, DE's plan and the best members of DE's last population; then
     scrambled-Sobol points in the search box, up to ``starts`` in all. Each start and each
@@ -236,7 +239,7 @@ class CasadiPlanner:
     """
 
     def __init__(self, starts: int = 8, seed_with_de: bool = False, de_planner: DEPlanner | None = None,
-                 segment_samples: int = 32, max_iter: int = 15):
+                 segment_samples: int = 32, max_iter: int = 4):
         self.starts = starts
         self.max_iter = max_iter
         self.seed_with_de = seed_with_de
@@ -275,8 +278,9 @@ class CasadiPlanner:
         starts = np.array(candidates[: self.starts])
         model = self.model(basis, scorer.posterior.num_observations, scorer.objective)
         params = model.parameters(scorer)
-        glo = np.concatenate([[-np.inf, -np.inf], np.zeros(2 * 2 * model.num_checks)])
-        ghi = np.concatenate([[0.0, 0.0], np.full(2 * 2 * model.num_checks, np.inf)])
+        checks = model.num_checks
+        glo = np.concatenate([[-np.inf, -np.inf], np.repeat(problem.domain[:, 0], checks)])
+        ghi = np.concatenate([[0.0, 0.0], np.repeat(problem.domain[:, 1], checks)])
         solutions = []
         for start in starts:
             try:

@@ -111,3 +111,28 @@ def test_solver_failures_never_escape_and_are_recorded():
     model.solver = crash  # every start fails: the best feasible start (or the fallback) wins
     result = broken.plan(scorer, np.random.default_rng(0))
     assert result.feasible and "RuntimeError x3" in result.message
+
+
+def test_replay_runs_every_planner_on_the_de_episodes_own_cycles():
+    from evaluation.compare import replay_cycles, summarise
+    from evaluation.config import EpisodeConfig
+    from evaluation.episode import run_episode
+
+    config = EpisodeConfig(objective="aefe", seed=4, budget=12.0)
+    records = replay_cycles(config, starts=2)
+    episode = run_episode(config)  # the replay must not perturb the DE episode
+    assert [r["de"]["score"] for r in records] == [p["score"] for p in episode["plans"]]
+    assert all(r["casadi"]["feasible"] and r["de+casadi"]["feasible"] for r in records)
+    summary = summarise(records)
+    assert summary["cycles"] == len(episode["plans"])
+    de = np.array([r["de"]["score"] for r in records])
+    wins = np.mean(np.array([r["de+casadi"]["score"] for r in records]) > de + 1e-12)
+    assert summary["de+casadi"]["wins_over_de"] == pytest.approx(wins)
+
+
+def test_compare_planners_rejects_coverage_with_exit_2(tmp_path, capsys):
+    from evaluation.cli import main
+
+    assert main(["compare-planners", "--objectives", "coverage", "--out", str(tmp_path / "c")]) == 2
+    assert "allowed: aefe" in capsys.readouterr().err
+    assert not (tmp_path / "c").exists()

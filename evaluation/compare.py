@@ -1,0 +1,80 @@
+"""DE against CasADi on identical beliefs: replay the planning cycles of DE episodes.
+
+Each DE episode runs as usual; at every cycle, ``casadi`` and ``de+casadi`` plan from the very
+same scorer (belief, pose, remaining budget), each with its own generator seeded from the
+episode seed and the cycle. Every plan is scored by the shared numpy scorer. The episode then
+executes DE's plan, so all planners always see the states DE reached.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planners import CasadiPlanner
+
+from .config import EpisodeConfig
+from .episode import run_episode
+
+CHALLENGERS = ("casadi", "de+casadi")
+
+
+def replay_cycles(config: EpisodeConfig, starts: int = 8) -> list[dict]:
+    """One record per planning cycle of the DE episode ``config``."""
+    if config.planner != "de" or config.objective == "coverage":
+        raise ValueError("replay needs a DE episode with a scored objective")
+    planners = {"casadi": CasadiPlanner(starts=starts), "de+casadi": CasadiPlanner(starts=starts, seed_with_de=True)}
+    records = []
+
+    def on_cycle(scorer, plan):
+        cycle = len(records)
+        record = {"cycle": cycle, "num_observations": scorer.posterior.num_observations,
+                  "traveled": scorer.problem.traveled,
+                  "de": {"score": plan.score, "feasible": plan.feasible, "time_s": plan.time_s, "nfev": plan.nfev}}
+        for name, planner in planners.items():
+            rng = np.random.default_rng([config.seed, cycle, CHALLENGERS.index(name)])
+            result = planner.plan(scorer, rng)
+            record[name] = {"score": result.score, "feasible": result.feasible, "time_s": result.time_s,
+                            "nfev": result.nfev, "message": result.message}
+        records.append(record)
+
+    run_episode(config, on_cycle=on_cycle)
+    return records
+
+
+def summarise(records: list[dict]) -> dict:
+    """J ratios to DE, win rates and planning times over all cycles whose DE score is > 0.
+
+    (J can be negative, so ratios are taken where DE's J is positive; wins use all cycles.)
+    """
+    out = {"cycles": len(records)}
+    de = np.array([r["de"]["score"] for r in records])
+    for name in ("de", *CHALLENGERS):
+        times = np.array([r[name]["time_s"] for r in records])
+        entry = {"time_median_s": float(np.median(times)), "time_p90_s": float(np.percentile(times, 90)),
+                 "feasible": float(np.mean([r[name]["feasible"] for r in records]))}
+        if name != "de":
+            score = np.array([r[name]["score"] for r in records])
+            positive = de > 0
+            ratio = score[positive] / de[positive]
+            entry.update({
+                "ratio_to_de_quartiles": [float(q) for q in np.percentile(ratio, [25, 50, 75])] if ratio.size else None,
+                "wins_over_de": float(np.mean(score > de + 1e-12)),
+                "ties_with_de": float(np.mean(np.abs(score - de) <= 1e-12)),
+            })
+        out[name] = entry
+    return out
+
+
+def summary_table(summary: dict) -> str:
+    rows = ["| planner | J / J(DE), quartiles | beats DE | ties | feasible | time median | time p90 |",
+            "|---|---|---|---|---|---|---|"]
+    for name in ("de", *CHALLENGERS):
+        e = summary[name]
+        if name == "de":
+            rows.append(f"| de | 1 | - | - | {e['feasible']:.0%} | {e['time_median_s']*1e3:.0f} ms | {e['time_p90_s']*1e3:.0f} ms |")
+            continue
+        q = e["ratio_to_de_quartiles"]
+        quart = " / ".join(f"{v:.2f}" for v in q) if q else "n/a"
+        rows.append(f"| {name} | {quart} | {e['wins_over_de']:.0%} | {e['ties_with_de']:.0%} | {e['feasible']:.0%} "
+                    f"| {e['time_median_s']*1e3:.0f} ms | {e['time_p90_s']*1e3:.0f} ms |")
+    return "\n".join(rows) + "\n"
