@@ -17,7 +17,8 @@ size and objective kind, not per cycle (:attr:`CasadiPlanner.builds` counts).
 ``max(dl, delta)``: the NLP uses the smooth ``0.5 (dl + delta + sqrt((dl - delta)^2 + eps^2))``
 with eps = 1 cm (at most 5 mm above the true max, equal away from the kink), so IPOPT sees
 continuous second derivatives; :meth:`CasadiTrajectory.objective` with ``smooth=False`` is the
-exact floor, equal to the numpy score. Whatever the NLP uses, every plan is finally scored and
+exact floor, equal to the numpy score. The NLP enforces the domain at 3 of the 12 check points
+of each segment; candidates that graze the edge in between are caught by the numpy check. Whatever the NLP uses, every plan is finally scored and
 checked by the shared numpy scorer: the planner returns the best plan that scorer calls
 feasible, and never an infeasible one.
 """
@@ -41,6 +42,7 @@ from .trajectory import TrajectoryScorer
 PAD = 32
 FAR = 1e3  # padded inputs, in lengthscale units: exp(-0.5 * FAR^2) == 0
 SMOOTH_FLOOR_EPS = 0.01  # m
+NLP_CHECK_STRIDE = 4  # the NLP checks the domain at s = 1/3, 2/3, 1 of each segment
 
 
 def _objective_kind(objective) -> str:
@@ -106,7 +108,11 @@ class CasadiTrajectory:
 
         control = ca.vertcat(start.T, V)  # (n + 1, 2)
         lengths = self._segment_lengths(control)
-        checks = ca.mtimes(ca.DM(basis.domain_check_basis), control)  # (n S, 2)
+        # The NLP keeps every NLP_CHECK_STRIDE-th domain-check point (each segment's end among
+        # them): fewer constraint rows make each IPOPT iteration cheaper (74 against 80 ms a
+        # cycle). The numpy check of every candidate uses all of them.
+        rows = np.arange(NLP_CHECK_STRIDE - 1, basis.domain_check_basis.shape[0], NLP_CHECK_STRIDE)
+        checks = ca.mtimes(ca.DM(basis.domain_check_basis[rows]), control)
 
         # GP fantasy path
         scale = inv_ls.T / (hi - lo).T

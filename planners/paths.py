@@ -134,18 +134,6 @@ class SplineBasis:
             basis[i] += ((s**3 - s) / 6.0)[:, None] * g[i + 1]
         return basis
 
-    def derivative_basis(self, params: np.ndarray) -> np.ndarray:
-        """``(n, S, n + 1)``: rows mapping control points to ``x'(i, s)`` (per unit ``s``)."""
-        s = np.asarray(params, dtype=float)
-        n, g = self.horizon, self.second_derivative_map
-        basis = np.zeros((n, len(s), n + 1))
-        for i in range(n):
-            basis[i, :, i] -= 1.0
-            basis[i, :, i + 1] += 1.0
-            basis[i] -= ((3.0 * (1.0 - s) ** 2 - 1.0) / 6.0)[:, None] * g[i]
-            basis[i] += ((3.0 * s**2 - 1.0) / 6.0)[:, None] * g[i + 1]
-        return basis
-
     @cached_property
     def velocity_coefficient_basis(self) -> np.ndarray:
         """``(n * 3, n + 1)``: rows giving ``b_0, b_1, b_2`` of ``x'(i, s) = b_0 + b_1 s + b_2 s^2``.
