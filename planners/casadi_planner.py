@@ -18,7 +18,10 @@ size and objective kind, not per cycle (:attr:`CasadiPlanner.builds` counts).
 with eps = 1 cm (at most 5 mm above the true max, equal away from the kink), so IPOPT sees
 continuous second derivatives; :meth:`CasadiTrajectory.objective` with ``smooth=False`` is the
 exact floor, equal to the numpy score. The NLP enforces the domain at 3 of the 12 check points
-of each segment; candidates that graze the edge in between are caught by the numpy check. Whatever the NLP uses, every plan is finally scored and
+of each segment; candidates that graze the edge in between are caught by the numpy check. In
+the NLP, the quadrature's split points are parameters, computed (as numpy does) at each
+solve's start: they only place the quadrature nodes, and leaving the grid search out of the
+graph makes the Hessian several times cheaper (65 against 75 ms a cycle). Whatever the NLP uses, every plan is finally scored and
 checked by the shared numpy scorer: the planner returns the best plan that scorer calls
 feasible, and never an infeasible one.
 """
@@ -148,23 +151,46 @@ class CasadiTrajectory:
         self.num_checks = checks.shape[0]
         self.objective_function = ca.Function("J", [x, p], [exact, smooth])
         self.gradient_function = ca.Function("dJ", [x, p], [ca.gradient(exact, x)])
-        self.solver = ca.nlpsol("plan", "ipopt", {"x": x, "p": p, "f": -smooth, "g": g}, {
+
+        # The NLP: the same J and g, but the quadrature's split points are parameters, set from
+        # the start of each solve. They only place the quadrature nodes (the integral does not
+        # depend on them), and without the grid search in the graph the Hessian is far cheaper.
+        self.num_params = p.shape[0]
+        p_nlp = ca.MX.sym("p_nlp", self.num_params + 2 * n)
+        splits = ca.reshape(p_nlp[self.num_params:], 2, n).T
+        terms = ca.Function("terms", [x, p], [scores])
+        fixed_lengths = self._segment_lengths(ca.vertcat(start.T, V), splits)
+        fixed_lengths = ca.Function("lengths", [x, p, p_nlp], [fixed_lengths])(x, p_nlp[:self.num_params], p_nlp)
+        nlp_scores = terms(x, p_nlp[:self.num_params])
+        delta_nlp = p_nlp[self.num_params - 3 - 1]
+        floor = 0.5 * (fixed_lengths + delta_nlp + ca.sqrt((fixed_lengths - delta_nlp) ** 2 + SMOOTH_FLOOR_EPS**2))
+        rest = ca.Function("rest", [x, p], [checks, limits])(x, p_nlp[:self.num_params])
+        checks_nlp, limits_nlp = rest[0], rest[1]
+        g_nlp = ca.vertcat(fixed_lengths[0] - limits_nlp[1], ca.sum1(fixed_lengths) - limits_nlp[0], ca.vec(checks_nlp))
+        self.solver = ca.nlpsol("plan", "ipopt", {"x": x, "p": p_nlp, "f": -ca.sum1(nlp_scores / floor), "g": g_nlp}, {
             "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.max_iter": max_iter, "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4,
             "error_on_fail": False, "expand": True,
         })
 
-    def _segment_lengths(self, control):
-        """Arc lengths by the numpy rule (:meth:`SplineBasis.segment_lengths`), symbolically."""
+    def _segment_lengths(self, control, splits=None):
+        """Arc lengths by the numpy rule (:meth:`SplineBasis.segment_lengths`), symbolically.
+
+        With ``splits (n, 2)`` given, the graded rule's split points are those numbers instead
+        of the grid search and Newton step (the NLP's cheaper form, see the class docstring).
+        """
         basis = self.basis
         coefficients = ca.mtimes(ca.DM(basis.velocity_coefficient_basis), control)  # (3n, 2)
         grid = basis.slowest_point_grid
-        d, w = basis.graded_distances, basis.graded_weights
         lengths = []
         for i in range(basis.horizon):
             b0, b1, b2 = (coefficients[3 * i + k, :] for k in range(3))
             c = [ca.dot(b0, b0), 2 * ca.dot(b0, b1), ca.dot(b1, b1) + 2 * ca.dot(b0, b2),
                  2 * ca.dot(b1, b2), ca.dot(b2, b2)]
+            if splits is not None:
+                s1, s2 = splits[i, 0], splits[i, 1]
+                lengths.append(self._graded_integral(c, s1, s2))
+                continue
             q = [sum(c[k] * s**k for k in range(5)) for s in grid]
             best1, s1, best2, s2 = ca.inf, 0.0, ca.inf, 0.0
             for k, s in enumerate(grid):
@@ -186,14 +212,19 @@ class CasadiTrajectory:
                     s = ca.fmin(ca.fmax(s - slope / (ca.fabs(curvature) + 1e-300), 0.0), 1.0)
                 pts.append(s)
             s1, s2 = ca.fmin(pts[0], pts[1]), ca.fmax(pts[0], pts[1])
-            half = 0.5 * (s2 - s1)
-            total = 0
-            for origin, side, sign in ((s1, s1, -1.0), (s1, half, 1.0), (s2, half, -1.0), (s2, 1.0 - s2, 1.0)):
-                nodes = origin + sign * side * ca.DM(d)
-                speed2 = c[0] + nodes * (c[1] + nodes * (c[2] + nodes * (c[3] + nodes * c[4])))
-                total += side * ca.dot(ca.sqrt(ca.fmax(speed2, 0.0)), ca.DM(w))
-            lengths.append(total)
+            lengths.append(self._graded_integral(c, s1, s2))
         return ca.vertcat(*lengths)
+
+    def _graded_integral(self, c, s1, s2):
+        """The graded rule's four sides around the split points ``s1 <= s2``."""
+        d, w = ca.DM(self.basis.graded_distances), ca.DM(self.basis.graded_weights)
+        half = 0.5 * (s2 - s1)
+        total = 0
+        for origin, side, sign in ((s1, s1, -1.0), (s1, half, 1.0), (s2, half, -1.0), (s2, 1.0 - s2, 1.0)):
+            nodes = origin + sign * side * d
+            speed2 = c[0] + nodes * (c[1] + nodes * (c[2] + nodes * (c[3] + nodes * c[4])))
+            total += side * ca.dot(ca.sqrt(ca.fmax(speed2, 0.0)), w)
+        return total
 
     # ----------------------------------------------------------------------------------------
     def parameters(self, scorer: TrajectoryScorer) -> np.ndarray:
@@ -232,9 +263,7 @@ class CasadiPlanner:
     IPOPT (exact Hessian) runs at most ``max_iter`` iterations a start: a refinement, not
     always to convergence. From DE's plan the objective keeps climbing for about 40 iterations
     on this non-convex landscape. At N = 60 with 8 starts, 4 iterations a start take about
-    80 ms a cycle on the 2-core machine (each iteration about 2 ms, most of it IPOPT's own
-    work and the Hessian); 15 iterations find 1.5-1.9 x DE's J on four test states, at 2.5
-    times the time.
+    65 ms a cycle on the 2-core machine, most of it IPOPT's own work.
 
     Starts: for ``de+casadi``, DE's plan and the best members of DE's last population; then
     scrambled-Sobol points in the search box, up to ``starts`` in all. Each start and each
@@ -290,7 +319,10 @@ class CasadiPlanner:
         solutions = []
         for start in starts:
             try:
-                sol = model.solver(x0=start.reshape(-1), p=params, lbx=lo, ubx=hi, lbg=glo, ubg=ghi)
+                control = basis.control_points(problem.start, start)
+                splits = basis.slowest_points(basis.speed_polynomials(basis.velocity_coefficients(control)))
+                sol = model.solver(x0=start.reshape(-1), p=np.concatenate([params, splits.reshape(-1)]),
+                                   lbx=lo, ubx=hi, lbg=glo, ubg=ghi)
                 status = model.solver.stats()["return_status"]
                 x = np.asarray(sol["x"]).reshape(n, 2)
                 if not np.all(np.isfinite(x)):
