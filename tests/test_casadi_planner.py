@@ -136,3 +136,13 @@ def test_compare_planners_rejects_coverage_with_exit_2(tmp_path, capsys):
     assert main(["compare-planners", "--objectives", "coverage", "--out", str(tmp_path / "c")]) == 2
     assert "allowed: aefe" in capsys.readouterr().err
     assert not (tmp_path / "c").exists()
+
+
+@pytest.mark.parametrize("objective", OBJECTIVES)
+def test_every_objective_plans_with_every_planner(objective):
+    scorer = scorer_for(objective)
+    for planner in (DEPlanner(), CasadiPlanner(starts=2), CasadiPlanner(starts=2, seed_with_de=True)):
+        result = planner.plan(scorer, np.random.default_rng(0))
+        fresh = scorer.score(result.via_points[None])
+        assert result.feasible and bool(fresh.feasible[0])
+        assert result.score == pytest.approx(float(fresh.values[0]), abs=1e-12)
