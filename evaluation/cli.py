@@ -11,7 +11,7 @@ import os
 # One BLAS thread: faster for the small matrices of planning, and bit-identical results
 # whether a run happens here or in a sweep worker. Set before numpy loads.
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+    os.environ[_var] = "1"
 
 import argparse  # noqa: E402
 import json  # noqa: E402
@@ -22,7 +22,8 @@ from planners import METHODS, PLANNERS  # noqa: E402
 from rover_env import FieldError  # noqa: E402
 
 from .config import WORLDS, ConfigError, EpisodeConfig  # noqa: E402
-from .results_io import OutputError, ensure_writable_dir, read_result, result_files, write_json_atomic  # noqa: E402
+from .results_io import (OutputError, ensure_writable_dir, read_result, result_files,  # noqa: E402
+                         write_json_atomic, write_text_atomic)
 
 
 class UsageError(Exception):
@@ -168,7 +169,7 @@ def _cmd_plot(args) -> int:
     ensure_writable_dir(args.directory)
     figure = comparison_figure(results, args.directory / "comparison.png")
     table = final_table(results)
-    (args.directory / "comparison.md").write_text(table)
+    write_text_atomic(args.directory / "comparison.md", table)
     chosen = args.run or next((n for n, r in zip(names, results) if r["config"]["objective"] == "aefe"), names[0])
     single = run_figure(results[names.index(chosen)], args.directory / f"{chosen}.png")
     print(table, end="")
@@ -213,16 +214,18 @@ def _cmd_compare(args) -> int:
     summary = summarise(every)
     write_json_atomic(out / "summary.json", summary)
     table = summary_table(summary)
-    (out / "summary.md").write_text(table)
+    write_text_atomic(out / "summary.md", table)
     print(table, end="")
     return 0
 
 
 def read_json(path: Path):
+    """A JSON object from ``path``, or None if missing, partial or not an object."""
     try:
-        return json.loads(Path(path).read_text())
+        data = json.loads(Path(path).read_text())
     except (OSError, ValueError):
         return None
+    return data if isinstance(data, dict) else None
 
 
 def _cmd_demo(args) -> int:

@@ -27,15 +27,24 @@ def ensure_writable_dir(path: Path) -> Path:
 
 
 def write_json_atomic(path: Path, data) -> None:
-    """Write ``data`` to ``path`` so that readers see the old file or the whole new one."""
+    """Write ``data`` as JSON to ``path`` so that readers see the old file or the whole new one."""
+    write_text_atomic(path, json.dumps(data, indent=1, allow_nan=False))
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (temp file, fsync, rename); OutputError if it
+    cannot be written."""
     path = Path(path)
     temp = path.with_name(f"{path.name}{TEMP_MARKER}{os.getpid()}")
     try:
         with open(temp, "w") as handle:
-            json.dump(data, handle, indent=1, allow_nan=False)
+            handle.write(text)
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(temp, path)
+    except OSError as err:
+        temp.unlink(missing_ok=True)
+        raise OutputError(f"cannot write {path}: {err.strerror or err}") from None
     except BaseException:
         temp.unlink(missing_ok=True)
         raise

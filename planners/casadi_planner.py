@@ -265,7 +265,7 @@ class CasadiPlanner:
     on this non-convex landscape. At N = 60 with 8 starts, 4 iterations a start take about
     65 ms a cycle on the 2-core machine, most of it IPOPT's own work.
 
-    Starts: for ``de+casadi``, DE's plan and the best members of DE's last population; then
+    Starts: for ``de+casadi``, DE's plan and other members of DE's last population; then
     scrambled-Sobol points in the search box, up to ``starts`` in all. Each start and each
     IPOPT solution is scored by the numpy scorer; the best feasible one wins (with DE's plan
     among the candidates, ``de+casadi`` never scores below DE). IPOPT failures (iteration

@@ -4,7 +4,8 @@ Rows run along x at ``y = y_min + margin + k * spacing`` (``k = 0, 1, ...`` whil
 ``y_max - margin``), alternating direction, between ``x_min + margin`` and ``x_max - margin``
 (2 m margin, 1.5 m row spacing: 11 rows of 16 m on the default domain). The rover first drives
 from its start to the row corner nearest to it, then follows the rows; after the last row it
-turns back along the route. Each step advances ``min(L_max, B - l)`` metres along the route
+turns back along the rows, as often as the budget lasts (a domain narrower than two margins
+gets one row along its middle). Each step advances ``min(L_max, B - l)`` metres along the route
 and measures where it stops, so Coverage samples every 5 m of route (the same per-step cap as
 every other method); it uses no objective and no optimiser.
 """
@@ -24,6 +25,10 @@ def lawnmower_waypoints(domain: np.ndarray, margin: float = 2.0, spacing: float 
     """``(2 * rows, 2)`` row end points of the boustrophedon, metres."""
     (x0, x1), (y0, y1) = np.asarray(domain, dtype=float)
     rows = np.arange(y0 + margin, y1 - margin + 1e-9, spacing)
+    if len(rows) == 0:  # a domain narrower than two margins: one row along its middle
+        rows = np.array([0.5 * (y0 + y1)])
+    if x1 - x0 <= 2 * margin:
+        margin = 0.25 * (x1 - x0)
     points = []
     for k, y in enumerate(rows):
         xs = (x0 + margin, x1 - margin) if k % 2 == 0 else (x1 - margin, x0 + margin)
@@ -53,7 +58,8 @@ class CoveragePlanner:
         variants = [rows * [sx, sy] + [x0 + x1 if sx < 0 else 0.0, y0 + y1 if sy < 0 else 0.0]
                     for sx in (1, -1) for sy in (1, -1)]
         rows = min(variants, key=lambda r: float(np.linalg.norm(r[0] - start)))
-        return np.vstack([start, rows, rows[-2::-1], rows[1:]])  # there, back, there again
+        self._rows = rows
+        return np.vstack([start, rows])
 
     def plan(self, scorer: TrajectoryScorer, rng: np.random.Generator) -> PlanResult:
         t0 = time.perf_counter()
@@ -67,18 +73,32 @@ class CoveragePlanner:
         self._cursor += step
         return PlanResult(
             via_points=segment[[-1]].repeat(problem.horizon, axis=0),
-            first_segment=densify_polyline(segment, self.segment_samples),
+            first_segment=_as_waypoints(segment, self.segment_samples),
             score=float("nan"), feasible=True, nfev=0,
             time_s=time.perf_counter() - t0, message="lawnmower",
         )
 
     def _route_piece(self, a: float, b: float) -> np.ndarray:
+        cumulative = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(self._route, axis=0), axis=1))])
+        while cumulative[-1] < b and len(self._rows) > 1:  # past the last row: back along the rows
+            self._rows = self._rows[::-1]
+            self._route = np.vstack([self._route, self._rows[1:]])
+            cumulative = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(self._route, axis=0), axis=1))])
         route = self._route
-        cumulative = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(route, axis=0), axis=1))])
         b = min(b, cumulative[-1])
         inside = (cumulative > a) & (cumulative < b)
         ends = [np.array([np.interp(t, cumulative, route[:, d]) for d in range(2)]) for t in (a, b)]
         return np.vstack([ends[0], route[inside], ends[1]])
+
+
+def _as_waypoints(segment: np.ndarray, num: int) -> np.ndarray:
+    """``(num, 2)`` waypoints tracing ``segment``: every vertex kept when they fit, else points
+    equally spaced along it (only with a step longer than ~15 rows, where corners get cut)."""
+    if len(segment) <= num:
+        return densify_polyline(segment, num)
+    cumulative = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(segment, axis=0), axis=1))])
+    targets = np.linspace(0.0, cumulative[-1], num)
+    return np.stack([np.interp(targets, cumulative, segment[:, d]) for d in range(2)], axis=-1)
 
 
 __all__ = ["CoveragePlanner", "lawnmower_waypoints"]

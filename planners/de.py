@@ -12,7 +12,8 @@ from .paths import SplineBasis, straight_plan
 from .result import PlanResult
 from .trajectory import TrajectoryScorer
 
-# Any infeasible plan costs more than any feasible one: feasible costs are -J, |J| << 1e6.
+# Any infeasible plan costs more than any feasible one: feasible costs are -J, and with the
+# field standardised (unit variance) |J| stays below ~1e3.
 # (A violation within FEASIBILITY_TOLERANCE counts as feasible.)
 INFEASIBLE_COST = 1e6
 

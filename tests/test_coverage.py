@@ -33,3 +33,15 @@ def test_coverage_episode_drives_the_route_in_steps_of_l_max_and_samples_at_each
     # after the corner it runs along the first row, y = 2
     on_rows = stops[4:]
     assert np.all(np.isclose(on_rows[:, 1] % 1.5, 0.5) | np.isclose(on_rows[:, 0] % 16, 2.0))
+
+
+def test_coverage_keeps_going_past_the_route_and_on_a_small_domain(tmp_path):
+    import json
+
+    long = run_episode(EpisodeConfig(objective="coverage", seed=0, budget=600.0))
+    assert long["status"] == "completed" and abs(long["path_length"] - 600.0) < 1e-6
+    small = tmp_path / "small.json"
+    small.write_text(json.dumps({"domain": [[0, 3], [0, 3]], "bumps": [{"center": [1, 1], "sigma": 1, "height": 1}]}))
+    tiny = run_episode(EpisodeConfig(objective="coverage", seed=0, budget=20.0, field=str(small)))
+    assert tiny["status"] == "completed"
+    assert all(0 <= s["x"] <= 3 and 0 <= s["y"] <= 3 for s in tiny["samples"])
