@@ -22,8 +22,8 @@ from planners import METHODS, PLANNERS  # noqa: E402
 from rover_env import FieldError  # noqa: E402
 
 from .config import WORLDS, ConfigError, EpisodeConfig  # noqa: E402
-from .results_io import (OutputError, ensure_writable_dir, read_result, result_files,  # noqa: E402
-                         write_json_atomic, write_text_atomic)
+from .results_io import (OutputError, ensure_writable_dir, read_json_object, read_result,  # noqa: E402
+                         result_files, write_json_atomic, write_text_atomic)
 
 
 class UsageError(Exception):
@@ -205,7 +205,7 @@ def _cmd_compare(args) -> int:
     every = []
     for config in configs:
         path = out / f"replay_{config.objective}_seed{config.seed:03d}.json"
-        data = read_json(path)
+        data = read_json_object(path)
         if data is None or data.get("config") != config.to_dict():
             data = {"config": config.to_dict(), "cycles": replay_cycles(config, starts=args.starts)}
             write_json_atomic(path, data)
@@ -217,15 +217,6 @@ def _cmd_compare(args) -> int:
     write_text_atomic(out / "summary.md", table)
     print(table, end="")
     return 0
-
-
-def read_json(path: Path):
-    """A JSON object from ``path``, or None if missing, partial or not an object."""
-    try:
-        data = json.loads(Path(path).read_text())
-    except (OSError, ValueError):
-        return None
-    return data if isinstance(data, dict) else None
 
 
 def _cmd_demo(args) -> int:

@@ -50,13 +50,19 @@ def write_text_atomic(path: Path, text: str) -> None:
         raise
 
 
-def read_result(path: Path) -> dict | None:
-    """A results dict, or None if the file is missing, partial or not a result."""
+def read_json_object(path: Path) -> dict | None:
+    """A JSON object from ``path``, or None if missing, partial or not an object."""
     try:
         data = json.loads(Path(path).read_text())
     except (OSError, ValueError):
         return None
-    if not isinstance(data, dict) or not {"config", "status", "metrics"} <= data.keys():
+    return data if isinstance(data, dict) else None
+
+
+def read_result(path: Path) -> dict | None:
+    """A results dict, or None if the file is missing, partial or not a result."""
+    data = read_json_object(path)
+    if data is None or not {"config", "status", "metrics"} <= data.keys():
         return None
     return data
 

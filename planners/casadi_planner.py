@@ -147,7 +147,6 @@ class CasadiTrajectory:
         # g: dl_1 - L_max <= 0, sum dl - (B - l) <= 0, and the domain-check points' x then y
         # coordinates between the domain's bounds (two-sided rows, bounds set per cycle).
         g = ca.vertcat(lengths[0] - l_max, ca.sum1(lengths) - remaining, ca.vec(checks))
-        self.num_constraints = g.shape[0]
         self.num_checks = checks.shape[0]
         self.objective_function = ca.Function("J", [x, p], [exact, smooth])
         self.gradient_function = ca.Function("dJ", [x, p], [ca.gradient(exact, x)])

@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from .paths import densify_polyline
+from .paths import densify_polyline, resample_polyline
 from .result import PlanResult
 from .trajectory import TrajectoryScorer
 
@@ -94,11 +94,7 @@ class CoveragePlanner:
 def _as_waypoints(segment: np.ndarray, num: int) -> np.ndarray:
     """``(num, 2)`` waypoints tracing ``segment``: every vertex kept when they fit, else points
     equally spaced along it (only with a step longer than ~15 rows, where corners get cut)."""
-    if len(segment) <= num:
-        return densify_polyline(segment, num)
-    cumulative = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(segment, axis=0), axis=1))])
-    targets = np.linspace(0.0, cumulative[-1], num)
-    return np.stack([np.interp(targets, cumulative, segment[:, d]) for d in range(2)], axis=-1)
+    return densify_polyline(segment, num) if len(segment) <= num else resample_polyline(segment, num)
 
 
 __all__ = ["CoveragePlanner", "lawnmower_waypoints"]

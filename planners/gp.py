@@ -231,14 +231,6 @@ class GPPosterior:
         mean, var = self._to_field_units(mean, var)
         return mean.reshape(shape), var.reshape(shape)
 
-    def predict_mean(self, points: np.ndarray) -> np.ndarray:
-        """Posterior mean only (O(N) per point), field units."""
-        points = np.asarray(points, dtype=float)
-        query = normalise(points.reshape(-1, points.shape[-1]), self.domain)
-        mean = se_kernel(query, self.train_inputs, self._lengthscales) @ self.alpha
-        s = self.standardisation
-        return (mean * s.std + s.mean).reshape(points.shape[:-1])
-
     def fantasy_path_moments(self, via_points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Means and fantasy variances along a batch of paths.
 

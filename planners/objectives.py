@@ -41,8 +41,12 @@ def efe_score(mean, variance, target: float, tau2: float, sensor_noise_std: floa
 
 
 def logistic_tau2(progress, tau2_max: float = 20.0, tau2_min: float = 0.6, p0: float = 0.4,
-                  k: float = 10.0):
-    """Paper eq. 5: ``tau^2(p) = tau_min^2 + (tau_max^2 - tau_min^2) / (1 + exp(k (p - p0)))``."""
+                 k: float = 10.0):
+    """Paper eq. 5: ``tau^2(p) = tau_min^2 + (tau_max^2 - tau_min^2) / (1 + exp(k (p - p0)))``.
+
+    ``progress`` a number (then a float) or an array."""
+    if np.ndim(progress) == 0:
+        return tau2_min + (tau2_max - tau2_min) / (1.0 + math.exp(k * (float(progress) - p0)))
     return tau2_min + (tau2_max - tau2_min) / (1.0 + np.exp(k * (np.asarray(progress) - p0)))
 
 
@@ -71,7 +75,7 @@ class AdaptiveEFE:
     name = "aefe"
 
     def tau2(self, progress: float) -> float:
-        return self.tau2_min + (self.tau2_max - self.tau2_min) / (1.0 + math.exp(self.k * (progress - self.p0)))
+        return logistic_tau2(progress, self.tau2_max, self.tau2_min, self.p0, self.k)
 
     def __call__(self, mean, variance, state: ObjectiveState):
         return efe_score(mean, variance, state.best_value + self.kappa,

@@ -261,10 +261,7 @@ class SplineBasis:
 
     def sample_segment(self, control: np.ndarray, segment: int, num: int) -> np.ndarray:
         """``(num, 2)`` points equally spaced in arc length along one segment, ends included."""
-        dense = self.evaluate(control, segment, np.linspace(0.0, 1.0, 8 * num + 1))
-        cumulative = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(dense, axis=0), axis=1))])
-        targets = np.linspace(0.0, cumulative[-1], num)
-        return np.stack([np.interp(targets, cumulative, dense[:, d]) for d in range(2)], axis=-1)
+        return resample_polyline(self.evaluate(control, segment, np.linspace(0.0, 1.0, 8 * num + 1)), num)
 
 
 def constraint_violation(problem: PlanningProblem, basis: SplineBasis,
@@ -312,6 +309,15 @@ def polyline_length(points: np.ndarray) -> float:
     return float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1)))
 
 
+def resample_polyline(points: np.ndarray, num: int) -> np.ndarray:
+    """``(num, 2)`` points equally spaced in arc length along the polyline ``points: (K, 2)``,
+    ends included (corners between the samples are cut)."""
+    points = np.asarray(points, dtype=float)
+    cumulative = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    targets = np.linspace(0.0, cumulative[-1], num)
+    return np.stack([np.interp(targets, cumulative, points[:, d]) for d in range(2)], axis=-1)
+
+
 def densify_polyline(points: np.ndarray, num: int) -> np.ndarray:
     """``(num, 2)`` points along the polyline ``points: (K, 2)``, keeping every vertex.
 
@@ -339,5 +345,5 @@ def arc_length_floor(lengths: np.ndarray, delta: float) -> np.ndarray:
 
 __all__ = [
     "FEASIBILITY_TOLERANCE", "PlanningProblem", "SplineBasis", "constraint_violation", "straight_plan",
-    "polyline_length", "densify_polyline", "arc_length_floor",
+    "polyline_length", "resample_polyline", "densify_polyline", "arc_length_floor",
 ]

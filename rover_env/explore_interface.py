@@ -31,7 +31,6 @@ from dm_env import specs
 
 SEGMENT_SAMPLES = 32
 STEP_STATUS = {"reached": 0, "budget": 1, "timeout": 2, "stuck": 3, "flipped": 4}
-STEP_STATUS_NAMES = {code: name for name, code in STEP_STATUS.items()}
 
 
 def explore_action_spec(domain: np.ndarray) -> specs.BoundedArray:

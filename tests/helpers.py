@@ -1,5 +1,7 @@
 """Shared test helpers."""
 
+import dm_env
+
 
 def without_timings(data):
     """``data`` with every key ending in ``_s`` (wall-clock seconds) removed, recursively."""
@@ -8,3 +10,14 @@ def without_timings(data):
     if isinstance(data, list):
         return [without_timings(v) for v in data]
     return data
+
+
+class ReachesEndOfEpisode:
+    """Mixin for ``dm_env.test_utils.EnvironmentTestMixin`` tests: the action sequence must
+    reach LAST, and the step after it must be FIRST (so the contract is really exercised)."""
+
+    def test_action_sequence_reaches_the_end_of_an_episode(self):
+        self.environment.reset()
+        kinds = [self.environment.step(a).step_type for a in self.make_action_sequence()]
+        self.assertIn(dm_env.StepType.LAST, kinds)
+        self.assertIs(kinds[kinds.index(dm_env.StepType.LAST) + 1], dm_env.StepType.FIRST)

@@ -154,7 +154,7 @@ def test_de_beats_the_straight_plan_toward_the_posterior_mean_peak():
     scorer, result = plan_for("centre")
     xs, ys = np.meshgrid(np.linspace(0, 20, 41), np.linspace(0, 20, 41))
     grid = np.stack([xs.ravel(), ys.ravel()], axis=-1)
-    peak = grid[np.argmax(POSTERIOR.predict_mean(grid))]
+    peak = grid[np.argmax(POSTERIOR.predict(grid)[0])]
     straight = make_scorer(*STATES["centre"]).score(straight_plan(scorer.problem, peak)[None])
     assert result.score >= float(straight.values[0])
 

@@ -104,7 +104,7 @@ def test_from_data_predictions_match_rasmussen_williams_algorithm_2_1():
     ref_mean, ref_var = ref_predict(DOMAIN, x, y, xs, HYPER.lengthscales, HYPER.noise_variance)
     np.testing.assert_allclose(mean, ref_mean, rtol=0, atol=1e-10)
     np.testing.assert_allclose(var, ref_var, rtol=0, atol=1e-10)
-    np.testing.assert_allclose(post.predict_mean(xs), ref_mean, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(post.predict(xs)[0], ref_mean, rtol=0, atol=1e-10)
     assert post.standardisation.mean == pytest.approx(y.mean(), abs=1e-14)
     assert post.standardisation.std == pytest.approx(y.std(ddof=1), rel=1e-14)
 

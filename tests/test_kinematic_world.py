@@ -6,17 +6,14 @@ import math
 import unittest
 
 import dm_env
+from dm_env import test_utils  # needs dm-tree, a dependency of dm-control
 import numpy as np
 import pytest
 
 from rover_env.explore_interface import SEGMENT_SAMPLES
 from rover_env.fields import default_field, grid_field
 from rover_env.kinematic import KinematicExploreEnv, walk_polyline
-
-try:
-    from dm_env import test_utils
-except ImportError:  # dm_env.test_utils needs dm-tree, which dm-env does not install
-    test_utils = None
+from tests.helpers import ReachesEndOfEpisode
 
 
 def route_piece(route, a, b, num=SEGMENT_SAMPLES):
@@ -29,30 +26,17 @@ def route_piece(route, a, b, num=SEGMENT_SAMPLES):
 ROUTE = np.array([[10.0, 10.0], [16.0, 10.0], [16.0, 16.0], [4.0, 16.0], [4.0, 4.0], [16.0, 4.0]])
 
 
-if test_utils is not None:
+class KinematicEnvironmentConformanceTest(ReachesEndOfEpisode, test_utils.EnvironmentTestMixin,
+                                          unittest.TestCase):
+    """dm_env's contract, over whole episodes of a 20 m budget (4 steps of 5 m, then LAST)."""
 
-    class KinematicEnvironmentConformanceTest(test_utils.EnvironmentTestMixin, unittest.TestCase):
-        """dm_env's contract, over whole episodes of a 20 m budget (4 steps of 5 m, then LAST)."""
+    def make_object_under_test(self):
+        return KinematicExploreEnv(default_field(), budget=20.0, seed=0)
 
-        def make_object_under_test(self):
-            return KinematicExploreEnv(default_field(), budget=20.0, seed=0)
-
-        def make_action_sequence(self):
-            for k in range(11):  # two episodes and a bit: 5 m pieces of a route from the start
-                k = k % 5
-                yield route_piece(ROUTE, 5.0 * k, 5.0 * (k + 1))
-
-        def test_action_sequence_reaches_the_end_of_an_episode(self):
-            self.environment.reset()
-            kinds = [self.environment.step(a).step_type for a in self.make_action_sequence()]
-            self.assertIn(dm_env.StepType.LAST, kinds)
-            self.assertIs(kinds[kinds.index(dm_env.StepType.LAST) + 1], dm_env.StepType.FIRST)
-
-else:
-
-    @pytest.mark.skip(reason="dm_env.test_utils needs dm-tree: pip install dm-tree")
-    def test_dm_env_environment_conformance():
-        pass
+    def make_action_sequence(self):
+        for k in range(11):  # two episodes and a bit: 5 m pieces of a route from the start
+            k = k % 5
+            yield route_piece(ROUTE, 5.0 * k, 5.0 * (k + 1))
 
 
 # ------------------------------------------------------------------------------------------

@@ -7,6 +7,7 @@ import math
 import unittest
 
 import dm_env
+from dm_env import test_utils  # needs dm-tree, a dependency of dm-control
 import mujoco
 import numpy as np
 import pytest
@@ -17,11 +18,7 @@ from rover_env.controller import EFFECTIVE_TRACK, GOAL_TOLERANCE, V_MAX
 from rover_env.explore_interface import SEGMENT_SAMPLES, STEP_STATUS
 from rover_env.fields import grid_field
 from rover_env.rover import CONTROL_PERIOD, WHEEL_RADIUS, ModelError, read_model
-
-try:
-    from dm_env import test_utils
-except ImportError:  # dm_env.test_utils needs dm-tree
-    test_utils = None
+from tests.helpers import ReachesEndOfEpisode
 
 MARS_G = 3.71
 HUSKY_MASS = 56.582  # kg: 46.034 chassis + 4 x 2.637 wheels (husky.xml)
@@ -49,49 +46,36 @@ def wrapped(angle):
 
 # ------------------------------------------------------------------------------------------
 # 1. dm_env conformance
-if test_utils is not None:
+class DriveConformanceTest(test_utils.EnvironmentTestMixin, unittest.TestCase):
+    """Episodes of 1 s (25 control steps): 60 random actions cross LAST twice."""
 
-    class DriveConformanceTest(test_utils.EnvironmentTestMixin, unittest.TestCase):
-        """Episodes of 1 s (25 control steps): 60 random actions cross LAST twice."""
+    def make_object_under_test(self):
+        return rover_env.load("drive", task_kwargs={"random": 0, "terrain": "flat", "time_limit": 1.0})
 
-        def make_object_under_test(self):
-            return rover_env.load("drive", task_kwargs={"random": 0, "terrain": "flat", "time_limit": 1.0})
+    def make_action_sequence(self):
+        random = np.random.RandomState(0)
+        for _ in range(60):
+            yield random.uniform(-1.0, 1.0, size=2)
 
-        def make_action_sequence(self):
-            random = np.random.RandomState(0)
-            for _ in range(60):
-                yield random.uniform(-1.0, 1.0, size=2)
+    def test_action_sequence_reaches_the_end_of_an_episode(self):
+        self.environment.reset()
+        kinds = [self.environment.step(a).step_type for a in self.make_action_sequence()]
+        self.assertEqual(kinds.index(dm_env.StepType.LAST), 24)  # 1.0 s / 0.04 s = 25 steps
+        self.assertIs(kinds[25], dm_env.StepType.FIRST)
 
-        def test_action_sequence_reaches_the_end_of_an_episode(self):
-            self.environment.reset()
-            kinds = [self.environment.step(a).step_type for a in self.make_action_sequence()]
-            self.assertEqual(kinds.index(dm_env.StepType.LAST), 24)  # 1.0 s / 0.04 s = 25 steps
-            self.assertIs(kinds[25], dm_env.StepType.FIRST)
 
-    class ExploreConformanceTest(test_utils.EnvironmentTestMixin, unittest.TestCase):
-        """An 8 m budget spent by 3 m straight segments around a square (3 steps, then LAST)."""
+class ExploreConformanceTest(ReachesEndOfEpisode, test_utils.EnvironmentTestMixin, unittest.TestCase):
+    """An 8 m budget spent by 3 m straight segments around a square (3 steps, then LAST)."""
 
-        CORNERS = ((13.0, 10.0), (13.0, 13.0), (10.0, 13.0), (10.0, 10.0))
+    CORNERS = ((13.0, 10.0), (13.0, 13.0), (10.0, 13.0), (10.0, 10.0))
 
-        def make_object_under_test(self):
-            return rover_env.load("explore", task_kwargs={"random": 0, "budget": 8.0, "terrain": "flat"})
+    def make_object_under_test(self):
+        return rover_env.load("explore", task_kwargs={"random": 0, "budget": 8.0, "terrain": "flat"})
 
-        def make_action_sequence(self):
-            for k in range(9):
-                position = self.environment.physics.position()
-                yield segment(position, self.CORNERS[k % 4])
-
-        def test_action_sequence_reaches_the_end_of_an_episode(self):
-            self.environment.reset()
-            kinds = [self.environment.step(a).step_type for a in self.make_action_sequence()]
-            self.assertIn(dm_env.StepType.LAST, kinds)
-            self.assertIs(kinds[kinds.index(dm_env.StepType.LAST) + 1], dm_env.StepType.FIRST)
-
-else:
-
-    @pytest.mark.skip(reason="dm_env.test_utils needs dm-tree: pip install dm-tree")
-    def test_dm_env_environment_conformance():
-        pass
+    def make_action_sequence(self):
+        for k in range(9):
+            position = self.environment.physics.position()
+            yield segment(position, self.CORNERS[k % 4])
 
 
 # ------------------------------------------------------------------------------------------
