@@ -10,7 +10,9 @@
 <mujoco model="mars_rover">
   <compiler angle="degree" autolimits="true"/>
   <option timestep="0.004" gravity="0 0 -3.71" integrator="implicitfast" cone="elliptic"/>
-  <size nuserdata="1"/>  <!-- userdata[0]: the chassis' integrated traveled distance, m -->
+  <!-- userdata[0]: the chassis' integrated horizontal traveled distance, m;
+       userdata[1]: the wheels' integrated mean rim distance, m (for slip) -->
+  <size nuserdata="2"/>
   <visual>
     <headlight ambient="0.35 0.3 0.28" diffuse="0.55 0.5 0.45" specular="0.1 0.1 0.1"/>
     <quality shadowsize="2048"/>

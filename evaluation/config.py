@@ -9,8 +9,9 @@ import numpy as np
 
 from planners import METHODS, PLANNERS
 from rover_env import load_field
+from rover_env.terrain import TERRAIN_KINDS, TerrainError, check_terrain_spec
 
-WORLDS = ("kinematic",)
+WORLDS = ("kinematic", "mujoco")
 
 
 class ConfigError(ValueError):
@@ -28,6 +29,7 @@ class EpisodeConfig:
     planner: str = "de"
     world: str = "kinematic"
     seed: int = 0
+    terrain: str = "procedural"  # the mujoco world's ground: procedural, flat or a .npy file
     budget: float = 200.0
     field: str = "default"
     start: tuple[float, float] | None = None  # None: the domain's centre
@@ -50,6 +52,11 @@ class EpisodeConfig:
             raise ConfigError(f"unknown planner {self.planner!r}; allowed: {', '.join(PLANNERS)}")
         if self.world not in WORLDS:
             raise ConfigError(f"unknown world {self.world!r}; allowed: {', '.join(WORLDS)}")
+        if not isinstance(self.terrain, str) or not self.terrain:
+            raise ConfigError(f"terrain must be {' or '.join(TERRAIN_KINDS)} or a .npy file, got {self.terrain!r}")
+        if self.world == "kinematic" and self.terrain != "procedural":
+            raise ConfigError("terrain is a setting of the mujoco world; the kinematic world has "
+                              "no ground to set (use --world mujoco or leave --terrain out)")
         if not isinstance(self.seed, int) or self.seed < 0:
             raise ConfigError(f"seed must be an integer >= 0, got {self.seed}")
         _positive("budget", self.budget, "m")
@@ -68,10 +75,14 @@ class EpisodeConfig:
         return self
 
     def validate_with_field(self) -> "EpisodeConfig":
-        """:meth:`validate`, then load the field (FieldError if bad) and check the start is
-        inside its domain."""
+        """:meth:`validate`, then load the field (FieldError if bad) and the terrain
+        (ConfigError if bad), and check the start is inside the field's domain."""
         self.validate()
         field = load_field(self.field)
+        try:
+            check_terrain_spec(self.terrain)
+        except TerrainError as err:
+            raise ConfigError(str(err)) from None
         if self.start is not None and not field.contains(np.asarray(self.start)):
             raise ConfigError(
                 f"start {list(self.start)} is outside the field's domain {field.domain.tolist()} m"

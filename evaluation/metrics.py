@@ -47,9 +47,37 @@ class MapMetrics:
         s = posterior.standardisation
         return (self._cross[:, :n] @ posterior.alpha) * s.std + s.mean
 
+    def mean_grid(self, posterior: GPPosterior) -> np.ndarray:
+        """``(resolution, resolution)`` posterior mean, rows along y (:attr:`ys`), columns
+        along x (:attr:`xs`)."""
+        return self.posterior_mean(posterior).reshape(len(self.ys), len(self.xs))
+
     def evaluate(self, posterior: GPPosterior) -> tuple[float, float]:
         """``(rmse, simple_regret)`` of ``posterior``."""
         mean = self.posterior_mean(posterior)
         rmse = float(np.sqrt(np.mean((mean - self.truth) ** 2)))
         regret = self.best_truth - float(self.truth[np.argmax(mean)])
         return rmse, regret
+
+
+def distance_to_polyline(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
+    """``(M,)`` distance from each of ``points (M, 2)`` to the polyline ``(K, 2)``, metres."""
+    points, polyline = np.asarray(points, dtype=float), np.asarray(polyline, dtype=float)
+    if len(polyline) == 1:
+        return np.linalg.norm(points - polyline[0], axis=1)
+    a, b = polyline[:-1], polyline[1:]
+    edge = b - a
+    squared = np.maximum((edge**2).sum(axis=1), 1e-300)
+    t = np.clip(((points[:, None, :] - a) * edge).sum(axis=2) / squared, 0.0, 1.0)  # (M, K-1)
+    nearest = a + t[..., None] * edge
+    return np.linalg.norm(points[:, None, :] - nearest, axis=2).min(axis=1)
+
+
+def tracking_error(planned: np.ndarray, driven: np.ndarray) -> dict:
+    """How far the path driven in one step, ``driven (M, 2)``, strayed from the planned
+    segment ``planned (K, 2)``, metres: the largest and the mean cross-track distance of the
+    driven poses from the planned polyline, and the distance from where the rover stopped to
+    the planned segment's end."""
+    cross = distance_to_polyline(driven, planned)
+    return {"cross_track_max_m": float(cross.max()), "cross_track_mean_m": float(cross.mean()),
+            "end_error_m": float(np.linalg.norm(np.asarray(driven)[-1] - np.asarray(planned)[-1]))}

@@ -48,6 +48,13 @@ def walk_polyline(start: np.ndarray, waypoints: np.ndarray, max_distance: float)
     return position, moved, heading
 
 
+def _walked_path(start: np.ndarray, waypoints: np.ndarray, moved: float, end: np.ndarray) -> np.ndarray:
+    """The part of ``start -> waypoints`` within ``moved`` m of the start, ending at ``end``."""
+    points = np.vstack([start, waypoints])
+    along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    return np.vstack([start, points[1:][along[1:] < moved], end])
+
+
 class KinematicExploreEnv(dm_env.Environment):
     """IPP in a kinematic world.
 
@@ -96,6 +103,7 @@ class KinematicExploreEnv(dm_env.Environment):
         self._initial_values = self._read(self._initial_positions)
         self._needs_reset = False
         self._status = STEP_STATUS["reached"]
+        self._step_path = self.start[None].copy()
         return dm_env.restart(self._observation(0.0, self._position, False, 0.0))
 
     def step(self, action) -> dm_env.TimeStep:
@@ -104,6 +112,7 @@ class KinematicExploreEnv(dm_env.Environment):
         waypoints = validate_action(self._action_spec, action)
         remaining = self.budget - self._traveled
         end, moved, heading = walk_polyline(self._position, waypoints, remaining)
+        self._step_path = _walked_path(self._position, waypoints, moved, end)
         cut = moved >= remaining and not np.allclose(end, waypoints[-1])
         self._status = STEP_STATUS["budget"] if cut else STEP_STATUS["reached"]
         self._position = end
@@ -120,6 +129,13 @@ class KinematicExploreEnv(dm_env.Environment):
     @property
     def traveled_distance(self) -> float:
         return self._traveled
+
+    @property
+    def last_step_path(self) -> np.ndarray:
+        """``(K, 2)`` the polyline the rover moved along in the last step, m (start, the
+        waypoints it passed, where it stopped); at reset, the start only. The MuJoCo task has
+        the same property."""
+        return self._step_path.copy()
 
     def _read(self, points: np.ndarray) -> np.ndarray:
         noise = self._rng.normal(0.0, self.sensor_noise_std, size=len(points))

@@ -1,8 +1,9 @@
 """Offscreen rendering of the rover world (EGL by default) and mp4 video through imageio-ffmpeg.
 
 Frames come from the ``top_down`` camera (the whole domain) or the rover's ``chase`` camera.
-The traveled trail and the measurement points are drawn into the scene as extra geoms: the
-trail as thin capsules just above the ground, the readings as spheres coloured by value.
+The traveled trail, the planned path and the measurement points are drawn into the scene as
+extra geoms: the trail as white lines just above the ground, the plan as orange ones,
+the readings as spheres coloured by value.
 
 ``MUJOCO_GL=egl`` is chosen on import of :mod:`rover_env` when no display is set. If no GL
 backend can start, :class:`RenderError` says so in one line.
@@ -18,6 +19,8 @@ import numpy as np
 
 CAMERAS = ("top_down", "chase")
 TRAIL_RGBA = np.array([1.0, 1.0, 1.0, 0.9], dtype=np.float32)
+PLAN_RGBA = np.array([1.0, 0.45, 0.0, 0.9], dtype=np.float32)
+VIDEO_FPS = 25.0  # = 1 / CONTROL_PERIOD: a frame every control period plays in real time
 
 
 class RenderError(RuntimeError):
@@ -44,40 +47,37 @@ def _value_rgba(value: float, lo: float, hi: float) -> np.ndarray:
 
 
 class SceneDecorations:
-    """The trail and readings to draw: a ``scene_callback`` for ``Physics.render``.
+    """The trail, the plan and the readings to draw: a ``scene_callback`` for ``Physics.render``.
 
     Args:
         ground: callable ``(points (..., 2)) -> heights`` for placing marks on the terrain.
         value_range: readings mapped to colour from ``lo`` to ``hi``.
     """
 
-    def __init__(self, ground, value_range=(-1.0, 3.0), max_trail: int = 600):
+    def __init__(self, ground, value_range=(-1.0, 3.0), max_trail: int = 1000):
         self.ground = ground
         self.value_range = value_range
         self.max_trail = max_trail
         self.trail: list[np.ndarray] = []
+        self.plan = np.empty((0, 2))
         self.samples: list[tuple[np.ndarray, float]] = []
 
-    def add_trail_point(self, position: np.ndarray, min_spacing: float = 0.15) -> None:
+    def add_trail_point(self, position: np.ndarray, min_spacing: float = 0.25) -> None:
         if not self.trail or np.linalg.norm(position - self.trail[-1]) >= min_spacing:
             self.trail.append(np.asarray(position, dtype=float).copy())
 
     def add_sample(self, position: np.ndarray, value: float) -> None:
         self.samples.append((np.asarray(position, dtype=float).copy(), float(value)))
 
+    def set_plan(self, points: np.ndarray) -> None:
+        """The planned path to draw, ``(K, 2)`` metres (empty to draw none)."""
+        self.plan = np.asarray(points, dtype=float).reshape(-1, 2).copy()
+
     def __call__(self, physics, scene: mj.MjvScene) -> None:
-        trail = self.trail[-self.max_trail:]
-        if len(trail) >= 2:
-            pts = np.array(trail)
-            z = self.ground(pts) + 0.04
-            for a, b, za, zb in zip(pts[:-1], pts[1:], z[:-1], z[1:]):
-                geom = _new_geom(scene)
-                if geom is None:
-                    return
-                mj.mjv_initGeom(geom, mj.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3),
-                                np.eye(3).ravel(), TRAIL_RGBA)
-                mj.mjv_connector(geom, mj.mjtGeom.mjGEOM_CAPSULE, 0.05,
-                                 np.array([a[0], a[1], za]), np.array([b[0], b[1], zb]))
+        for points, rgba, width, lift in ((np.array(self.trail[-self.max_trail:]), TRAIL_RGBA, 3.0, 0.04),
+                                          (self.plan, PLAN_RGBA, 4.0, 0.06)):
+            if not self._polyline(scene, points, rgba, width, lift):
+                return
         for position, value in self.samples:
             geom = _new_geom(scene)
             if geom is None:
@@ -86,6 +86,23 @@ class SceneDecorations:
             mj.mjv_initGeom(geom, mj.mjtGeom.mjGEOM_SPHERE, np.array([0.14, 0.0, 0.0]),
                             np.array([position[0], position[1], z]), np.eye(3).ravel(),
                             _value_rgba(value, *self.value_range))
+
+
+    def _polyline(self, scene, points: np.ndarray, rgba, width: float, lift: float) -> bool:
+        """Lines ``width`` pixels wide along ``points (K, 2)``, ``lift`` m above the ground (lines
+        cost software GL a fraction of what capsules do); False once the scene is full."""
+        if len(points) < 2:
+            return True
+        z = self.ground(points) + lift
+        for a, b, za, zb in zip(points[:-1], points[1:], z[:-1], z[1:]):
+            geom = _new_geom(scene)
+            if geom is None:
+                return False
+            mj.mjv_initGeom(geom, mj.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3),
+                            np.eye(3).ravel(), rgba)
+            mj.mjv_connector(geom, mj.mjtGeom.mjGEOM_LINE, width,
+                             np.array([a[0], a[1], za]), np.array([b[0], b[1], zb]))
+        return True
 
 
 def _new_geom(scene: mj.MjvScene):
@@ -151,36 +168,49 @@ class VideoWriter:
 class ExploreVideo:
     """Records an ``explore`` environment's drive to mp4, time-lapsed.
 
-    Every ``every``-th control period (25 Hz) while the rover drives becomes a frame from
-    ``camera`` (``top_down``, ``chase`` or ``both`` side by side), with the trail and the
-    readings drawn in. Call :meth:`add_sample` after each step's reading, then :meth:`close`.
+    A frame is written when recording starts, every ``every``-th control period (25 Hz) while
+    the rover drives and brakes, and after each reading (:meth:`add_sample`). At
+    :data:`VIDEO_FPS` = 25 frames/s the clip runs about ``every`` times faster than the
+    mission. Frames come from ``camera`` (``top_down``, ``chase`` or ``both`` side by side),
+    with the trail, the plan (:meth:`set_plan`) and the readings drawn in; ``side_panel``, if
+    given, is a callable ``side_panel(physics) -> (height, W, 3) uint8`` image placed to the
+    right of every frame. Call :meth:`close` at the end.
     """
 
     def __init__(self, env, path: Path, camera: str = "chase", width: int = 640, height: int = 480,
-                 fps: float = 30.0, every: int = 5):
+                 every: int = 5, side_panel=None, panel_width: int = 0):
         if camera not in (*CAMERAS, "both"):
             raise ValueError(f"camera must be one of top_down, chase, both; got {camera!r}")
+        if not isinstance(every, int) or every < 1:
+            raise ValueError(f"every must be an integer >= 1 control periods, got {every!r}")
         from .terrain import height_at
 
         self.env, self.camera, self.width, self.height, self.every = env, camera, width, height, every
+        self.side_panel = side_panel
         physics = env.physics
         ensure_gl_context(physics)
         self.decorations = SceneDecorations(lambda p: height_at(physics.terrain_heights(), p))
-        frame_width = 2 * width if camera == "both" else width
-        self.writer = VideoWriter(path, frame_width, height, fps)
+        frame_width = (2 * width if camera == "both" else width) + (panel_width if side_panel else 0)
+        self.writer = VideoWriter(path, frame_width, height, VIDEO_FPS)
         self._ticks = 0
         env.task.tick_callbacks.append(self._tick)
+        self.writer.append(self._render(physics))
 
     def _render(self, physics) -> np.ndarray:
         cameras = CAMERAS if self.camera == "both" else (self.camera,)
         frames = [render_frame(physics, c, self.width, self.height, self.decorations) for c in cameras]
+        if self.side_panel is not None:
+            frames.append(self.side_panel(physics))
         return np.concatenate(frames, axis=1)
 
     def _tick(self, physics) -> None:
         self.decorations.add_trail_point(physics.position())
+        self._ticks += 1
         if self._ticks % self.every == 0:
             self.writer.append(self._render(physics))
-        self._ticks += 1
+
+    def set_plan(self, points: np.ndarray) -> None:
+        self.decorations.set_plan(points)
 
     def add_sample(self, position: np.ndarray, value: float) -> None:
         self.decorations.add_sample(position, value)
@@ -190,6 +220,12 @@ class ExploreVideo:
     def frames(self) -> int:
         return self.writer.frames
 
+    @property
+    def ticks(self) -> int:
+        """Control periods recorded so far."""
+        return self._ticks
+
     def close(self) -> None:
-        self.env.task.tick_callbacks.remove(self._tick)
+        if self._tick in self.env.task.tick_callbacks:
+            self.env.task.tick_callbacks.remove(self._tick)
         self.writer.close()

@@ -47,6 +47,8 @@ SETTLE_TIME = 1.0  # s the rover rests on the terrain before an episode starts
 STOP_SPEED = 0.02  # m/s: the rover counts as stopped below this
 FLIPPED_UPRIGHT = 0.3  # the chassis' z axis' vertical component below which it has flipped
 STUCK_WINDOW, STUCK_PROGRESS = 3.0, 0.05  # s, m
+WHEELS = ("front_left", "rear_left", "front_right", "rear_right")
+WHEEL_DOFS = (6, 7, 8, 9)  # after the chassis' free joint; Physics.step reads them directly
 
 SUITE = containers.TaggedTasks()
 
@@ -69,6 +71,9 @@ def read_model(path: Path = WORLD_XML) -> "Physics":
         for name, kind in (("terrain", "hfield"), ("chassis", "body"), ("left", "actuator"),
                            ("right", "actuator"), ("top_down", "camera"), ("chase", "camera")):
             physics.model.name2id(name, kind)
+        wheel_dofs = [int(physics.model.jnt_dofadr[physics.model.name2id(n, "joint")]) for n in WHEELS]
+        if wheel_dofs != list(WHEEL_DOFS) or physics.model.nuserdata < 2:
+            raise ValueError(f"wheel joints must be dofs {list(WHEEL_DOFS)} and nuserdata >= 2")
     except Exception as err:
         raise ModelError(f"MJCF file {path} is not a rover world: {_first_line(err)}") from None
     return physics
@@ -119,18 +124,27 @@ class Physics(mujoco.Physics):
         """Horizontal distance the chassis has moved since the episode began, m."""
         return float(self.data.userdata[0])
 
+    def rim_distance(self) -> float:
+        """Distance the wheel rims have rolled since the episode began (the mean over the four
+        wheels of the integral of |rim speed|), m. Its excess over :meth:`traveled_distance` is
+        slip and skid-steer scrub."""
+        return float(self.data.userdata[1])
+
     def set_rim_speeds(self, left: float, right: float) -> None:
         """Command left and right rim speeds in m/s (clipped to +-1 m/s)."""
         self.named.data.ctrl["left"] = np.clip(left, -MAX_RIM_SPEED, MAX_RIM_SPEED) / WHEEL_RADIUS
         self.named.data.ctrl["right"] = np.clip(right, -MAX_RIM_SPEED, MAX_RIM_SPEED) / WHEEL_RADIUS
 
     def step(self, nstep: int = 1) -> None:
-        """Advance ``nstep`` physics steps, integrating the horizontal distance moved."""
-        qpos = self.data.qpos
+        """Advance ``nstep`` physics steps, integrating the horizontal distance moved and the
+        distance rolled by the rims."""
+        qpos, qvel, userdata = self.data.qpos, self.data.qvel, self.data.userdata
+        rim_step = WHEEL_RADIUS * self.model.opt.timestep / 4.0
         for _ in range(nstep):
             x, y = qpos[0], qpos[1]
             super().step()
-            self.data.userdata[0] += math.hypot(qpos[0] - x, qpos[1] - y)
+            userdata[0] += math.hypot(qpos[0] - x, qpos[1] - y)
+            userdata[1] += rim_step * (abs(qvel[6]) + abs(qvel[7]) + abs(qvel[8]) + abs(qvel[9]))  # WHEEL_DOFS
 
     # terrain ----------------------------------------------------------------------------------
     def set_terrain(self, heights: np.ndarray) -> None:
@@ -178,16 +192,18 @@ class Physics(mujoco.Physics):
     def settle(self, seconds: float = SETTLE_TIME) -> None:
         self.set_rim_speeds(0.0, 0.0)
         self.step(int(round(seconds / self.timestep())))
-        self.data.userdata[0] = 0.0
+        self.data.userdata[:] = 0.0
 
 
 def _terrain_for(spec, random: np.random.RandomState) -> np.ndarray:
-    if isinstance(spec, str):
+    """Heights for ``spec``: ``"procedural"`` (drawn from ``random``), ``"flat"``, a ``.npy``
+    path or a ``(128, 128)`` array, metres."""
+    if isinstance(spec, (str, Path)):
         if spec == "procedural":
             return terrain_lib.procedural_heights(random)
         if spec == "flat":
             return np.zeros((terrain_lib.GRID, terrain_lib.GRID))
-        raise ValueError(f"terrain must be 'procedural', 'flat' or a 128 x 128 array, got {spec!r}")
+        return terrain_lib.load_terrain_file(spec)
     return np.asarray(spec, dtype=float)
 
 
@@ -196,7 +212,7 @@ class Drive(base.Task):
 
     Args:
         field: the hidden field, for the ``field_value`` observation and the reward.
-        terrain: ``"procedural"``, ``"flat"`` or ``(128, 128)`` heights in metres.
+        terrain: ``"procedural"``, ``"flat"``, a ``.npy`` file or ``(128, 128)`` heights, m.
         start: ``(2,)`` start position, m; yaw: start heading, rad.
     """
 
@@ -243,7 +259,9 @@ class Explore(base.Task):
         field: the hidden field; budget: ``B`` in metres; start: ``(2,)`` m, default the
         domain's centre; num_initial: ``N0`` Sobol seed readings; sensor_noise_std:
         ``sigma_n``; min_step_length: the episode ends once less budget remains, m;
-        terrain: ``"procedural"``, ``"flat"`` or ``(128, 128)`` heights.
+        terrain: ``"procedural"``, ``"flat"``, a ``.npy`` file or ``(128, 128)`` heights, m.
+
+    Besides the dm_env interface, :attr:`last_step_path` holds the pose trace of the last step.
     """
 
     def __init__(self, field: ScalarField | None = None, budget: float = 200.0, start=None,
@@ -263,6 +281,7 @@ class Explore(base.Task):
         self.terrain = terrain
         self.controller = HeadingSpeedController()
         self.tick_callbacks: list = []  # called as f(physics) every control period while driving
+        self._step_path = [self.start.copy()]
         super().__init__(random=random)
 
     def action_spec(self, physics):
@@ -280,6 +299,7 @@ class Explore(base.Task):
         self._initial_values = self._read(self._initial_positions)
         self._measurement, self._measurement_position = 0.0, physics.position()
         self._measured, self._moved, self._status = False, 0.0, STEP_STATUS["reached"]
+        self._step_path = [physics.position()]
         super().initialize_episode(physics)
 
     def _read(self, points: np.ndarray) -> np.ndarray:
@@ -288,6 +308,7 @@ class Explore(base.Task):
     def before_step(self, action, physics: Physics) -> None:
         waypoints = validate_action(self.action_spec(physics), action)
         start_distance = physics.traveled_distance()
+        self._step_path = [physics.position()]
         self._status = self.drive(physics, waypoints)
         self._moved = physics.traveled_distance() - start_distance
         if self._status == STEP_STATUS["flipped"]:
@@ -309,9 +330,7 @@ class Explore(base.Task):
             budget_left = self.budget - physics.traveled_distance()
             command = self.controller.command(physics.position(), physics.yaw(), budget_left)
             physics.set_rim_speeds(command.left, command.right)
-            physics.step(substeps)
-            for callback in self.tick_callbacks:
-                callback(physics)
+            self._tick(physics, substeps)
             if physics.upright() < FLIPPED_UPRIGHT:
                 status = STEP_STATUS["flipped"]
                 break
@@ -346,9 +365,20 @@ class Explore(base.Task):
         for _ in range(int(max_seconds / CONTROL_PERIOD)):
             if physics.speed() < STOP_SPEED and abs(physics.body_angular_velocity()[2]) < 0.05:
                 return
-            physics.step(substeps)
-            for callback in self.tick_callbacks:
-                callback(physics)
+            self._tick(physics, substeps)
+
+    def _tick(self, physics: Physics, substeps: int) -> None:
+        """One control period: step the physics, record the pose, run the tick callbacks."""
+        physics.step(substeps)
+        self._step_path.append(physics.position())
+        for callback in self.tick_callbacks:
+            callback(physics)
+
+    @property
+    def last_step_path(self) -> np.ndarray:
+        """``(K, 2)`` chassis positions during the last step, m: where it started, then one per
+        control period (25 Hz) while driving and braking; at reset, the start pose only."""
+        return np.array(self._step_path)
 
     def get_observation(self, physics: Physics) -> OrderedDict:
         traveled = physics.traveled_distance()

@@ -90,6 +90,36 @@ def ramp_heights(slope_deg: float, start_x: float = 8.0) -> np.ndarray:
     return np.broadcast_to(profile, (GRID, GRID)).copy()
 
 
+TERRAIN_KINDS = ("procedural", "flat")
+
+
+class TerrainError(ValueError):
+    """A terrain specification that cannot be used; the message says what is allowed."""
+
+
+def check_terrain_spec(spec: str) -> str:
+    """``spec`` if it names a terrain (``procedural``, ``flat`` or a ``.npy`` file of
+    ``(128, 128)`` heights in ``[0, ELEVATION_RANGE]`` m), else a one-line TerrainError."""
+    if spec not in TERRAIN_KINDS:
+        load_terrain_file(spec)
+    return spec
+
+
+def load_terrain_file(path) -> np.ndarray:
+    """``(128, 128)`` heights in metres from a ``.npy`` file (rows along +y), or TerrainError."""
+    allowed = f"'procedural', 'flat' or a .npy file of {GRID} x {GRID} heights in [0, {ELEVATION_RANGE}] m"
+    if not str(path).endswith(".npy"):
+        raise TerrainError(f"terrain {path!s}: expected {allowed}")
+    try:
+        heights = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as err:
+        raise TerrainError(f"terrain {path!s}: cannot read it ({type(err).__name__}); expected {allowed}") from None
+    if (heights.shape != (GRID, GRID) or not np.issubdtype(heights.dtype, np.number)
+            or not np.all(np.isfinite(heights)) or heights.min() < 0.0 or heights.max() > ELEVATION_RANGE):
+        raise TerrainError(f"terrain {path!s}: expected {allowed}")
+    return heights.astype(float)
+
+
 def height_at(heights: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Ground height at world ``points: (..., 2)`` by bilinear interpolation, metres."""
     return bilinear(heights, (EXTENT[0], EXTENT[0]), (SPACING, SPACING), points)

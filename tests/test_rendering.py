@@ -162,7 +162,8 @@ def test_explore_video_writes_the_frames_it_counts(tmp_path):
                            for c in R.CAMERAS], axis=1)
     video.close()
     assert len(ticks) > 10
-    assert video.frames == math.ceil(len(ticks) / every) + 1  # every 5th tick, and the sample
+    assert video.frames == 1 + len(ticks) // every + 1  # the first, every 5th tick, the sample
+    assert video.ticks == len(ticks)
     assert video._tick not in env.task.tick_callbacks  # close() detaches it
 
     reader = imageio_ffmpeg.read_frames(str(path))

@@ -1,0 +1,202 @@
+"""Episode videos: the rover driving in MuJoCo beside the planner's live belief.
+
+Each frame is the 3-D view (:class:`rover_env.rendering.ExploreVideo`: the chase or top-down
+camera, the trail, the readings, the planned path in orange) and, to its right, a belief panel:
+the GP posterior mean over the domain, the readings, the planned path through the via-points
+(the fantasy path), the driven trail, the rover, and a bar of the budget spent. The panel is
+drawn by matplotlib once per reading; between readings only the rover and the newest trail are
+stamped onto it, so a frame costs little more than the 3-D render.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from rover_env.rendering import CAMERAS, VIDEO_FPS, ExploreVideo  # noqa: E402
+
+VIDEO_CAMERAS = (*CAMERAS, "both")
+
+
+@dataclass(frozen=True)
+class VideoOptions:
+    """How to film an episode.
+
+    Attributes:
+        path: the mp4 file to write.
+        camera: ``top_down``, ``chase`` or ``both`` (side by side).
+        timelapse: one frame per ``timelapse`` control periods (25 Hz), played at 25 frames/s,
+            so the clip runs about ``timelapse`` times faster than the mission (a reading adds
+            one frame).
+        width, height: pixels of each camera view; the belief panel is ``height`` square.
+    """
+
+    path: Path
+    camera: str = "chase"
+    timelapse: int = 16
+    width: int = 640
+    height: int = 480
+
+    def validate(self) -> "VideoOptions":
+        from .config import ConfigError
+
+        if self.camera not in VIDEO_CAMERAS:
+            raise ConfigError(f"unknown camera {self.camera!r}; allowed: {', '.join(VIDEO_CAMERAS)}")
+        if not isinstance(self.timelapse, int) or self.timelapse < 1:
+            raise ConfigError(f"timelapse must be an integer >= 1 (control periods per frame), got {self.timelapse}")
+        for name in ("width", "height"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or not 64 <= value <= 1280 or value % 16:
+                raise ConfigError(f"video {name} must be a multiple of 16 in [64, 1280] pixels, got {value}")
+        if Path(self.path).suffix != ".mp4":
+            raise ConfigError(f"video path must end in .mp4, got {self.path}")
+        return self
+
+
+class BeliefPanel:
+    """A ``size x size`` RGB image of the belief, redrawn by :meth:`update`, stamped per frame.
+
+    Args:
+        grid_x, grid_y: ``(R,)`` axes of the mean grid, metres; value_range: colour limits.
+    """
+
+    def __init__(self, grid_x: np.ndarray, grid_y: np.ndarray, value_range: tuple[float, float],
+                 size: int, budget: float):
+        self.size, self.budget = size, budget
+        dpi = 100
+        self.figure = plt.figure(figsize=(size / dpi, size / dpi), dpi=dpi)
+        self.axes = self.figure.add_axes((0.11, 0.13, 0.78, 0.76))
+        extent = (grid_x[0], grid_x[-1], grid_y[0], grid_y[-1])
+        self.image = self.axes.imshow(np.zeros((len(grid_y), len(grid_x))), origin="lower",
+                                      extent=extent, cmap="viridis", vmin=value_range[0],
+                                      vmax=value_range[1], interpolation="bilinear")
+        (self.trail_line,) = self.axes.plot([], [], color="white", lw=1.0, alpha=0.9)
+        (self.plan_line,) = self.axes.plot([], [], color="#ff7300", lw=2.0)
+        self.samples = self.axes.scatter([], [], s=9, c="black", edgecolors="white", linewidths=0.5)
+        self.axes.set_xlim(extent[:2])
+        self.axes.set_ylim(extent[2:])
+        self.axes.tick_params(labelsize=7)
+        self.axes.set_xlabel("x [m]", fontsize=7, labelpad=1)
+        self.axes.set_ylabel("y [m]", fontsize=7, labelpad=1)
+        self.title = self.axes.set_title("", fontsize=8)
+        self.bar_axes = self.figure.add_axes((0.11, 0.025, 0.78, 0.025))
+        self.bar_axes.set_xlim(0.0, 1.0)
+        self.bar_axes.set_xticks([]), self.bar_axes.set_yticks([])
+        self.bar = self.bar_axes.barh([0.5], [0.0], height=1.0, color="#ff7300")[0]
+        self._base = np.zeros((size, size, 3), dtype=np.uint8)
+        self._recent: list[np.ndarray] = []
+
+    def update(self, mean: np.ndarray, samples: np.ndarray, plan: np.ndarray, trail: np.ndarray,
+               traveled: float) -> None:
+        """Redraw with ``mean (R, R)``, ``samples (N, 2)``, ``plan (K, 2)``, ``trail (T, 2)``."""
+        self.image.set_data(mean)
+        self.samples.set_offsets(samples.reshape(-1, 2))
+        self.plan_line.set_data(plan[:, 0], plan[:, 1]) if len(plan) else self.plan_line.set_data([], [])
+        if len(trail):
+            self.trail_line.set_data(trail[:, 0], trail[:, 1])
+        self.bar.set_width(min(traveled / self.budget, 1.0))
+        self.title.set_text(f"GP mean: {len(samples)} readings, {traveled:.1f} / {self.budget:.0f} m")
+        self.figure.canvas.draw()
+        rgba = np.asarray(self.figure.canvas.buffer_rgba())
+        self._base = np.ascontiguousarray(rgba[: self.size, : self.size, :3])
+        self._recent = []
+
+    def pixels(self, points: np.ndarray) -> np.ndarray:
+        """``(M, 2)`` integer (row, column) of world ``points (M, 2)`` in the panel."""
+        display = self.axes.transData.transform(np.asarray(points, dtype=float).reshape(-1, 2))
+        return np.stack([self.size - 1 - np.round(display[:, 1]), np.round(display[:, 0])], axis=1).astype(int)
+
+    def frame(self, position: np.ndarray) -> np.ndarray:
+        """The panel with the trail since the last :meth:`update` and the rover at ``position``."""
+        self._recent.append(np.asarray(position, dtype=float).copy())
+        image = self._base.copy()
+        if len(self._recent) > 1:
+            _stamp(image, self.pixels(_dense(np.array(self._recent))), 0, (255, 255, 255))
+        _stamp(image, self.pixels(position[None]), 3, (230, 20, 20))
+        return image
+
+    def close(self) -> None:
+        plt.close(self.figure)
+
+
+def _dense(points: np.ndarray, spacing: float = 0.05) -> np.ndarray:
+    """Points along the polyline ``points (K, 2)`` at most ``spacing`` m apart."""
+    out = [points[:1]]
+    for a, b in zip(points[:-1], points[1:]):
+        count = max(int(np.ceil(np.linalg.norm(b - a) / spacing)), 1)
+        out.append(a + (b - a) * (np.arange(1, count + 1)[:, None] / count))
+    return np.vstack(out)
+
+
+def _stamp(image: np.ndarray, pixels: np.ndarray, radius: int, color) -> None:
+    """Paint squares of half-width ``radius`` at ``pixels (M, 2)`` (row, column), clipped."""
+    rows, cols = image.shape[:2]
+    for dr in range(-radius, radius + 1):
+        for dc in range(-radius, radius + 1):
+            r, c = pixels[:, 0] + dr, pixels[:, 1] + dc
+            inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
+            image[r[inside], c[inside]] = color
+
+
+class EpisodeVideo:
+    """Films one MuJoCo ``explore`` episode with the live belief (see the module docstring).
+
+    Built after the first fit (``mean (R, R)`` on the ``grid_y x grid_x`` grid, the seed
+    readings ``samples (N0, 2)``); then the episode calls :meth:`show_plan` after each planning
+    cycle and :meth:`show_belief` after each reading, and each redraws the belief panel.
+    """
+
+    def __init__(self, env, options: VideoOptions, grid_x, grid_y, value_range, budget: float,
+                 mean: np.ndarray, samples: np.ndarray):
+        self.options = options
+        self.panel = BeliefPanel(grid_x, grid_y, value_range, options.height, budget)
+        self._mean, self._samples = mean, np.asarray(samples, dtype=float)
+        self._plan = np.empty((0, 2))
+        self._trail: list[np.ndarray] = [env.physics.position()]
+        self._traveled = 0.0
+        self.video = None
+        self._redraw()
+        self.video = ExploreVideo(env, options.path, options.camera, options.width, options.height,
+                                  every=options.timelapse, side_panel=self._side_panel,
+                                  panel_width=options.height)
+
+    def _side_panel(self, physics) -> np.ndarray:
+        return self.panel.frame(physics.position())
+
+    def _redraw(self) -> None:
+        self.panel.update(self._mean, self._samples, self._plan, np.array(self._trail), self._traveled)
+
+    def show_plan(self, plan_path: np.ndarray) -> None:
+        """The path the planner now intends, ``(K, 2)`` metres (pose through every via-point)."""
+        self._plan = np.asarray(plan_path, dtype=float)
+        self.video.set_plan(self._plan)
+        self._redraw()
+
+    def show_belief(self, mean: np.ndarray, samples: np.ndarray, driven: np.ndarray,
+                    traveled: float, reading=None) -> None:
+        """Redraw the panel with the posterior ``mean (R, R)`` and the readings ``samples (N, 2)``;
+        ``driven (K, 2)`` is the path of the last step; ``reading`` ``(position (2,), value)``
+        adds its marker and a frame."""
+        self._mean, self._samples, self._traveled = mean, np.asarray(samples, dtype=float), traveled
+        self._trail.extend(np.asarray(driven, dtype=float)[1:])
+        self._redraw()
+        if reading is not None:
+            self.video.add_sample(*reading)
+
+    @property
+    def frames(self) -> int:
+        return self.video.frames if self.video is not None else 0
+
+    def close(self) -> None:
+        if self.video is not None:
+            self.video.close()
+        self.panel.close()
+
+
+__all__ = ["BeliefPanel", "EpisodeVideo", "VIDEO_CAMERAS", "VIDEO_FPS", "VideoOptions"]
