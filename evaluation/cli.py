@@ -19,9 +19,12 @@ import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from planners import METHODS, PLANNERS  # noqa: E402
-from rover_env import FieldError  # noqa: E402
+from rover_env import FieldError, ModelError  # noqa: E402
+from rover_env.rendering import RenderError  # noqa: E402
 
 from .config import WORLDS, ConfigError, EpisodeConfig  # noqa: E402
+from .sweep import EXECUTORS, SweepError  # noqa: E402
+from .video import VIDEO_CAMERAS, VideoOptions  # noqa: E402
 from .results_io import (OutputError, ensure_writable_dir, read_json_object, read_result,  # noqa: E402
                          result_files, write_json_atomic, write_text_atomic)
 
@@ -43,10 +46,43 @@ def _start(text: str):
     return (x, y)
 
 
-def _add_settings(p: argparse.ArgumentParser) -> None:
+def _video_size(text: str):
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"video size must be WIDTHxHEIGHT in pixels, got {text!r}") from None
+    return (width, height)
+
+
+def _add_video(p: argparse.ArgumentParser, camera: str) -> None:
+    d = VideoOptions(Path("x.mp4"))
+    p.add_argument("--camera", default=camera, help=f"video camera: {', '.join(VIDEO_CAMERAS)} (default %(default)s)")
+    p.add_argument("--timelapse", type=int, default=d.timelapse,
+                   help="one video frame per this many 25 Hz control periods, played at 25 frames/s "
+                        "(default %(default)s: the clip runs that many times faster)")
+    p.add_argument("--video-size", type=_video_size, default=(d.width, d.height),
+                   help=f"pixels of the camera view, WIDTHxHEIGHT (default {d.width}x{d.height}); "
+                        "the belief panel beside it is HEIGHT square")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _video_options(args, path: Path, still: Path | None = None) -> VideoOptions:
+    width, height = args.video_size
+    return VideoOptions(path, args.camera, args.timelapse, width, height, still).validate()
+
+
+def _add_settings(p: argparse.ArgumentParser, sweep: bool = False, world: str | None = None) -> None:
     d = EpisodeConfig()
-    p.add_argument("--planner", default=d.planner, help=f"optimiser: {', '.join(PLANNERS)} (default %(default)s)")
-    p.add_argument("--world", default=d.world, help=f"world: {', '.join(WORLDS)} (default %(default)s)")
+    if sweep:
+        p.add_argument("--planners", default=d.planner, help=f"comma list of optimisers: {', '.join(PLANNERS)} "
+                       "(default %(default)s)")
+        p.add_argument("--world", default=d.world, help=f"{' or '.join(WORLDS)}, or a comma list of both "
+                       "(default %(default)s)")
+    else:
+        p.add_argument("--planner", default=d.planner, help=f"optimiser: {', '.join(PLANNERS)} (default %(default)s)")
+        p.add_argument("--world", default=world or d.world, help=f"world: {', '.join(WORLDS)} (default %(default)s)")
+    p.add_argument("--terrain", default=d.terrain, help="mujoco ground: procedural, flat or a .npy file of "
+                   "128 x 128 heights in metres (default %(default)s)")
     p.add_argument("--budget", type=float, default=d.budget, help="travel budget B, m (default %(default)s)")
     p.add_argument("--field", default=d.field, help="'default', a .json bump file or a .npy grid")
     p.add_argument("--start", type=_start, default=None, help="start X,Y in m (default: domain centre)")
@@ -63,9 +99,11 @@ def _add_settings(p: argparse.ArgumentParser) -> None:
     p.add_argument("--de-popsize", type=int, default=d.de_popsize, help="DE popsize multiplier (default %(default)s)")
 
 
-def _config(args, objective: str, seed: int) -> EpisodeConfig:
+def _config(args, objective: str, seed: int, planner: str | None = None,
+            world: str | None = None) -> EpisodeConfig:
     return EpisodeConfig(
-        objective=objective, planner=args.planner, world=args.world, seed=seed, budget=args.budget,
+        objective=objective, planner=planner or args.planner, world=world or args.world, seed=seed,
+        terrain=args.terrain, budget=args.budget,
         field=args.field, start=args.start, max_segment_length=args.max_segment_length,
         horizon=args.horizon, min_segment_length=args.min_segment_length,
         num_initial=args.num_initial, sensor_noise_std=args.sensor_noise,
@@ -83,15 +121,22 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, default=0, help="episode seed >= 0 (default %(default)s)")
     run.add_argument("--out", type=Path, default=Path("results/run"), help="output directory (default %(default)s)")
     run.add_argument("--figure", action="store_true", help="also write the single-run figure")
+    run.add_argument("--video", type=Path, default=None, help="film the episode to this .mp4 (mujoco world)")
     _add_settings(run)
+    _add_video(run, camera="chase")
 
-    sweep = sub.add_parser("sweep", help="every objective x seed in local processes, resumable")
+    sweep = sub.add_parser("sweep", help="every objective x planner x world x seed, on local processes "
+                           "or a Dask cluster, resumable")
     sweep.add_argument("--objectives", default="all", help=f"'all' or a comma list of {', '.join(METHODS)}")
     sweep.add_argument("--seeds", type=int, default=20, help="seeds 0..S-1 (default %(default)s)")
-    sweep.add_argument("--workers", type=int, default=2, help="worker processes (default %(default)s)")
+    sweep.add_argument("--workers", type=int, default=2, help="worker processes, local pool or local "
+                       "Dask cluster (default %(default)s)")
+    sweep.add_argument("--executor", default="local", help=f"{' or '.join(EXECUTORS)} (default %(default)s)")
+    sweep.add_argument("--scheduler", default=None, help="address of a running Dask scheduler, e.g. "
+                       "tcp://10.0.0.5:8786 (with --executor dask; default: start a local cluster)")
     sweep.add_argument("--out", type=Path, default=Path("results/sweep"), help="output directory (default %(default)s)")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
-    _add_settings(sweep)
+    _add_settings(sweep, sweep=True)
 
     plot = sub.add_parser("plot", help="comparison figure, final table and a single-run figure")
     plot.add_argument("directory", type=Path, help="a directory of results JSON files")
@@ -110,45 +155,98 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--budget", type=float, default=EpisodeConfig().budget, help="travel budget B, m")
     compare.add_argument("--out", type=Path, default=Path("results/compare"), help="output directory (default %(default)s)")
 
-    demo = sub.add_parser("demo", help="one aEFE episode with its figure and results JSON")
+    demo = sub.add_parser("demo", help="one aEFE episode in MuJoCo: video, figures and results JSON")
     demo.add_argument("--out", type=Path, default=Path("results/demo"), help="output directory (default %(default)s)")
     demo.add_argument("--seed", type=int, default=0, help="episode seed (default %(default)s)")
+    demo.add_argument("--budget", type=float, default=EpisodeConfig().budget, help="travel budget B, m (default %(default)s)")
+    _add_video(demo, camera="chase")
     return parser
 
 
 # --------------------------------------------------------------------------------------------
-def _cmd_run(args) -> int:
+def _mission_progress(config: EpisodeConfig, enabled: bool):
+    """A tqdm bar of the budget spent, and the episode's ``progress`` callback that moves it."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=round(config.budget, 1), desc=config.run_name, unit="m", disable=not enabled,
+               bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} m [{elapsed}<{remaining}]")
+
+    def progress(traveled: float, budget: float) -> None:
+        bar.update(round(traveled, 1) - bar.n)
+
+    return bar, progress
+
+
+def _film_and_run(config: EpisodeConfig, video: VideoOptions | None, show_progress: bool) -> dict:
     from .episode import run_episode
+
+    if video is not None:
+        ensure_writable_dir(Path(video.path).parent)
+    bar, progress = _mission_progress(config, show_progress)
+    try:
+        return run_episode(config, progress=progress, video=video)
+    finally:
+        bar.close()
+
+
+def _summary_line(result: dict) -> str:
+    return (f"{result['status']}, {len(result['samples'])} samples over {result['path_length']:.1f} m, "
+            f"final RMSE {result['metrics']['rmse'][-1]:.3f}, regret {result['metrics']['simple_regret'][-1]:.3f}")
+
+
+def _cmd_run(args) -> int:
     from .plots import run_figure
 
     config = _config(args, args.objective, args.seed)
+    video = None if args.video is None else _video_options(args, args.video)
+    if video is not None and config.world != "mujoco":
+        raise ConfigError(f"--video needs --world mujoco (the {config.world} world has nothing to film)")
     out = ensure_writable_dir(args.out)
-    result = run_episode(config)
+    result = _film_and_run(config, video, not args.no_progress)
     path = out / f"{config.run_name}.json"
     write_json_atomic(path, result)
-    print(f"{config.run_name}: {result['status']}, {len(result['samples'])} samples, "
-          f"{result['path_length']:.1f} m, final RMSE {result['metrics']['rmse'][-1]:.3f}, "
-          f"regret {result['metrics']['simple_regret'][-1]:.3f} -> {path}")
+    print(f"{config.run_name}: {_summary_line(result)} -> {path}")
+    if video is not None:
+        print(f"video -> {video.path} ({result['video']['frames']} frames)")
     if args.figure:
         print(f"figure -> {run_figure(result, out / f'{config.run_name}.png')}")
     return 0
 
 
+def _comma_list(text: str, allowed, what: str) -> list[str]:
+    names = list(allowed) if text == "all" else [v.strip() for v in text.split(",") if v.strip()]
+    for name in names or [text]:
+        if name not in allowed:
+            raise ConfigError(f"unknown {what} {name!r}; allowed: a comma list of {', '.join(allowed)}")
+    return list(dict.fromkeys(names))
+
+
 def _cmd_sweep(args) -> int:
     from .sweep import run_sweep
 
-    names = list(METHODS) if args.objectives == "all" else [o.strip() for o in args.objectives.split(",")]
-    for name in names:
-        if name not in METHODS:
-            raise ConfigError(f"unknown objective {name!r}; allowed: all or a comma list of {', '.join(METHODS)}")
+    objectives = _comma_list(args.objectives, METHODS, "objective")
+    planners = _comma_list(args.planners, PLANNERS, "planner")
+    worlds = _comma_list(args.world, WORLDS, "world")
     if args.seeds < 1:
         raise ConfigError(f"--seeds must be >= 1, got {args.seeds}")
     if args.workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {args.workers}")
-    configs = [_config(args, name, seed) for name in names for seed in range(args.seeds)]
-    summary = run_sweep(configs, args.out, workers=args.workers, show_progress=not args.no_progress)
+    if args.executor not in EXECUTORS:
+        raise ConfigError(f"unknown executor {args.executor!r}; allowed: {', '.join(EXECUTORS)}")
+    if args.scheduler is not None and args.executor != "dask":
+        raise ConfigError("--scheduler needs --executor dask")
+    # Coverage ignores the planner: one run per world and seed, under the first planner's name.
+    configs = list({c.run_name: c for c in (
+        _config(args, objective, seed, planners[0] if objective == "coverage" else planner, world)
+        for objective in objectives for planner in planners for world in worlds
+        for seed in range(args.seeds))}.values())
+    summary = run_sweep(configs, args.out, workers=args.workers, show_progress=not args.no_progress,
+                        executor=args.executor, scheduler=args.scheduler)
+    retried = f", {summary.resubmitted} resubmitted after a worker died" if summary.resubmitted else ""
     print(f"sweep: {len(summary.ran)} ran, {len(summary.skipped)} already finished, "
-          f"{len(summary.failed)} failed -> {args.out}")
+          f"{len(summary.failed)} failed{retried} -> {args.out}")
+    for name, status in summary.ended_early.items():
+        print(f"ended early: {name}: {status}", file=sys.stderr)
     for name, why in summary.failed.items():
         print(f"failed: {name}: {why}", file=sys.stderr)
     return 1 if summary.failed else 0
@@ -220,18 +318,20 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_demo(args) -> int:
-    from .episode import run_episode
     from .plots import run_figure
 
-    config = EpisodeConfig(objective="aefe", seed=args.seed).validate_with_field()
+    config = EpisodeConfig(objective="aefe", world="mujoco", seed=args.seed,
+                           budget=args.budget).validate_with_field()
     out = ensure_writable_dir(args.out)
-    result = run_episode(config)
+    video = _video_options(args, out / f"{config.run_name}.mp4", still=out / f"{config.run_name}_frame.png")
+    result = _film_and_run(config, video, not args.no_progress)
     json_path = out / f"{config.run_name}.json"
     write_json_atomic(json_path, result)
     figure = run_figure(result, out / f"{config.run_name}.png")
-    print(f"demo: {result['status']}, {len(result['samples'])} samples over {result['path_length']:.1f} m, "
-          f"final RMSE {result['metrics']['rmse'][-1]:.3f}, regret {result['metrics']['simple_regret'][-1]:.3f}")
-    print(f"results -> {json_path}\nfigure  -> {figure}")
+    print(f"demo: {config.run_name}: {_summary_line(result)}; {result['physics']['simulated_seconds']:.0f} s "
+          f"of driving in {result['wall_time_s']:.0f} s")
+    print(f"results -> {json_path}\nfigure  -> {figure}\nvideo   -> {video.path} "
+          f"({result['video']['frames']} frames)\nframe   -> {video.still}")
     return 0
 
 
@@ -243,7 +343,7 @@ def main(argv=None) -> int:
     try:
         args = build_parser().parse_args(argv)
         return COMMANDS[args.command](args)
-    except (UsageError, ConfigError, FieldError, OutputError) as err:
+    except (UsageError, ConfigError, FieldError, OutputError, SweepError, RenderError, ModelError) as err:
         print(f"rover-ipp: error: {err}" if not str(err).startswith("rover-ipp") else str(err), file=sys.stderr)
         return 2
     except KeyboardInterrupt:

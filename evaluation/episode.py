@@ -220,8 +220,9 @@ def _run(config, field, domain, env, planner_rng, progress, on_cycle, video, t_s
             "y_mean": stdz.mean, "y_std": stdz.std, "domain": domain.tolist(), "refits": refits,
         },
         "physics": _physics_summary(env, float(obs["traveled_distance"][0]), start_time),
-        "video": None if film is None else {"path": str(video.path), "frames": film.frames,
-                                            "camera": video.camera, "timelapse": video.timelapse},
+        "video": None if film is None else {
+            "path": str(video.path), "frames": film.frames, "camera": video.camera,
+            "timelapse": video.timelapse, "still": None if video.still is None else str(video.still)},
         "wall_time_s": time.perf_counter() - t_start,
     }
 

@@ -50,6 +50,20 @@ def write_text_atomic(path: Path, text: str) -> None:
         raise
 
 
+def write_png_atomic(path: Path, image) -> None:
+    """Write ``image (H, W, 3)`` uint8 as PNG to ``path`` atomically; OutputError if it cannot."""
+    import matplotlib.image
+
+    path = Path(path)
+    temp = path.with_name(f"{path.name}{TEMP_MARKER}{os.getpid()}")
+    try:
+        matplotlib.image.imsave(temp, image, format="png")
+        os.replace(temp, path)
+    except OSError as err:
+        temp.unlink(missing_ok=True)
+        raise OutputError(f"cannot write {path}: {err.strerror or err}") from None
+
+
 def read_json_object(path: Path) -> dict | None:
     """A JSON object from ``path``, or None if missing, partial or not an object."""
     try:

@@ -1,32 +1,62 @@
-"""Sweeps: every (objective, seed) run as an independent task, one results file per run.
+"""Sweeps: every run (objective, planner, world, seed) an independent task, one file per run.
 
-Runs go to a local process pool (spawned workers, one BLAS thread each). Each finished run is
-written atomically as ``DIR/<objective>_<planner>_<world>_seed<S>.json``; a rerun skips runs
-whose file already holds a result for the same config, so a killed sweep resumes and loses
-nothing. Leftover temp files of a killed sweep are removed at the start.
+Two executors run the same task function, :func:`run_config`, so a sweep gives the same
+results on either:
+
+* ``local`` (the default): a pool of spawned worker processes on this machine, one BLAS
+  thread each. If a worker process dies (killed, out of memory), the pool breaks; the runs it
+  held are resubmitted to a fresh pool, up to :data:`MAX_ATTEMPTS` times each.
+* ``dask``: a Dask cluster, either one started here (a ``LocalCluster`` of ``workers``
+  single-threaded worker processes) or an existing one at ``scheduler`` (``tcp://host:8786``).
+  The scheduler itself reschedules the tasks of a lost worker (``distributed.scheduler.
+  allowed-failures``, 3 by default, then ``KilledWorker``).
+
+Results travel back to this process, which writes each finished run atomically as
+``DIR/<objective>_<planner>_<world>_seed<S>.json``, so workers need no shared disk and every run
+is written exactly once. A rerun skips runs whose file already holds a result for the same
+config, so a killed sweep resumes and loses nothing; leftover temp files are removed first. A
+run that raises is reported and the others go on; a write that fails (a full disk) stops the
+sweep with :class:`~evaluation.results_io.OutputError`, leaving every finished file intact.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
+import hashlib
+import json
 import multiprocessing
 import os
-from dataclasses import dataclass
+from collections import Counter
+from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from tqdm import tqdm
 
 from .config import EpisodeConfig
-from .results_io import TEMP_MARKER, ensure_writable_dir, read_result, write_json_atomic
+from .results_io import TEMP_MARKER, OutputError, ensure_writable_dir, read_result, write_json_atomic
 
 SINGLE_THREAD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+EXECUTORS = ("local", "dask")
+MAX_ATTEMPTS = 3  # local executor: runs whose worker died this often are reported failed
+CONNECT_TIMEOUT_S = 10.0
+
+
+class SweepError(RuntimeError):
+    """A sweep that cannot start (an unreachable scheduler); the message is one line."""
 
 
 @dataclass(frozen=True)
 class SweepSummary:
+    """What a sweep did. ``ended_early`` maps runs whose episode stopped before the budget was
+    spent (a flipped rover) to their status; they are results and are written."""
+
     ran: list[str]
     skipped: list[str]
     failed: dict[str, str]
+    ended_early: dict[str, str] = field(default_factory=dict)
+    resubmitted: int = 0
 
 
 def result_path(out_dir: Path, config: EpisodeConfig) -> Path:
@@ -38,18 +68,50 @@ def is_finished(out_dir: Path, config: EpisodeConfig) -> bool:
     return data is not None and data["config"] == config.to_dict()
 
 
-def run_and_write(config_dict: dict, out_dir: str) -> str:
-    """Worker task: run one episode and write its result atomically; returns the run name."""
+def run_config(config_dict: dict) -> dict:
+    """The task of every executor: one episode's results for ``config_dict``."""
     from .episode import run_episode
 
-    config = EpisodeConfig.from_dict(config_dict)
-    write_json_atomic(result_path(Path(out_dir), config), run_episode(config))
-    return config.run_name
+    return run_episode(EpisodeConfig.from_dict(config_dict))
+
+
+class _Collector:
+    """Writes finished runs as they arrive and keeps the tallies."""
+
+    def __init__(self, out_dir: Path, total: int, show_progress: bool):
+        self.out_dir = out_dir
+        self.ran, self.failed, self.ended_early = [], {}, {}
+        self.bar = tqdm(total=total, desc="sweep", unit="run", disable=not show_progress)
+
+    def finished(self, config: EpisodeConfig, result: dict) -> None:
+        try:
+            write_json_atomic(result_path(self.out_dir, config), result)
+        except OutputError as err:
+            raise OutputError(f"{err}; the {len(self.ran)} results written by this sweep and every "
+                              f"earlier one are intact: free space and rerun to resume") from None
+        self.ran.append(config.run_name)
+        if not result["status"].startswith("completed"):
+            self.ended_early[config.run_name] = result["status"]
+        self.bar.update()
+
+    def fail(self, config: EpisodeConfig, message: str) -> None:
+        self.failed[config.run_name] = message
+        self.bar.update()
 
 
 def run_sweep(configs: list[EpisodeConfig], out_dir: Path, workers: int = 2,
-              show_progress: bool = True) -> SweepSummary:
-    """Run every config not already finished in ``out_dir``."""
+              show_progress: bool = True, executor: str = "local",
+              scheduler: str | None = None) -> SweepSummary:
+    """Run every config not already finished in ``out_dir`` on ``executor``.
+
+    Raises:
+        SweepError: the Dask scheduler cannot be reached.
+        OutputError: ``out_dir`` cannot be written (checked first, and at every result).
+    """
+    if executor not in EXECUTORS:
+        raise ValueError(f"unknown executor {executor!r}; allowed: {', '.join(EXECUTORS)}")
+    if scheduler is not None and executor != "dask":
+        raise ValueError("a scheduler address needs the dask executor")
     out_dir = ensure_writable_dir(Path(out_dir))
     for leftover in out_dir.glob(f"*{TEMP_MARKER}*"):
         leftover.unlink(missing_ok=True)
@@ -57,27 +119,112 @@ def run_sweep(configs: list[EpisodeConfig], out_dir: Path, workers: int = 2,
         config.validate()
     todo = [c for c in configs if not is_finished(out_dir, c)]
     skipped = [c.run_name for c in configs if c not in todo]
-    ran, failed = [], {}
-    if todo:
-        saved = {k: os.environ.get(k) for k in SINGLE_THREAD_ENV}
-        os.environ.update(SINGLE_THREAD_ENV)  # inherited by the spawned workers
-        try:
-            context = multiprocessing.get_context("spawn")
-            with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context) as pool:
-                futures = {pool.submit(run_and_write, c.to_dict(), str(out_dir)): c for c in todo}
-                bar = tqdm(total=len(todo), desc="sweep", unit="run", disable=not show_progress)
-                for future in concurrent.futures.as_completed(futures):
-                    name = futures[future].run_name
-                    try:
-                        ran.append(future.result())
-                    except Exception as err:  # a run's failure must not stop the others
-                        failed[name] = f"{type(err).__name__}: {err}"
-                    bar.update()
-                bar.close()
-        finally:
-            for k, v in saved.items():
-                if v is None:
-                    os.environ.pop(k, None)
+    collector = _Collector(out_dir, len(todo), show_progress)
+    resubmitted = 0
+    try:
+        if todo:
+            with _single_thread_blas():
+                if executor == "local":
+                    resubmitted = _run_local(todo, workers, collector)
                 else:
-                    os.environ[k] = v
-    return SweepSummary(sorted(ran), skipped, failed)
+                    _run_dask(todo, workers, scheduler, collector)
+    finally:
+        collector.bar.close()
+    return SweepSummary(sorted(collector.ran), skipped, collector.failed, collector.ended_early,
+                        resubmitted)
+
+
+@contextmanager
+def _single_thread_blas():
+    """Workers started in this block inherit one BLAS thread (bit-identical results)."""
+    saved = {k: os.environ.get(k) for k in SINGLE_THREAD_ENV}
+    os.environ.update(SINGLE_THREAD_ENV)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _run_local(todo: list[EpisodeConfig], workers: int, collector: _Collector) -> int:
+    """Process-pool executor; returns how many runs were resubmitted after a worker died."""
+    pending = list(todo)
+    attempts: Counter = Counter()
+    resubmitted = 0
+    context = multiprocessing.get_context("spawn")
+    while pending:
+        lost = []
+        pool = concurrent.futures.ProcessPoolExecutor(min(workers, len(pending)), mp_context=context)
+        try:
+            futures = {pool.submit(run_config, c.to_dict()): c for c in pending}
+            for future in concurrent.futures.as_completed(futures):
+                config = futures[future]
+                try:
+                    result = future.result()
+                except BrokenProcessPool:
+                    lost.append(config)
+                except Exception as err:  # a run's failure must not stop the others
+                    collector.fail(config, _one_line(err))
+                else:
+                    collector.finished(config, result)
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown(wait=True)
+        pending = []
+        for config in lost:
+            attempts[config.run_name] += 1
+            if attempts[config.run_name] >= MAX_ATTEMPTS:
+                collector.fail(config, f"its worker process died {MAX_ATTEMPTS} times running it")
+            else:
+                pending.append(config)
+        resubmitted += len(pending)
+    return resubmitted
+
+
+def _run_dask(todo: list[EpisodeConfig], workers: int, scheduler: str | None,
+              collector: _Collector) -> None:
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+    else:
+        try:
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+        except (OSError, TimeoutError, ValueError) as err:
+            raise SweepError(f"cannot reach the Dask scheduler at {scheduler} within "
+                             f"{CONNECT_TIMEOUT_S:.0f} s ({_one_line(err)}); start one with "
+                             "`dask scheduler` or leave out --scheduler for a local cluster") from None
+    try:
+        futures = {client.submit(run_config, c.to_dict(), key=_task_key(c)): c for c in todo}
+        for future in as_completed(list(futures)):
+            config = futures[future]
+            try:
+                result = future.result()
+            except Exception as err:  # KilledWorker after repeated losses, or the run's own error
+                collector.fail(config, _one_line(err))
+            else:
+                collector.finished(config, result)
+            future.release()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _task_key(config: EpisodeConfig) -> str:
+    """A Dask key naming the run and its whole config, so sweeps sharing a cluster never
+    mistake each other's tasks for their own."""
+    digest = hashlib.sha256(json.dumps(config.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+    return f"rover-ipp-{config.run_name}-{digest}"
+
+
+def _one_line(err: BaseException) -> str:
+    text = (str(err).strip().splitlines() or [""])[0]
+    return f"{type(err).__name__}: {text}" if text else type(err).__name__

@@ -35,6 +35,7 @@ class VideoOptions:
             so the clip runs about ``timelapse`` times faster than the mission (a reading adds
             one frame).
         width, height: pixels of each camera view; the belief panel is ``height`` square.
+        still: if set, the last frame is also saved here as PNG.
     """
 
     path: Path
@@ -42,6 +43,7 @@ class VideoOptions:
     timelapse: int = 16
     width: int = 640
     height: int = 480
+    still: Path | None = None
 
     def validate(self) -> "VideoOptions":
         from .config import ConfigError
@@ -56,6 +58,8 @@ class VideoOptions:
                 raise ConfigError(f"video {name} must be a multiple of 16 in [64, 1280] pixels, got {value}")
         if Path(self.path).suffix != ".mp4":
             raise ConfigError(f"video path must end in .mp4, got {self.path}")
+        if self.still is not None and Path(self.still).suffix != ".png":
+            raise ConfigError(f"still frame path must end in .png, got {self.still}")
         return self
 
 
@@ -194,8 +198,13 @@ class EpisodeVideo:
         return self.video.frames if self.video is not None else 0
 
     def close(self) -> None:
+        """Finish the mp4 (and write the still PNG, if asked for)."""
         if self.video is not None:
             self.video.close()
+            if self.options.still is not None and self.video.last_frame is not None:
+                from .results_io import write_png_atomic
+
+                write_png_atomic(self.options.still, self.video.last_frame)
         self.panel.close()
 
 

@@ -6,7 +6,10 @@ It tracks a commanded segment given as waypoints (a sampled plan curve):
   rover's projection onto it (the projection only moves forward);
 * heading: yaw rate ``omega = HEADING_GAIN * e`` with ``e`` the wrapped angle to the target;
 * speed: ``v = min(V_MAX, GOAL_GAIN * d_goal) * max(cos e, 0)``: it slows near the goal and
-  turns in place when facing away;
+  turns in place when facing away; and ``v <= omega * d_target / (2 |sin e|)``, the speed at
+  which the commanded arc (curvature ``omega / v``) passes through the target. Without that
+  cap a rover facing well away from a near goal drives wide arcs, or circles the goal for good
+  when it lies inside its turning circle;
 * wheels: ``v -+ omega * EFFECTIVE_TRACK / 2``, scaled together so neither exceeds ``V_MAX``
   (1.0 m/s, the Husky's top speed) nor ``sqrt(2 A_BRAKE (budget_left - BUDGET_MARGIN))``, so
   the rover can always stop within the travel budget it has left.
@@ -91,6 +94,8 @@ class HeadingSpeedController:
         budget_speed = math.sqrt(2.0 * A_BRAKE * max(budget_left - BUDGET_MARGIN, 0.0))
         speed = min(V_MAX, GOAL_GAIN * remaining_path) * max(math.cos(error), 0.0)
         omega = HEADING_GAIN * error
+        if abs(math.sin(error)) > 1e-9:  # no faster than the arc that passes through the target
+            speed = min(speed, abs(omega) * float(np.linalg.norm(target - position)) / (2.0 * abs(math.sin(error))))
         left = speed - omega * EFFECTIVE_TRACK / 2.0
         right = speed + omega * EFFECTIVE_TRACK / 2.0
         # Neither rim faster than V_MAX, nor than the speed that can still stop within the

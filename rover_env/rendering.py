@@ -147,12 +147,14 @@ class VideoWriter:
 
         self.path = Path(path)
         self.frames = 0
+        self.last_frame: np.ndarray | None = None
         self._writer = imageio_ffmpeg.write_frames(str(self.path), (width, height), fps=fps,
                                                    macro_block_size=16, quality=7)
         self._writer.send(None)
 
     def append(self, frame: np.ndarray) -> None:
-        self._writer.send(np.ascontiguousarray(frame, dtype=np.uint8))
+        self.last_frame = np.ascontiguousarray(frame, dtype=np.uint8)
+        self._writer.send(self.last_frame)
         self.frames += 1
 
     def close(self) -> None:
@@ -219,6 +221,11 @@ class ExploreVideo:
     @property
     def frames(self) -> int:
         return self.writer.frames
+
+    @property
+    def last_frame(self) -> np.ndarray | None:
+        """The last frame written, ``(height, W, 3)`` uint8."""
+        return self.writer.last_frame
 
     @property
     def ticks(self) -> int:

@@ -1,0 +1,130 @@
+"""The episode loop in the MuJoCo ``explore`` task: every planner, the real traversed distance as
+the budget, readings at the stopped pose, the planned and the driven path with its tracking
+error, and bit-for-bit determinism."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from evaluation.config import EpisodeConfig
+from evaluation.episode import run_episode, thinned
+from evaluation.metrics import distance_to_polyline, tracking_error
+from planners import PLANNERS
+from rover_env import default_field
+from rover_env.rover import CONTROL_PERIOD
+from tests.helpers import without_timings
+
+BUDGET = 12.0
+NOISE = 1e-6  # readings equal the field at the stopped pose to ~1e-6
+
+
+def mujoco_config(planner="de", **changes):
+    settings = dict(objective="aefe", planner=planner, world="mujoco", seed=3, budget=BUDGET,
+                    sensor_noise_std=NOISE, fixed_noise=True)
+    return EpisodeConfig(**{**settings, **changes})
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return {name: run_episode(mujoco_config(name)) for name in PLANNERS}
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+def test_budget_is_the_distance_really_driven_and_never_exceeded(runs, planner):
+    result = runs[planner]
+    assert result["status"] == "completed"
+    assert result["path_length"] <= BUDGET
+    assert BUDGET - result["path_length"] < result["config"]["min_segment_length"]
+    steps = [p["step_distance"] for p in result["plans"]]
+    assert math.isclose(sum(steps), result["path_length"], rel_tol=1e-12)
+    # the distance is the chassis' own integral: at least the stop-to-stop chords, and at
+    # least the 25 Hz trace's chords (a polyline through points of a curve is never longer)
+    for plan in result["plans"]:
+        driven = np.array(plan["driven_path"])
+        assert np.linalg.norm(np.diff(driven, axis=0), axis=1).sum() <= plan["step_distance"] + 1e-9
+    # slip is what the rims rolled beyond the chassis' distance; skid steering scrubs
+    physics = result["physics"]
+    assert physics["rim_distance"] > result["path_length"]
+    assert physics["slip"] == pytest.approx(physics["rim_distance"] / result["path_length"] - 1)
+    assert physics["simulated_seconds"] > result["path_length"] / 1.0  # never faster than 1 m/s
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+def test_readings_are_taken_at_the_pose_where_the_rover_stopped(runs, planner):
+    result = runs[planner]
+    field = default_field()
+    readings = [s for s in result["samples"] if not s["initial"]]
+    stops = np.array(result["executed_path"])[1:]
+    assert len(readings) == len(result["plans"]) == len(stops)
+    for sample, stop, plan in zip(readings, stops, result["plans"]):
+        np.testing.assert_array_equal([sample["x"], sample["y"]], stop)
+        assert plan["driven_path"][-1] == stop.tolist()
+        assert abs(sample["value"] - float(field(stop))) < 10 * NOISE
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+def test_each_step_records_its_plan_driven_path_and_tracking_error(runs, planner):
+    result = runs[planner]
+    starts = np.array(result["executed_path"])[:-1]
+    for plan, start in zip(result["plans"], starts):
+        planned, driven = np.array(plan["first_segment"]), np.array(plan["driven_path"])
+        assert plan["feasible"] and plan["step_status"] in ("reached", "budget")
+        np.testing.assert_array_equal(driven[0], start)  # the trace starts where the step did
+        error = plan["tracking_error"]
+        assert error["end_error_m"] == pytest.approx(np.linalg.norm(driven[-1] - planned[-1]), abs=1e-9)
+        # the kept points are a subset of the 25 Hz trace the maxima were taken over
+        assert distance_to_polyline(driven, planned).max() <= error["cross_track_max_m"] + 0.02
+        assert 0.0 <= error["cross_track_mean_m"] <= error["cross_track_max_m"]
+        if plan["step_status"] == "reached":
+            assert error["end_error_m"] <= 0.10 + 1e-6  # the controller's goal tolerance
+    errors = [p["tracking_error"]["cross_track_max_m"] for p in result["plans"]]
+    assert max(errors) > 0.01  # a real rover does not follow a spline exactly
+
+
+def test_kinematic_world_tracks_its_plans_exactly():
+    result = run_episode(EpisodeConfig(objective="aefe", seed=3, budget=BUDGET))
+    for plan in result["plans"]:
+        error = plan["tracking_error"]
+        assert error["cross_track_max_m"] < 1e-9 and error["end_error_m"] < 1e-9
+        assert plan["step_distance"] == pytest.approx(plan["planned_length"], abs=1e-9)
+    assert result["physics"] is None
+
+
+def test_same_seed_same_mujoco_results_bit_for_bit(runs):
+    again = run_episode(mujoco_config("de"))
+    assert json.dumps(without_timings(again)) == json.dumps(without_timings(runs["de"]))
+    assert run_episode(mujoco_config("de", seed=4))["samples"] != runs["de"]["samples"]
+
+
+def test_mission_time_is_a_whole_number_of_control_periods(runs):
+    seconds = runs["de"]["physics"]["simulated_seconds"]
+    assert abs(seconds / CONTROL_PERIOD - round(seconds / CONTROL_PERIOD)) < 1e-6
+
+
+# --------------------------------------------------------------------------------------------
+def test_tracking_error_of_a_parallel_path_is_its_offset():
+    planned = np.stack([np.linspace(0.0, 4.0, 9), np.zeros(9)], axis=1)
+    driven = np.stack([np.linspace(0.0, 3.0, 31), np.full(31, 0.25)], axis=1)
+    driven[0, 1] = 0.0  # it starts on the plan
+    error = tracking_error(planned, driven)
+    assert error["cross_track_max_m"] == pytest.approx(0.25)
+    assert error["cross_track_mean_m"] == pytest.approx(0.25 * 30 / 31)
+    assert error["end_error_m"] == pytest.approx(math.hypot(1.0, 0.25))
+
+
+def test_distance_to_polyline_against_brute_force():
+    rng = np.random.default_rng(0)
+    polyline, points = rng.uniform(0, 10, (7, 2)), rng.uniform(-2, 12, (50, 2))
+    dense = np.vstack([a + np.linspace(0, 1, 20001)[:, None] * (b - a) for a, b in zip(polyline[:-1], polyline[1:])])
+    brute = np.linalg.norm(points[:, None] - dense[None], axis=2).min(axis=1)
+    np.testing.assert_allclose(distance_to_polyline(points, polyline), brute, atol=1e-3)
+    assert np.all(distance_to_polyline(points, polyline) <= brute + 1e-12)
+
+
+def test_thinned_keeps_the_ends_and_spaces_the_rest():
+    path = np.stack([np.linspace(0, 1, 101), np.zeros(101)], axis=1)
+    kept = thinned(path, spacing=0.195)
+    np.testing.assert_array_equal(kept[[0, -1]], path[[0, -1]])
+    np.testing.assert_allclose(kept[:, 0], [0.0, 0.2, 0.4, 0.6, 0.8, 1.0])

@@ -1,0 +1,87 @@
+"""Episode videos: the file decodes, has the frames the time-lapse promises, shows the belief
+panel beside the camera, and filming leaves the results unchanged."""
+
+import imageio_ffmpeg
+import matplotlib.image
+import numpy as np
+import pytest
+
+from evaluation.config import ConfigError, EpisodeConfig
+from evaluation.episode import run_episode
+from evaluation.video import VideoOptions
+from rover_env.rover import CONTROL_PERIOD
+from tests.helpers import without_timings
+
+WIDTH, HEIGHT, TIMELAPSE = 192, 144, 6
+
+
+def decode(path):
+    reader = imageio_ffmpeg.read_frames(str(path))
+    meta = next(reader)
+    width, height = meta["size"]
+    return (width, height), [np.frombuffer(f, dtype=np.uint8).reshape(height, width, 3) for f in reader]
+
+
+@pytest.fixture(scope="module")
+def filmed(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("video")
+    config = EpisodeConfig(objective="aefe", world="mujoco", seed=5, budget=8.0)
+    options = VideoOptions(folder / "episode.mp4", camera="top_down", timelapse=TIMELAPSE,
+                           width=WIDTH, height=HEIGHT, still=folder / "last.png")
+    return config, options, run_episode(config, video=options)
+
+
+def test_video_decodes_with_one_frame_per_timelapse_periods_and_per_reading(filmed):
+    config, options, result = filmed
+    size, frames = decode(options.path)
+    assert size == (WIDTH + HEIGHT, HEIGHT)  # the camera view, then the square belief panel
+    ticks = round(result["physics"]["simulated_seconds"] / CONTROL_PERIOD)
+    readings = sum(not s["initial"] for s in result["samples"])
+    expected = 1 + ticks // TIMELAPSE + readings  # the first frame, the time-lapse, the readings
+    assert result["video"]["frames"] == expected == len(frames)
+    assert ticks > 10 * TIMELAPSE
+
+
+def test_the_belief_panel_shows_the_mean_and_changes_as_readings_arrive(filmed):
+    _, options, _ = filmed
+    _, frames = decode(options.path)
+    first, last = frames[0][:, WIDTH:].astype(int), frames[-1][:, WIDTH:].astype(int)
+    assert first.std() > 20 and last.std() > 20  # a picture, not a blank
+    assert np.abs(first - last).mean() > 3  # the belief (and trail, plan, bar) moved on
+    # the camera view is the 3-D render, not the panel
+    assert np.abs(frames[-1][:, :WIDTH].astype(int).mean(axis=(0, 1)) - last.mean(axis=(0, 1))).max() > 5
+
+
+def test_the_still_is_the_last_frame(filmed):
+    _, options, result = filmed
+    _, frames = decode(options.path)
+    still = (matplotlib.image.imread(options.still)[..., :3] * 255).round().astype(int)
+    assert still.shape == frames[-1].shape
+    assert np.abs(still - frames[-1].astype(int)).mean() < 6.0  # the mp4 is lossy
+    assert result["video"]["still"] == str(options.still)
+
+
+def test_filming_does_not_change_the_results(filmed):
+    config, _, result = filmed
+    plain = run_episode(config)
+    assert plain["video"] is None
+    strip = lambda r: {k: v for k, v in without_timings(r).items() if k != "video"}  # noqa: E731
+    assert strip(result) == strip(plain)
+
+
+@pytest.mark.parametrize("changes, message", [
+    (dict(camera="overhead"), "unknown camera 'overhead'; allowed: top_down, chase, both"),
+    (dict(timelapse=0), "timelapse must be an integer >= 1"),
+    (dict(width=100), "multiple of 16"),
+    (dict(path="clip.avi"), "must end in .mp4"),
+])
+def test_bad_video_options_are_one_line_errors(tmp_path, changes, message):
+    options = VideoOptions(**{"path": tmp_path / "clip.mp4", **changes})
+    with pytest.raises(ConfigError, match=message):
+        run_episode(EpisodeConfig(world="mujoco", budget=5.0), video=options)
+
+
+def test_a_video_of_the_kinematic_world_is_refused(tmp_path):
+    with pytest.raises(ConfigError, match="needs the mujoco world"):
+        run_episode(EpisodeConfig(budget=5.0), video=VideoOptions(tmp_path / "clip.mp4"))
+    assert not (tmp_path / "clip.mp4").exists()
