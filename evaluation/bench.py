@@ -9,6 +9,10 @@
 * ``sweep``: the full 7 methods x 20 seeds with 2 workers (skippable: it takes minutes);
 * ``explore_physics``: the MuJoCo ``explore`` task driving scripted segments, no video:
   simulated seconds per wall-clock second;
+* ``mujoco_episode``: one 200 m aEFE episode in MuJoCo, no video: mission seconds per
+  wall-clock second, planning included;
+* ``demo``: ``rover-ipp demo`` (a 200 m aEFE episode in MuJoCo filmed with the belief panel,
+  figures, results) in a temporary folder, wall-clock seconds (skippable);
 * ``rendering``: offscreen EGL frames at 640 x 480 from each camera, frames per second.
 """
 
@@ -117,6 +121,29 @@ def bench_gp_gradient(sizes=(20, 50, 100, 200), repeats: int = 51) -> dict:
     return out
 
 
+def bench_mujoco_episode(repeats: int = 3) -> dict:
+    factors, walls, planning = [], [], []
+    for seed in range(repeats):
+        result = run_episode(EpisodeConfig(objective="aefe", world="mujoco", seed=seed))
+        factors.append(result["physics"]["simulated_seconds"] / result["wall_time_s"])
+        walls.append(result["wall_time_s"])
+        planning.append(sum(result["plan_times_s"]) / result["wall_time_s"])
+    return {"realtime_factor_median": float(np.median(factors)), "wall_median_s": float(np.median(walls)),
+            "planning_share_median": float(np.median(planning)), "seeds": list(range(repeats))}
+
+
+def bench_demo() -> dict:
+    import subprocess
+    import sys
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        done = subprocess.run([sys.executable, "-m", "evaluation.cli", "demo", "--out", tmp, "--no-progress"],
+                              capture_output=True, text=True)
+        seconds = time.perf_counter() - t0
+    return {"wall_s": seconds, "returncode": done.returncode}
+
+
 def bench_kinematic_episode(repeats: int = 3) -> dict:
     times = [run_episode(EpisodeConfig(objective="aefe", seed=s))["wall_time_s"] for s in range(repeats)]
     return {"median_s": float(np.median(times)), "seeds": list(range(repeats))}
@@ -172,16 +199,21 @@ def bench_rendering(frames: int = 20, width: int = 640, height: int = 480) -> di
     return out
 
 
-def run_benchmarks(include_sweep: bool = True) -> dict:
-    results = {
-        "de_plan_cycle": bench_de_plan_cycle(),
-        "casadi_plan_cycle": bench_casadi_plan_cycle(),
-        "fantasy_matmul": bench_fantasy_matmul(),
-        "gp_gradient": bench_gp_gradient(),
-        "kinematic_episode": bench_kinematic_episode(),
-        "explore_physics": bench_explore_physics(),
-        "rendering": bench_rendering(),
-    }
-    if include_sweep:
-        results["sweep"] = bench_sweep()
-    return results
+BENCHMARKS = {
+    "de_plan_cycle": bench_de_plan_cycle,
+    "casadi_plan_cycle": bench_casadi_plan_cycle,
+    "fantasy_matmul": bench_fantasy_matmul,
+    "gp_gradient": bench_gp_gradient,
+    "kinematic_episode": bench_kinematic_episode,
+    "explore_physics": bench_explore_physics,
+    "mujoco_episode": bench_mujoco_episode,
+    "rendering": bench_rendering,
+    "demo": bench_demo,
+    "sweep": bench_sweep,
+}
+SLOW_BENCHMARKS = ("demo", "sweep")  # minutes each
+
+
+def run_benchmarks(names=None, skip=()) -> dict:
+    """The benchmarks ``names`` (default: all) less ``skip``, as a JSON-ready dict."""
+    return {name: BENCHMARKS[name]() for name in (names or BENCHMARKS) if name not in skip}

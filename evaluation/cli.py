@@ -145,7 +145,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="speed figures as JSON (medians)")
     bench.add_argument("--out", type=Path, default=None, help="also write the JSON here")
-    bench.add_argument("--skip-sweep", action="store_true", help="leave out the 7 x 20 sweep (minutes)")
+    bench.add_argument("--only", default=None, help="comma list of benchmarks to run (default: all)")
+    bench.add_argument("--skip-slow", action="store_true", help="leave out the demo and the 7 x 20 sweep (minutes each)")
 
     compare = sub.add_parser("compare-planners", help="DE, casadi and de+casadi on the identical "
                              "beliefs of DE episodes' planning cycles")
@@ -276,11 +277,12 @@ def _cmd_plot(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from .bench import run_benchmarks
+    from .bench import BENCHMARKS, SLOW_BENCHMARKS, run_benchmarks
 
+    names = None if args.only is None else _comma_list(args.only, BENCHMARKS, "benchmark")
     if args.out is not None:
         ensure_writable_dir(args.out.parent)
-    results = run_benchmarks(include_sweep=not args.skip_sweep)
+    results = run_benchmarks(names, skip=SLOW_BENCHMARKS if args.skip_slow else ())
     text = json.dumps(results, indent=2)
     print(text)
     if args.out is not None:

@@ -39,14 +39,23 @@ BAD_RUNS = [
     (["--field", "{empty}"], "is empty"),
     (["--field", "{grid}"], "2-D numeric array"),
     (["--budget", "lots"], "invalid float value"),
+    (["--world", "mars"], "unknown world 'mars'; allowed: kinematic, mujoco"),
+    (["--terrain", "flat"], "terrain is a setting of the mujoco world"),
+    (["--world", "mujoco", "--terrain", "hills.npy"], "terrain hills.npy: cannot read it"),
+    (["--world", "mujoco", "--terrain", "{grid}"], "128 x 128 heights in [0, 2.0] m"),
+    (["--video", "{out}/v.mp4"], "--video needs --world mujoco"),
+    (["--world", "mujoco", "--video", "{out}/v.mp4", "--camera", "overhead"], "unknown camera 'overhead'"),
+    (["--world", "mujoco", "--video", "{out}/v.mp4", "--timelapse", "0"], "timelapse must be an integer >= 1"),
+    (["--world", "mujoco", "--video", "{out}/v.avi"], "video path must end in .mp4"),
+    (["--world", "mujoco", "--video", "{out}/v.mp4", "--video-size", "640"], "video size must be WIDTHxHEIGHT"),
 ]
 
 
 @pytest.mark.parametrize("args, message", BAD_RUNS)
 def test_bad_run_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, args, message):
     files = bad_field_files(tmp_path)
-    args = [a.format(**files) for a in args]
     out = tmp_path / "out"
+    args = [a.format(out=out, **files) for a in args]
     assert main(["run", "--out", str(out), *args]) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1 and "Traceback" not in err
@@ -66,6 +75,34 @@ def test_sweep_rejects_unknown_objectives_before_running(tmp_path, capsys):
     assert main(["sweep", "--objectives", "aefe,nope", "--seeds", "2", "--out", str(tmp_path / "s")]) == 2
     assert "unknown objective 'nope'" in capsys.readouterr().err
     assert not (tmp_path / "s").exists()
+
+
+BAD_SWEEPS = [
+    (["--planners", "de,cmaes"], "unknown planner 'cmaes'; allowed: a comma list of de, casadi, de+casadi"),
+    (["--world", "kinematic,mars"], "unknown world 'mars'"),
+    (["--executor", "spark"], "unknown executor 'spark'; allowed: local, dask"),
+    (["--scheduler", "tcp://10.0.0.5:8786"], "--scheduler needs --executor dask"),
+    (["--workers", "0"], "--workers must be >= 1"),
+]
+
+
+@pytest.mark.parametrize("args, message", BAD_SWEEPS)
+def test_bad_sweep_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, args, message):
+    assert main(["sweep", "--seeds", "1", "--out", str(tmp_path / "s"), *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+    assert not (tmp_path / "s").exists()
+
+
+def test_sweep_crosses_planners_and_worlds_with_one_coverage_run_per_world(tmp_path):
+    assert main(["sweep", "--objectives", "aefe,coverage", "--planners", "de,casadi", "--world",
+                 "kinematic,mujoco", "--seeds", "1", "--budget", "4", "--workers", "2",
+                 "--no-progress", "--out", str(tmp_path)]) == 0
+    assert sorted(p.name for p in tmp_path.glob("*.json")) == sorted(
+        [f"aefe_{p}_{w}_seed000.json" for p in ("de", "casadi") for w in ("kinematic", "mujoco")]
+        + [f"coverage_de_{w}_seed000.json" for w in ("kinematic", "mujoco")])
+    mujoco = json.loads((tmp_path / "aefe_casadi_mujoco_seed000.json").read_text())
+    assert mujoco["config"]["planner"] == "casadi" and mujoco["physics"]["simulated_seconds"] > 0
 
 
 def test_plot_of_an_empty_directory_is_a_clear_error(tmp_path, capsys):

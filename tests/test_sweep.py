@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from evaluation.config import EpisodeConfig
@@ -76,3 +77,190 @@ def test_a_result_with_another_config_is_rerun_not_trusted(tmp_path):
     assert summary.ran == [config.run_name]
     assert read_result(tmp_path / f"{config.run_name}.json")["config"]["budget"] == 10.0
     assert not list(tmp_path.glob(f"*{TEMP_MARKER}*"))
+
+
+# --------------------------------------------------------------------------------------------
+# executors, lost workers, failing runs, unreachable schedulers, full disks
+def child_workers(parent: int) -> list[int]:
+    """PIDs of the spawned pool workers of process ``parent`` (not its resource tracker)."""
+    pids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+            cmdline = (stat.parent / "cmdline").read_bytes()
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == parent and b"spawn_main" in cmdline:
+            pids.append(int(stat.parent.name))
+    return pids
+
+
+def finished_files(out):
+    return [p for p in out.glob("*.json") if TEMP_MARKER not in p.name]
+
+
+def mixed_configs():
+    """Kinematic and MuJoCo runs, long enough that a kill lands mid-run."""
+    return ([EpisodeConfig(objective=o, seed=s, budget=60.0) for o in ("aefe", "ei") for s in (0, 1)]
+            + [EpisodeConfig(objective="aefe", world="mujoco", seed=s, budget=10.0) for s in (0, 1)])
+
+
+@pytest.fixture(scope="module")
+def local_sweep(tmp_path_factory):
+    out = tmp_path_factory.mktemp("local")
+    summary = run_sweep(mixed_configs(), out, workers=2, show_progress=False)
+    assert not summary.failed and len(summary.ran) == 6
+    return {p.name: without_timings(json.loads(p.read_text())) for p in finished_files(out)}
+
+
+@pytest.mark.slow
+def test_a_killed_worker_process_costs_a_resubmission_not_a_run(tmp_path):
+    out = tmp_path / "sweep"
+    command = [*sweep_command(out)]
+    proc = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not finished_files(out):
+        time.sleep(0.02)
+    victims = child_workers(proc.pid)
+    assert victims, "the sweep should be running its workers"
+    os.kill(victims[0], signal.SIGKILL)  # one worker, mid-run; the sweep itself lives on
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr
+    assert "resubmitted after a worker died" in stdout
+    assert {p.name for p in out.iterdir()} == expected_names()  # exactly once, no temp files
+    direct = run_episode(EpisodeConfig(objective="ucb", seed=2, budget=BUDGET))
+    swept = json.loads((out / "ucb_de_kinematic_seed002.json").read_text())
+    assert without_timings(swept) == without_timings(json.loads(json.dumps(direct)))
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_gives_the_local_executors_results(tmp_path, local_sweep):
+    summary = run_sweep(mixed_configs(), tmp_path, workers=2, show_progress=False, executor="dask")
+    assert not summary.failed and len(summary.ran) == 6
+    dask_results = {p.name: without_timings(json.loads(p.read_text())) for p in finished_files(tmp_path)}
+    assert dask_results == local_sweep
+    again = run_sweep(mixed_configs(), tmp_path, workers=2, show_progress=False, executor="dask")
+    assert again.ran == [] and len(again.skipped) == 6  # resumes: nothing to do
+
+
+@pytest.mark.slow
+def test_an_existing_dask_cluster_reruns_the_runs_of_a_killed_worker(tmp_path, local_sweep):
+    import threading
+
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        before = client.run(os.getpid)
+        killed = []
+
+        def kill_a_busy_worker():
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline and not finished_files(tmp_path):
+                time.sleep(0.02)
+            busy = [w for w, keys in client.processing().items() if keys]
+            if busy:
+                os.kill(before[busy[0]], signal.SIGKILL)
+                killed.append(busy[0])
+
+        killer = threading.Thread(target=kill_a_busy_worker)
+        killer.start()
+        summary = run_sweep(mixed_configs(), tmp_path, show_progress=False, executor="dask",
+                            scheduler=cluster.scheduler_address)
+        killer.join()
+        assert killed, "a worker should have been busy when the first result arrived"
+        assert set(client.run(os.getpid).values()) != set(before.values())  # one was restarted
+    assert not summary.failed and len(summary.ran) == 6
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(local_sweep)  # exactly once each
+    assert {p.name: without_timings(json.loads(p.read_text())) for p in finished_files(tmp_path)} == local_sweep
+
+
+def tilted_terrain(path, degrees=60.0):
+    """Ground rising across the rover's start at ``degrees``: it rolls over at once."""
+    from rover_env.terrain import ELEVATION_RANGE, GRID, grid_axes
+
+    _, ys = grid_axes()
+    profile = np.clip((ys - 9.2) * np.tan(np.radians(degrees)), 0.0, ELEVATION_RANGE)
+    np.save(path, np.repeat(profile[:, None], GRID, axis=1))
+    return str(path)
+
+
+@pytest.mark.slow
+def test_runs_that_fail_or_flip_mid_sweep_leave_the_others_intact(tmp_path):
+    out = tmp_path / "out"
+    good = [EpisodeConfig(objective="ei", seed=s, budget=15.0) for s in (0, 1)]
+    run_sweep(good[:1], out, workers=1, show_progress=False)
+    first = (out / f"{good[0].run_name}.json").read_bytes()
+    missing = EpisodeConfig(objective="mi", seed=0, budget=15.0, field=str(tmp_path / "gone.json"))
+    flipping = EpisodeConfig(objective="aefe", world="mujoco", seed=0, budget=10.0,
+                             terrain=tilted_terrain(tmp_path / "tilted.npy"))
+    summary = run_sweep([*good, missing, flipping], out, workers=2, show_progress=False)
+    assert summary.skipped == [good[0].run_name]
+    assert summary.failed == {missing.run_name: f"FieldError: field {tmp_path / 'gone.json'}: no such file"}
+    assert list(summary.ended_early) == [flipping.run_name]
+    assert summary.ended_early[flipping.run_name].startswith("flipped: the rover rolled over")
+    assert (out / f"{good[0].run_name}.json").read_bytes() == first
+    flipped = read_result(out / f"{flipping.run_name}.json")
+    assert flipped["status"].startswith("flipped") and flipped["plans"][-1]["step_status"] == "flipped"
+    assert flipped["path_length"] < flipping.budget
+    assert read_result(out / f"{good[1].run_name}.json")["status"] == "completed"
+    assert not (out / f"{missing.run_name}.json").exists()
+    assert not list(out.glob(f"*{TEMP_MARKER}*"))
+
+
+def test_an_unreachable_scheduler_is_one_line_exit_2_and_keeps_results(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.json").write_text('{"config": {}, "status": "completed", "metrics": {}}')
+    command = [sys.executable, "-m", "evaluation.cli", "sweep", "--objectives", "aefe", "--seeds", "1",
+               "--budget", "5", "--executor", "dask", "--scheduler", "tcp://127.0.0.1:9",
+               "--no-progress", "--out", str(out)]
+    done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert done.stderr.startswith("rover-ipp: error: cannot reach the Dask scheduler at tcp://127.0.0.1:9")
+    assert done.stderr.count("\n") == 1 and "Traceback" not in done.stderr
+    assert [p.name for p in out.iterdir()] == ["keep.json"]
+
+
+FULL_DISK_SCRIPT = r"""
+set -u
+mount -t tmpfs -o size=48k tmpfs "$DISK" || exit 97
+cp "$SEED_RESULT" "$DISK/"
+"$PYTHON" -m evaluation.cli sweep --objectives ei --seeds 4 --budget 15 --workers 1 --no-progress --out "$DISK" \
+    >"$LOGS/stdout" 2>"$LOGS/stderr"
+echo $? >"$LOGS/rc"
+cp -a "$DISK/." "$AFTER/"
+"""
+
+
+@pytest.mark.slow
+def test_a_full_disk_stops_the_sweep_with_one_line_and_corrupts_nothing(tmp_path):
+    import shutil
+
+    if shutil.which("unshare") is None:
+        pytest.skip("needs util-linux unshare to mount a small tmpfs")
+    seed_dir = tmp_path / "seed"
+    config = EpisodeConfig(objective="ei", seed=0, budget=15.0)
+    run_sweep([config], seed_dir, workers=1, show_progress=False)
+    seed_result = seed_dir / f"{config.run_name}.json"
+    paths = {name: tmp_path / name for name in ("disk", "logs", "after")}
+    for path in paths.values():
+        path.mkdir()
+    env = {**os.environ, "DISK": str(paths["disk"]), "LOGS": str(paths["logs"]),
+           "AFTER": str(paths["after"]), "SEED_RESULT": str(seed_result), "PYTHON": sys.executable}
+    done = subprocess.run(["unshare", "-Urm", "bash", "-c", FULL_DISK_SCRIPT], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=300)
+    if done.returncode == 97 or not (paths["logs"] / "rc").exists():
+        pytest.skip(f"cannot mount a tmpfs in a user namespace here: {done.stderr.strip()[:200]}")
+    stderr = (paths["logs"] / "stderr").read_text()
+    assert (paths["logs"] / "rc").read_text().strip() == "2", stderr
+    assert stderr.startswith("rover-ipp: error: cannot write ") and "No space left on device" in stderr
+    assert "intact" in stderr and "rerun to resume" in stderr
+    assert stderr.count("\n") == 1 and "Traceback" not in stderr
+    after = paths["after"]
+    assert (after / seed_result.name).read_bytes() == seed_result.read_bytes()
+    assert not list(after.glob(f"*{TEMP_MARKER}*"))
+    names = sorted(p.name for p in after.iterdir())
+    assert 1 <= len(names) < 4 and seed_result.name in names
+    for name in names:  # whatever is there is a whole result
+        assert read_result(after / name)["status"] == "completed"
