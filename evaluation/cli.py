@@ -254,7 +254,7 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_plot(args) -> int:
-    from .plots import comparison_figure, final_table, run_figure
+    from .plots import comparison_figure, final_table, run_figure, world_table
 
     if not args.directory.is_dir():
         raise UsageError(f"rover-ipp plot: {args.directory} is not a directory of results")
@@ -273,6 +273,10 @@ def _cmd_plot(args) -> int:
     single = run_figure(results[names.index(chosen)], args.directory / f"{chosen}.png")
     print(table, end="")
     print(f"figures -> {figure}, {single}; table -> {args.directory / 'comparison.md'}")
+    worlds = world_table(results)
+    if worlds:
+        write_text_atomic(args.directory / "worlds.md", worlds)
+        print(f"kinematic vs MuJoCo -> {args.directory / 'worlds.md'}")
     return 0
 
 

@@ -199,7 +199,10 @@ def _run(config, field, domain, env, planner_rng, progress, on_cycle, video, t_s
                 status = f"flipped: the rover rolled over after {traveled:.1f} m; the episode ended there"
                 break
             if idle >= MAX_IDLE_STEPS:
-                status = f"stopped: the rover moved less than 1 mm in {MAX_IDLE_STEPS} steps in a row"
+                why = ("each plan's segment ended within the controller's goal tolerance"
+                       if all(p["step_status"] == "reached" for p in plans[-idle:]) else "it was held back")
+                status = (f"stopped: the rover moved less than 1 mm in {MAX_IDLE_STEPS} steps in a row "
+                          f"({why}), {config.budget - traveled:.2f} m of budget left")
                 break
     finally:
         if film is not None:

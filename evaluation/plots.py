@@ -5,7 +5,9 @@
 * :func:`final_table`: final values per method as markdown (with the mean total planning time
   of a run);
 * :func:`run_figure`: one run like the paper's Figure 2 (truth, posterior mean, posterior std
-  with the path, the objective map, the sample order, the error curves).
+  with the path, the objective map, the sample order, the error curves);
+* :func:`world_table`: the same methods in the kinematic and the MuJoCo world side by side
+  (map errors, what was driven, tracking error, slip), and what the physics changed.
 """
 
 from __future__ import annotations
@@ -175,3 +177,64 @@ def run_figure(result: dict, path: Path, resolution: int = 100) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+WORLD_ROWS = (
+    # label, per-run value, format
+    ("final RMSE", lambda r: r["metrics"]["rmse"][-1], "{:.3f}"),
+    ("final simple regret", lambda r: r["metrics"]["simple_regret"][-1], "{:.3f}"),
+    ("RMSE at 100 m", lambda r: _metric_at(r, "rmse", 100.0), "{:.3f}"),
+    ("readings", lambda r: float(len(r["samples"])), "{:.1f}"),
+    ("distance driven [m]", lambda r: r["path_length"], "{:.1f}"),
+    ("distance planned [m]", lambda r: sum(p["planned_length"] for p in r["plans"]), "{:.1f}"),
+    ("mean step [m]", lambda r: float(np.mean([p["step_distance"] for p in r["plans"]])), "{:.2f}"),
+    ("cross-track error, mean [m]", lambda r: float(np.mean([p["tracking_error"]["cross_track_mean_m"] for p in r["plans"]])), "{:.3f}"),
+    ("cross-track error, worst step [m]", lambda r: max(p["tracking_error"]["cross_track_max_m"] for p in r["plans"]), "{:.2f}"),
+    ("stop error, mean [m]", lambda r: float(np.mean([p["tracking_error"]["end_error_m"] for p in r["plans"]])), "{:.3f}"),
+    ("steps not reaching their goal", lambda r: float(sum(p["step_status"] not in ("reached", "budget") for p in r["plans"])), "{:.2f}"),
+    ("wheel slip (rim / chassis - 1)", lambda r: r["physics"]["slip"] if r.get("physics") else 0.0, "{:.2f}"),
+    ("mission time [s]", lambda r: r["physics"]["simulated_seconds"] if r.get("physics") else float("nan"), "{:.0f}"),
+    ("planning time [s]", lambda r: sum(r["plan_times_s"]), "{:.1f}"),
+)
+
+
+def _scalar_mean_sem(values: list[float]) -> tuple[float, float]:
+    mean, sem = mean_sem(np.asarray(values, dtype=float)[:, None])
+    return float(mean[0]), float(sem[0])
+
+
+def _cell(mean: float, sem: float, fmt: str) -> str:
+    return "–" if not np.isfinite(mean) else f"{fmt.format(mean)} ± {fmt.format(sem)}"
+
+
+def _metric_at(result: dict, metric: str, length: float) -> float:
+    return float(curves_on_grid([result], metric, np.array([length]))[0, 0])
+
+
+def world_table(results: list[dict]) -> str:
+    """Markdown: for each method run in both worlds, every :data:`WORLD_ROWS` quantity as mean
+    ± SEM over seeds in the kinematic and the MuJoCo world, and MuJoCo minus kinematic (with
+    the SEM of the difference of two independent means). Empty when no method ran in both."""
+    by_method = defaultdict(lambda: defaultdict(list))
+    for r in results:
+        config = r["config"]
+        key = (config["objective"], config.get("planner", "de"))
+        by_method[key][config.get("world", "kinematic")].append(r)
+    lines = []
+    for (objective, planner), worlds in sorted(by_method.items()):
+        if not {"kinematic", "mujoco"} <= worlds.keys():
+            continue
+        kin, phys = worlds["kinematic"], worlds["mujoco"]
+        label = method_label({"objective": objective, "planner": planner})
+        lines += [f"**{label}**: {len(kin)} kinematic and {len(phys)} MuJoCo runs "
+                  f"(mean ± SEM over seeds)", "",
+                  "| quantity | kinematic | MuJoCo | MuJoCo − kinematic |", "|---|---|---|---|"]
+        for name, value, fmt in WORLD_ROWS:
+            (ma, sa), (mb, sb) = (_scalar_mean_sem([value(r) for r in runs]) for runs in (kin, phys))
+            lines.append(f"| {name} | {_cell(ma, sa, fmt)} | {_cell(mb, sb, fmt)} | "
+                         f"{_cell(mb - ma, float(np.hypot(sa, sb)), fmt)} |")
+        ended = [r for r in phys if not r["status"].startswith("completed")]
+        lines += ["", f"MuJoCo episodes that ended early: {len(ended)}" + (":" if ended else "."), ""]
+        lines += [f"- seed {r['config']['seed']}: {r['status']}" for r in ended]
+        lines.append("")
+    return "\n".join(lines) + ("\n" if lines else "")

@@ -128,3 +128,34 @@ def test_thinned_keeps_the_ends_and_spaces_the_rest():
     kept = thinned(path, spacing=0.195)
     np.testing.assert_array_equal(kept[[0, -1]], path[[0, -1]])
     np.testing.assert_allclose(kept[:, 0], [0.0, 0.2, 0.4, 0.6, 0.8, 1.0])
+
+
+def test_plans_shorter_than_the_goal_tolerance_leave_the_rover_in_place_and_end_the_episode():
+    result = run_episode(mujoco_config("de", max_segment_length=0.05, budget=5.0))
+    assert result["status"].startswith("stopped: the rover moved less than 1 mm in 20 steps in a row "
+                                       "(each plan's segment ended within the controller's goal tolerance)")
+    assert result["status"].endswith(f"{5.0 - result['path_length']:.2f} m of budget left")
+    assert all(p["step_status"] == "reached" for p in result["plans"])
+    assert all(p["planned_length"] <= 0.05 + 1e-9 for p in result["plans"])
+    still = [p["step_distance"] for p in result["plans"][-20:]]
+    assert max(still) < 1e-3 and len(result["samples"]) == 3 + len(result["plans"])
+
+
+def test_world_table_gives_means_sems_and_differences_of_methods_run_in_both_worlds(runs):
+    from evaluation.plots import world_table
+
+    kinematic = [run_episode(EpisodeConfig(objective="aefe", seed=s, budget=BUDGET, sensor_noise_std=NOISE,
+                                           fixed_noise=True)) for s in (3, 4)]
+    mujoco = [runs["de"], run_episode(mujoco_config("de", seed=4))]
+    table = world_table(kinematic + mujoco + [runs["casadi"]])  # casadi ran in MuJoCo only
+    assert table.startswith("**aEFE**: 2 kinematic and 2 MuJoCo runs") and "casadi" not in table
+
+    def mean_sem(values):
+        return np.mean(values), np.std(values, ddof=1) / np.sqrt(len(values))
+
+    (mk, sk), (mm, sm) = (mean_sem([r["metrics"]["rmse"][-1] for r in group]) for group in (kinematic, mujoco))
+    assert (f"| final RMSE | {mk:.3f} ± {sk:.3f} | {mm:.3f} ± {sm:.3f} | {mm - mk:.3f} ± "
+            f"{np.hypot(sk, sm):.3f} |") in table
+    (ms, ss) = mean_sem([r["physics"]["slip"] for r in mujoco])
+    assert f"| wheel slip (rim / chassis - 1) | 0.00 ± 0.00 | {ms:.2f} ± {ss:.2f} |" in table
+    assert "MuJoCo episodes that ended early: 0." in table
