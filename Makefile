@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test sweep bench clean
+.PHONY: demo test sweep worlds bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -21,6 +21,10 @@ test: $(STAMP)
 sweep: $(STAMP)
 	$(BIN)/rover-ipp sweep --objectives all --seeds 20 --workers 2 --out results/sweep
 	$(BIN)/rover-ipp plot results/sweep
+
+worlds: $(STAMP)
+	$(BIN)/rover-ipp sweep --objectives aefe --world kinematic,mujoco --seeds 20 --workers 2 --out results/worlds
+	$(BIN)/rover-ipp plot results/worlds
 
 bench: $(STAMP)
 	$(BIN)/rover-ipp bench --out results/bench.json

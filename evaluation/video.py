@@ -40,7 +40,7 @@ class VideoOptions:
 
     path: Path
     camera: str = "chase"
-    timelapse: int = 16
+    timelapse: int = 24
     width: int = 640
     height: int = 480
     still: Path | None = None

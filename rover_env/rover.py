@@ -48,7 +48,7 @@ STOP_SPEED = 0.02  # m/s: the rover counts as stopped below this
 FLIPPED_UPRIGHT = 0.3  # the chassis' z axis' vertical component below which it has flipped
 STUCK_WINDOW, STUCK_PROGRESS = 3.0, 0.05  # s, m
 WHEELS = ("front_left", "rear_left", "front_right", "rear_right")
-WHEEL_DOFS = (6, 7, 8, 9)  # after the chassis' free joint; Physics.step reads them directly
+WHEEL_QPOS = (7, 8, 9, 10)  # the wheels' angles, after the chassis' free joint (Physics.step)
 
 SUITE = containers.TaggedTasks()
 
@@ -71,9 +71,9 @@ def read_model(path: Path = WORLD_XML) -> "Physics":
         for name, kind in (("terrain", "hfield"), ("chassis", "body"), ("left", "actuator"),
                            ("right", "actuator"), ("top_down", "camera"), ("chase", "camera")):
             physics.model.name2id(name, kind)
-        wheel_dofs = [int(physics.model.jnt_dofadr[physics.model.name2id(n, "joint")]) for n in WHEELS]
-        if wheel_dofs != list(WHEEL_DOFS) or physics.model.nuserdata < 2:
-            raise ValueError(f"wheel joints must be dofs {list(WHEEL_DOFS)} and nuserdata >= 2")
+        wheel_qpos = [int(physics.model.jnt_qposadr[physics.model.name2id(n, "joint")]) for n in WHEELS]
+        if wheel_qpos != list(WHEEL_QPOS) or physics.model.nuserdata < 2:
+            raise ValueError(f"wheel joints must be qpos {list(WHEEL_QPOS)} and nuserdata >= 2")
     except Exception as err:
         raise ModelError(f"MJCF file {path} is not a rover world: {_first_line(err)}") from None
     return physics
@@ -126,7 +126,7 @@ class Physics(mujoco.Physics):
 
     def rim_distance(self) -> float:
         """Distance the wheel rims have rolled since the episode began (the mean over the four
-        wheels of the integral of |rim speed|), m. Its excess over :meth:`traveled_distance` is
+        wheels of radius x |angle turned|), m. Its excess over :meth:`traveled_distance` is
         slip and skid-steer scrub."""
         return float(self.data.userdata[1])
 
@@ -136,15 +136,18 @@ class Physics(mujoco.Physics):
         self.named.data.ctrl["right"] = np.clip(right, -MAX_RIM_SPEED, MAX_RIM_SPEED) / WHEEL_RADIUS
 
     def step(self, nstep: int = 1) -> None:
-        """Advance ``nstep`` physics steps, integrating the horizontal distance moved and the
-        distance rolled by the rims."""
-        qpos, qvel, userdata = self.data.qpos, self.data.qvel, self.data.userdata
-        rim_step = WHEEL_RADIUS * self.model.opt.timestep / 4.0
+        """Advance ``nstep`` physics steps, integrating the horizontal distance moved (every
+        step) and the distance rolled by the rims (their angles' change over the ``nstep``
+        steps: exact unless a wheel reverses within them, as it does not within a control
+        period of 10 steps)."""
+        qpos, userdata = self.data.qpos, self.data.userdata
+        wheels = qpos[WHEEL_QPOS[0]:WHEEL_QPOS[-1] + 1].copy()
         for _ in range(nstep):
             x, y = qpos[0], qpos[1]
             super().step()
             userdata[0] += math.hypot(qpos[0] - x, qpos[1] - y)
-            userdata[1] += rim_step * (abs(qvel[6]) + abs(qvel[7]) + abs(qvel[8]) + abs(qvel[9]))  # WHEEL_DOFS
+        turned = np.abs(qpos[WHEEL_QPOS[0]:WHEEL_QPOS[-1] + 1] - wheels).sum()
+        userdata[1] += WHEEL_RADIUS * float(turned) / 4.0
 
     # terrain ----------------------------------------------------------------------------------
     def set_terrain(self, heights: np.ndarray) -> None:

@@ -11,7 +11,7 @@ import pytest
 from evaluation.config import EpisodeConfig
 from evaluation.episode import run_episode, thinned
 from evaluation.metrics import distance_to_polyline, tracking_error
-from planners import PLANNERS
+from planners import METHODS, PLANNERS
 from rover_env import default_field
 from rover_env.rover import CONTROL_PERIOD
 from tests.helpers import without_timings
@@ -81,6 +81,17 @@ def test_each_step_records_its_plan_driven_path_and_tracking_error(runs, planner
             assert error["end_error_m"] <= 0.10 + 1e-6  # the controller's goal tolerance
     errors = [p["tracking_error"]["cross_track_max_m"] for p in result["plans"]]
     assert max(errors) > 0.01  # a real rover does not follow a spline exactly
+
+
+@pytest.mark.parametrize("objective", METHODS)
+def test_every_objective_drives_the_mujoco_rover_within_its_budget(objective):
+    result = run_episode(mujoco_config("de", objective=objective, budget=4.0))
+    assert result["status"] == "completed" and result["plans"]
+    assert 4.0 - result["path_length"] < result["config"]["min_segment_length"]
+    assert result["path_length"] <= 4.0
+    stops = np.array(result["executed_path"])[1:]
+    readings = np.array([[s["x"], s["y"]] for s in result["samples"] if not s["initial"]])
+    np.testing.assert_array_equal(readings, stops)
 
 
 def test_kinematic_world_tracks_its_plans_exactly():

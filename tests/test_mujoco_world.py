@@ -253,7 +253,7 @@ def straight_drive():
         record.append((physics.position(), physics.yaw(), physics.body_velocity()))
     xy = np.array([r[0] for r in record])
     return dict(xy=xy, yaw=np.array([r[1] for r in record]), velocity=np.array([r[2] for r in record]),
-                traveled=physics.traveled_distance())
+                traveled=physics.traveled_distance(), rim=physics.rim_distance())
 
 
 def test_equal_wheel_speeds_drive_straight(straight_drive):
@@ -284,16 +284,25 @@ def test_traveled_distance_of_a_straight_drive_is_its_length(straight_drive):
     assert straight_drive["traveled"] >= chord - 1e-9
 
 
+def test_rims_roll_the_chassis_distance_when_driving_straight(straight_drive):
+    assert straight_drive["rim"] == pytest.approx(straight_drive["traveled"], rel=0.03)
+
+
 def test_opposite_wheel_speeds_turn_in_place():
     env = drive_env(terrain="flat")
     env.reset()
     physics = env.physics
     position, yaw = physics.position(), physics.yaw()
+    angles = physics.data.qpos[7:11].copy()
     rates = []
     for _ in range(int(6.0 / CONTROL_PERIOD)):
         env.step([-1.0, 1.0])  # left back, right forward: counter-clockwise
         rates.append(physics.body_angular_velocity()[2])
     assert np.linalg.norm(physics.position() - position) < 0.05
+    # the rims rolled (the mean of radius x |angle turned|) while the chassis stayed put: scrub
+    rolled = WHEEL_RADIUS * np.abs(physics.data.qpos[7:11] - angles).mean()
+    assert physics.rim_distance() == pytest.approx(rolled, rel=1e-9)
+    assert rolled > 5.0 and physics.traveled_distance() < 0.05 * rolled
     turned = np.unwrap([yaw, physics.yaw()])
     assert turned[1] - turned[0] > 0.5
     # the controller's skid-steer model: full opposite rims turn at 2 V_MAX / EFFECTIVE_TRACK
