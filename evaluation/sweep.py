@@ -24,6 +24,7 @@ from __future__ import annotations
 import concurrent.futures
 import hashlib
 import json
+import logging
 import multiprocessing
 import os
 from collections import Counter
@@ -123,7 +124,7 @@ def run_sweep(configs: list[EpisodeConfig], out_dir: Path, workers: int = 2,
     resubmitted = 0
     try:
         if todo:
-            with _single_thread_blas():
+            with _worker_environment():
                 if executor == "local":
                     resubmitted = _run_local(todo, workers, collector)
                 else:
@@ -135,10 +136,14 @@ def run_sweep(configs: list[EpisodeConfig], out_dir: Path, workers: int = 2,
 
 
 @contextmanager
-def _single_thread_blas():
-    """Workers started in this block inherit one BLAS thread (bit-identical results)."""
-    saved = {k: os.environ.get(k) for k in SINGLE_THREAD_ENV}
-    os.environ.update(SINGLE_THREAD_ENV)
+def _worker_environment():
+    """Workers started in this block inherit one BLAS thread (bit-identical results) and,
+    unless it is set already, Dask logging at warning level (a local cluster's workers would
+    print a dozen INFO lines each)."""
+    quiet = os.environ.get("DASK_LOGGING__DISTRIBUTED", "warning")
+    settings = {**SINGLE_THREAD_ENV, "DASK_LOGGING__DISTRIBUTED": quiet}
+    saved = {k: os.environ.get(k) for k in settings}
+    os.environ.update(settings)
     try:
         yield
     finally:
@@ -189,10 +194,12 @@ def _run_dask(todo: list[EpisodeConfig], workers: int, scheduler: str | None,
               collector: _Collector) -> None:
     from distributed import Client, LocalCluster, as_completed
 
+    # The scheduler of a LocalCluster lives in this process: keep its INFO lines off stderr.
+    logging.getLogger("distributed").setLevel(logging.WARNING)
     cluster = None
     if scheduler is None:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+                               dashboard_address=":0", silence_logs=logging.WARNING)
         client = Client(cluster)
     else:
         try:
