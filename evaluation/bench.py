@@ -141,7 +141,9 @@ def bench_demo() -> dict:
         done = subprocess.run([sys.executable, "-m", "evaluation.cli", "demo", "--out", tmp, "--no-progress"],
                               capture_output=True, text=True)
         seconds = time.perf_counter() - t0
-    return {"wall_s": seconds, "returncode": done.returncode}
+    if done.returncode != 0:
+        raise RuntimeError(f"the demo failed (exit status {done.returncode}): {done.stderr.strip()[-300:]}")
+    return {"wall_s": seconds}
 
 
 def bench_kinematic_episode(repeats: int = 3) -> dict:

@@ -100,10 +100,10 @@ def _add_settings(p: argparse.ArgumentParser, sweep: bool = False, world: str | 
 
 
 def _config(args, objective: str, seed: int, planner: str | None = None,
-            world: str | None = None) -> EpisodeConfig:
+            world: str | None = None, terrain: str | None = None) -> EpisodeConfig:
     return EpisodeConfig(
         objective=objective, planner=planner or args.planner, world=world or args.world, seed=seed,
-        terrain=args.terrain, budget=args.budget,
+        terrain=terrain or args.terrain, budget=args.budget,
         field=args.field, start=args.start, max_segment_length=args.max_segment_length,
         horizon=args.horizon, min_segment_length=args.min_segment_length,
         num_initial=args.num_initial, sensor_noise_std=args.sensor_noise,
@@ -199,7 +199,8 @@ def _cmd_run(args) -> int:
     from .plots import run_figure
 
     config = _config(args, args.objective, args.seed)
-    video = None if args.video is None else _video_options(args, args.video)
+    video = _video_options(args, args.video or Path("unused.mp4"))  # checked even if unused
+    video = None if args.video is None else video
     if video is not None and config.world != "mujoco":
         raise ConfigError(f"--video needs --world mujoco (the {config.world} world has nothing to film)")
     out = ensure_writable_dir(args.out)
@@ -237,13 +238,19 @@ def _cmd_sweep(args) -> int:
     if args.scheduler is not None and args.executor != "dask":
         raise ConfigError("--scheduler needs --executor dask")
     # Coverage ignores the planner: one run per world and seed, under the first planner's name.
+    # --terrain is the mujoco world's; beside it, the kinematic runs keep their (no) ground.
+    def terrain(world: str) -> str:
+        return args.terrain if world == "mujoco" or "mujoco" not in worlds else "procedural"
+
     configs = list({c.run_name: c for c in (
-        _config(args, objective, seed, planners[0] if objective == "coverage" else planner, world)
+        _config(args, objective, seed, planners[0] if objective == "coverage" else planner, world,
+                terrain(world))
         for objective in objectives for planner in planners for world in worlds
         for seed in range(args.seeds))}.values())
     summary = run_sweep(configs, args.out, workers=args.workers, show_progress=not args.no_progress,
                         executor=args.executor, scheduler=args.scheduler)
-    retried = f", {summary.resubmitted} resubmitted after a worker died" if summary.resubmitted else ""
+    died = summary.rerun_after_worker_died
+    retried = f", {died} rerun after their worker died" if died else ""
     print(f"sweep: {len(summary.ran)} ran, {len(summary.skipped)} already finished, "
           f"{len(summary.failed)} failed{retried} -> {args.out}")
     for name, status in summary.ended_early.items():
@@ -328,8 +335,9 @@ def _cmd_demo(args) -> int:
 
     config = EpisodeConfig(objective="aefe", world="mujoco", seed=args.seed,
                            budget=args.budget).validate_with_field()
+    video = _video_options(args, args.out / f"{config.run_name}.mp4",
+                           still=args.out / f"{config.run_name}_frame.png")
     out = ensure_writable_dir(args.out)
-    video = _video_options(args, out / f"{config.run_name}.mp4", still=out / f"{config.run_name}_frame.png")
     result = _film_and_run(config, video, not args.no_progress)
     json_path = out / f"{config.run_name}.json"
     write_json_atomic(json_path, result)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, fields
+from pathlib import Path
 
 import numpy as np
 
@@ -104,7 +105,12 @@ class EpisodeConfig:
 
     @property
     def run_name(self) -> str:
-        return f"{self.objective}_{self.planner}_{self.world}_seed{self.seed:03d}"
+        """``<objective>_<planner>_<world>_seed<S>``; a terrain other than the procedural one
+        is named after the world (``mujoco-flat``, ``mujoco-<file stem>``)."""
+        world = self.world
+        if self.terrain != "procedural":
+            world += "-" + Path(self.terrain).stem.replace("_", "-")
+        return f"{self.objective}_{self.planner}_{world}_seed{self.seed:03d}"
 
 
 def _positive(name: str, value, unit: str) -> None:

@@ -25,6 +25,7 @@ from .metrics import MapMetrics, tracking_error
 
 MAX_STEPS = 100_000
 MAX_IDLE_STEPS = 20  # steps in a row that move the rover less than a millimetre
+MAX_HELD_STEPS = 20  # steps in a row that end stuck or timed out
 DRIVEN_PATH_SPACING = 0.2  # m between the driven-path points kept in the results
 STATUS_NAMES = {code: name for name, code in STEP_STATUS.items()}
 
@@ -47,12 +48,9 @@ def step_path_of(env) -> np.ndarray:
 
 
 def planned_path(scorer: TrajectoryScorer, plan, samples_per_segment: int = 16) -> np.ndarray:
-    """``(K, 2)`` the whole planned path, metres: the spline from the pose through every
-    via-point (for Coverage, the route)."""
-    start = scorer.problem.start
-    if not np.isfinite(plan.score):  # Coverage: via-points are route waypoints
-        return np.vstack([start, plan.via_points])
-    control = scorer.basis.control_points(start, plan.via_points)
+    """``(K, 2)`` the whole planned path of a spline plan, metres: from the pose through every
+    via-point (the fantasy path)."""
+    control = scorer.basis.control_points(scorer.problem.start, plan.via_points)
     return np.vstack([scorer.basis.sample_segment(control, i, samples_per_segment)
                       for i in range(len(plan.via_points))])
 
@@ -99,8 +97,8 @@ def run_episode(config: EpisodeConfig, progress=None, on_cycle=None, video=None)
     try:
         return _run(config, field, domain, env, planner_rng, progress, on_cycle, video, t_start)
     finally:
-        if hasattr(env, "close"):
-            env.close()
+        if hasattr(env, "physics"):
+            env.physics.free()  # the MuJoCo model, data and any GL context, now
 
 
 def _run(config, field, domain, env, planner_rng, progress, on_cycle, video, t_start) -> dict:
@@ -141,7 +139,7 @@ def _run(config, field, domain, env, planner_rng, progress, on_cycle, video, t_s
                             metrics.mean_grid(posterior), np.array(points))
     try:
         plans, plan_times, executed = [], [], [obs["position"].tolist()]
-        status, idle = "completed", 0
+        status, idle, held = "completed", 0, 0
         while not timestep.last():
             if len(plans) >= MAX_STEPS:
                 status = f"stopped: more than {MAX_STEPS} steps"
@@ -156,8 +154,8 @@ def _run(config, field, domain, env, planner_rng, progress, on_cycle, video, t_s
             plan = planner.plan(scorer, planner_rng)
             if on_cycle is not None:
                 on_cycle(scorer, plan)
-            if film is not None:
-                film.show_plan(planned_path(scorer, plan))
+            if film is not None:  # Coverage has no fantasy path: show the segment it drives
+                film.show_plan(plan.first_segment if objective is None else planned_path(scorer, plan))
             timestep = env.step(plan.first_segment)
             obs = timestep.observation
             driven = step_path_of(env)
@@ -175,6 +173,7 @@ def _run(config, field, domain, env, planner_rng, progress, on_cycle, video, t_s
             executed.append(obs["position"].tolist())
             traveled = float(obs["traveled_distance"][0])
             idle = idle + 1 if obs["step_distance"][0] < 1e-3 else 0
+            held = held + 1 if step_status in ("stuck", "timeout") else 0
             if obs["measurement_valid"][0] > 0:
                 where, value = obs["measurement_position"].copy(), float(obs["measurement"][0])
                 samples.append({"x": float(where[0]), "y": float(where[1]), "value": value,
@@ -197,6 +196,10 @@ def _run(config, field, domain, env, planner_rng, progress, on_cycle, video, t_s
                 progress(traveled, config.budget)
             if step_status == "flipped":
                 status = f"flipped: the rover rolled over after {traveled:.1f} m; the episode ended there"
+                break
+            if held >= MAX_HELD_STEPS:
+                status = (f"stopped: {MAX_HELD_STEPS} steps in a row ended stuck or timed out, "
+                          f"{config.budget - traveled:.2f} m of budget left")
                 break
             if idle >= MAX_IDLE_STEPS:
                 why = ("each plan's segment ended within the controller's goal tolerance"

@@ -217,6 +217,8 @@ def world_table(results: list[dict]) -> str:
     the SEM of the difference of two independent means). Empty when no method ran in both."""
     by_method = defaultdict(lambda: defaultdict(list))
     for r in results:
+        if not all("tracking_error" in p for p in r["plans"]):
+            continue  # written before paths were recorded
         config = r["config"]
         key = (config["objective"], config.get("planner", "de"))
         by_method[key][config.get("world", "kinematic")].append(r)

@@ -4,8 +4,10 @@ Two executors run the same task function, :func:`run_config`, so a sweep gives t
 results on either:
 
 * ``local`` (the default): a pool of spawned worker processes on this machine, one BLAS
-  thread each. If a worker process dies (killed, out of memory), the pool breaks; the runs it
-  held are resubmitted to a fresh pool, up to :data:`MAX_ATTEMPTS` times each.
+  thread each. If a worker process dies (killed, out of memory), the pool breaks: the runs
+  that had not started go to a fresh pool, and those that had are rerun one at a time, so a
+  run that kills its worker alone :data:`MAX_ATTEMPTS` times is reported failed without
+  taking the others down.
 * ``dask``: a Dask cluster, either one started here (a ``LocalCluster`` of ``workers``
   single-threaded worker processes) or an existing one at ``scheduler`` (``tcp://host:8786``).
   The scheduler itself reschedules the tasks of a lost worker (``distributed.scheduler.
@@ -51,13 +53,15 @@ class SweepError(RuntimeError):
 @dataclass(frozen=True)
 class SweepSummary:
     """What a sweep did. ``ended_early`` maps runs whose episode stopped before the budget was
-    spent (a flipped rover) to their status; they are results and are written."""
+    spent (a flipped rover) to their status; they are results and are written.
+    ``rerun_after_worker_died`` counts runs started again because their worker process died
+    under them (local executor; Dask's scheduler does its own)."""
 
     ran: list[str]
     skipped: list[str]
     failed: dict[str, str]
     ended_early: dict[str, str] = field(default_factory=dict)
-    resubmitted: int = 0
+    rerun_after_worker_died: int = 0
 
 
 def result_path(out_dir: Path, config: EpisodeConfig) -> Path:
@@ -90,6 +94,9 @@ class _Collector:
         except OutputError as err:
             raise OutputError(f"{err}; the {len(self.ran)} results written by this sweep and every "
                               f"earlier one are intact: free space and rerun to resume") from None
+        except ValueError as err:  # a result that is not JSON (a NaN): this run's failure only
+            self.fail(config, f"its result cannot be written as JSON ({err})")
+            return
         self.ran.append(config.run_name)
         if not result["status"].startswith("completed"):
             self.ended_early[config.run_name] = result["status"]
@@ -102,8 +109,11 @@ class _Collector:
 
 def run_sweep(configs: list[EpisodeConfig], out_dir: Path, workers: int = 2,
               show_progress: bool = True, executor: str = "local",
-              scheduler: str | None = None) -> SweepSummary:
+              scheduler: str | None = None, task=run_config) -> SweepSummary:
     """Run every config not already finished in ``out_dir`` on ``executor``.
+
+    ``task`` is the module-level function a worker calls with each config's dict
+    (:func:`run_config`; the tests pass one that kills its worker for some runs).
 
     Raises:
         SweepError: the Dask scheduler cannot be reached.
@@ -118,21 +128,24 @@ def run_sweep(configs: list[EpisodeConfig], out_dir: Path, workers: int = 2,
         leftover.unlink(missing_ok=True)
     for config in configs:
         config.validate()
+    names = Counter(c.run_name for c in configs)
+    if max(names.values(), default=1) > 1:
+        twice = sorted(n for n, k in names.items() if k > 1)
+        raise ValueError(f"a sweep runs each run once; given more than once: {', '.join(twice)}")
     todo = [c for c in configs if not is_finished(out_dir, c)]
     skipped = [c.run_name for c in configs if c not in todo]
     collector = _Collector(out_dir, len(todo), show_progress)
-    resubmitted = 0
+    rerun = 0
     try:
         if todo:
             with _worker_environment():
                 if executor == "local":
-                    resubmitted = _run_local(todo, workers, collector)
+                    rerun = _run_local(todo, workers, collector, task)
                 else:
-                    _run_dask(todo, workers, scheduler, collector)
+                    _run_dask(todo, workers, scheduler, collector, task)
     finally:
         collector.bar.close()
-    return SweepSummary(sorted(collector.ran), skipped, collector.failed, collector.ended_early,
-                        resubmitted)
+    return SweepSummary(sorted(collector.ran), skipped, collector.failed, collector.ended_early, rerun)
 
 
 @contextmanager
@@ -154,62 +167,142 @@ def _worker_environment():
                 os.environ[k] = v
 
 
-def _run_local(todo: list[EpisodeConfig], workers: int, collector: _Collector) -> int:
-    """Process-pool executor; returns how many runs were resubmitted after a worker died."""
-    pending = list(todo)
-    attempts: Counter = Counter()
-    resubmitted = 0
+def _run_local(todo: list[EpisodeConfig], workers: int, collector: _Collector, task) -> int:
+    """Process-pool executor; returns how many runs were rerun because their worker died.
+
+    When a worker dies, the pool breaks and every unfinished run comes back lost. Runs that
+    had not started are resubmitted as they are. Runs that had started (the culprit, and
+    whatever ran beside it) are rerun one at a time in a pool of their own, so a run that kills
+    its worker alone is known to be the culprit: after :data:`MAX_ATTEMPTS` such deaths it is
+    reported failed, and it takes no other run down with it.
+    """
     context = multiprocessing.get_context("spawn")
-    while pending:
-        lost = []
-        pool = concurrent.futures.ProcessPoolExecutor(min(workers, len(pending)), mp_context=context)
-        try:
-            futures = {pool.submit(run_config, c.to_dict()): c for c in pending}
-            for future in concurrent.futures.as_completed(futures):
-                config = futures[future]
-                try:
-                    result = future.result()
-                except BrokenProcessPool:
-                    lost.append(config)
-                except Exception as err:  # a run's failure must not stop the others
-                    collector.fail(config, _one_line(err))
+    pending, suspects = list(todo), []
+    deaths: Counter = Counter()
+    rerun = 0
+    while pending or suspects:
+        if suspects:
+            config = suspects.pop(0)
+            started, unstarted = _pool_pass([config], 1, collector, context, task)
+            if started:  # it killed its worker on its own
+                deaths[config.run_name] += 1
+                if deaths[config.run_name] >= MAX_ATTEMPTS:
+                    collector.fail(config, f"its worker process died each of the {MAX_ATTEMPTS} "
+                                           "times it ran alone")
                 else:
-                    collector.finished(config, result)
-        except BaseException:
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-        pool.shutdown(wait=True)
-        pending = []
-        for config in lost:
-            attempts[config.run_name] += 1
-            if attempts[config.run_name] >= MAX_ATTEMPTS:
-                collector.fail(config, f"its worker process died {MAX_ATTEMPTS} times running it")
+                    suspects.insert(0, config)
+                    rerun += 1
+            pending += unstarted
+        else:
+            started, pending = _pool_pass(pending, workers, collector, context, task)
+            suspects += started
+            rerun += len(started)
+    return rerun
+
+
+def _pool_pass(configs: list[EpisodeConfig], workers: int, collector: _Collector, context,
+               task) -> tuple[list[EpisodeConfig], list[EpisodeConfig]]:
+    """Run ``configs`` in one fresh pool until they finish or a worker dies. Returns the runs
+    lost to a dead worker: ``(started, not started)``."""
+    started_names = context.SimpleQueue()
+    pool = concurrent.futures.ProcessPoolExecutor(min(workers, len(configs)), mp_context=context,
+                                                  initializer=_worker_init, initargs=(started_names,))
+    futures, lost = {}, []
+    try:
+        for config in configs:
+            try:
+                futures[pool.submit(_report_start_then, task, config.to_dict(), config.run_name)] = config
+            except BrokenProcessPool:  # a worker died while runs were still being submitted
+                break
+        for future in concurrent.futures.as_completed(futures):
+            config = futures[future]
+            try:
+                result = future.result()
+            except BrokenProcessPool:
+                lost.append(config)
+            except Exception as err:  # a run's failure must not stop the others
+                collector.fail(config, _one_line(err))
             else:
-                pending.append(config)
-        resubmitted += len(pending)
-    return resubmitted
+                collector.finished(config, result)
+    except BaseException:  # a write that failed, or Ctrl-C: stop the workers now
+        _terminate(pool)
+        raise
+    pool.shutdown(wait=True)
+    submitted = {c.run_name for c in futures.values()}
+    lost += [c for c in configs if c.run_name not in submitted]
+    began = set()
+    while not started_names.empty():
+        began.add(started_names.get())
+    return [c for c in lost if c.run_name in began], [c for c in lost if c.run_name not in began]
+
+
+_STARTED = None  # a worker's queue of the runs it starts (local executor)
+
+
+def _report_start_then(task, config_dict: dict, name: str) -> dict:
+    _STARTED.put(name)
+    return task(config_dict)
+
+
+def _worker_init(started_names) -> None:
+    """Pool worker start-up: report started runs; leave Ctrl-C to the sweep's own process."""
+    import signal
+
+    global _STARTED
+    _STARTED = started_names
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _terminate(pool: concurrent.futures.ProcessPoolExecutor) -> None:
+    """Cancel what has not started and kill the worker processes (their runs are lost and will
+    rerun on resume)."""
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        process.terminate()
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        process.join(timeout=5)
 
 
 def _run_dask(todo: list[EpisodeConfig], workers: int, scheduler: str | None,
-              collector: _Collector) -> None:
-    from distributed import Client, LocalCluster, as_completed
+              collector: _Collector, task) -> None:
+    from distributed import Client, LocalCluster
 
     # The scheduler of a LocalCluster lives in this process: keep its INFO lines off stderr.
     logging.getLogger("distributed").setLevel(logging.WARNING)
-    cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=logging.WARNING)
-        client = Client(cluster)
-    else:
-        try:
-            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
-        except (OSError, TimeoutError, ValueError) as err:
-            raise SweepError(f"cannot reach the Dask scheduler at {scheduler} within "
-                             f"{CONNECT_TIMEOUT_S:.0f} s ({_one_line(err)}); start one with "
-                             "`dask scheduler` or leave out --scheduler for a local cluster") from None
+    cluster = client = None
     try:
-        futures = {client.submit(run_config, c.to_dict(), key=_task_key(c)): c for c in todo}
+        if scheduler is None:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0", silence_logs=logging.WARNING)
+            client = Client(cluster)
+        else:
+            try:
+                client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+            except (OSError, TimeoutError, ValueError) as err:
+                raise SweepError(f"cannot reach the Dask scheduler at {scheduler} ({_one_line(err)}); "
+                                 "start one with `dask scheduler` or leave out --scheduler for a "
+                                 "local cluster") from None
+            try:
+                client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
+            except TimeoutError:
+                raise SweepError(f"the Dask scheduler at {scheduler} has no workers (none joined "
+                                 f"in {CONNECT_TIMEOUT_S:.0f} s); start some with "
+                                 f"`dask worker {scheduler}`") from None
+        _submit_and_collect(client, todo, collector, task)
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _submit_and_collect(client, todo: list[EpisodeConfig], collector: _Collector, task) -> None:
+    from distributed import as_completed
+
+    futures = {}
+    try:
+        for config in todo:
+            futures[client.submit(task, config.to_dict(), key=_task_key(config))] = config
         for future in as_completed(list(futures)):
             config = futures[future]
             try:
@@ -219,10 +312,9 @@ def _run_dask(todo: list[EpisodeConfig], workers: int, scheduler: str | None,
             else:
                 collector.finished(config, result)
             future.release()
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+    except BaseException:
+        client.cancel(list(futures))
+        raise
 
 
 def _task_key(config: EpisodeConfig) -> str:

@@ -109,12 +109,12 @@ class BeliefPanel:
         self.figure.canvas.draw()
         rgba = np.asarray(self.figure.canvas.buffer_rgba())
         self._base = np.ascontiguousarray(rgba[: self.size, : self.size, :3])
-        self._recent = []
+        self._recent = [trail[-1]] if len(trail) else []  # the stamped trail goes on from here
 
     def pixels(self, points: np.ndarray) -> np.ndarray:
         """``(M, 2)`` integer (row, column) of world ``points (M, 2)`` in the panel."""
         display = self.axes.transData.transform(np.asarray(points, dtype=float).reshape(-1, 2))
-        return np.stack([self.size - 1 - np.round(display[:, 1]), np.round(display[:, 0])], axis=1).astype(int)
+        return np.stack([np.floor(self.size - display[:, 1]), np.floor(display[:, 0])], axis=1).astype(int)
 
     def frame(self, position: np.ndarray) -> np.ndarray:
         """The panel with the trail since the last :meth:`update` and the rover at ``position``."""
@@ -165,10 +165,14 @@ class EpisodeVideo:
         self._trail: list[np.ndarray] = [env.physics.position()]
         self._traveled = 0.0
         self.video = None
-        self._redraw()
-        self.video = ExploreVideo(env, options.path, options.camera, options.width, options.height,
-                                  every=options.timelapse, side_panel=self._side_panel,
-                                  panel_width=options.height)
+        try:
+            self._redraw()
+            self.video = ExploreVideo(env, options.path, options.camera, options.width,
+                                      options.height, every=options.timelapse,
+                                      side_panel=self._side_panel, panel_width=options.height)
+        except BaseException:
+            self.panel.close()
+            raise
 
     def _side_panel(self, physics) -> np.ndarray:
         return self.panel.frame(physics.position())
@@ -199,13 +203,15 @@ class EpisodeVideo:
 
     def close(self) -> None:
         """Finish the mp4 (and write the still PNG, if asked for)."""
-        if self.video is not None:
-            self.video.close()
-            if self.options.still is not None and self.video.last_frame is not None:
-                from .results_io import write_png_atomic
+        try:
+            if self.video is not None:
+                self.video.close()
+                if self.options.still is not None and self.video.last_frame is not None:
+                    from .results_io import write_png_atomic
 
-                write_png_atomic(self.options.still, self.video.last_frame)
-        self.panel.close()
+                    write_png_atomic(self.options.still, self.video.last_frame)
+        finally:
+            self.panel.close()
 
 
 __all__ = ["BeliefPanel", "EpisodeVideo", "VIDEO_CAMERAS", "VIDEO_FPS", "VideoOptions"]

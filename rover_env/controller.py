@@ -7,9 +7,13 @@ It tracks a commanded segment given as waypoints (a sampled plan curve):
 * heading: yaw rate ``omega = HEADING_GAIN * e`` with ``e`` the wrapped angle to the target;
 * speed: ``v = min(V_MAX, GOAL_GAIN * d_goal) * max(cos e, 0)``: it slows near the goal and
   turns in place when facing away; and ``v <= omega * d_target / (2 |sin e|)``, the speed at
-  which the commanded arc (curvature ``omega / v``) passes through the target. Without that
-  cap a rover facing well away from a near goal drives wide arcs, or circles the goal for good
-  when it lies inside its turning circle;
+  which the proportional turn rate follows the pure-pursuit arc through the target (curvature
+  ``2 sin e / d``). That law trades speed for tracking: with ``d`` at most the 0.6 m
+  look-ahead it allows ``HEADING_GAIN * d / 2 = 0.45`` m/s on a straight line, rising to
+  0.71 m/s at 90 degrees, so the rover never drives at ``V_MAX`` here. Without it a rover
+  facing away from a near goal drives wide arcs, or circles the goal when it lies inside its
+  turning circle; and with a pure-pursuit turn rate at full speed instead, the rover strays
+  further from its plans (README, "The closed loop in MuJoCo");
 * wheels: ``v -+ omega * EFFECTIVE_TRACK / 2``, scaled together so neither exceeds ``V_MAX``
   (1.0 m/s, the Husky's top speed) nor ``sqrt(2 A_BRAKE (budget_left - BUDGET_MARGIN))``, so
   the rover can always stop within the travel budget it has left.

@@ -74,10 +74,8 @@ class SceneDecorations:
         self.plan = np.asarray(points, dtype=float).reshape(-1, 2).copy()
 
     def __call__(self, physics, scene: mj.MjvScene) -> None:
-        for points, rgba, width, lift in ((np.array(self.trail[-self.max_trail:]), TRAIL_RGBA, 3.0, 0.04),
-                                          (self.plan, PLAN_RGBA, 4.0, 0.06)):
-            if not self._polyline(scene, points, rgba, width, lift):
-                return
+        # The scene holds a fixed number of geoms: the readings first, then the plan, then as
+        # much of the trail as still fits (thinned evenly, its newest point kept).
         for position, value in self.samples:
             geom = _new_geom(scene)
             if geom is None:
@@ -86,7 +84,14 @@ class SceneDecorations:
             mj.mjv_initGeom(geom, mj.mjtGeom.mjGEOM_SPHERE, np.array([0.14, 0.0, 0.0]),
                             np.array([position[0], position[1], z]), np.eye(3).ravel(),
                             _value_rgba(value, *self.value_range))
-
+        if not self._polyline(scene, self.plan, PLAN_RGBA, 4.0, 0.06):
+            return
+        trail = np.array(self.trail[-self.max_trail:])
+        room = scene.maxgeom - scene.ngeom
+        if len(trail) - 1 > room > 0:
+            keep = np.unique(np.linspace(len(trail) - 1, 0, room + 1).round().astype(int))
+            trail = trail[keep]
+        self._polyline(scene, trail, TRAIL_RGBA, 3.0, 0.04)
 
     def _polyline(self, scene, points: np.ndarray, rgba, width: float, lift: float) -> bool:
         """Lines ``width`` pixels wide along ``points (K, 2)``, ``lift`` m above the ground (lines

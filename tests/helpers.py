@@ -1,5 +1,7 @@
 """Shared test helpers."""
 
+import os
+
 import dm_env
 
 
@@ -21,3 +23,12 @@ class ReachesEndOfEpisode:
         kinds = [self.environment.step(a).step_type for a in self.make_action_sequence()]
         self.assertIn(dm_env.StepType.LAST, kinds)
         self.assertIs(kinds[kinds.index(dm_env.StepType.LAST) + 1], dm_env.StepType.FIRST)
+
+
+def kill_the_worker_on_seed_zero(config_dict):
+    """A sweep task that kills its own worker process for seed 0, else runs the episode."""
+    if config_dict["seed"] == 0:
+        os._exit(1)
+    from evaluation.sweep import run_config
+
+    return run_config(config_dict)

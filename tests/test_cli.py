@@ -48,6 +48,7 @@ BAD_RUNS = [
     (["--world", "mujoco", "--video", "{out}/v.mp4", "--timelapse", "0"], "timelapse must be an integer >= 1"),
     (["--world", "mujoco", "--video", "{out}/v.avi"], "video path must end in .mp4"),
     (["--world", "mujoco", "--video", "{out}/v.mp4", "--video-size", "640"], "video size must be WIDTHxHEIGHT"),
+    (["--camera", "overhead"], "unknown camera 'overhead'"),  # checked without --video too
 ]
 
 
@@ -92,6 +93,20 @@ def test_bad_sweep_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys,
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
     assert not (tmp_path / "s").exists()
+
+
+def test_bad_demo_video_options_are_refused_before_the_output_folder_exists(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path / "d"), "--camera", "bogus"]) == 2
+    assert "unknown camera 'bogus'" in capsys.readouterr().err
+    assert not (tmp_path / "d").exists()
+
+
+def test_sweep_terrain_goes_to_the_mujoco_runs_and_names_them(tmp_path):
+    assert main(["sweep", "--objectives", "aefe", "--world", "kinematic,mujoco", "--terrain", "flat",
+                 "--seeds", "1", "--budget", "3", "--workers", "2", "--no-progress", "--out", str(tmp_path)]) == 0
+    assert sorted(p.name for p in tmp_path.glob("*.json")) == [
+        "aefe_de_kinematic_seed000.json", "aefe_de_mujoco-flat_seed000.json"]
+    assert json.loads((tmp_path / "aefe_de_mujoco-flat_seed000.json").read_text())["config"]["terrain"] == "flat"
 
 
 def test_sweep_crosses_planners_and_worlds_with_one_coverage_run_per_world(tmp_path):

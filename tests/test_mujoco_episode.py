@@ -170,3 +170,16 @@ def test_world_table_gives_means_sems_and_differences_of_methods_run_in_both_wor
     (ms, ss) = mean_sem([r["physics"]["slip"] for r in mujoco])
     assert f"| wheel slip (rim / chassis - 1) | 0.00 ± 0.00 | {ms:.2f} ± {ss:.2f} |" in table
     assert "MuJoCo episodes that ended early: 0." in table
+
+
+def test_a_rover_walled_in_stops_after_twenty_stuck_steps(tmp_path):
+    from rover_env.terrain import grid_axes
+
+    xs, ys = grid_axes()
+    radius = np.hypot(*(np.stack(np.meshgrid(xs, ys)) - 10.0))
+    np.save(tmp_path / "pit.npy", np.where((radius > 1.0) & (radius < 2.0), 2.0, 0.0))  # a 2 m wall
+    result = run_episode(mujoco_config("de", budget=60.0, terrain=str(tmp_path / "pit.npy")))
+    left = 60.0 - result["path_length"]
+    assert result["status"] == f"stopped: 20 steps in a row ended stuck or timed out, {left:.2f} m of budget left"
+    assert [p["step_status"] for p in result["plans"][-20:]] == ["stuck"] * 20
+    assert np.all(np.hypot(*(np.array(result["executed_path"]) - 10.0).T) < 1.5)  # never got out

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import textwrap
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -262,3 +263,31 @@ def test_new_terrain_reaches_an_existing_render_context_and_creates_none():
     physics.set_terrain(ramp_heights(12.0, start_x=9.0))  # uploaded to the live context
     ramp_frame = render_frame(physics, "chase", 160, 120).astype(int)
     assert np.abs(ramp_frame - flat_frame).mean() > 2.0
+
+
+def test_a_full_scene_keeps_every_reading_and_the_plan_and_thins_the_trail(scenes):
+    physics = scenes[0]["env"].physics
+    ground = lambda points: T.height_at(physics.terrain_heights(), points)  # noqa: E731
+    rng = np.random.default_rng(0)
+    decorations = R.SceneDecorations(ground)
+    decorations.trail = list(np.abs(np.cumsum(rng.normal(0, 0.3, (1500, 2)), axis=0)) % 20)
+    for position in rng.uniform(0, 20, (150, 2)):
+        decorations.add_sample(position, 1.0)
+    decorations.set_plan(np.linspace([1.0, 1.0], [5.0, 5.0], 48))
+    counted = {}
+
+    def count(physics, scene, decorations=None):
+        if decorations is not None:
+            decorations(physics, scene)
+        kinds = [scene.geoms[i].type for i in range(scene.ngeom)]
+        counted[decorations is not None] = (scene.ngeom, scene.maxgeom, kinds.count(mujoco.mjtGeom.mjGEOM_SPHERE),
+                                            kinds.count(mujoco.mjtGeom.mjGEOM_LINE))
+
+    physics.render(120, 160, camera_id="top_down", scene_callback=count)
+    physics.render(120, 160, camera_id="top_down", scene_callback=lambda p, s: count(p, s, decorations))
+    model_geoms, _, model_spheres, model_lines = counted[False]
+    ngeom, maxgeom, spheres, lines = counted[True]
+    assert ngeom == maxgeom  # more was asked for than the scene holds
+    assert spheres == model_spheres + 150  # every reading
+    trail_lines = lines - model_lines - 47  # the plan's 47 segments are all there
+    assert 0 < trail_lines < 1499 and trail_lines == maxgeom - model_geoms - 150 - 47

@@ -15,7 +15,7 @@ from evaluation.config import EpisodeConfig
 from evaluation.episode import run_episode
 from evaluation.results_io import TEMP_MARKER, read_result
 from evaluation.sweep import run_sweep
-from tests.helpers import without_timings
+from tests.helpers import kill_the_worker_on_seed_zero, without_timings
 
 ROOT = Path(__file__).resolve().parents[1]
 OBJECTIVES, SEEDS, BUDGET = ("aefe", "ucb", "coverage"), 4, 25.0
@@ -114,7 +114,7 @@ def local_sweep(tmp_path_factory):
 
 
 @pytest.mark.slow
-def test_a_killed_worker_process_costs_a_resubmission_not_a_run(tmp_path):
+def test_a_killed_worker_process_costs_a_rerun_not_a_run(tmp_path):
     out = tmp_path / "sweep"
     command = [*sweep_command(out)]
     proc = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -126,11 +126,32 @@ def test_a_killed_worker_process_costs_a_resubmission_not_a_run(tmp_path):
     os.kill(victims[0], signal.SIGKILL)  # one worker, mid-run; the sweep itself lives on
     stdout, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 0, stderr
-    assert "resubmitted after a worker died" in stdout
+    assert "rerun after their worker died" in stdout
     assert {p.name for p in out.iterdir()} == expected_names()  # exactly once, no temp files
     direct = run_episode(EpisodeConfig(objective="ucb", seed=2, budget=BUDGET))
     swept = json.loads((out / "ucb_de_kinematic_seed002.json").read_text())
     assert without_timings(swept) == without_timings(json.loads(json.dumps(direct)))
+
+
+@pytest.mark.slow
+def test_a_run_that_kills_its_worker_every_time_fails_alone(tmp_path):
+    configs = [EpisodeConfig(objective="ei", seed=s, budget=10.0) for s in range(5)]
+    summary = run_sweep(configs, tmp_path, workers=2, show_progress=False,
+                        task=kill_the_worker_on_seed_zero)
+    culprit = configs[0].run_name
+    assert summary.failed == {culprit: "its worker process died each of the 3 times it ran alone"}
+    assert summary.ran == sorted(c.run_name for c in configs[1:])
+    assert summary.rerun_after_worker_died >= 3  # the culprit twice more alone, and maybe a neighbour
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"{c.run_name}.json" for c in configs[1:])
+    direct = run_episode(configs[3])
+    assert without_timings(json.loads((tmp_path / f"{configs[3].run_name}.json").read_text())) == \
+        without_timings(json.loads(json.dumps(direct)))
+
+
+def test_a_sweep_refuses_the_same_run_twice(tmp_path):
+    config = EpisodeConfig(objective="ei", seed=0, budget=5.0)
+    with pytest.raises(ValueError, match="given more than once: ei_de_kinematic_seed000"):
+        run_sweep([config, config], tmp_path, show_progress=False)
 
 
 @pytest.mark.slow
