@@ -12,14 +12,14 @@ It tracks a commanded segment given as waypoints (a sampled plan curve):
   look-ahead it allows ``HEADING_GAIN * d / 2 = 0.45`` m/s on a straight line, rising to
   0.71 m/s at 90 degrees, so the rover never drives at ``V_MAX`` here. Without it a rover
   facing away from a near goal drives wide arcs, or circles the goal when it lies inside its
-  turning circle; and with a pure-pursuit turn rate at full speed instead, the rover strays
-  further from its plans (README, "The closed loop in MuJoCo");
+  turning circle. A pure-pursuit turn rate at full speed instead is quicker but tracks no
+  better (README, "Controller");
 * wheels: ``v -+ omega * EFFECTIVE_TRACK / 2``, scaled together so neither exceeds ``V_MAX``
   (1.0 m/s, the Husky's top speed) nor ``sqrt(2 A_BRAKE (budget_left - BUDGET_MARGIN))``, so
   the rover can always stop within the travel budget it has left.
 
-It reports the goal reached once within ``GOAL_TOLERANCE`` = 0.10 m of the last waypoint, or
-the rover past the polyline's end; the task then brakes to a stop (speed below 0.02 m/s).
+It reports the goal reached once within ``GOAL_TOLERANCE`` = 0.10 m of the last waypoint; the
+task then brakes to a stop (speed below 0.02 m/s).
 """
 
 from __future__ import annotations
