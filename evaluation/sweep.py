@@ -179,12 +179,12 @@ def _run_local(todo: list[EpisodeConfig], workers: int, collector: _Collector, t
     context = multiprocessing.get_context("spawn")
     pending, suspects = list(todo), []
     deaths: Counter = Counter()
-    rerun = 0
+    rerun, barren = 0, 0  # barren: pools in a row whose workers died before starting any run
     while pending or suspects:
         if suspects:
             config = suspects.pop(0)
             started, unstarted = _pool_pass([config], 1, collector, context, task)
-            if started:  # it killed its worker on its own
+            if started or unstarted:  # it did not finish: its worker died, alone with it
                 deaths[config.run_name] += 1
                 if deaths[config.run_name] >= MAX_ATTEMPTS:
                     collector.fail(config, f"its worker process died each of the {MAX_ATTEMPTS} "
@@ -192,11 +192,16 @@ def _run_local(todo: list[EpisodeConfig], workers: int, collector: _Collector, t
                 else:
                     suspects.insert(0, config)
                     rerun += 1
-            pending += unstarted
         else:
+            before = len(pending)
             started, pending = _pool_pass(pending, workers, collector, context, task)
             suspects += started
             rerun += len(started)
+            barren = barren + 1 if not started and len(pending) == before else 0
+            if barren >= MAX_ATTEMPTS:
+                for config in pending:
+                    collector.fail(config, "the worker processes died before they could start a run")
+                pending = []
     return rerun
 
 

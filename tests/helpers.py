@@ -32,3 +32,8 @@ def kill_the_worker_on_seed_zero(config_dict):
     from evaluation.sweep import run_config
 
     return run_config(config_dict)
+
+
+def kill_the_worker_always(config_dict):
+    """A sweep task that kills its worker process before any run can finish."""
+    os._exit(1)

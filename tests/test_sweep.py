@@ -15,7 +15,7 @@ from evaluation.config import EpisodeConfig
 from evaluation.episode import run_episode
 from evaluation.results_io import TEMP_MARKER, read_result
 from evaluation.sweep import run_sweep
-from tests.helpers import kill_the_worker_on_seed_zero, without_timings
+from tests.helpers import kill_the_worker_always, kill_the_worker_on_seed_zero, without_timings
 
 ROOT = Path(__file__).resolve().parents[1]
 OBJECTIVES, SEEDS, BUDGET = ("aefe", "ucb", "coverage"), 4, 25.0
@@ -146,6 +146,16 @@ def test_a_run_that_kills_its_worker_every_time_fails_alone(tmp_path):
     direct = run_episode(configs[3])
     assert without_timings(json.loads((tmp_path / f"{configs[3].run_name}.json").read_text())) == \
         without_timings(json.loads(json.dumps(direct)))
+
+
+@pytest.mark.slow
+def test_workers_that_always_die_end_the_sweep_with_every_run_failed(tmp_path):
+    configs = [EpisodeConfig(objective="ei", seed=s, budget=5.0) for s in range(3)]
+    summary = run_sweep(configs, tmp_path, workers=2, show_progress=False, task=kill_the_worker_always)
+    assert summary.ran == [] and sorted(summary.failed) == sorted(c.run_name for c in configs)
+    assert set(summary.failed.values()) <= {"its worker process died each of the 3 times it ran alone",
+                                             "the worker processes died before they could start a run"}
+    assert not list(tmp_path.glob("*.json"))
 
 
 def test_a_sweep_refuses_the_same_run_twice(tmp_path):
