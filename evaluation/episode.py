@@ -122,21 +122,24 @@ def _run(config, field, domain, env, planner_rng, progress, on_cycle, video, t_s
     posterior, since_fit, refits = fit.posterior, 0, 1
     history = {"path_length": [], "rmse": [], "simple_regret": [], "num_observations": []}
 
-    def record(traveled: float) -> None:
-        rmse, regret = metrics.evaluate(posterior)
+    def record(traveled: float) -> np.ndarray:
+        """Append the belief's errors; return its mean on the metric grid."""
+        mean = metrics.posterior_mean(posterior)
+        rmse, regret = metrics.scores(mean)
         history["path_length"].append(traveled)
         history["rmse"].append(rmse)
         history["simple_regret"].append(regret)
         history["num_observations"].append(posterior.num_observations)
+        return mean
 
-    record(0.0)
+    mean = record(0.0)
     film = None
     if video is not None:
         from .video import EpisodeVideo
 
         film = EpisodeVideo(env, video, metrics.xs, metrics.ys,
                             (float(metrics.truth.min()), float(metrics.truth.max())), config.budget,
-                            metrics.mean_grid(posterior), np.array(points))
+                            metrics.as_image(mean), np.array(points))
     try:
         plans, plan_times, executed = [], [], [obs["position"].tolist()]
         status, idle, held = "completed", 0, 0
@@ -187,10 +190,9 @@ def _run(config, field, domain, env, planner_rng, progress, on_cycle, video, t_s
                     posterior, since_fit, refits = fit.posterior, 0, refits + 1
                 else:
                     posterior = posterior.condition(where[None], np.array([value]))
-                record(traveled)
+                mean = record(traveled)
                 if film is not None:
-                    film.show_belief(metrics.mean_grid(posterior),
-                                     np.array([[s["x"], s["y"]] for s in samples]), driven, traveled,
+                    film.show_belief(metrics.as_image(mean), posterior.train_points, driven, traveled,
                                      reading=(where, value))
             if progress is not None:
                 progress(traveled, config.budget)

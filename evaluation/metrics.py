@@ -47,14 +47,17 @@ class MapMetrics:
         s = posterior.standardisation
         return (self._cross[:, :n] @ posterior.alpha) * s.std + s.mean
 
-    def mean_grid(self, posterior: GPPosterior) -> np.ndarray:
-        """``(resolution, resolution)`` posterior mean, rows along y (:attr:`ys`), columns
-        along x (:attr:`xs`)."""
-        return self.posterior_mean(posterior).reshape(len(self.ys), len(self.xs))
+    def as_image(self, mean: np.ndarray) -> np.ndarray:
+        """A grid mean ``(resolution^2,)`` as ``(resolution, resolution)``, rows along y
+        (:attr:`ys`), columns along x (:attr:`xs`)."""
+        return mean.reshape(len(self.ys), len(self.xs))
 
     def evaluate(self, posterior: GPPosterior) -> tuple[float, float]:
         """``(rmse, simple_regret)`` of ``posterior``."""
-        mean = self.posterior_mean(posterior)
+        return self.scores(self.posterior_mean(posterior))
+
+    def scores(self, mean: np.ndarray) -> tuple[float, float]:
+        """``(rmse, simple_regret)`` of a posterior mean ``(resolution^2,)`` on the grid."""
         rmse = float(np.sqrt(np.mean((mean - self.truth) ** 2)))
         regret = self.best_truth - float(self.truth[np.argmax(mean)])
         return rmse, regret

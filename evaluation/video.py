@@ -131,11 +131,11 @@ class BeliefPanel:
 
 def _dense(points: np.ndarray, spacing: float = 0.05) -> np.ndarray:
     """Points along the polyline ``points (K, 2)`` at most ``spacing`` m apart."""
-    out = [points[:1]]
-    for a, b in zip(points[:-1], points[1:]):
-        count = max(int(np.ceil(np.linalg.norm(b - a) / spacing)), 1)
-        out.append(a + (b - a) * (np.arange(1, count + 1)[:, None] / count))
-    return np.vstack(out)
+    edges = np.diff(points, axis=0)
+    counts = np.maximum(np.ceil(np.linalg.norm(edges, axis=1) / spacing).astype(int), 1)
+    edge = np.repeat(np.arange(len(edges)), counts)
+    fraction = (np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts) + 1) / counts[edge]
+    return np.vstack([points[:1], points[edge] + edges[edge] * fraction[:, None]])
 
 
 def _stamp(image: np.ndarray, pixels: np.ndarray, radius: int, color) -> None:

@@ -31,28 +31,24 @@ def sobol_points(domain: np.ndarray, num: int, rng: np.random.Generator) -> np.n
 def walk_polyline(start: np.ndarray, waypoints: np.ndarray, max_distance: float):
     """Move from ``start`` through ``waypoints: (K, 2)``, stopping after ``max_distance`` m.
 
-    Returns ``(end (2,), distance moved, heading of the last motion or None)``.
+    Returns ``(end (2,), distance moved, heading of the last motion or None, path (M, 2))``,
+    ``path`` the polyline walked: the start, the waypoints passed, the end.
     """
     points = np.vstack([start, waypoints])
     edges = np.diff(points, axis=0)
     lengths = np.linalg.norm(edges, axis=1)
     position, moved, heading = points[0].copy(), 0.0, None
+    path = [position]
     for edge, length, target in zip(edges, lengths, points[1:]):
         if length <= 0.0:
             continue
         heading = math.atan2(edge[1], edge[0])
         if moved + length >= max_distance:
             position = position + edge * ((max_distance - moved) / length)
-            return position, max_distance, heading
+            return position, max_distance, heading, np.array([*path, position])
         position, moved = target.copy(), moved + length
-    return position, moved, heading
-
-
-def _walked_path(start: np.ndarray, waypoints: np.ndarray, moved: float, end: np.ndarray) -> np.ndarray:
-    """The part of ``start -> waypoints`` within ``moved`` m of the start, ending at ``end``."""
-    points = np.vstack([start, waypoints])
-    along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
-    return np.vstack([start, points[1:][along[1:] < moved], end])
+        path.append(position)
+    return position, moved, heading, np.array(path)
 
 
 class KinematicExploreEnv(dm_env.Environment):
@@ -111,8 +107,7 @@ class KinematicExploreEnv(dm_env.Environment):
             return self.reset()
         waypoints = validate_action(self._action_spec, action)
         remaining = self.budget - self._traveled
-        end, moved, heading = walk_polyline(self._position, waypoints, remaining)
-        self._step_path = _walked_path(self._position, waypoints, moved, end)
+        end, moved, heading, self._step_path = walk_polyline(self._position, waypoints, remaining)
         cut = moved >= remaining and not np.allclose(end, waypoints[-1])
         self._status = STEP_STATUS["budget"] if cut else STEP_STATUS["reached"]
         self._position = end

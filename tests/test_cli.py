@@ -72,13 +72,8 @@ def test_unwritable_output_directory_is_a_clear_error(tmp_path, capsys):
     assert blocker.read_text() == "I am a file"
 
 
-def test_sweep_rejects_unknown_objectives_before_running(tmp_path, capsys):
-    assert main(["sweep", "--objectives", "aefe,nope", "--seeds", "2", "--out", str(tmp_path / "s")]) == 2
-    assert "unknown objective 'nope'" in capsys.readouterr().err
-    assert not (tmp_path / "s").exists()
-
-
 BAD_SWEEPS = [
+    (["--objectives", "aefe,nope"], "unknown objective 'nope'; allowed: a comma list of aefe"),
     (["--planners", "de,cmaes"], "unknown planner 'cmaes'; allowed: a comma list of de, casadi, de+casadi"),
     (["--world", "kinematic,mars"], "unknown world 'mars'"),
     (["--executor", "spark"], "unknown executor 'spark'; allowed: local, dask"),

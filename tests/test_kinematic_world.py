@@ -43,23 +43,25 @@ class KinematicEnvironmentConformanceTest(ReachesEndOfEpisode, test_utils.Enviro
 # walk_polyline
 def test_walk_polyline_cuts_at_the_distance_by_hand():
     start, waypoints = np.array([0.0, 0.0]), np.array([[3.0, 0.0], [3.0, 4.0]])
-    end, moved, heading = walk_polyline(start, waypoints, 5.0)
+    end, moved, heading, path = walk_polyline(start, waypoints, 5.0)
     np.testing.assert_allclose(end, [3.0, 2.0], atol=1e-12)
+    np.testing.assert_allclose(path, [[0.0, 0.0], [3.0, 0.0], [3.0, 2.0]], atol=1e-12)
     assert moved == 5.0 and heading == pytest.approx(math.pi / 2)
-    end, moved, heading = walk_polyline(start, waypoints, 10.0)
+    end, moved, heading, _ = walk_polyline(start, waypoints, 10.0)
     np.testing.assert_allclose(end, [3.0, 4.0])
     assert moved == pytest.approx(7.0) and heading == pytest.approx(math.pi / 2)
-    end, moved, heading = walk_polyline(start, waypoints, 3.0)
+    end, moved, heading, _ = walk_polyline(start, waypoints, 3.0)
     np.testing.assert_allclose(end, [3.0, 0.0], atol=1e-12)
     assert moved == 3.0 and heading == pytest.approx(0.0)
 
 
 def test_walk_polyline_skips_zero_length_edges_and_reports_no_heading_without_motion():
     start = np.array([1.0, 1.0])
-    end, moved, heading = walk_polyline(start, np.array([[1.0, 1.0], [1.0, 1.0]]), 4.0)
+    end, moved, heading, path = walk_polyline(start, np.array([[1.0, 1.0], [1.0, 1.0]]), 4.0)
     np.testing.assert_array_equal(end, start)
+    np.testing.assert_array_equal(path, [start])
     assert moved == 0.0 and heading is None
-    end, moved, heading = walk_polyline(start, np.array([[1.0, 1.0], [0.0, 1.0], [0.0, 1.0]]), 4.0)
+    end, moved, heading, _ = walk_polyline(start, np.array([[1.0, 1.0], [0.0, 1.0], [0.0, 1.0]]), 4.0)
     np.testing.assert_allclose(end, [0.0, 1.0])
     assert moved == pytest.approx(1.0) and heading == pytest.approx(math.pi)
 
@@ -72,9 +74,14 @@ def test_walk_polyline_stops_exactly_at_the_budget_on_random_polylines():
         route = np.vstack([start, waypoints])
         total = float(np.sum(np.linalg.norm(np.diff(route, axis=0), axis=1)))
         limit = rng.uniform(0.0, 1.5 * total)
-        end, moved, _ = walk_polyline(start, waypoints, limit)
+        end, moved, _, path = walk_polyline(start, waypoints, limit)
         assert moved == pytest.approx(min(limit, total), abs=1e-12)
         np.testing.assert_allclose(end, route_piece(route, 0.0, min(limit, total), 2)[-1], atol=1e-9)
+        # the walked path: from the start along the route, as long as the move, ending at the end
+        np.testing.assert_array_equal(path[0], start)
+        np.testing.assert_array_equal(path[-1], end)
+        assert np.linalg.norm(np.diff(path, axis=0), axis=1).sum() == pytest.approx(moved, abs=1e-9)
+        np.testing.assert_array_equal(path[1:-1], route[1:len(path) - 1])
 
 
 # ------------------------------------------------------------------------------------------
@@ -99,7 +106,7 @@ def test_traveled_never_exceeds_the_budget_under_random_waypoints():
         assert traveled == pytest.approx(total, abs=1e-9)
         assert float(obs["remaining_budget"][0]) == pytest.approx(60.0 - traveled, abs=1e-12)
         # the world moves exactly as walk_polyline says, from where the rover was
-        end, moved, _ = walk_polyline(before, action, 60.0 - (traveled - obs["step_distance"][0]))
+        end, moved, _, _ = walk_polyline(before, action, 60.0 - (traveled - obs["step_distance"][0]))
         np.testing.assert_allclose(obs["position"], end, atol=1e-9)
         assert moved == pytest.approx(float(obs["step_distance"][0]), abs=1e-9)
         steps += 1

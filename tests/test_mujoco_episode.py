@@ -27,8 +27,20 @@ def mujoco_config(planner="de", **changes):
 
 
 @pytest.fixture(scope="module")
-def runs():
-    return {name: run_episode(mujoco_config(name)) for name in PLANNERS}
+def runs_and_segments():
+    """Each planner's short mission, and the full first segments it planned (32 points each;
+    the results keep every 4th)."""
+    runs, segments = {}, {}
+    for name in PLANNERS:
+        segments[name] = []
+        runs[name] = run_episode(mujoco_config(name),
+                                 on_cycle=lambda scorer, plan, name=name: segments[name].append(plan.first_segment))
+    return runs, segments
+
+
+@pytest.fixture(scope="module")
+def runs(runs_and_segments):
+    return runs_and_segments[0]
 
 
 @pytest.mark.parametrize("planner", PLANNERS)
@@ -65,17 +77,21 @@ def test_readings_are_taken_at_the_pose_where_the_rover_stopped(runs, planner):
 
 
 @pytest.mark.parametrize("planner", PLANNERS)
-def test_each_step_records_its_plan_driven_path_and_tracking_error(runs, planner):
-    result = runs[planner]
+def test_each_step_records_its_plan_driven_path_and_tracking_error(runs_and_segments, planner):
+    result, segments = runs_and_segments[0][planner], runs_and_segments[1][planner]
     starts = np.array(result["executed_path"])[:-1]
-    for plan, start in zip(result["plans"], starts):
-        planned, driven = np.array(plan["first_segment"]), np.array(plan["driven_path"])
+    assert len(segments) == len(result["plans"])
+    for plan, start, planned in zip(result["plans"], starts, segments):
+        driven = np.array(plan["driven_path"])
+        np.testing.assert_array_equal(plan["first_segment"][-1], planned[-1])
+        assert plan["planned_length"] == pytest.approx(np.linalg.norm(np.diff(planned, axis=0), axis=1).sum())
         assert plan["feasible"] and plan["step_status"] in ("reached", "budget")
         np.testing.assert_array_equal(driven[0], start)  # the trace starts where the step did
         error = plan["tracking_error"]
-        assert error["end_error_m"] == pytest.approx(np.linalg.norm(driven[-1] - planned[-1]), abs=1e-9)
-        # the kept points are a subset of the 25 Hz trace the maxima were taken over
-        assert distance_to_polyline(driven, planned).max() <= error["cross_track_max_m"] + 0.02
+        assert error["end_error_m"] == pytest.approx(np.linalg.norm(driven[-1] - planned[-1]), abs=1e-12)
+        # the kept points are a subset of the 25 Hz trace the maximum was taken over
+        cross = distance_to_polyline(driven, planned)
+        assert cross.max() <= error["cross_track_max_m"] + 1e-12
         assert 0.0 <= error["cross_track_mean_m"] <= error["cross_track_max_m"]
         if plan["step_status"] == "reached":
             assert error["end_error_m"] <= 0.10 + 1e-6  # the controller's goal tolerance

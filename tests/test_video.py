@@ -85,3 +85,15 @@ def test_a_video_of_the_kinematic_world_is_refused(tmp_path):
     with pytest.raises(ConfigError, match="needs the mujoco world"):
         run_episode(EpisodeConfig(budget=5.0), video=VideoOptions(tmp_path / "clip.mp4"))
     assert not (tmp_path / "clip.mp4").exists()
+
+
+def test_dense_polyline_points_are_close_together_and_on_the_polyline():
+    from evaluation.metrics import distance_to_polyline
+    from evaluation.video import _dense
+
+    polyline = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 0.37]])  # a repeated vertex too
+    dense = _dense(polyline, spacing=0.05)
+    np.testing.assert_array_equal(dense[[0, -1]], polyline[[0, -1]])
+    assert np.linalg.norm(np.diff(dense, axis=0), axis=1).max() <= 0.05 + 1e-12
+    assert distance_to_polyline(dense, polyline).max() < 1e-12
+    assert len(dense) == 1 + 20 + 1 + 8  # ceil(1 / 0.05), the repeat, ceil(0.37 / 0.05)
