@@ -71,7 +71,7 @@ def _video_options(args, path: Path, still: Path | None = None) -> VideoOptions:
     return VideoOptions(path, args.camera, args.timelapse, width, height, still).validate()
 
 
-def _add_settings(p: argparse.ArgumentParser, sweep: bool = False, world: str | None = None) -> None:
+def _add_settings(p: argparse.ArgumentParser, sweep: bool = False) -> None:
     d = EpisodeConfig()
     if sweep:
         p.add_argument("--planners", default=d.planner, help=f"comma list of optimisers: {', '.join(PLANNERS)} "
@@ -80,7 +80,7 @@ def _add_settings(p: argparse.ArgumentParser, sweep: bool = False, world: str | 
                        "(default %(default)s)")
     else:
         p.add_argument("--planner", default=d.planner, help=f"optimiser: {', '.join(PLANNERS)} (default %(default)s)")
-        p.add_argument("--world", default=world or d.world, help=f"world: {', '.join(WORLDS)} (default %(default)s)")
+        p.add_argument("--world", default=d.world, help=f"world: {', '.join(WORLDS)} (default %(default)s)")
     p.add_argument("--terrain", default=d.terrain, help="mujoco ground: procedural, flat or a .npy file of "
                    "128 x 128 heights in metres (default %(default)s)")
     p.add_argument("--budget", type=float, default=d.budget, help="travel budget B, m (default %(default)s)")
@@ -199,8 +199,9 @@ def _cmd_run(args) -> int:
     from .plots import run_figure
 
     config = _config(args, args.objective, args.seed)
-    video = _video_options(args, args.video or Path("unused.mp4"))  # checked even if unused
-    video = None if args.video is None else video
+    video = _video_options(args, args.video or Path("unused.mp4"))  # checked even without --video
+    if args.video is None:
+        video = None
     if video is not None and config.world != "mujoco":
         raise ConfigError(f"--video needs --world mujoco (the {config.world} world has nothing to film)")
     out = ensure_writable_dir(args.out)

@@ -198,11 +198,6 @@ WORLD_ROWS = (
 )
 
 
-def _scalar_mean_sem(values: list[float]) -> tuple[float, float]:
-    mean, sem = mean_sem(np.asarray(values, dtype=float)[:, None])
-    return float(mean[0]), float(sem[0])
-
-
 def _cell(mean: float, sem: float, fmt: str) -> str:
     return "–" if not np.isfinite(mean) else f"{fmt.format(mean)} ± {fmt.format(sem)}"
 
@@ -232,7 +227,8 @@ def world_table(results: list[dict]) -> str:
                   f"(mean ± SEM over seeds)", "",
                   "| quantity | kinematic | MuJoCo | MuJoCo − kinematic |", "|---|---|---|---|"]
         for name, value, fmt in WORLD_ROWS:
-            (ma, sa), (mb, sb) = (_scalar_mean_sem([value(r) for r in runs]) for runs in (kin, phys))
+            (ma, sa), (mb, sb) = (map(float, mean_sem(np.array([value(r) for r in runs], dtype=float)))
+                                  for runs in (kin, phys))
             lines.append(f"| {name} | {_cell(ma, sa, fmt)} | {_cell(mb, sb, fmt)} | "
                          f"{_cell(mb - ma, float(np.hypot(sa, sb)), fmt)} |")
         ended = [r for r in phys if not r["status"].startswith("completed")]
