@@ -95,6 +95,16 @@ def _add_settings(p: argparse.ArgumentParser, sweep: bool = False) -> None:
     p.add_argument("--sensor-noise", type=float, default=d.sensor_noise_std, help="sigma_n (default %(default)s)")
     p.add_argument("--refit-every", type=int, default=d.refit_every, help="refit the GP every k readings (default %(default)s)")
     p.add_argument("--fixed-noise", action="store_true", help="fix the GP noise to sigma_n^2 instead of fitting it")
+    p.add_argument("--gp-mean", default=d.gp_mean, help="the GP's prior mean: constant (fitted, as BoTorch's "
+                   "SingleTaskGP) or zero (the readings' mean) (default %(default)s)")
+    p.add_argument("--gp-fit", default=d.gp_fit, help="the MAP search: screened (fixed starts and the best "
+                   "of 32 screened points) or fixed (the warm start, the priors' mode and one more) "
+                   "(default %(default)s)")
+    p.add_argument("--search-box", default=d.search_box, help="the optimisers' box per via-point: feasible "
+                   "(the smallest box holding every feasible plan) or domain (the whole domain, the "
+                   "paper's literal [0, 20]^2) (default %(default)s)")
+    p.add_argument("--y-best", default=d.y_best, help="y_best of EFE, aEFE and EI: reading (the best noisy "
+                   "reading) or mean (the GP mean's maximum at the readings) (default %(default)s)")
     p.add_argument("--de-maxiter", type=int, default=d.de_maxiter, help="DE generations (default %(default)s)")
     p.add_argument("--de-popsize", type=int, default=d.de_popsize, help="DE popsize multiplier (default %(default)s)")
 
@@ -107,8 +117,8 @@ def _config(args, objective: str, seed: int, planner: str | None = None,
         field=args.field, start=args.start, max_segment_length=args.max_segment_length,
         horizon=args.horizon, min_segment_length=args.min_segment_length,
         num_initial=args.num_initial, sensor_noise_std=args.sensor_noise,
-        refit_every=args.refit_every, fixed_noise=args.fixed_noise,
-        de_maxiter=args.de_maxiter, de_popsize=args.de_popsize,
+        refit_every=args.refit_every, fixed_noise=args.fixed_noise, gp_mean=args.gp_mean, gp_fit=args.gp_fit,
+        search_box=args.search_box, y_best=args.y_best, de_maxiter=args.de_maxiter, de_popsize=args.de_popsize,
     ).validate_with_field()
 
 

@@ -9,10 +9,13 @@ from pathlib import Path
 import numpy as np
 
 from planners import METHODS, PLANNERS
+from planners.gp import GP_FITS, GP_MEANS
+from planners.paths import SEARCH_BOXES
 from rover_env import load_field
 from rover_env.terrain import TERRAIN_KINDS, TerrainError, check_terrain_spec
 
 WORLDS = ("kinematic", "mujoco")
+Y_BESTS = ("reading", "mean")  # y_best: the best noisy reading, or the GP mean's best at the readings
 
 
 class ConfigError(ValueError):
@@ -41,6 +44,10 @@ class EpisodeConfig:
     sensor_noise_std: float = 0.3
     refit_every: int = 5
     fixed_noise: bool = False
+    gp_mean: str = "constant"  # the GP's prior mean: SingleTaskGP's fitted constant, or zero
+    gp_fit: str = "screened"  # the MAP search: fixed and screened starts, or the fixed ones only
+    search_box: str = "feasible"  # the optimisers' box per via-point: see PlanningProblem
+    y_best: str = "reading"  # the objectives' y_best: the best reading, or max GP mean at readings
     de_maxiter: int = 12
     de_popsize: int = 5
     metric_resolution: int = 100
@@ -58,6 +65,9 @@ class EpisodeConfig:
         if self.world == "kinematic" and self.terrain != "procedural":
             raise ConfigError("terrain is a setting of the mujoco world; the kinematic world has "
                               "no ground to set (use --world mujoco or leave --terrain out)")
+        for name, allowed in (("gp_mean", GP_MEANS), ("gp_fit", GP_FITS), ("search_box", SEARCH_BOXES), ("y_best", Y_BESTS)):
+            if getattr(self, name) not in allowed:
+                raise ConfigError(f"unknown {name} {getattr(self, name)!r}; allowed: {', '.join(allowed)}")
         if not isinstance(self.seed, int) or self.seed < 0:
             raise ConfigError(f"seed must be an integer >= 0, got {self.seed}")
         _positive("budget", self.budget, "m")

@@ -118,7 +118,8 @@ def _run(config, field, domain, env, planner_rng, progress, on_cycle, video, t_s
     values = obs["initial_values"].tolist()
     samples = [{"x": p[0], "y": p[1], "value": v, "path_length": 0.0, "initial": True}
                for p, v in zip(points, values)]
-    fit = fit_gp(domain, np.array(points), np.array(values), fixed_noise_variance=fixed_noise)
+    fit = fit_gp(domain, np.array(points), np.array(values), fixed_noise_variance=fixed_noise,
+                 mean=config.gp_mean, starts=config.gp_fit)
     posterior, since_fit, refits = fit.posterior, 0, 1
     history = {"path_length": [], "rmse": [], "simple_regret": [], "num_observations": []}
 
@@ -150,9 +151,11 @@ def _run(config, field, domain, env, planner_rng, progress, on_cycle, video, t_s
             traveled = float(obs["traveled_distance"][0])
             problem = PlanningProblem(
                 domain, obs["position"].copy(), traveled, config.budget, config.max_segment_length,
-                config.horizon, config.min_segment_length,
+                config.horizon, config.min_segment_length, config.search_box,
             )
-            state = ObjectiveState(posterior.best_observed_value, problem.progress, config.sensor_noise_std)
+            best_value = (posterior.best_observed_value if config.y_best == "reading"
+                          else posterior.best_mean_at_observations)
+            state = ObjectiveState(best_value, problem.progress, config.sensor_noise_std)
             scorer = TrajectoryScorer(posterior, objective, state, problem, basis)
             plan = planner.plan(scorer, planner_rng)
             if on_cycle is not None:
@@ -173,6 +176,7 @@ def _run(config, field, domain, env, planner_rng, progress, on_cycle, video, t_s
                           "step_distance": float(obs["step_distance"][0]),
                           "step_status": step_status,
                           "tracking_error": tracking_error(plan.first_segment, driven)})
+            plans[-1]["refit"] = None
             executed.append(obs["position"].tolist())
             traveled = float(obs["traveled_distance"][0])
             idle = idle + 1 if obs["step_distance"][0] < 1e-3 else 0
@@ -186,8 +190,9 @@ def _run(config, field, domain, env, planner_rng, progress, on_cycle, video, t_s
                     all_points = np.array([[s["x"], s["y"]] for s in samples])
                     all_values = np.array([s["value"] for s in samples])
                     fit = fit_gp(domain, all_points, all_values, fixed_noise_variance=fixed_noise,
-                                 warm_start=posterior.hyperparameters)
+                                 warm_start=posterior.hyperparameters, mean=config.gp_mean, starts=config.gp_fit)
                     posterior, since_fit, refits = fit.posterior, 0, refits + 1
+                    plans[-1]["refit"] = _fit_record(fit)
                 else:
                     posterior = posterior.condition(where[None], np.array([value]))
                 mean = record(traveled)
@@ -226,6 +231,8 @@ def _run(config, field, domain, env, planner_rng, progress, on_cycle, video, t_s
         "final_gp": {
             "lengthscales": list(hyper.lengthscales), "noise_variance": hyper.noise_variance,
             "y_mean": stdz.mean, "y_std": stdz.std, "domain": domain.tolist(), "refits": refits,
+            "constant_mean": hyper.constant_mean, "prior_mean": posterior.prior_mean,
+            "last_fit": _fit_record(fit),
         },
         "physics": _physics_summary(env, float(obs["traveled_distance"][0]), start_time),
         "video": None if film is None else {
@@ -233,6 +240,13 @@ def _run(config, field, domain, env, planner_rng, progress, on_cycle, video, t_s
             "timelapse": video.timelapse, "still": None if video.still is None else str(video.still)},
         "wall_time_s": time.perf_counter() - t_start,
     }
+
+
+def _fit_record(fit) -> dict:
+    """A refit as the results record it: its MAP loss, the readings it saw, its constant mean
+    (standardised units) and the hyperparameters that ended on a bound."""
+    return {"num_observations": fit.posterior.num_observations, "loss": fit.loss,
+            "constant_mean": fit.posterior.constant_mean, "at_bounds": list(fit.at_bounds)}
 
 
 def _physics_summary(env, traveled: float, start_time: float):

@@ -45,7 +45,7 @@ class MapMetrics:
             self._cross[:, m:n] = se_kernel(self._grid_inputs, posterior.train_inputs[m:n], ls)
         self._inputs = np.array(posterior.train_inputs)
         s = posterior.standardisation
-        return (self._cross[:, :n] @ posterior.alpha) * s.std + s.mean
+        return (posterior.constant_mean + self._cross[:, :n] @ posterior.alpha) * s.std + s.mean
 
     def as_image(self, mean: np.ndarray) -> np.ndarray:
         """A grid mean ``(resolution^2,)`` as ``(resolution, resolution)``, rows along y

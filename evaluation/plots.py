@@ -113,7 +113,7 @@ def final_posterior(result: dict) -> GPPosterior:
     values = np.array([s["value"] for s in result["samples"]])
     return GPPosterior.from_data(
         np.array(gp["domain"]), points, values,
-        GPHyperparameters(tuple(gp["lengthscales"]), gp["noise_variance"]),
+        GPHyperparameters(tuple(gp["lengthscales"]), gp["noise_variance"], gp.get("constant_mean", 0.0)),
         Standardisation(gp["y_mean"], gp["y_std"]),
     )
 

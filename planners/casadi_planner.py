@@ -6,7 +6,7 @@ written symbolically, from the same basis matrices and the same GP state:
 * the spline: control points ``[start; V]`` times :class:`~planners.paths.SplineBasis`'s
   matrices; arc lengths by the same graded Gauss-Legendre rule, whose split points (the speed
   minima) come from the same grid search and Newton step, written with ``if_else``;
-* the fantasy path: ``k(V, X) alpha`` for the means, ``L^-1 k(X, V)`` for the joint covariance,
+* the fantasy path: ``c + k(V, X) alpha`` for the means (``c`` the GP's constant mean), ``L^-1 k(X, V)`` for the joint covariance,
   the sequential noisy conditioning for the variances (field units as the numpy GP);
 * the per-point objective and ``J = sum_i score_i / max(dl_i, delta)``.
 
@@ -92,7 +92,7 @@ class CasadiTrajectory:
 
     Parameters (one vector ``p``): padded scaled inputs ``(M, 2)``, their half squared norms
     ``(M,)``, padded ``L^-1 (M, M)``, ``alpha (M,)``, ``1 / lengthscales (2,)``, noise
-    variance, output mean and std, domain ``lo, hi (2,)`` each, start ``(2,)``, remaining
+    variance, output mean and std, the constant prior mean (standardised), domain ``lo, hi (2,)`` each, start ``(2,)``, remaining
     budget, ``L_max``, ``delta``, objective parameters ``(3,)``.
     """
 
@@ -101,7 +101,7 @@ class CasadiTrajectory:
         self.basis, self.padded, self.kind = basis, m, kind
         x = ca.MX.sym("x", 2 * n)  # [V_1x, V_1y, V_2x, ...], the DE planner's flat layout
         V = ca.reshape(x, 2, n).T
-        shapes = [(m, 2), (m, 1), (m, m), (m, 1), (2, 1), (3, 1), (2, 1), (2, 1), (2, 1), (3, 1), (3, 1)]
+        shapes = [(m, 2), (m, 1), (m, m), (m, 1), (2, 1), (4, 1), (2, 1), (2, 1), (2, 1), (3, 1), (3, 1)]
         p = ca.MX.sym("p", sum(r * c for r, c in shapes))
         parts, offset = [], 0
         for rows, cols in shapes:  # column-major blocks, as parameters() writes them
@@ -124,7 +124,7 @@ class CasadiTrajectory:
         cross = ca.exp(-ca.fmax(half_d2, 0.0))
         mean = ca.mtimes(cross, alpha)
         v = ca.mtimes(cross, chol_inv.T)
-        noise, y_mean, y_std = scalars[0], scalars[1], scalars[2]
+        noise, y_mean, y_std, constant = scalars[0], scalars[1], scalars[2], scalars[3]
         cov = [[None] * n for _ in range(n)]
         for i in range(n):
             for j in range(n):
@@ -136,7 +136,7 @@ class CasadiTrajectory:
             pivot = cov[i][i] + noise
             cov = [[cov[a][b] - cov[a][i] * cov[i][b] / pivot for b in range(n)] for a in range(n)]
         var = ca.fmax(ca.vertcat(*var), 0.0)
-        mean_f = mean * y_std + y_mean
+        mean_f = (constant + mean) * y_std + y_mean
         var_f = var * y_std**2
         scores = _symbolic_score(kind, mean_f, var_f, obj[0], obj[1], obj[2])
 
@@ -242,7 +242,7 @@ class CasadiTrajectory:
         alpha[:n_obs] = posterior.alpha
         s = posterior.standardisation
         values = [train, train_sq, chol_inv, alpha, 1.0 / ls,
-                  np.array([posterior.hyperparameters.noise_variance, s.mean, s.std]),
+                  np.array([posterior.hyperparameters.noise_variance, s.mean, s.std, posterior.constant_mean]),
                   problem.domain[:, 0], problem.domain[:, 1], problem.start,
                   np.array([problem.remaining, problem.max_segment_length, problem.min_segment_length]),
                   objective_parameters(scorer.objective, scorer.state)]

@@ -1,10 +1,14 @@
 """The GP belief over the hidden field: an immutable posterior, its MAP fit and its fantasies.
 
-Model (as BoTorch's ``SingleTaskGP`` with its default priors):
+Model (BoTorch's ``SingleTaskGP`` with its default priors, ``Normalize`` inputs and
+``Standardize`` outputs):
 
 * inputs normalised to the unit cube by the planning domain, ``u = (x - lo) / (hi - lo)``;
 * outputs standardised, ``z = (y - mean) / std`` with the ``n - 1`` std; the standardisation is
   computed at each fit and frozen until the next one;
+* a constant prior mean ``c`` in standardised units (``ConstantMean``: no prior, fitted with the
+  other hyperparameters by the marginal likelihood), or ``c = 0`` with ``mean="zero"`` (the
+  readings' mean in field units);
 * ARD squared-exponential kernel ``k(u, u') = exp(-0.5 sum_k (u_k - u'_k)^2 / l_k^2)`` with unit
   signal variance in standardised units (no output scale, as BoTorch's default), Gaussian
   likelihood with noise variance ``s2`` in standardised units;
@@ -12,10 +16,17 @@ Model (as BoTorch's ``SingleTaskGP`` with its default priors):
   ``s2 ~ LogNormal(-4, 1)``, ``l_k >= 0.025`` and ``s2 >= 1e-4`` (BoTorch's constraints), or
   ``s2`` fixed to the known sensor noise.
 
+The fit profiles ``c`` out in closed form: for fixed lengthscales and noise the likelihood's
+maximiser is the generalised-least-squares constant ``c = 1' K^-1 z / 1' K^-1 1``, so the MAP
+over ``(theta, c)`` is the MAP over ``theta`` of the profiled loss, whose gradient is the usual
+one with ``alpha = K^-1 (z - c)`` (at ``c`` the loss is stationary in ``c``).
+
 The posterior stores the inverse ``L^-1`` of the Cholesky factor of ``K + s2 I`` and
-``alpha = K^-1 z`` (Rasmussen & Williams, Algorithm 2.1, with ``V = L^-1 K(X, X*)`` as one matrix
-product). Conditioning returns a new posterior via an O(N^2 m) block extension of ``L^-1``; it
-never mutates, so a fantasy cannot leak into the belief.
+``alpha = K^-1 (z - c)`` (Rasmussen & Williams, Algorithm 2.1, with ``V = L^-1 K(X, X*)`` as one
+matrix product); the mean is ``c + K(X*, X) alpha``. Conditioning returns a new posterior via an
+O(N^2 m) block extension of ``L^-1`` with the same ``c``, standardisation and hyperparameters
+(as BoTorch's ``condition_on_observations``); it never mutates, so a fantasy cannot leak into
+the belief.
 
 Shapes: ``points: (..., 2)`` metres in the domain; predictions ``(...)`` in field units.
 """
@@ -29,12 +40,15 @@ from functools import cached_property
 import numpy as np
 import scipy.linalg
 import scipy.optimize
+import scipy.stats
 
 LENGTHSCALE_PRIOR_SCALE = math.sqrt(3.0)
 NOISE_PRIOR_LOC, NOISE_PRIOR_SCALE = -4.0, 1.0
 LENGTHSCALE_BOUNDS = (0.025, 100.0)  # unit-cube units
 NOISE_BOUNDS = (1e-4, 10.0)  # standardised units
 MIN_STD = 1e-8
+GP_MEANS = ("constant", "zero")  # the prior mean: a fitted constant, or zero in standardised units
+GP_FITS = ("screened", "fixed")  # the MAP search: fixed starts plus screened ones, or fixed only
 
 
 def lengthscale_prior_loc(dim: int) -> float:
@@ -44,18 +58,21 @@ def lengthscale_prior_loc(dim: int) -> float:
 
 @dataclass(frozen=True)
 class GPHyperparameters:
-    """Kernel lengthscales ``(d,)`` in unit-cube units and noise variance in standardised units."""
+    """Kernel lengthscales ``(d,)`` in unit-cube units, noise variance and constant prior mean,
+    both in standardised units."""
 
     lengthscales: tuple[float, ...]
     noise_variance: float
+    constant_mean: float = 0.0
 
     def to_log(self) -> np.ndarray:
+        """``(d + 1,)`` log lengthscales and log noise (the constant is not in log space)."""
         return np.log(np.array([*self.lengthscales, self.noise_variance]))
 
     @classmethod
-    def from_log(cls, theta: np.ndarray) -> "GPHyperparameters":
+    def from_log(cls, theta: np.ndarray, constant_mean: float = 0.0) -> "GPHyperparameters":
         values = np.exp(np.asarray(theta, dtype=float))
-        return cls(tuple(float(v) for v in values[:-1]), float(values[-1]))
+        return cls(tuple(float(v) for v in values[:-1]), float(values[-1]), float(constant_mean))
 
     @classmethod
     def prior_mode(cls, dim: int) -> "GPHyperparameters":
@@ -116,7 +133,7 @@ class GPPosterior:
         hyperparameters: kernel and noise.
         standardisation: frozen output standardisation.
         chol_inv: ``(N, N)`` lower-triangular ``L^-1``, ``L L^T = K + s2 I``.
-        alpha: ``(N,)`` ``(K + s2 I)^-1 z``.
+        alpha: ``(N,)`` ``(K + s2 I)^-1 (z - c)``, ``c`` the constant prior mean.
     """
 
     domain: np.ndarray
@@ -142,7 +159,8 @@ class GPPosterior:
     ) -> "GPPosterior":
         """The exact posterior on ``points: (N, d)`` metres and ``values: (N,)`` field units.
 
-        The standardisation is computed from ``values`` unless given.
+        The standardisation is computed from ``values`` unless given; the constant prior mean
+        is ``hyperparameters.constant_mean``.
         """
         domain = _frozen(domain)
         values = np.asarray(values, dtype=float).reshape(-1)
@@ -152,7 +170,7 @@ class GPPosterior:
         ls = np.asarray(hyperparameters.lengthscales, dtype=float)
         gram = se_kernel(inputs, inputs, ls) + hyperparameters.noise_variance * np.eye(len(inputs))
         chol_inv = _inverse_cholesky(gram)
-        alpha = chol_inv.T @ (chol_inv @ targets)
+        alpha = chol_inv.T @ (chol_inv @ (targets - hyperparameters.constant_mean))
         return cls(
             domain, _frozen(inputs), _frozen(targets), _frozen(values), hyperparameters,
             standardisation, _frozen(chol_inv), _frozen(alpha), _frozen(ls),
@@ -161,7 +179,8 @@ class GPPosterior:
     def condition(self, points: np.ndarray, values: np.ndarray) -> "GPPosterior":
         """A new posterior that also conditions on ``points: (m, d)``, ``values: (m,)``.
 
-        Same hyperparameters and standardisation; ``L^-1`` is extended block-wise in
+        Same hyperparameters (constant mean included) and standardisation; ``L^-1`` is
+        extended block-wise in
         O(N^2 m): with ``c = L^-1 k(X, X_new)`` and ``S = k(X_new, X_new) + s2 I - c^T c``,
         the new factor is ``[[L^-1, 0], [-S_L^-1 c^T L^-1, S_L^-1]]``.
         """
@@ -179,7 +198,7 @@ class GPPosterior:
         chol_inv[n:, :n] = -schur_inv @ cross.T @ self.chol_inv
         chol_inv[n:, n:] = schur_inv
         targets = np.concatenate([self.train_targets, new_targets])
-        alpha = chol_inv.T @ (chol_inv @ targets)
+        alpha = chol_inv.T @ (chol_inv @ (targets - self.hyperparameters.constant_mean))
         return GPPosterior(
             self.domain,
             _frozen(np.vstack([self.train_inputs, new_inputs])),
@@ -211,13 +230,29 @@ class GPPosterior:
         return lo + self.train_inputs * (hi - lo)
 
     @property
+    def constant_mean(self) -> float:
+        """``c``, the constant prior mean in standardised units."""
+        return self.hyperparameters.constant_mean
+
+    @property
+    def prior_mean(self) -> float:
+        """The prior mean in field units: where the belief reverts far from every reading."""
+        return self.constant_mean * self.standardisation.std + self.standardisation.mean
+
+    @property
     def best_observed_value(self) -> float:
         """``y_best = max_i y_i``, field units."""
         return float(self.observed_values.max())
 
+    @property
+    def best_mean_at_observations(self) -> float:
+        """``max_i mu(x_i)``: the posterior mean's largest value at the readings, field units."""
+        return float(self.predict(self.train_points)[0].max())
+
     def _to_field_units(self, mean_std: np.ndarray, var_std: np.ndarray):
+        """Standardised latent mean (prior constant not yet added) and variance to field units."""
         s = self.standardisation
-        return mean_std * s.std + s.mean, var_std * s.std**2
+        return (self.constant_mean + mean_std) * s.std + s.mean, var_std * s.std**2
 
     def predict(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Posterior mean and latent variance at ``points: (..., d)``; field units, ``(...)``."""
@@ -283,59 +318,118 @@ def _log_normal_log_density(log_x: np.ndarray, loc: float, scale: float):
     return value, -1.0 - z / scale
 
 
+def _gls_constant(chol: np.ndarray, targets: np.ndarray) -> tuple[float, np.ndarray]:
+    """The likelihood's best constant ``c = 1' K^-1 z / 1' K^-1 1`` and ``alpha = K^-1 (z - c)``,
+    from the lower Cholesky factor of ``K`` (the profile of ``ConstantMean``)."""
+    ones_solved = scipy.linalg.cho_solve((chol, True), np.ones(len(targets)))
+    targets_solved = scipy.linalg.cho_solve((chol, True), targets)
+    constant = float(targets_solved.sum() / ones_solved.sum())
+    return constant, targets_solved - constant * ones_solved
+
+
+def _likelihood_terms(theta, inputs, targets, fixed_noise, mean):
+    """``(K_f, noise, chol, alpha, nll)`` at ``theta``, or None where ``K`` is not positive
+    definite; ``alpha = K^-1 (z - c)`` with ``c`` profiled (``mean="constant"``) or 0."""
+    n, dim = inputs.shape
+    kf = se_kernel(inputs, inputs, np.exp(theta[:dim]))
+    noise = float(np.exp(theta[dim])) if fixed_noise is None else fixed_noise
+    chol, info = scipy.linalg.lapack.dpotrf(kf + noise * np.eye(n), lower=1, clean=1)
+    if info != 0:
+        return None
+    if mean == "zero":
+        residual = targets
+        alpha = scipy.linalg.cho_solve((chol, True), targets)
+    else:
+        constant, alpha = _gls_constant(chol, targets)
+        residual = targets - constant
+    nll = 0.5 * residual @ alpha + np.log(np.diag(chol)).sum() + 0.5 * n * math.log(2 * math.pi)
+    return kf, noise, chol, alpha, nll
+
+
+def _minus_log_prior(nll: float, theta: np.ndarray, dim: int, noise_fitted: bool):
+    """``nll - log p(theta)`` and the gradient of ``log p(theta)`` in log space (the noise's
+    only if it is fitted)."""
+    lp, dlp = _log_normal_log_density(theta[:dim], lengthscale_prior_loc(dim), LENGTHSCALE_PRIOR_SCALE)
+    loss, grad = nll - lp.sum(), np.zeros(len(theta))
+    grad[:dim] = dlp
+    if noise_fitted:
+        lpn, dlpn = _log_normal_log_density(theta[dim], NOISE_PRIOR_LOC, NOISE_PRIOR_SCALE)
+        loss -= lpn
+        grad[dim] = dlpn
+    return loss, grad
+
+
 def negative_log_posterior(
-    theta: np.ndarray, inputs: np.ndarray, targets: np.ndarray, fixed_noise: float | None = None
+    theta: np.ndarray, inputs: np.ndarray, targets: np.ndarray, fixed_noise: float | None = None,
+    mean: str = "constant",
 ) -> tuple[float, np.ndarray]:
-    """The MAP loss ``-log p(z | theta) - log p(theta)`` and its exact gradient.
+    """The MAP loss ``-log p(z | theta, c) - log p(theta)`` and its exact gradient.
 
     Args:
         theta: ``(d + 1,)`` log lengthscales then log noise variance (``(d,)`` when the noise is
             fixed).
         inputs: ``(N, d)`` normalised; targets: ``(N,)`` standardised.
         fixed_noise: noise variance in standardised units, or None to fit it.
+        mean: ``"constant"``: ``c`` profiled out (:func:`_gls_constant`), so this is the loss at
+            the best ``c`` for ``theta``; ``"zero"``: ``c = 0``.
 
     The gradient is ``0.5 tr((K^-1 - alpha alpha^T) dK/dtheta)`` minus the priors' gradients,
-    with ``dK/dlog l_k = K_f * (u_ik - u_jk)^2 / l_k^2`` and ``dK/dlog s2 = s2 I``; the inverse
-    comes from LAPACK ``potri`` on the Cholesky factor (O(N^3), no per-dimension N x N arrays).
+    with ``alpha = K^-1 (z - c)``, ``dK/dlog l_k = K_f * (u_ik - u_jk)^2 / l_k^2`` and
+    ``dK/dlog s2 = s2 I``; the inverse comes from LAPACK ``potri`` on the Cholesky factor
+    (O(N^3), no per-dimension N x N arrays). The profiled ``c`` adds no term: the loss is
+    stationary in ``c`` there.
     """
-    n, dim = inputs.shape
-    log_ls = theta[:dim]
-    ls = np.exp(log_ls)
-    noise = float(np.exp(theta[dim])) if fixed_noise is None else fixed_noise
-    kf = se_kernel(inputs, inputs, ls)
-    gram = kf + noise * np.eye(n)
-    chol, info = scipy.linalg.lapack.dpotrf(gram, lower=1, clean=1)
-    if info != 0:
+    dim = inputs.shape[1]
+    terms = _likelihood_terms(theta, inputs, targets, fixed_noise, mean)
+    if terms is None:
         return 1e25, np.zeros_like(theta)
-    alpha = scipy.linalg.cho_solve((chol, True), targets)
-    nll = 0.5 * targets @ alpha + np.log(np.diag(chol)).sum() + 0.5 * n * math.log(2 * math.pi)
+    kf, noise, chol, alpha, nll = terms
     inv, _ = scipy.linalg.lapack.dpotri(chol, lower=1)
     inv = np.tril(inv) + np.tril(inv, -1).T
     w = inv - np.outer(alpha, alpha)
     m = w * kf
     row = m.sum(axis=1)
     grad = np.empty_like(theta)
+    ls = np.exp(theta[:dim])
     for k in range(dim):
         x = inputs[:, k]
         grad[k] = (x * x @ row - x @ m @ x) / ls[k] ** 2  # 0.5 * sum_ij m_ij (x_i - x_j)^2 / l^2
-    lp, dlp = _log_normal_log_density(log_ls, lengthscale_prior_loc(dim), LENGTHSCALE_PRIOR_SCALE)
-    loss = nll - lp.sum()
-    grad[:dim] -= dlp
     if fixed_noise is None:
         grad[dim] = 0.5 * noise * np.trace(w)
-        lpn, dlpn = _log_normal_log_density(theta[dim], NOISE_PRIOR_LOC, NOISE_PRIOR_SCALE)
-        loss -= lpn
-        grad[dim] -= dlpn
-    return float(loss), grad
+    loss, prior_grad = _minus_log_prior(nll, theta, dim, fixed_noise is None)
+    return float(loss), grad - prior_grad
+
+
+def _loss_value(theta, inputs, targets, fixed, mean) -> float:
+    """:func:`negative_log_posterior`'s value alone (no gradient); inf where K is singular."""
+    terms = _likelihood_terms(theta, inputs, targets, fixed, mean)
+    if terms is None:
+        return math.inf
+    return float(_minus_log_prior(terms[-1], theta, inputs.shape[1], fixed is None)[0])
 
 
 @dataclass(frozen=True)
 class FitResult:
-    """A fitted posterior with the loss it reached and the evaluations spent."""
+    """A fitted posterior with the loss it reached, the evaluations spent, and the
+    hyperparameters that ended on a bound of their box (e.g. ``("lengthscale 1 at 0.025",)``)."""
 
     posterior: GPPosterior
     loss: float
     nfev: int
+    at_bounds: tuple[str, ...] = ()
+
+
+def _hyperparameters_at_bounds(theta: np.ndarray, dim: int, noise_fitted: bool) -> tuple[str, ...]:
+    """Names of the fitted hyperparameters within 1e-6 (in log space) of a bound."""
+    names = [(f"lengthscale {k}", LENGTHSCALE_BOUNDS) for k in range(dim)]
+    if noise_fitted:
+        names.append(("noise variance", NOISE_BOUNDS))
+    hits = []
+    for (name, box), value in zip(names, theta):
+        for bound in box:
+            if abs(value - math.log(bound)) <= 1e-6:
+                hits.append(f"{name} at {bound:g}")
+    return tuple(hits)
 
 
 def fit_gp(
@@ -345,6 +439,8 @@ def fit_gp(
     *,
     fixed_noise_variance: float | None = None,
     warm_start: GPHyperparameters | None = None,
+    mean: str = "constant",
+    starts: str = "screened",
     maxiter: int = 200,
 ) -> FitResult:
     """MAP-fit the hyperparameters by L-BFGS-B and return the exact posterior.
@@ -355,10 +451,23 @@ def fit_gp(
         fixed_noise_variance: the sensor noise variance in field units to fix the likelihood
             noise to, or None to fit it (the default, as ``SingleTaskGP``).
         warm_start: previous hyperparameters; a start of its own beside the fixed ones.
+        mean: the prior mean, ``"constant"`` (fitted, profiled out; ``SingleTaskGP``'s) or
+            ``"zero"``.
+        starts: ``"screened"`` or ``"fixed"`` (below).
 
     Starts (deterministic): the warm start if given, the priors' mode, and unit-cube
-    lengthscale 0.2 with noise 0.05. The lowest loss wins.
+    lengthscale 0.2 with noise 0.05 (``"fixed"``: only these, local searches like
+    ``fit_gpytorch_mll``'s from the priors' mode); with ``"screened"`` also the :data:`SCREENED_STARTS` best of
+    :data:`SCREENING_POINTS` fixed Sobol points over a wide box (loss values only, one Cholesky
+    each), which find the MAP where the loss has several basins (clustered readings). The
+    lowest loss wins; a screened start replaces the fixed starts' best only if it is lower by
+    more than rounding (``1e-9`` relative), so a fit whose fixed starts already reach the MAP
+    is unchanged by the screening, bit for bit.
     """
+    if mean not in GP_MEANS:
+        raise ValueError(f"unknown GP mean {mean!r}; allowed: {', '.join(GP_MEANS)}")
+    if starts not in GP_FITS:
+        raise ValueError(f"unknown GP fit starts {starts!r}; allowed: {', '.join(GP_FITS)}")
     domain = np.asarray(domain, dtype=float)
     points = np.asarray(points, dtype=float)
     values = np.asarray(values, dtype=float)
@@ -369,23 +478,69 @@ def fit_gp(
     fixed = None
     if fixed_noise_variance is not None:
         fixed = max(fixed_noise_variance / standardisation.std**2, NOISE_BOUNDS[0])
-    starts = [GPHyperparameters.prior_mode(dim), GPHyperparameters((0.2,) * dim, 0.05)]
+    fixed_starts = [GPHyperparameters.prior_mode(dim), GPHyperparameters((0.2,) * dim, 0.05)]
     if warm_start is not None:
-        starts.insert(0, warm_start)
+        fixed_starts.insert(0, warm_start)
     bounds = [tuple(np.log(LENGTHSCALE_BOUNDS))] * dim
     if fixed is None:
         bounds.append(tuple(np.log(NOISE_BOUNDS)))
     best, nfev = None, 0
-    for start in starts:
+    for start in fixed_starts:
         theta0 = np.clip(start.to_log()[: len(bounds)], *np.array(bounds).T)
         result = scipy.optimize.minimize(
-            negative_log_posterior, theta0, args=(inputs, targets, fixed), jac=True,
+            negative_log_posterior, theta0, args=(inputs, targets, fixed, mean), jac=True,
             method="L-BFGS-B", bounds=bounds, options={"maxiter": maxiter},
         )
         nfev += result.nfev
         if best is None or result.fun < best.fun:
             best = result
+    for theta0 in _screened_starts(inputs, targets, fixed, mean, bounds) if starts == "screened" else ():
+        result = scipy.optimize.minimize(
+            negative_log_posterior, theta0, args=(inputs, targets, fixed, mean), jac=True,
+            method="L-BFGS-B", bounds=bounds, options={"maxiter": maxiter},
+        )
+        nfev += result.nfev + SCREENING_POINTS // SCREENED_STARTS
+        if result.fun < best.fun - 1e-9 * max(1.0, abs(best.fun)):
+            best = result
+    at_bounds = _hyperparameters_at_bounds(best.x, dim, fixed is None)
     theta = best.x if fixed is None else np.append(best.x, math.log(fixed))
-    hyper = GPHyperparameters.from_log(theta)
+    constant = 0.0 if mean == "zero" else profiled_constant(theta, inputs, targets)
+    hyper = GPHyperparameters.from_log(theta, constant)
     posterior = GPPosterior.from_data(domain, points, values, hyper, standardisation)
-    return FitResult(posterior, float(best.fun), nfev)
+    return FitResult(posterior, float(best.fun), nfev, at_bounds)
+
+
+SCREENING_POINTS = 64
+SCREENED_STARTS = 3
+SCREENING_SEPARATION = 1.0  # log units between screened starts (a factor e in each)
+# The screening box in log space: lengthscales up to 4 unit-cube widths, noise up to 1
+# (standardised units); longer lengthscales or more noise all look alike to the screening. It
+# reaches one log unit below the lower bounds and is clipped to them, so about one point in
+# six lies on each lower face, where MAP fits of short, noisy data often end.
+_SCREENING_LENGTHSCALES = (math.log(LENGTHSCALE_BOUNDS[0]) - 1.0, math.log(4.0))
+_SCREENING_NOISE = (math.log(NOISE_BOUNDS[0]) - 1.0, 0.0)
+
+
+def _screened_starts(inputs, targets, fixed, mean, bounds) -> list[np.ndarray]:
+    """Up to :data:`SCREENED_STARTS` low-loss points of a fixed Sobol design (seed 0), each at
+    least :data:`SCREENING_SEPARATION` (log units) from the lower-loss ones picked before it, so
+    the starts fall in different basins."""
+    dim = len(bounds)
+    unit = scipy.stats.qmc.Sobol(dim, scramble=True, rng=0).random(SCREENING_POINTS)
+    box = np.array([_SCREENING_LENGTHSCALES] * inputs.shape[1] + ([_SCREENING_NOISE] if fixed is None else []))
+    thetas = np.clip(box[:, 0] + unit * (box[:, 1] - box[:, 0]), *np.array(bounds).T)
+    losses = [_loss_value(theta, inputs, targets, fixed, mean) for theta in thetas]
+    picked: list[np.ndarray] = []
+    for k in np.argsort(losses, kind="stable"):
+        if len(picked) == SCREENED_STARTS or not math.isfinite(losses[k]):
+            break
+        if all(np.max(np.abs(thetas[k] - p)) >= SCREENING_SEPARATION for p in picked):
+            picked.append(thetas[k])
+    return picked
+
+
+def profiled_constant(theta: np.ndarray, inputs: np.ndarray, targets: np.ndarray) -> float:
+    """The best constant mean for ``theta = [log l_1..log l_d, log s2]``: ``1' K^-1 z / 1' K^-1 1``."""
+    dim = inputs.shape[1]
+    gram = se_kernel(inputs, inputs, np.exp(theta[:dim])) + math.exp(theta[dim]) * np.eye(len(inputs))
+    return _gls_constant(np.linalg.cholesky(gram), targets)[0]

@@ -25,13 +25,16 @@ def _log_normal(log_x, loc, scale):
 
 
 def negative_log_posterior_jax(theta, inputs, targets):
-    """The MAP loss with fitted noise; ``theta = [log l_1..log l_d, log s2]``."""
+    """The MAP loss with fitted noise and the profiled constant mean;
+    ``theta = [log l_1..log l_d, log s2]``."""
     dim = inputs.shape[1]
     ls, noise = jnp.exp(theta[:dim]), jnp.exp(theta[dim])
     scaled = inputs / ls
     d2 = jnp.sum((scaled[:, None, :] - scaled[None, :, :]) ** 2, axis=-1)
     gram = jnp.exp(-0.5 * d2) + noise * jnp.eye(inputs.shape[0])
     chol = jnp.linalg.cholesky(gram)
+    kinv_ones = jax.scipy.linalg.cho_solve((chol, True), jnp.ones(inputs.shape[0]))
+    targets = targets - kinv_ones @ targets / jnp.sum(kinv_ones)
     alpha = jax.scipy.linalg.cho_solve((chol, True), targets)
     n = inputs.shape[0]
     nll = 0.5 * targets @ alpha + jnp.sum(jnp.log(jnp.diag(chol))) + 0.5 * n * math.log(2 * math.pi)

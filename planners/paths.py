@@ -40,6 +40,7 @@ SLOWEST_POINT_GRID = 33
 NEWTON_STEPS = 1
 FEASIBILITY_TOLERANCE = 1e-9  # metres: rounding, not slack
 DOMAIN_CHECKS_PER_SEGMENT = 12
+SEARCH_BOXES = ("feasible", "domain")
 
 
 @dataclass(frozen=True)
@@ -54,6 +55,9 @@ class PlanningProblem:
         max_segment_length: ``L_max``, cap on the first segment, metres.
         horizon: ``n``, the number of via-points.
         min_segment_length: ``delta``, the arc-length floor of the objective, metres.
+        search_box: the optimisers' box per via-point, ``"feasible"`` (the smallest box that
+            holds every feasible plan) or ``"domain"`` (the whole domain, the paper's literal
+            ``[0, 20]^2``); see :meth:`search_bounds`.
     """
 
     domain: np.ndarray
@@ -63,6 +67,7 @@ class PlanningProblem:
     max_segment_length: float = 5.0
     horizon: int = 3
     min_segment_length: float = 0.3
+    search_box: str = "feasible"
 
     @property
     def remaining(self) -> float:
@@ -73,11 +78,14 @@ class PlanningProblem:
         return min(self.traveled / self.budget, 1.0)
 
     def search_bounds(self) -> np.ndarray:
-        """``(n, 2, 2)`` per-via-point boxes that contain every feasible plan.
+        """``(n, 2, 2)`` per-via-point boxes: ``[[x_lo, x_hi], [y_lo, y_hi]]`` metres.
 
-        A feasible ``V_1`` lies within ``min(L_max, B - l)`` of the start and every via-point
-        within ``B - l``; intersected with the domain, these boxes exclude no feasible plan.
+        ``"feasible"``: a feasible ``V_1`` lies within ``min(L_max, B - l)`` of the start and
+        every via-point within ``B - l``; intersected with the domain, these boxes exclude no
+        feasible plan. ``"domain"``: the domain for every via-point.
         """
+        if self.search_box == "domain":
+            return np.broadcast_to(self.domain, (self.horizon, 2, 2)).copy()
         reach = np.full(self.horizon, self.remaining)
         reach[0] = min(self.max_segment_length, self.remaining)
         lo = np.maximum(self.start - reach[:, None], self.domain[:, 0])

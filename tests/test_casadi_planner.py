@@ -13,11 +13,12 @@ DOMAIN = np.array([[0.0, 20.0], [0.0, 20.0]])
 OBJECTIVES = ("aefe", "efe", "ei", "ucb", "mi", "var")
 
 
-def posterior(n=25, seed=0):
+def posterior(n=25, seed=0, constant_mean=-0.6):
+    """A belief with a constant prior mean ``c != 0`` (standardised units), as fits give."""
     rng = np.random.default_rng(seed)
     x = rng.uniform(0.0, 20.0, (n, 2))
     y = np.exp(-0.5 * np.sum((x - [5.0, 6.0]) ** 2, axis=1) / 2.5**2) + 0.1 * rng.normal(size=n)
-    return GPPosterior.from_data(DOMAIN, x, y, GPHyperparameters((0.2, 0.3), 0.02))
+    return GPPosterior.from_data(DOMAIN, x, y, GPHyperparameters((0.2, 0.3), 0.02, constant_mean))
 
 
 def scorer_for(objective, post=None, start=(10.0, 10.0), traveled=60.0):
@@ -39,9 +40,10 @@ def planner():
     return CasadiPlanner(starts=4, seed_with_de=True)
 
 
+@pytest.mark.parametrize("constant_mean", (-0.6, 0.0, 1.3))
 @pytest.mark.parametrize("objective", OBJECTIVES)
-def test_symbolic_objective_equals_the_numpy_score(planner, objective):
-    scorer = scorer_for(objective)
+def test_symbolic_objective_equals_the_numpy_score(planner, objective, constant_mean):
+    scorer = scorer_for(objective, posterior(constant_mean=constant_mean))
     model = planner.model(scorer.basis, scorer.posterior.num_observations, scorer.objective)
     params = model.parameters(scorer)
     plans = feasible_plans(scorer, 12)

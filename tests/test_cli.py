@@ -49,6 +49,10 @@ BAD_RUNS = [
     (["--world", "mujoco", "--video", "{out}/v.avi"], "video path must end in .mp4"),
     (["--world", "mujoco", "--video", "{out}/v.mp4", "--video-size", "640"], "video size must be WIDTHxHEIGHT"),
     (["--camera", "overhead"], "unknown camera 'overhead'"),  # checked without --video too
+    (["--gp-mean", "linear"], "unknown gp_mean 'linear'; allowed: constant, zero"),
+    (["--gp-fit", "many"], "unknown gp_fit 'many'; allowed: screened, fixed"),
+    (["--search-box", "square"], "unknown search_box 'square'; allowed: feasible, domain"),
+    (["--y-best", "max"], "unknown y_best 'max'; allowed: reading, mean"),
 ]
 
 

@@ -12,6 +12,7 @@ from evaluation.plots import final_posterior
 from planners import METHODS
 from rover_env import default_field
 from tests.helpers import without_timings
+from planners.gp import fit_gp
 
 SHORT = dict(budget=30.0)
 
@@ -74,3 +75,59 @@ def test_results_hold_the_documented_fields(short_runs):
     assert {"path_length", "rmse", "simple_regret"} <= result["metrics"].keys()
     assert result["config"] == EpisodeConfig(objective="ei", seed=3, **SHORT).to_dict()
     assert len(result["plan_times_s"]) == len(result["plans"])
+
+
+def test_the_default_belief_has_the_fitted_constant_mean_and_records_its_fits(short_runs):
+    result = short_runs["aefe"]
+    gp, config = result["final_gp"], result["config"]
+    assert config["gp_mean"] == "constant" and config["gp_fit"] == "screened"
+    points = np.array([[s["x"], s["y"]] for s in result["samples"]])
+    values = np.array([s["value"] for s in result["samples"]])
+    refits = [p["refit"] for p in result["plans"] if p["refit"] is not None]
+    assert len(refits) == gp["refits"] - 1 >= 1
+    last = refits[-1]
+    assert gp["last_fit"] == last and gp["constant_mean"] == last["constant_mean"] != 0.0
+    # the last refit, redone from its readings: the same constant and loss (its warm start only
+    # adds a start, so a cold fit reaches the same MAP here)
+    fit = fit_gp(np.array(gp["domain"]), points[:last["num_observations"]], values[:last["num_observations"]])
+    assert fit.loss == pytest.approx(last["loss"], abs=1e-6)
+    assert fit.posterior.constant_mean == pytest.approx(gp["constant_mean"], abs=1e-5)
+    assert list(fit.at_bounds) == last["at_bounds"]
+    assert gp["prior_mean"] == pytest.approx(gp["constant_mean"] * gp["y_std"] + gp["y_mean"], abs=1e-12)
+
+
+def test_zero_mean_runs_record_no_constant():
+    result = run_episode(EpisodeConfig(objective="ei", seed=3, gp_mean="zero", **SHORT))
+    assert result["final_gp"]["constant_mean"] == 0.0
+    assert all(p["refit"] is None or p["refit"]["constant_mean"] == 0.0 for p in result["plans"])
+
+
+def test_y_best_mean_scores_against_the_best_posterior_mean_at_the_readings():
+    seen = []
+
+    def on_cycle(scorer, plan):
+        post = scorer.posterior
+        seen.append((scorer.state.best_value, float(post.predict(post.train_points)[0].max()),
+                     post.best_observed_value))
+
+    run_episode(EpisodeConfig(objective="efe", seed=3, y_best="mean", **SHORT), on_cycle=on_cycle)
+    assert len(seen) > 5
+    for best, mean_max, reading_max in seen:
+        assert best == pytest.approx(mean_max, abs=1e-12)
+    assert any(abs(best - reading) > 1e-3 for best, _, reading in seen)
+
+
+def test_domain_search_box_spans_the_domain_and_keeps_plans_feasible():
+    boxes = []
+
+    def on_cycle(scorer, plan):
+        boxes.append(scorer.problem.search_bounds())
+        assert plan.feasible
+
+    result = run_episode(EpisodeConfig(objective="aefe", seed=3, search_box="domain", **SHORT), on_cycle=on_cycle)
+    domain = np.array(result["final_gp"]["domain"])
+    for box in boxes:
+        np.testing.assert_array_equal(box, np.broadcast_to(domain, box.shape))
+    assert result["status"] == "completed" and result["path_length"] <= SHORT["budget"]
+    tight = run_episode(EpisodeConfig(objective="aefe", seed=3, **SHORT))
+    assert tight["samples"] != result["samples"]

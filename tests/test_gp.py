@@ -9,14 +9,18 @@ import jax.numpy as jnp
 import jax.scipy.linalg
 import numpy as np
 import pytest
+import scipy.optimize
 import scipy.stats
+from scipy.stats import qmc
 
 from planners.gp import (
+    GP_MEANS,
     GPHyperparameters,
     GPPosterior,
     Standardisation,
     fit_gp,
     negative_log_posterior,
+    profiled_constant,
 )
 
 jax.config.update("jax_enable_x64", True)
@@ -38,16 +42,17 @@ def ref_normalise(points, domain):
     return (points - lo) / (hi - lo)
 
 
-def ref_predict(domain, x, y, xs, lengthscales, noise, mean=None, std=None):
-    """Rasmussen & Williams Algorithm 2.1 on normalised inputs and standardised outputs."""
+def ref_predict(domain, x, y, xs, lengthscales, noise, mean=None, std=None, constant=0.0):
+    """Rasmussen & Williams Algorithm 2.1 on normalised inputs and standardised outputs, with
+    the prior mean ``constant`` (standardised units): ``mu = c + k*' K^-1 (z - c)``."""
     mean = y.mean() if mean is None else mean
     std = y.std(ddof=1) if std is None else std
     u, us = ref_normalise(x, domain), ref_normalise(xs, domain)
     z = (y - mean) / std
     chol = np.linalg.cholesky(ref_kernel(u, u, lengthscales) + noise * np.eye(len(u)))
-    alpha = np.linalg.solve(chol.T, np.linalg.solve(chol, z))
+    alpha = np.linalg.solve(chol.T, np.linalg.solve(chol, z - constant))
     k_star = ref_kernel(u, us, lengthscales)
-    f_mean = k_star.T @ alpha
+    f_mean = constant + k_star.T @ alpha
     v = np.linalg.solve(chol, k_star)
     f_var = np.diag(ref_kernel(us, us, lengthscales)) - np.sum(v * v, axis=0)
     return f_mean * std + mean, f_var * std**2
@@ -59,13 +64,19 @@ def random_data(rng, n, domain=DOMAIN):
     return x, y
 
 
-def ref_loss(theta, inputs, targets, fixed_noise=None):
-    """The MAP loss with scipy.stats densities (multivariate normal and log-normal)."""
+def ref_loss(theta, inputs, targets, fixed_noise=None, mean="constant"):
+    """The MAP loss with scipy.stats densities (multivariate normal and log-normal); with
+    ``mean="constant"`` the constant is found by a scalar search, not a closed form."""
     dim = inputs.shape[1]
     ls = np.exp(theta[:dim])
     noise = np.exp(theta[dim]) if fixed_noise is None else fixed_noise
     gram = ref_kernel(inputs, inputs, ls) + noise * np.eye(len(inputs))
-    nll = -scipy.stats.multivariate_normal(np.zeros(len(inputs)), gram).logpdf(targets)
+    density = scipy.stats.multivariate_normal(np.zeros(len(inputs)), gram)
+    if mean == "zero":
+        nll = -density.logpdf(targets)
+    else:
+        nll = scipy.optimize.minimize_scalar(lambda c: -density.logpdf(targets - c), bracket=(-3, 3),
+                                             options={"xtol": 1e-12}).fun
     loc = math.sqrt(2.0) + 0.5 * math.log(dim)
     prior = scipy.stats.lognorm(s=math.sqrt(3.0), scale=math.exp(loc)).logpdf(ls).sum()
     if fixed_noise is None:
@@ -73,14 +84,18 @@ def ref_loss(theta, inputs, targets, fixed_noise=None):
     return nll - prior
 
 
-def jax_loss(theta, inputs, targets, fixed_noise=None):
-    """The same loss in jax, for jax.grad."""
+def jax_loss(theta, inputs, targets, fixed_noise=None, mean="constant"):
+    """The same loss in jax, for jax.grad; the constant is differentiated through as a function
+    of theta (no use of the loss being stationary in it)."""
     n, dim = inputs.shape
     ls = jnp.exp(theta[:dim])
     noise = jnp.exp(theta[dim]) if fixed_noise is None else fixed_noise
     diff = (inputs[:, None, :] - inputs[None, :, :]) / ls
     gram = jnp.exp(-0.5 * jnp.sum(diff**2, axis=-1)) + noise * jnp.eye(n)
     chol = jnp.linalg.cholesky(gram)
+    if mean == "constant":
+        kinv_ones = jax.scipy.linalg.cho_solve((chol, True), jnp.ones(n))
+        targets = targets - kinv_ones @ targets / jnp.sum(kinv_ones)
     alpha = jax.scipy.linalg.cho_solve((chol, True), targets)
     nll = 0.5 * targets @ alpha + jnp.sum(jnp.log(jnp.diag(chol))) + 0.5 * n * jnp.log(2 * jnp.pi)
 
@@ -232,44 +247,59 @@ def _loss_problem(seed, n=25):
     return rng, inputs, targets
 
 
+@pytest.mark.parametrize("mean", GP_MEANS)
 @pytest.mark.parametrize("theta", [[-1.3, -0.9, -3.5], [0.2, -2.0, -1.0], [-2.5, 0.5, -6.0]])
-def test_negative_log_posterior_value_matches_scipy_densities(theta):
+def test_negative_log_posterior_value_matches_scipy_densities(theta, mean):
     _, inputs, targets = _loss_problem(20)
+    targets = targets + 0.8  # a constant the zero mean cannot explain
     theta = np.array(theta)
-    loss, _ = negative_log_posterior(theta, inputs, targets)
-    assert loss == pytest.approx(ref_loss(theta, inputs, targets), rel=1e-10, abs=1e-9)
-    loss_fixed, _ = negative_log_posterior(theta[:2], inputs, targets, fixed_noise=0.07)
-    assert loss_fixed == pytest.approx(ref_loss(theta[:2], inputs, targets, 0.07), rel=1e-10, abs=1e-9)
+    loss, _ = negative_log_posterior(theta, inputs, targets, mean=mean)
+    assert loss == pytest.approx(ref_loss(theta, inputs, targets, mean=mean), rel=1e-10, abs=1e-9)
+    loss_fixed, _ = negative_log_posterior(theta[:2], inputs, targets, fixed_noise=0.07, mean=mean)
+    assert loss_fixed == pytest.approx(ref_loss(theta[:2], inputs, targets, 0.07, mean), rel=1e-10, abs=1e-9)
 
 
+def test_the_profiled_constant_never_loses_to_zero():
+    _, inputs, targets = _loss_problem(20)
+    for shift in (0.0, 0.5, -2.0):
+        theta = np.array([-1.3, -0.9, -3.5])
+        constant = negative_log_posterior(theta, inputs, targets + shift)[0]
+        zero = negative_log_posterior(theta, inputs, targets + shift, mean="zero")[0]
+        assert constant <= zero + 1e-12
+
+
+@pytest.mark.parametrize("mean", GP_MEANS)
 @pytest.mark.parametrize("theta", [[-1.3, -0.9, -3.5], [0.2, -2.0, -1.0], [-2.5, 0.5, -6.0]])
-def test_negative_log_posterior_gradient_matches_central_differences(theta):
+def test_negative_log_posterior_gradient_matches_central_differences(theta, mean):
     _, inputs, targets = _loss_problem(21)
+    targets = targets - 0.6
     theta = np.array(theta)
     for th, fixed in ((theta, None), (theta[:2], 0.05)):
-        _, grad = negative_log_posterior(th, inputs, targets, fixed)
+        _, grad = negative_log_posterior(th, inputs, targets, fixed, mean)
         assert grad.shape == th.shape
         h = 1e-5
         fd = np.empty_like(th)
         for k in range(len(th)):
             step = np.zeros_like(th)
             step[k] = h
-            fd[k] = (negative_log_posterior(th + step, inputs, targets, fixed)[0]
-                     - negative_log_posterior(th - step, inputs, targets, fixed)[0]) / (2 * h)
+            fd[k] = (negative_log_posterior(th + step, inputs, targets, fixed, mean)[0]
+                     - negative_log_posterior(th - step, inputs, targets, fixed, mean)[0]) / (2 * h)
         np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-6)
 
 
+@pytest.mark.parametrize("mean", GP_MEANS)
 @pytest.mark.parametrize("fixed", [None, 0.05])
-def test_negative_log_posterior_value_and_gradient_match_jax_autodiff(fixed):
+def test_negative_log_posterior_value_and_gradient_match_jax_autodiff(fixed, mean):
     rng, inputs, targets = _loss_problem(22)
-    value_and_grad = jax.jit(jax.value_and_grad(jax_loss), static_argnums=3)
+    targets = targets + 1.1
+    value_and_grad = jax.jit(jax.value_and_grad(jax_loss), static_argnums=(3, 4))
     for _ in range(4):
         theta = rng.uniform([-2.5, -2.5, -6.0], [0.5, 0.5, 0.0])
         if fixed is not None:
             theta = theta[:2]
-        loss, grad = negative_log_posterior(theta, inputs, targets, fixed)
+        loss, grad = negative_log_posterior(theta, inputs, targets, fixed, mean)
         ref_value, ref_grad = value_and_grad(jnp.asarray(theta), jnp.asarray(inputs),
-                                             jnp.asarray(targets), fixed)
+                                             jnp.asarray(targets), fixed, mean)
         assert loss == pytest.approx(float(ref_value), rel=1e-10, abs=1e-9)
         np.testing.assert_allclose(grad, np.asarray(ref_grad), rtol=1e-8, atol=1e-8)
 
@@ -297,9 +327,11 @@ def test_fit_gp_reaches_a_loss_no_worse_than_each_start_and_reports_it():
     # the data came from lengthscale 0.25 (unit cube): the MAP should be of that order
     assert all(0.1 < ls < 0.6 for ls in fit.posterior.hyperparameters.lengthscales)
     assert fit.posterior.standardisation == Standardisation.of(y)
-    ref_mean, ref_var = ref_predict(DOMAIN, x, y, x[:5], fit.posterior.hyperparameters.lengthscales,
-                                    fit.posterior.hyperparameters.noise_variance)
+    hyper = fit.posterior.hyperparameters
+    ref_mean, ref_var = ref_predict(DOMAIN, x, y, x[:5], hyper.lengthscales, hyper.noise_variance,
+                                    constant=hyper.constant_mean)
     np.testing.assert_allclose(fit.posterior.predict(x[:5])[0], ref_mean, atol=1e-10)
+    np.testing.assert_allclose(fit.posterior.predict(x[:5])[1], ref_var, atol=1e-10)
     assert fit.nfev > 0
 
 
@@ -336,3 +368,181 @@ def test_fit_gp_with_fixed_noise_uses_sensor_variance_over_y_variance():
         negative_log_posterior(log_ls, inputs, targets, fixed_noise=expected)[0], abs=1e-8)
     start = np.log(GPHyperparameters.prior_mode(2).lengthscales)
     assert fit.loss <= negative_log_posterior(start, inputs, targets, fixed_noise=expected)[0]
+
+
+# ------------------------------------------------------------------------------------------
+# the constant mean (BoTorch's ConstantMean)
+HYPER_C = GPHyperparameters((0.23, 0.31), 0.02, constant_mean=-0.7)
+
+
+def test_constant_mean_posterior_matches_the_closed_form():
+    rng = np.random.default_rng(40)
+    x, y = random_data(rng, 30)
+    xs = rng.uniform(DOMAIN[:, 0], DOMAIN[:, 1], size=(50, 2))
+    post = GPPosterior.from_data(DOMAIN, x, y, HYPER_C)
+    mean, var = post.predict(xs)
+    ref_mean, ref_var = ref_predict(DOMAIN, x, y, xs, HYPER_C.lengthscales, HYPER_C.noise_variance,
+                                    constant=-0.7)
+    np.testing.assert_allclose(mean, ref_mean, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(var, ref_var, rtol=0, atol=1e-10)
+    # far from every reading the belief reverts to the prior mean, in field units
+    far = post.predict(np.array([[1e4, 1e4]]))[0][0]
+    assert far == pytest.approx(post.prior_mean, abs=1e-12)
+    assert post.prior_mean == pytest.approx(-0.7 * y.std(ddof=1) + y.mean(), abs=1e-12)
+    zero = GPPosterior.from_data(DOMAIN, x, y, HYPER)
+    assert zero.predict(np.array([[1e4, 1e4]]))[0][0] == pytest.approx(y.mean(), abs=1e-12)
+
+
+@pytest.mark.parametrize("num_new", [1, 5])
+def test_conditioning_keeps_the_constant_and_equals_a_refit(num_new):
+    rng = np.random.default_rng(41 + num_new)
+    x, y = random_data(rng, 20 + num_new)
+    base = GPPosterior.from_data(DOMAIN, x[:20], y[:20], HYPER_C)
+    conditioned = base.condition(x[20:], y[20:])
+    assert conditioned.constant_mean == -0.7
+    assert conditioned.hyperparameters == HYPER_C and conditioned.standardisation == base.standardisation
+    full = GPPosterior.from_data(DOMAIN, x, y, HYPER_C, base.standardisation)
+    np.testing.assert_allclose(conditioned.alpha, full.alpha, rtol=0, atol=1e-9)
+    xs = rng.uniform(DOMAIN[:, 0], DOMAIN[:, 1], size=(40, 2))
+    for a, b in zip(conditioned.predict(xs), full.predict(xs)):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+
+
+def test_fantasy_path_moments_with_a_constant_match_sequential_refits():
+    rng = np.random.default_rng(43)
+    x, y = random_data(rng, 15)
+    post = GPPosterior.from_data(DOMAIN, x, y, HYPER_C)
+    path = rng.uniform(DOMAIN[:, 0], DOMAIN[:, 1], size=(1, 3, 2))
+    means, variances = post.fantasy_path_moments(path)
+    fantasy = post
+    for i, via in enumerate(path[0]):
+        mean, var = fantasy.predict(via[None])
+        assert means[0, i] == pytest.approx(mean[0], abs=1e-9)
+        assert variances[0, i] == pytest.approx(var[0], abs=1e-9)
+        fantasy = fantasy.condition(via[None], mean)
+
+
+def test_fitted_constant_is_the_likelihoods_maximiser_found_by_a_scalar_search():
+    rng = np.random.default_rng(44)
+    # as late in a mission: most readings on a peak, a few on the background
+    peak = np.array([5.0, 6.0]) + rng.normal(0.0, 0.7, size=(25, 2))
+    x = np.vstack([peak, rng.uniform(DOMAIN[:, 0], DOMAIN[:, 1], size=(10, 2))])
+    y = 2.0 * np.exp(-np.sum((x - [5.0, 6.0]) ** 2, axis=1) / 4.0) - 0.5 + 0.05 * rng.normal(size=35)
+    fit = fit_gp(DOMAIN, x, y)
+    hyper = fit.posterior.hyperparameters
+    inputs = ref_normalise(x, DOMAIN)
+    targets = (y - y.mean()) / y.std(ddof=1)
+    gram = ref_kernel(inputs, inputs, hyper.lengthscales) + hyper.noise_variance * np.eye(len(x))
+    density = scipy.stats.multivariate_normal(np.zeros(len(x)), gram)
+    best = scipy.optimize.minimize_scalar(lambda c: -density.logpdf(targets - c), bracket=(-3, 3),
+                                          options={"xtol": 1e-12})
+    assert hyper.constant_mean == pytest.approx(best.x, abs=1e-6)
+    assert hyper.constant_mean < -0.3  # below the readings' mean, toward the background
+    assert profiled_constant(hyper.to_log(), inputs, targets) == pytest.approx(hyper.constant_mean, abs=1e-12)
+
+
+def test_fit_is_a_joint_minimum_over_hyperparameters_and_constant():
+    """Perturbing (log l, log s2, c) together never lowers the unprofiled loss below the fit's."""
+    x, y = _gp_sample(45, n=35)
+    fit = fit_gp(DOMAIN, x, y)
+    hyper = fit.posterior.hyperparameters
+    inputs = ref_normalise(x, DOMAIN)
+    targets = (y - y.mean()) / y.std(ddof=1)
+
+    def joint_loss(theta_c):
+        return ref_loss(theta_c[:3], inputs, targets - theta_c[3], mean="zero")
+
+    optimum = np.append(hyper.to_log(), hyper.constant_mean)
+    assert joint_loss(optimum) == pytest.approx(fit.loss, abs=1e-8)
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        assert joint_loss(optimum + 0.03 * rng.normal(size=4)) >= fit.loss - 1e-7
+    polished = scipy.optimize.minimize(joint_loss, optimum, method="Nelder-Mead",
+                                       options={"xatol": 1e-9, "fatol": 1e-12, "maxiter": 4000})
+    assert polished.fun >= fit.loss - 1e-7
+
+
+def test_zero_mean_fit_has_no_constant_and_best_mean_at_observations_is_the_max_prediction():
+    x, y = _gp_sample(46)
+    fit = fit_gp(DOMAIN, x, y, mean="zero")
+    assert fit.posterior.constant_mean == 0.0
+    post = fit.posterior
+    assert post.best_mean_at_observations == pytest.approx(post.predict(x)[0].max(), abs=1e-12)
+    assert post.best_mean_at_observations < post.best_observed_value  # the noise is smoothed away
+    with pytest.raises(ValueError, match="unknown GP mean"):
+        fit_gp(DOMAIN, x, y, mean="linear")
+    with pytest.raises(ValueError, match="unknown GP fit starts"):
+        fit_gp(DOMAIN, x, y, starts="many")
+
+
+def test_a_fit_that_ends_on_a_bound_says_so():
+    rng = np.random.default_rng(47)
+    x = rng.uniform(DOMAIN[:, 0], DOMAIN[:, 1], size=(25, 2))
+    y = rng.normal(size=25)  # white noise: lengthscales collapse to the lower bound or noise explains all
+    fit = fit_gp(DOMAIN, x, y, fixed_noise_variance=1e-6)
+    hyper = fit.posterior.hyperparameters
+    expected = tuple(f"lengthscale {k} at 0.025" for k in range(2) if abs(hyper.lengthscales[k] - 0.025) < 1e-8)
+    assert expected and fit.at_bounds == expected
+    smooth = fit_gp(DOMAIN, *_gp_sample(48))
+    assert smooth.at_bounds == ()
+
+
+# ------------------------------------------------------------------------------------------
+# MAP quality: the fit against a wide multi-start reference search
+SEED = 2026
+
+
+def _map_data_sets():
+    """40 data sets: N from 5 to 300; the paper's field and three other shapes; spread and
+    clustered inputs; the field's default 20 x 20 m domain."""
+    from rover_env import default_field
+
+    field, rng = default_field(), np.random.default_rng(SEED)
+    sizes = (5, 8, 12, 20, 30, 50, 80, 120, 200, 300)
+    shapes = [field,
+              lambda p: np.sin(p[:, 0] / 2.0) * np.cos(p[:, 1] / 3.0) + 0.1 * p[:, 0],
+              lambda p: np.exp(-((p[:, 0] - 14) ** 2 + (p[:, 1] - 4) ** 2) / 2.0),
+              lambda p: 0.2 * p[:, 0] - 0.1 * p[:, 1]]
+    sets = []
+    for k in range(40):
+        n, shape, clustered = sizes[k % 10], shapes[k // 10], k % 2 == 1
+        if clustered:
+            centres = rng.uniform(3.0, 17.0, size=(3, 2))
+            x = np.clip(centres[rng.integers(0, 3, n)] + rng.normal(0.0, 1.0, (n, 2)), 0.0, 20.0)
+        else:
+            x = rng.uniform(0.0, 20.0, size=(n, 2))
+        sets.append((x, shape(x) + 0.3 * rng.normal(size=n)))
+    return sets
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mean", GP_MEANS)
+def test_fit_reaches_the_best_of_32_sobol_starts_on_40_data_sets(mean):
+    from planners.gp import LENGTHSCALE_BOUNDS, NOISE_BOUNDS
+
+    domain = np.array([[0.0, 20.0], [0.0, 20.0]])
+    bounds = np.log(np.array([LENGTHSCALE_BOUNDS, LENGTHSCALE_BOUNDS, NOISE_BOUNDS]))
+    gaps = []
+    for k, (x, y) in enumerate(_map_data_sets()):
+        fit = fit_gp(domain, x, y, mean=mean)
+        inputs = ref_normalise(x, domain)
+        targets = (y - y.mean()) / y.std(ddof=1)
+        starts = qmc.Sobol(3, scramble=True, rng=100 + k).random_base2(5)  # 32, over the bounds
+        reference = min(
+            scipy.optimize.minimize(negative_log_posterior, bounds[:, 0] + u * (bounds[:, 1] - bounds[:, 0]),
+                                    args=(inputs, targets, None, mean), jac=True, method="L-BFGS-B",
+                                    bounds=list(map(tuple, bounds)), options={"maxiter": 500}).fun
+            for u in starts)
+        gaps.append(fit.loss - reference)
+    assert max(gaps) <= 1e-6, f"worst data set {int(np.argmax(gaps))}: {max(gaps):.3g} above the reference"
+
+
+def test_the_benchmarked_jax_twin_equals_the_numpy_loss_and_gradient():
+    from planners.gp_jax import value_and_grad_jit
+
+    rng, inputs, targets = _loss_problem(23)
+    theta = np.array([-1.1, -0.7, -3.0])
+    value, grad = value_and_grad_jit()(theta, inputs, targets + 0.4)
+    loss, ref_grad = negative_log_posterior(theta, inputs, targets + 0.4)
+    assert float(value) == pytest.approx(loss, rel=1e-12)
+    np.testing.assert_allclose(np.asarray(grad), ref_grad, rtol=1e-9, atol=1e-9)

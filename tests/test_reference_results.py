@@ -1,0 +1,51 @@
+"""Results recorded before the constant mean (commit 964deb7, ``tests/data/reference``) are
+reproduced bit for bit with ``gp_mean = "zero"`` and ``gp_fit = "fixed"`` (the MAP search as
+it was then: the screened starts find lower losses in one of these runs, MI seed 1, whose
+results then differ): every value those files hold, timings aside.
+
+The files were written by ``tests/data/reference/record.py`` at that commit. Today's results
+also hold keys that did not exist then (the new settings in ``config``, each plan's ``refit``
+record, the fit's diagnostics in ``final_gp``); the comparison is over the recorded keys.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from evaluation.config import EpisodeConfig
+from evaluation.episode import run_episode
+
+from helpers import without_timings
+
+REFERENCE = Path(__file__).parent / "data" / "reference"
+FILES = sorted(REFERENCE.glob("*.json"))
+
+
+def recorded_part(data, recorded):
+    """``data`` restricted to the keys (recursively) that ``recorded`` has."""
+    if isinstance(recorded, dict):
+        assert isinstance(data, dict)
+        missing = set(recorded) - set(data)
+        assert not missing, f"keys no longer written: {sorted(missing)}"
+        return {k: recorded_part(data[k], v) for k, v in recorded.items()}
+    if isinstance(recorded, list) and isinstance(data, list):
+        assert len(data) == len(recorded)
+        return [recorded_part(d, r) for d, r in zip(data, recorded)]
+    return data
+
+
+def test_the_reference_files_are_there():
+    assert len(FILES) == 11
+
+
+@pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.slow) if "mujoco" in p.name else p
+                                  for p in FILES], ids=lambda p: p.stem)
+def test_zero_mean_reproduces_the_results_recorded_before_the_constant_mean(path):
+    recorded = without_timings(json.loads(path.read_text()))
+    config = EpisodeConfig.from_dict({**recorded["config"], "gp_mean": "zero", "gp_fit": "fixed"})
+    result = json.loads(json.dumps(without_timings(run_episode(config))))
+    assert result["config"]["gp_mean"] == "zero"
+    assert recorded_part(result, recorded) == recorded
