@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test sweep worlds bench clean
+.PHONY: demo test sweep worlds planners sensitivity bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -25,6 +25,15 @@ sweep: $(STAMP)
 worlds: $(STAMP)
 	$(BIN)/rover-ipp sweep --objectives aefe --world kinematic,mujoco --seeds 20 --workers 2 --out results/worlds
 	$(BIN)/rover-ipp plot results/worlds
+
+planners: $(STAMP)
+	$(BIN)/rover-ipp sweep --objectives aefe,efe --planners de,casadi,de+casadi --seeds 20 --workers 2 --out results/planners
+	$(BIN)/rover-ipp plot results/planners
+	$(BIN)/rover-ipp compare-planners --objectives aefe,efe --seeds 5 --out results/compare
+
+sensitivity: $(STAMP)
+	$(BIN)/rover-ipp sensitivity --seeds 20 --workers 2 --out results/sensitivity
+	$(BIN)/rover-ipp plot results/sensitivity
 
 bench: $(STAMP)
 	$(BIN)/rover-ipp bench --out results/bench.json

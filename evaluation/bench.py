@@ -5,6 +5,8 @@
 * ``fantasy_matmul``: the scoring's dominant product ``(P n, N) x (N, N)`` in GFLOP/s, beside a
   plain square numpy matmul on this machine;
 * ``gp_gradient``: the MAP loss + gradient, hand-written numpy against ``jax.jit(value_and_grad)``;
+* ``gp_fit``: one MAP fit (:func:`planners.gp.fit_gp`, constant mean) at N readings of the
+  paper's field, with the screened starts (the default) and with the fixed starts only;
 * ``kinematic_episode``: one 200 m aEFE episode;
 * ``sweep``: the full 7 methods x 20 seeds with 2 workers (skippable: it takes minutes);
 * ``explore_physics``: the MuJoCo ``explore`` task driving scripted segments, no video:
@@ -121,6 +123,18 @@ def bench_gp_gradient(sizes=(20, 50, 100, 200), repeats: int = 51) -> dict:
     return out
 
 
+def bench_gp_fit(sizes=(60, 300), repeats: int = 7) -> dict:
+    field, rng = default_field(), np.random.default_rng(0)
+    out = {}
+    for n in sizes:
+        points = rng.uniform(0.0, 20.0, (n, 2))
+        values = field(points) + 0.3 * rng.normal(size=n)
+        domain = np.asarray(field.domain)
+        out[str(n)] = {f"{starts}_median_s": _median_time(lambda: fit_gp(domain, points, values, starts=starts), repeats)
+                       for starts in ("screened", "fixed")}
+    return out
+
+
 def bench_mujoco_episode(repeats: int = 3) -> dict:
     factors, walls, planning = [], [], []
     for seed in range(repeats):
@@ -206,6 +220,7 @@ BENCHMARKS = {
     "casadi_plan_cycle": bench_casadi_plan_cycle,
     "fantasy_matmul": bench_fantasy_matmul,
     "gp_gradient": bench_gp_gradient,
+    "gp_fit": bench_gp_fit,
     "kinematic_episode": bench_kinematic_episode,
     "explore_physics": bench_explore_physics,
     "mujoco_episode": bench_mujoco_episode,

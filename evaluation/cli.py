@@ -1,4 +1,4 @@
-"""The ``rover-ipp`` command line: run, sweep, plot, compare-planners, bench, demo.
+"""The ``rover-ipp`` command line: run, sweep, sensitivity, plot, compare-planners, bench, demo.
 
 Bad input ends with one line on stderr saying what is wrong and what is allowed, and exit
 status 2, before anything is written.
@@ -23,6 +23,7 @@ from rover_env import FieldError, ModelError  # noqa: E402
 from rover_env.rendering import RenderError  # noqa: E402
 
 from .config import WORLDS, ConfigError, EpisodeConfig  # noqa: E402
+from .sensitivity import VARIANTS  # noqa: E402
 from .sweep import EXECUTORS, SweepError  # noqa: E402
 from .video import VIDEO_CAMERAS, VideoOptions  # noqa: E402
 from .results_io import (OutputError, ensure_writable_dir, read_json_object, read_result,  # noqa: E402
@@ -148,8 +149,21 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_settings(sweep, sweep=True)
 
-    plot = sub.add_parser("plot", help="comparison figure, final table and a single-run figure")
-    plot.add_argument("directory", type=Path, help="a directory of results JSON files")
+    sens = sub.add_parser("sensitivity", help="aEFE, EFE, EI and MI x seeds under the paper's settings and "
+                          "under each open choice changed, one sweep a variant in OUT/<variant>")
+    sens.add_argument("--variants", default="all", help="'all' or a comma list of "
+                      f"{', '.join(VARIANTS)} (default %(default)s)")
+    sens.add_argument("--seeds", type=int, default=20, help="seeds 0..S-1 (default %(default)s)")
+    sens.add_argument("--budget", type=float, default=EpisodeConfig().budget,
+                      help="travel budget B, m, for every variant (default %(default)s)")
+    sens.add_argument("--workers", type=int, default=2, help="worker processes (default %(default)s)")
+    sens.add_argument("--out", type=Path, default=Path("results/sensitivity"), help="output directory (default %(default)s)")
+    sens.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    plot = sub.add_parser("plot", help="comparison figure, final table and a single-run figure; "
+                          "sensitivity.md for a directory of sensitivity variants")
+    plot.add_argument("directory", type=Path, help="a directory of results JSON files, or of variant "
+                      "directories written by rover-ipp sensitivity")
     plot.add_argument("--run", default=None, help="run name for the single-run figure "
                       "(default: the first aefe run)")
 
@@ -271,12 +285,51 @@ def _cmd_sweep(args) -> int:
     return 1 if summary.failed else 0
 
 
+def _cmd_sensitivity(args) -> int:
+    from .sensitivity import variant_configs
+    from .sweep import run_sweep
+
+    names = _comma_list(args.variants, VARIANTS, "variant")
+    if args.seeds < 1:
+        raise ConfigError(f"--seeds must be >= 1, got {args.seeds}")
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+    plan = {name: variant_configs({**VARIANTS[name], "budget": args.budget}, args.seeds) for name in names}
+    failed = 0
+    for name, configs in plan.items():
+        summary = run_sweep(configs, args.out / name, workers=args.workers, show_progress=not args.no_progress)
+        failed += len(summary.failed)
+        print(f"sensitivity {name}: {len(summary.ran)} ran, {len(summary.skipped)} already finished, "
+              f"{len(summary.failed)} failed -> {args.out / name}")
+        for run, why in summary.failed.items():
+            print(f"failed: {name}/{run}: {why}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def _plot_sensitivity(directory: Path, variants: list[Path]) -> int:
+    from .sensitivity import sensitivity_figure, sensitivity_table
+
+    order = list(VARIANTS)
+    variants = sorted(variants, key=lambda d: (order.index(d.name) if d.name in order else len(order), d.name))
+    runs = {d.name: [read_result(p) for p in result_files(d)] for d in variants}
+    ensure_writable_dir(directory)
+    table = sensitivity_table(runs)
+    write_text_atomic(directory / "sensitivity.md", table)
+    figure = sensitivity_figure(runs, directory / "sensitivity.png")
+    print(table, end="")
+    print(f"sensitivity -> {directory / 'sensitivity.md'}, {figure}")
+    return 0
+
+
 def _cmd_plot(args) -> int:
-    from .plots import comparison_figure, final_table, run_figure, world_table
+    from .plots import along_table, comparison_figure, final_table, run_figure, world_table
 
     if not args.directory.is_dir():
         raise UsageError(f"rover-ipp plot: {args.directory} is not a directory of results")
     files = result_files(args.directory)
+    variants = sorted(d for d in args.directory.iterdir() if d.is_dir() and result_files(d))
+    if not files and variants:
+        return _plot_sensitivity(args.directory, variants)
     if not files:
         raise UsageError(f"rover-ipp plot: no results JSON files in {args.directory}")
     results = [read_result(p) for p in files]
@@ -285,7 +338,7 @@ def _cmd_plot(args) -> int:
         raise UsageError(f"rover-ipp plot: no run named {args.run!r} in {args.directory}")
     ensure_writable_dir(args.directory)
     figure = comparison_figure(results, args.directory / "comparison.png")
-    table = final_table(results)
+    table = final_table(results) + "\n" + along_table(results)
     write_text_atomic(args.directory / "comparison.md", table)
     chosen = args.run or next((n for n, r in zip(names, results) if r["config"]["objective"] == "aefe"), names[0])
     single = run_figure(results[names.index(chosen)], args.directory / f"{chosen}.png")
@@ -360,7 +413,7 @@ def _cmd_demo(args) -> int:
     return 0
 
 
-COMMANDS = {"run": _cmd_run, "sweep": _cmd_sweep, "plot": _cmd_plot, "bench": _cmd_bench,
+COMMANDS = {"run": _cmd_run, "sweep": _cmd_sweep, "sensitivity": _cmd_sensitivity, "plot": _cmd_plot, "bench": _cmd_bench,
             "compare-planners": _cmd_compare, "demo": _cmd_demo}
 
 

@@ -3,7 +3,7 @@
 * :func:`comparison_figure`: RMSE and simple regret against path length, mean +- SEM over
   seeds, one line per method (the paper's Figure 4);
 * :func:`final_table`: final values per method as markdown (with the mean total planning time
-  of a run);
+  of a run); :func:`along_table`: RMSE and regret at 50, 100 and 150 m;
 * :func:`run_figure`: one run like the paper's Figure 2 (truth, posterior mean, posterior std
   with the path, the objective map, the sample order, the error curves);
 * :func:`world_table`: the same methods in the kinematic and the MuJoCo world side by side
@@ -103,6 +103,22 @@ def final_table(results: list[dict]) -> str:
         planning = np.mean([sum(r["plan_times_s"]) for r in runs])
         rows.append(f"| {label} | {len(runs)} | {rm:.3f} ± {rs:.3f} | {gm:.3f} ± {gs:.3f} "
                     f"| {samples:.0f} | {length:.1f} | {planning:.1f} |")
+    return "\n".join(rows) + "\n"
+
+
+def along_table(results: list[dict], lengths=(50.0, 100.0, 150.0)) -> str:
+    """Markdown: RMSE and simple regret at each of ``lengths`` m of path, mean +- SEM per method
+    (each run's values after its last reading at or before that length)."""
+    grid = np.asarray(lengths, dtype=float)
+    head = " | ".join([f"RMSE at {grid[0]:.0f} m", *(f"{v:.0f} m" for v in grid[1:]),
+                       f"regret at {grid[0]:.0f} m", *(f"{v:.0f} m" for v in grid[1:])])
+    rows = [f"| method | {head} |", "|---" * (1 + 2 * len(grid)) + "|"]
+    for label, runs in group_runs(results).items():
+        cells = []
+        for metric in ("rmse", "simple_regret"):
+            mean, sem = mean_sem(curves_on_grid(runs, metric, grid))
+            cells += [f"{m:.3f} ± {e:.3f}" for m, e in zip(mean, sem)]
+        rows.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(rows) + "\n"
 
 

@@ -145,3 +145,42 @@ def test_console_script_help_and_error_exit_codes():
     assert help_text.returncode == 0 and "--objective" in help_text.stdout
     bad = subprocess.run([*cmd, "run", "--budget", "0"], capture_output=True, text=True, cwd=ROOT)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "Traceback" not in bad.stderr
+
+
+def test_sensitivity_runs_each_variant_into_its_folder_and_plot_tabulates_them(tmp_path, capsys):
+    from evaluation.sensitivity import METHODS, variant_summary
+
+    out = tmp_path / "sens"
+    assert main(["sensitivity", "--variants", "paper,gp-mean-zero", "--seeds", "2", "--budget", "12",
+                 "--workers", "1", "--out", str(out), "--no-progress"]) == 0
+    runs = {}
+    for name, mean in (("paper", "constant"), ("gp-mean-zero", "zero")):
+        files = sorted((out / name).glob("*.json"))
+        assert len(files) == len(METHODS) * 2
+        runs[name] = [json.loads(f.read_text()) for f in files]
+        assert {r["config"]["gp_mean"] for r in runs[name]} == {mean}
+    assert main(["plot", str(out)]) == 0
+    text = (out / "sensitivity.md").read_text()
+    assert (out / "sensitivity.png").stat().st_size > 0
+    assert "## budget = 12.0 (`paper`)" in text and "## budget = 12.0, gp_mean = zero (`gp-mean-zero`)" in text
+    assert text.index("(`paper`)") < text.index("(`gp-mean-zero`)")
+    # the numbers, by hand
+    zero = runs["gp-mean-zero"]
+    rmse = [r["metrics"]["rmse"][-1] for r in zero if r["config"]["objective"] == "mi"]
+    assert f"| MI | 2 | {np.mean(rmse):.3f} ± {np.std(rmse, ddof=1) / np.sqrt(2):.3f} |" in text
+    by_seed = {(r["config"]["objective"], r["config"]["seed"]): r["metrics"]["simple_regret"][-1] for r in zero}
+    diffs = [by_seed["aefe", s] - by_seed["efe", s] for s in (0, 1)]
+    assert f"regret {np.mean(diffs):.3f} ± {np.std(diffs, ddof=1) / np.sqrt(2):.3f}." in text
+    summary = variant_summary(zero)
+    means = {m: (v["rmse"][0], v["regret"][0]) for m, v in summary["methods"].items()}
+    dominated = {m for m, (a, b) in means.items()
+                 if any(c <= a and d <= b and (c, d) != (a, b) for o, (c, d) in means.items())}
+    assert set(summary["pareto"]) == set(means) - dominated
+    assert summary["claims"]["aEFE is on the Pareto front"] == ("aefe" not in dominated)
+    assert "| claim | holds in |" in text
+
+
+def test_sensitivity_bad_input_is_one_line_exit_2(tmp_path, capsys):
+    assert main(["sensitivity", "--variants", "paper,warp", "--out", str(tmp_path / "s")]) == 2
+    assert "unknown variant 'warp'; allowed: a comma list of paper, gp-mean-zero" in capsys.readouterr().err
+    assert not (tmp_path / "s").exists()

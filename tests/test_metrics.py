@@ -43,3 +43,23 @@ def test_regret_is_zero_when_the_mean_peaks_where_the_truth_does():
     posterior = GPPosterior.from_data(field.domain, points, field(points), GPHyperparameters((0.12, 0.12), 1e-4))
     rmse, regret = metrics.evaluate(posterior)
     assert regret == 0.0 and rmse < 0.02
+
+
+def _fake_run(objective, seed, lengths, rmse, regret):
+    return {"config": {"objective": objective, "seed": seed, "planner": "de", "world": "kinematic"},
+            "metrics": {"path_length": lengths, "rmse": rmse, "simple_regret": regret}}
+
+
+def test_along_table_takes_each_runs_value_after_its_last_reading_before_the_length():
+    from evaluation.plots import along_table
+
+    runs = [_fake_run("mi", 0, [0.0, 40.0, 90.0, 160.0], [1.0, 0.8, 0.6, 0.4], [2.0, 1.0, 0.5, 0.1]),
+            _fake_run("mi", 1, [0.0, 60.0, 100.0, 149.0], [1.2, 0.9, 0.7, 0.3], [1.5, 1.1, 0.2, 0.0])]
+    table = along_table(runs, lengths=(50.0, 100.0, 150.0))
+    # at 50 m: 0.8 and 1.2; at 100 m: 0.6 and 0.7 (a reading exactly at 100 m counts); at 150 m: 0.6, 0.3
+    expected = []
+    for metric in ((0.8, 1.2), (0.6, 0.7), (0.6, 0.3), (1.0, 1.5), (0.5, 0.2), (0.5, 0.0)):
+        mean, sem = np.mean(metric), np.std(metric, ddof=1) / np.sqrt(2)
+        expected.append(f"{mean:.3f} ± {sem:.3f}")
+    assert f"| MI | {' | '.join(expected)} |" in table
+    assert table.splitlines()[0] == ("| method | RMSE at 50 m | 100 m | 150 m | regret at 50 m | 100 m | 150 m |")

@@ -1,0 +1,174 @@
+"""The sensitivity study: the paper's comparison under each choice the paper leaves open.
+
+``rover-ipp sensitivity`` runs aEFE, EFE, EI and MI x seeds under the paper's settings and under
+each variant of :data:`VARIANTS` (one setting changed from the defaults), each variant a sweep of
+its own in ``OUT/<variant>/``; ``rover-ipp plot OUT`` then writes ``sensitivity.md`` and
+``sensitivity.png`` (:func:`sensitivity_table`, :func:`sensitivity_figure`).
+
+A variant is labelled by what its runs' configs say differs from the defaults, so the table
+shows what was run, whatever the folder is called.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+
+from .config import EpisodeConfig
+from .plots import METHOD_LABELS, curves_on_grid, mean_sem
+
+ASSET_FIELDS = Path(__file__).resolve().parents[1] / "assets" / "fields"
+METHODS = ("aefe", "efe", "ei", "mi")
+
+# variant folder -> the settings it changes from the defaults
+VARIANTS = {
+    "paper": {},
+    "gp-mean-zero": {"gp_mean": "zero"},
+    "gp-fit-fixed": {"gp_fit": "fixed"},
+    "search-box-domain": {"search_box": "domain"},
+    "y-best-mean": {"y_best": "mean"},
+    "fixed-noise": {"fixed_noise": True},
+    "refit-every-1": {"refit_every": 1},
+    "start-corner": {"start": (2.0, 2.0)},
+    "field-wide": {"field": str(ASSET_FIELDS / "wide_bumps.json")},
+    "field-narrow": {"field": str(ASSET_FIELDS / "narrow_bumps.json")},
+}
+
+
+def variant_configs(settings: dict, seeds: int) -> list[EpisodeConfig]:
+    """The study's runs of one variant: :data:`METHODS` x seeds ``0..seeds-1``."""
+    return [EpisodeConfig(objective=m, seed=s, **settings).validate_with_field()
+            for m in METHODS for s in range(seeds)]
+
+
+def variant_label(results: list[dict]) -> str:
+    """What the runs' configs set differently from the defaults (``paper settings`` if
+    nothing), e.g. ``gp_mean = zero``; a field or terrain file by its name."""
+    default = EpisodeConfig().to_dict()
+    varying = {"objective", "seed", "planner", "world"}
+    changed = {}
+    for name in (f.name for f in fields(EpisodeConfig)):
+        if name in varying:
+            continue
+        values = {repr(r["config"].get(name, default[name])) for r in results}
+        value = results[0]["config"].get(name, default[name])
+        if len(values) > 1:
+            changed[name] = "mixed"
+        elif value != default[name]:
+            changed[name] = Path(value).stem if name in ("field", "terrain") else value
+    if not changed:
+        return "paper settings"
+    return ", ".join(f"{k} = {v}" if not isinstance(v, list) else f"{k} = {tuple(v)}" for k, v in changed.items())
+
+
+def _final(runs, metric):
+    return np.array([r["metrics"][metric][-1] for r in runs])
+
+
+def _pareto(points: dict[str, tuple[float, float]]) -> list[str]:
+    """Methods whose (final RMSE, final regret) means no other method beats on both."""
+    return [m for m, (a, b) in points.items()
+            if not any(c <= a and d <= b and (c, d) != (a, b) for o, (c, d) in points.items() if o != m)]
+
+
+def variant_summary(results: list[dict]) -> dict:
+    """Per method: final RMSE and regret and RMSE at 100 m (mean, SEM); the Pareto set; the
+    paired aEFE - EFE differences (same seeds); and the paper's claims, each True or False."""
+    by_method = {m: sorted((r for r in results if r["config"]["objective"] == m), key=lambda r: r["config"]["seed"])
+                 for m in METHODS}
+    by_method = {m: runs for m, runs in by_method.items() if runs}
+    stats = {}
+    for m, runs in by_method.items():
+        at_100 = curves_on_grid(runs, "rmse", np.array([100.0]))[:, 0]
+        stats[m] = {"runs": len(runs),
+                    **{k: tuple(map(float, mean_sem(v))) for k, v in
+                       (("rmse", _final(runs, "rmse")), ("regret", _final(runs, "simple_regret")), ("rmse_100", at_100))}}
+    summary = {"label": variant_label(results), "methods": stats,
+               "pareto": _pareto({m: (s["rmse"][0], s["regret"][0]) for m, s in stats.items()})}
+    if {"aefe", "efe"} <= by_method.keys():
+        seeds = {r["config"]["seed"] for r in by_method["aefe"]} & {r["config"]["seed"] for r in by_method["efe"]}
+        pick = lambda m: [r for r in by_method[m] if r["config"]["seed"] in seeds]  # noqa: E731
+        summary["aefe_minus_efe"] = {
+            k: tuple(map(float, mean_sem(_final(pick("aefe"), metric) - _final(pick("efe"), metric))))
+            for k, metric in (("rmse", "rmse"), ("regret", "simple_regret"))}
+        summary["paired_seeds"] = len(seeds)
+    if set(METHODS) <= stats.keys():
+        s = stats
+        d = summary["aefe_minus_efe"]
+        summary["claims"] = {
+            "aEFE is on the Pareto front": "aefe" in summary["pareto"],
+            "aEFE ends better than EFE on both": d["rmse"][0] < 0 and d["regret"][0] < 0,
+            "aEFE maps best at 100 m": s["aefe"]["rmse_100"][0] == min(v["rmse_100"][0] for v in s.values()),
+            "MI maps best and optimises worst": (s["mi"]["rmse"][0] == min(v["rmse"][0] for v in s.values())
+                                                 and s["mi"]["regret"][0] == max(v["regret"][0] for v in s.values())),
+            "EI optimises better than MI, maps worse": (s["ei"]["regret"][0] < s["mi"]["regret"][0]
+                                                        and s["ei"]["rmse"][0] > s["mi"]["rmse"][0]),
+        }
+    return summary
+
+
+def _ms(pair, digits=3) -> str:
+    return f"{pair[0]:.{digits}f} ± {pair[1]:.{digits}f}"
+
+
+def sensitivity_table(variants: dict[str, list[dict]]) -> str:
+    """Markdown: one section a variant (folder name: results), then the claims across them."""
+    summaries = {name: variant_summary(runs) for name, runs in variants.items()}
+    lines = ["# Sensitivity of the paper's comparison", "",
+             "Mean ± SEM over seeds; regret is simple regret; the Pareto set is over the final RMSE "
+             "and regret means; aEFE − EFE is paired by seed (negative: aEFE better).", ""]
+    claims = []
+    for name, s in summaries.items():
+        lines += [f"## {s['label']} (`{name}`)", "",
+                  "| method | runs | final RMSE | final regret | RMSE at 100 m |", "|---|---|---|---|---|"]
+        for m, v in s["methods"].items():
+            lines.append(f"| {METHOD_LABELS[m]} | {v['runs']} | {_ms(v['rmse'])} | {_ms(v['regret'])} | {_ms(v['rmse_100'])} |")
+        lines += ["", "Pareto set: " + ", ".join(METHOD_LABELS[m] for m in s["pareto"]) + "."]
+        if "aefe_minus_efe" in s:
+            d = s["aefe_minus_efe"]
+            lines.append(f"aEFE − EFE over {s['paired_seeds']} paired seeds: RMSE {_ms(d['rmse'])}, "
+                         f"regret {_ms(d['regret'])}.")
+        lines.append("")
+        if "claims" in s:
+            claims.append((s["label"], s["claims"]))
+    if claims:
+        names = list(claims[0][1])
+        lines += ["## The paper's claims under each setting", "",
+                  "| setting | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+        for label, c in claims:
+            lines.append(f"| {label} | " + " | ".join("yes" if c[n] else "no" for n in names) + " |")
+        lines += ["", "| claim | holds in |", "|---|---|"]
+        for n in names:
+            lines.append(f"| {n} | {sum(c[n] for _, c in claims)} of {len(claims)} settings |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def sensitivity_figure(variants: dict[str, list[dict]], path: Path) -> Path:
+    """One panel a variant: each method's final RMSE against final regret, mean ± SEM."""
+    import matplotlib.pyplot as plt
+
+    summaries = [variant_summary(runs) for runs in variants.values()]
+    cols = min(5, len(summaries))
+    rows = -(-len(summaries) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.0 * rows), squeeze=False, sharex=True, sharey=True)
+    for ax, s in zip(axes.flat, summaries):
+        for m, v in s["methods"].items():
+            ax.errorbar(v["rmse"][0], v["regret"][0], xerr=v["rmse"][1], yerr=v["regret"][1], fmt="o",
+                        ms=4, capsize=2, label=METHOD_LABELS[m])
+        ax.set_title(s["label"], fontsize=8)
+        ax.set_yscale("symlog", linthresh=1e-2)
+        ax.grid(alpha=0.3)
+    for ax in axes.flat[len(summaries):]:
+        ax.set_visible(False)
+    for ax in axes[-1]:
+        ax.set_xlabel("final RMSE")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("final simple regret")
+    axes.flat[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
