@@ -120,7 +120,7 @@ def _run(config, field, domain, env, planner_rng, progress, on_cycle, video, t_s
                for p, v in zip(points, values)]
     fit = fit_gp(domain, np.array(points), np.array(values), fixed_noise_variance=fixed_noise,
                  mean=config.gp_mean, starts=config.gp_fit)
-    posterior, since_fit, refits = fit.posterior, 0, 1
+    posterior, since_fit, refits, initial_fit = fit.posterior, 0, 1, fit
     history = {"path_length": [], "rmse": [], "simple_regret": [], "num_observations": []}
 
     def record(traveled: float) -> np.ndarray:
@@ -232,7 +232,7 @@ def _run(config, field, domain, env, planner_rng, progress, on_cycle, video, t_s
             "lengthscales": list(hyper.lengthscales), "noise_variance": hyper.noise_variance,
             "y_mean": stdz.mean, "y_std": stdz.std, "domain": domain.tolist(), "refits": refits,
             "constant_mean": hyper.constant_mean, "prior_mean": posterior.prior_mean,
-            "last_fit": _fit_record(fit),
+            "initial_fit": _fit_record(initial_fit), "last_fit": _fit_record(fit),
         },
         "physics": _physics_summary(env, float(obs["traveled_distance"][0]), start_time),
         "video": None if film is None else {

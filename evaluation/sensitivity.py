@@ -21,6 +21,7 @@ from .plots import METHOD_LABELS, curves_on_grid, mean_sem
 
 ASSET_FIELDS = Path(__file__).resolve().parents[1] / "assets" / "fields"
 METHODS = ("aefe", "efe", "ei", "mi")
+HIGH_REGRET = 0.5  # field units: a final regret above it is a run that settled on a lower peak
 
 # variant folder -> the settings it changes from the defaults
 VARIANTS = {
@@ -82,7 +83,7 @@ def variant_summary(results: list[dict]) -> dict:
     stats = {}
     for m, runs in by_method.items():
         at_100 = curves_on_grid(runs, "rmse", np.array([100.0]))[:, 0]
-        stats[m] = {"runs": len(runs),
+        stats[m] = {"runs": len(runs), "high_regret": int(np.sum(_final(runs, "simple_regret") > HIGH_REGRET)),
                     **{k: tuple(map(float, mean_sem(v))) for k, v in
                        (("rmse", _final(runs, "rmse")), ("regret", _final(runs, "simple_regret")), ("rmse_100", at_100))}}
     summary = {"label": variant_label(results), "methods": stats,
@@ -97,14 +98,16 @@ def variant_summary(results: list[dict]) -> dict:
     if set(METHODS) <= stats.keys():
         s = stats
         d = summary["aefe_minus_efe"]
+        best = lambda key: min(v[key][0] for v in s.values())  # noqa: E731
         summary["claims"] = {
             "aEFE is on the Pareto front": "aefe" in summary["pareto"],
-            "aEFE ends better than EFE on both": d["rmse"][0] < 0 and d["regret"][0] < 0,
-            "aEFE maps best at 100 m": s["aefe"]["rmse_100"][0] == min(v["rmse_100"][0] for v in s.values()),
-            "MI maps best and optimises worst": (s["mi"]["rmse"][0] == min(v["rmse"][0] for v in s.values())
-                                                 and s["mi"]["regret"][0] == max(v["regret"][0] for v in s.values())),
-            "EI optimises better than MI, maps worse": (s["ei"]["regret"][0] < s["mi"]["regret"][0]
-                                                        and s["ei"]["rmse"][0] > s["mi"]["rmse"][0]),
+            "aEFE's final map beats EFE's": d["rmse"][0] < 0,
+            "aEFE's final regret beats EFE's": d["regret"][0] < 0,
+            "aEFE maps best at 100 m": s["aefe"]["rmse_100"][0] == best("rmse_100"),
+            "MI maps best": s["mi"]["rmse"][0] == best("rmse"),
+            "MI's regret is the worst": s["mi"]["regret"][0] == max(v["regret"][0] for v in s.values()),
+            "EI: better regret, worse map than MI": (s["ei"]["regret"][0] < s["mi"]["regret"][0]
+                                                     and s["ei"]["rmse"][0] > s["mi"]["rmse"][0]),
         }
     return summary
 
@@ -122,9 +125,11 @@ def sensitivity_table(variants: dict[str, list[dict]]) -> str:
     claims = []
     for name, s in summaries.items():
         lines += [f"## {s['label']} (`{name}`)", "",
-                  "| method | runs | final RMSE | final regret | RMSE at 100 m |", "|---|---|---|---|---|"]
+                  f"| method | runs | final RMSE | final regret | runs with final regret > {HIGH_REGRET} "
+                  "| RMSE at 100 m |", "|---|---|---|---|---|---|"]
         for m, v in s["methods"].items():
-            lines.append(f"| {METHOD_LABELS[m]} | {v['runs']} | {_ms(v['rmse'])} | {_ms(v['regret'])} | {_ms(v['rmse_100'])} |")
+            lines.append(f"| {METHOD_LABELS[m]} | {v['runs']} | {_ms(v['rmse'])} | {_ms(v['regret'])} "
+                         f"| {v['high_regret']} | {_ms(v['rmse_100'])} |")
         lines += ["", "Pareto set: " + ", ".join(METHOD_LABELS[m] for m in s["pareto"]) + "."]
         if "aefe_minus_efe" in s:
             d = s["aefe_minus_efe"]

@@ -457,9 +457,10 @@ def fit_gp(
 
     Starts (deterministic): the warm start if given, the priors' mode, and unit-cube
     lengthscale 0.2 with noise 0.05 (``"fixed"``: only these, local searches like
-    ``fit_gpytorch_mll``'s from the priors' mode); with ``"screened"`` also the :data:`SCREENED_STARTS` best of
-    :data:`SCREENING_POINTS` fixed Sobol points over a wide box (loss values only, one Cholesky
-    each), which find the MAP where the loss has several basins (clustered readings). The
+    ``fit_gpytorch_mll``'s from the priors' mode); with ``"screened"`` also the
+    :data:`SCREENED_STARTS` best of :data:`SCREENING_POINTS` fixed Sobol points over a wide box
+    (loss values only, one Cholesky each), which find the MAP where the loss has several basins
+    (clustered readings). ``nfev`` counts loss evaluations, screening included. The
     lowest loss wins; a screened start replaces the fixed starts' best only if it is lower by
     more than rounding (``1e-9`` relative), so a fit whose fixed starts already reach the MAP
     is unchanged by the screening, bit for bit.
@@ -484,24 +485,26 @@ def fit_gp(
     bounds = [tuple(np.log(LENGTHSCALE_BOUNDS))] * dim
     if fixed is None:
         bounds.append(tuple(np.log(NOISE_BOUNDS)))
-    best, nfev = None, 0
-    for start in fixed_starts:
-        theta0 = np.clip(start.to_log()[: len(bounds)], *np.array(bounds).T)
-        result = scipy.optimize.minimize(
+
+    def local_search(theta0):
+        return scipy.optimize.minimize(
             negative_log_posterior, theta0, args=(inputs, targets, fixed, mean), jac=True,
             method="L-BFGS-B", bounds=bounds, options={"maxiter": maxiter},
         )
+
+    best, nfev = None, 0
+    for start in fixed_starts:
+        result = local_search(np.clip(start.to_log()[: len(bounds)], *np.array(bounds).T))
         nfev += result.nfev
         if best is None or result.fun < best.fun:
             best = result
-    for theta0 in _screened_starts(inputs, targets, fixed, mean, bounds) if starts == "screened" else ():
-        result = scipy.optimize.minimize(
-            negative_log_posterior, theta0, args=(inputs, targets, fixed, mean), jac=True,
-            method="L-BFGS-B", bounds=bounds, options={"maxiter": maxiter},
-        )
-        nfev += result.nfev + SCREENING_POINTS // SCREENED_STARTS
-        if result.fun < best.fun - 1e-9 * max(1.0, abs(best.fun)):
-            best = result
+    if starts == "screened":
+        nfev += SCREENING_POINTS
+        for theta0 in _screened_starts(inputs, targets, fixed, mean, bounds):
+            result = local_search(theta0)
+            nfev += result.nfev
+            if result.fun < best.fun - 1e-9 * max(1.0, abs(best.fun)):
+                best = result
     at_bounds = _hyperparameters_at_bounds(best.x, dim, fixed is None)
     theta = best.x if fixed is None else np.append(best.x, math.log(fixed))
     constant = 0.0 if mean == "zero" else profiled_constant(theta, inputs, targets)
@@ -515,8 +518,9 @@ SCREENED_STARTS = 3
 SCREENING_SEPARATION = 1.0  # log units between screened starts (a factor e in each)
 # The screening box in log space: lengthscales up to 4 unit-cube widths, noise up to 1
 # (standardised units); longer lengthscales or more noise all look alike to the screening. It
-# reaches one log unit below the lower bounds and is clipped to them, so about one point in
-# six lies on each lower face, where MAP fits of short, noisy data often end.
+# reaches one log unit below the lower bounds and is clipped to them, so about one point in six
+# lies on each lengthscale's lower face (one in ten on the noise's), where MAP fits of short,
+# noisy data often end.
 _SCREENING_LENGTHSCALES = (math.log(LENGTHSCALE_BOUNDS[0]) - 1.0, math.log(4.0))
 _SCREENING_NOISE = (math.log(NOISE_BOUNDS[0]) - 1.0, 0.0)
 

@@ -148,7 +148,7 @@ def test_console_script_help_and_error_exit_codes():
 
 
 def test_sensitivity_runs_each_variant_into_its_folder_and_plot_tabulates_them(tmp_path, capsys):
-    from evaluation.sensitivity import METHODS, variant_summary
+    from evaluation.sensitivity import METHODS, variant_summary as summary_of
 
     out = tmp_path / "sens"
     assert main(["sensitivity", "--variants", "paper,gp-mean-zero", "--seeds", "2", "--budget", "12",
@@ -168,15 +168,18 @@ def test_sensitivity_runs_each_variant_into_its_folder_and_plot_tabulates_them(t
     zero = runs["gp-mean-zero"]
     rmse = [r["metrics"]["rmse"][-1] for r in zero if r["config"]["objective"] == "mi"]
     assert f"| MI | 2 | {np.mean(rmse):.3f} ± {np.std(rmse, ddof=1) / np.sqrt(2):.3f} |" in text
+    high = sum(r["metrics"]["simple_regret"][-1] > 0.5 for r in zero if r["config"]["objective"] == "mi")
+    assert summary_of(zero)["methods"]["mi"]["high_regret"] == high
     by_seed = {(r["config"]["objective"], r["config"]["seed"]): r["metrics"]["simple_regret"][-1] for r in zero}
     diffs = [by_seed["aefe", s] - by_seed["efe", s] for s in (0, 1)]
     assert f"regret {np.mean(diffs):.3f} ± {np.std(diffs, ddof=1) / np.sqrt(2):.3f}." in text
-    summary = variant_summary(zero)
+    summary = summary_of(zero)
     means = {m: (v["rmse"][0], v["regret"][0]) for m, v in summary["methods"].items()}
     dominated = {m for m, (a, b) in means.items()
                  if any(c <= a and d <= b and (c, d) != (a, b) for o, (c, d) in means.items())}
     assert set(summary["pareto"]) == set(means) - dominated
     assert summary["claims"]["aEFE is on the Pareto front"] == ("aefe" not in dominated)
+    assert summary["claims"]["aEFE's final regret beats EFE's"] == (np.mean(diffs) < 0)
     assert "| claim | holds in |" in text
 
 

@@ -94,6 +94,9 @@ def test_the_default_belief_has_the_fitted_constant_mean_and_records_its_fits(sh
     assert fit.posterior.constant_mean == pytest.approx(gp["constant_mean"], abs=1e-5)
     assert list(fit.at_bounds) == last["at_bounds"]
     assert gp["prior_mean"] == pytest.approx(gp["constant_mean"] * gp["y_std"] + gp["y_mean"], abs=1e-12)
+    initial = fit_gp(np.array(gp["domain"]), points[:config["num_initial"]], values[:config["num_initial"]])
+    assert gp["initial_fit"]["num_observations"] == config["num_initial"]
+    assert gp["initial_fit"]["loss"] == pytest.approx(initial.loss, abs=1e-9)
 
 
 def test_zero_mean_runs_record_no_constant():
