@@ -22,12 +22,13 @@ from planners import METHODS, PLANNERS  # noqa: E402
 from rover_env import FieldError, ModelError  # noqa: E402
 from rover_env.rendering import RenderError  # noqa: E402
 
-from .config import WORLDS, ConfigError, EpisodeConfig  # noqa: E402
+from .config import HASH_CHARS, WORLDS, ConfigError, EpisodeConfig  # noqa: E402
 from .sensitivity import VARIANTS  # noqa: E402
 from .sweep import EXECUTORS, SweepError  # noqa: E402
 from .video import VIDEO_CAMERAS, VideoOptions  # noqa: E402
-from .results_io import (OutputError, ensure_writable_dir, read_json_object, read_result,  # noqa: E402
-                         result_files, write_json_atomic, write_text_atomic)
+from .results_io import (LockedError, OutputError, directory_lock, ensure_writable_dir,  # noqa: E402
+                         invalid_result_files, read_json_object, read_result, result_files,
+                         write_json_atomic, write_text_atomic)
 
 
 class UsageError(Exception):
@@ -229,14 +230,16 @@ def _cmd_run(args) -> int:
     if video is not None and config.world != "mujoco":
         raise ConfigError(f"--video needs --world mujoco (the {config.world} world has nothing to film)")
     out = ensure_writable_dir(args.out)
-    result = _film_and_run(config, video, not args.no_progress)
-    path = out / f"{config.run_name}.json"
-    write_json_atomic(path, result)
-    print(f"{config.run_name}: {_summary_line(result)} -> {path}")
-    if video is not None:
-        print(f"video -> {video.path} ({result['video']['frames']} frames)")
-    if args.figure:
-        print(f"figure -> {run_figure(result, out / f'{config.run_name}.png')}")
+    with directory_lock(out):
+        name = config.result_name()
+        result = _film_and_run(config, video, not args.no_progress)
+        path = out / f"{name}.json"
+        write_json_atomic(path, result)
+        print(f"{config.run_name}: {_summary_line(result)} -> {path}")
+        if video is not None:
+            print(f"video -> {video.path} ({result['video']['frames']} frames)")
+        if args.figure:
+            print(f"figure -> {run_figure(result, out / f'{name}.png')}")
     return 0
 
 
@@ -328,14 +331,20 @@ def _cmd_plot(args) -> int:
         raise UsageError(f"rover-ipp plot: {args.directory} is not a directory of results")
     files = result_files(args.directory)
     variants = sorted(d for d in args.directory.iterdir() if d.is_dir() and result_files(d))
+    for folder in [args.directory, *variants]:
+        for path, why in invalid_result_files(folder):
+            print(f"rover-ipp plot: skipped {path}: {why}", file=sys.stderr)
     if not files and variants:
         return _plot_sensitivity(args.directory, variants)
     if not files:
         raise UsageError(f"rover-ipp plot: no results JSON files in {args.directory}")
     results = [read_result(p) for p in files]
     names = [p.stem for p in files]
-    if args.run is not None and args.run not in names:
-        raise UsageError(f"rover-ipp plot: no run named {args.run!r} in {args.directory}")
+    if args.run is not None:  # a file stem, or a run name without the hash
+        matching = [n for n, r in zip(names, results) if args.run in (n, EpisodeConfig.from_dict(r["config"]).run_name)]
+        if not matching:
+            raise UsageError(f"rover-ipp plot: no run named {args.run!r} in {args.directory}")
+        args.run = matching[0]
     ensure_writable_dir(args.directory)
     figure = comparison_figure(results, args.directory / "comparison.png")
     table = final_table(results) + "\n" + along_table(results)
@@ -366,7 +375,7 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_compare(args) -> int:
-    from .compare import replay_cycles, summarise, summary_table
+    from .compare import replay_cycles, replay_problem, summarise, summary_table
 
     names = [o.strip() for o in args.objectives.split(",")]
     allowed = [m for m in METHODS if m != "coverage"]
@@ -379,10 +388,12 @@ def _cmd_compare(args) -> int:
     out = ensure_writable_dir(args.out)
     every = []
     for config in configs:
-        path = out / f"replay_{config.objective}_seed{config.seed:03d}.json"
+        run_hash = EpisodeConfig.hash_of({**config.identity(), "starts": args.starts})
+        path = out / f"replay_{config.objective}_seed{config.seed:03d}_{run_hash[:HASH_CHARS]}.json"
         data = read_json_object(path)
-        if data is None or data.get("config") != config.to_dict():
-            data = {"config": config.to_dict(), "cycles": replay_cycles(config, starts=args.starts)}
+        if replay_problem(data, config, run_hash) is not None:
+            data = {"config": config.to_dict(), "starts": args.starts, "run_hash": run_hash,
+                    "cycles": replay_cycles(config, starts=args.starts)}
             write_json_atomic(path, data)
         every += data["cycles"]
         print(f"{path.name}: {len(data['cycles'])} cycles")
@@ -399,13 +410,14 @@ def _cmd_demo(args) -> int:
 
     config = EpisodeConfig(objective="aefe", world="mujoco", seed=args.seed,
                            budget=args.budget).validate_with_field()
-    video = _video_options(args, args.out / f"{config.run_name}.mp4",
-                           still=args.out / f"{config.run_name}_frame.png")
+    name = config.result_name()
+    video = _video_options(args, args.out / f"{name}.mp4", still=args.out / f"{name}_frame.png")
     out = ensure_writable_dir(args.out)
-    result = _film_and_run(config, video, not args.no_progress)
-    json_path = out / f"{config.run_name}.json"
-    write_json_atomic(json_path, result)
-    figure = run_figure(result, out / f"{config.run_name}.png")
+    with directory_lock(out):
+        result = _film_and_run(config, video, not args.no_progress)
+        json_path = out / f"{name}.json"
+        write_json_atomic(json_path, result)
+        figure = run_figure(result, out / f"{name}.png")
     print(f"demo: {config.run_name}: {_summary_line(result)}; {result['physics']['simulated_seconds']:.0f} s "
           f"of driving in {result['wall_time_s']:.0f} s")
     print(f"results -> {json_path}\nfigure  -> {figure}\nvideo   -> {video.path} "
@@ -421,7 +433,8 @@ def main(argv=None) -> int:
     try:
         args = build_parser().parse_args(argv)
         return COMMANDS[args.command](args)
-    except (UsageError, ConfigError, FieldError, OutputError, SweepError, RenderError, ModelError) as err:
+    except (UsageError, ConfigError, FieldError, OutputError, LockedError, SweepError, RenderError,
+            ModelError) as err:
         print(f"rover-ipp: error: {err}" if not str(err).startswith("rover-ipp") else str(err), file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -41,6 +41,23 @@ def replay_cycles(config: EpisodeConfig, starts: int = 8) -> list[dict]:
     return records
 
 
+def replay_problem(data, config: EpisodeConfig, run_hash: str) -> str | None:
+    """Why ``data`` is not a finished replay of ``config`` (its run hash ``run_hash``), or None."""
+    if not isinstance(data, dict) or data.get("run_hash") != run_hash:
+        return "not a replay of this configuration"
+    cycles = data.get("cycles")
+    if not isinstance(cycles, list) or not cycles:
+        return "no cycles"
+    needed = ("de", *CHALLENGERS)
+    for record in cycles:
+        if not isinstance(record, dict) or not all(isinstance(record.get(k), dict) for k in needed):
+            return f"a cycle without {', '.join(needed)}"
+        if not all(isinstance(record[k].get("score"), (int, float)) and isinstance(record[k].get("time_s"), (int, float))
+                   for k in needed):
+            return "a cycle without scores and times"
+    return None
+
+
 def summarise(records: list[dict]) -> dict:
     """J ratios to DE, win rates and planning times over all cycles whose DE score is > 0.
 

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 from dataclasses import asdict, dataclass, fields
+from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -11,10 +14,11 @@ import numpy as np
 from planners import METHODS, PLANNERS
 from planners.gp import GP_FITS, GP_MEANS
 from planners.paths import SEARCH_BOXES
-from rover_env import load_field
+from rover_env import FieldError, load_field
 from rover_env.terrain import TERRAIN_KINDS, TerrainError, check_terrain_spec
 
 WORLDS = ("kinematic", "mujoco")
+HASH_CHARS = 10  # of the run hash in result file names: 40 bits
 Y_BESTS = ("reading", "mean")  # y_best: the best noisy reading, or the GP mean's best at the readings
 
 
@@ -100,6 +104,29 @@ class EpisodeConfig:
             )
         return self
 
+    def identity(self) -> dict:
+        """Everything that determines this run's results: every setting, the field and terrain
+        files by the sha256 of their contents (not their paths), and the package version."""
+        data = self.to_dict()
+        if data["field"] != "default":
+            data["field"] = {"sha256": file_sha256(data["field"], "field", FieldError)}
+        if data["terrain"] not in TERRAIN_KINDS:
+            data["terrain"] = {"sha256": file_sha256(data["terrain"], "terrain", ConfigError)}
+        return {"config": data, "version": package_version()}
+
+    def run_hash(self) -> str:
+        """sha256 of the canonical JSON of :meth:`identity`, hex."""
+        return self.hash_of(self.identity())
+
+    @staticmethod
+    def hash_of(identity: dict) -> str:
+        text = json.dumps(identity, sort_keys=True, separators=(",", ":"), allow_nan=False)
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    def result_name(self, run_hash: str | None = None) -> str:
+        """``<run_name>_<first HASH_CHARS of the run hash>``: the stem of this run's files."""
+        return f"{self.run_name}_{(run_hash or self.run_hash())[:HASH_CHARS]}"
+
     def to_dict(self) -> dict:
         data = asdict(self)
         data["start"] = None if self.start is None else list(self.start)
@@ -121,6 +148,28 @@ class EpisodeConfig:
         if self.terrain != "procedural":
             world += "-" + Path(self.terrain).stem.replace("_", "-")
         return f"{self.objective}_{self.planner}_{world}_seed{self.seed:03d}"
+
+
+def file_sha256(path, what: str = "file", error=None) -> str:
+    """sha256 of a file's contents, hex; ``error`` (default ConfigError) with one line naming
+    ``what`` and ``path`` if it cannot be read."""
+    digest = hashlib.sha256()
+    try:
+        with open(path, "rb") as handle:
+            for block in iter(lambda: handle.read(1 << 20), b""):
+                digest.update(block)
+    except OSError as err:
+        why = "no such file" if isinstance(err, FileNotFoundError) else f"cannot read it ({err.strerror or err})"
+        raise (error or ConfigError)(f"{what} {path}: {why}") from None
+    return digest.hexdigest()
+
+
+def package_version() -> str:
+    """The installed rover-ipp's version ("unknown" when run from a tree that is not installed)."""
+    try:
+        return metadata.version("rover-ipp")
+    except metadata.PackageNotFoundError:
+        return "unknown"
 
 
 def _positive(name: str, value, unit: str) -> None:

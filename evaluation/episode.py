@@ -90,12 +90,14 @@ def run_episode(config: EpisodeConfig, progress=None, on_cycle=None, video=None)
         if config.world != "mujoco":
             raise ConfigError(f"a video needs the mujoco world, not {config.world!r} (add --world mujoco)")
     t_start = time.perf_counter()
+    identity = config.identity()
     field = load_field(config.field)
     domain = np.asarray(field.domain, dtype=float)
     world_seed, planner_rng = episode_seeds(config.seed)
     env = make_world(config, field, world_seed)
     try:
-        return _run(config, field, domain, env, planner_rng, progress, on_cycle, video, t_start)
+        result = _run(config, field, domain, env, planner_rng, progress, on_cycle, video, t_start)
+        return {"run_hash": EpisodeConfig.hash_of(identity), "identity": identity, **result}
     finally:
         if hasattr(env, "physics"):
             env.physics.free()  # the MuJoCo model, data and any GL context, now

@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import json
 from collections import defaultdict
 from pathlib import Path
 
@@ -38,11 +39,51 @@ def method_label(config: dict) -> str:
     return label
 
 
+GROUPING_EXCLUDES = ("seed", "objective", "planner", "world")  # the seed varies; the rest is in the label
+
+
+def settings_of(result: dict) -> dict:
+    """What makes a run's experiment, less :data:`GROUPING_EXCLUDES`: its settings with input
+    files by content (the recorded identity, when the result has one) and the package version."""
+    identity = result.get("identity") or {"config": result["config"], "version": None}
+    settings = {k: v for k, v in identity["config"].items() if k not in GROUPING_EXCLUDES}
+    return {**settings, "version": identity.get("version")}
+
+
+def _shown(name: str, value, result: dict) -> str:
+    if isinstance(value, dict) and "sha256" in value:  # an input file, by content
+        return f"{name}={Path(result['config'][name]).name}@{value['sha256'][:8]}"
+    return f"{name}={value}"
+
+
+def distinguishing_suffixes(experiments: list[list[dict]]) -> list[str]:
+    """For groups of runs of one method: ``" {k=v, ...}"`` naming the settings in which each
+    group differs from the others ("" when there is a single group)."""
+    if len(experiments) < 2:
+        return [""] * len(experiments)
+    every = [settings_of(runs[0]) for runs in experiments]
+    differing = sorted(k for k in set().union(*every)
+                       if len({json.dumps(e.get(k), sort_keys=True) for e in every}) > 1)
+    return [" {" + ", ".join(_shown(k, settings.get(k), runs[0]) for k in differing) + "}"
+            for runs, settings in zip(experiments, every)]
+
+
 def group_runs(results: list[dict]) -> dict[str, list[dict]]:
-    """Runs grouped by method label, in the paper's order."""
-    groups = defaultdict(list)
+    """Runs grouped by method and experiment (:func:`settings_of`), in the paper's order.
+
+    Runs of one method but different settings are never pooled: each group is its own entry,
+    its label followed by the settings that tell it apart from the method's other groups, e.g.
+    ``aEFE {budget=20.0}``.
+    """
+    by_method = defaultdict(dict)
     for r in results:
-        groups[method_label(r["config"])].append(r)
+        key = json.dumps(settings_of(r), sort_keys=True)
+        by_method[method_label(r["config"])].setdefault(key, []).append(r)
+    groups = {}
+    for label, experiments in by_method.items():
+        for suffix, runs in zip(distinguishing_suffixes(list(experiments.values())), experiments.values()):
+            groups[label + suffix] = runs
+
     def order(label):
         base = label.split(" ")[0]
         keys = [METHOD_LABELS[m] for m in METHOD_ORDER]
@@ -63,11 +104,18 @@ def curves_on_grid(runs: list[dict], metric: str, grid: np.ndarray) -> np.ndarra
 
 
 def mean_sem(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and standard error over axis 0 (SEM 0 for a single run)."""
+    """Mean and standard error over axis 0 (SEM NaN for a single run: it has none)."""
     mean = values.mean(axis=0)
     if len(values) < 2:
-        return mean, np.zeros_like(mean)
+        return mean, np.full_like(mean, np.nan, dtype=float)
     return mean, values.std(axis=0, ddof=1) / np.sqrt(len(values))
+
+
+def mean_sem_cell(mean: float, sem: float, fmt: str = "{:.3f}") -> str:
+    """``mean ± sem`` as a table cell; ``mean (one run)`` where there is no SEM, ``–`` for none."""
+    if not np.isfinite(mean):
+        return "–"
+    return f"{fmt.format(mean)} (one run)" if not np.isfinite(sem) else f"{fmt.format(mean)} ± {fmt.format(sem)}"
 
 
 def comparison_figure(results: list[dict], path: Path) -> Path:
@@ -101,7 +149,7 @@ def final_table(results: list[dict]) -> str:
         samples = np.mean([len(r["samples"]) for r in runs])
         length = np.mean([r["path_length"] for r in runs])
         planning = np.mean([sum(r["plan_times_s"]) for r in runs])
-        rows.append(f"| {label} | {len(runs)} | {rm:.3f} ± {rs:.3f} | {gm:.3f} ± {gs:.3f} "
+        rows.append(f"| {label} | {len(runs)} | {mean_sem_cell(rm, rs)} | {mean_sem_cell(gm, gs)} "
                     f"| {samples:.0f} | {length:.1f} | {planning:.1f} |")
     return "\n".join(rows) + "\n"
 
@@ -117,7 +165,7 @@ def along_table(results: list[dict], lengths=(50.0, 100.0, 150.0)) -> str:
         cells = []
         for metric in ("rmse", "simple_regret"):
             mean, sem = mean_sem(curves_on_grid(runs, metric, grid))
-            cells += [f"{m:.3f} ± {e:.3f}" for m, e in zip(mean, sem)]
+            cells += [mean_sem_cell(m, e) for m, e in zip(mean, sem)]
         rows.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(rows) + "\n"
 
@@ -214,10 +262,6 @@ WORLD_ROWS = (
 )
 
 
-def _cell(mean: float, sem: float, fmt: str) -> str:
-    return "–" if not np.isfinite(mean) else f"{fmt.format(mean)} ± {fmt.format(sem)}"
-
-
 def _metric_at(result: dict, metric: str, length: float) -> float:
     return float(curves_on_grid([result], metric, np.array([length]))[0, 0])
 
@@ -226,27 +270,29 @@ def world_table(results: list[dict]) -> str:
     """Markdown: for each method run in both worlds, every :data:`WORLD_ROWS` quantity as mean
     ± SEM over seeds in the kinematic and the MuJoCo world, and MuJoCo minus kinematic (with
     the SEM of the difference of two independent means). Empty when no method ran in both."""
-    by_method = defaultdict(lambda: defaultdict(list))
+    by_experiment = defaultdict(lambda: defaultdict(list))
     for r in results:
-        if not all("tracking_error" in p for p in r["plans"]):
-            continue  # written before paths were recorded
         config = r["config"]
-        key = (config["objective"], config.get("planner", "de"))
-        by_method[key][config.get("world", "kinematic")].append(r)
+        key = (config["objective"], config.get("planner", "de"), json.dumps(settings_of(r), sort_keys=True))
+        by_experiment[key][config.get("world", "kinematic")].append(r)
+    paired = {k: w for k, w in sorted(by_experiment.items()) if {"kinematic", "mujoco"} <= w.keys()}
+    labels = {}
+    for method in {k[:2] for k in paired}:
+        keys = [k for k in paired if k[:2] == method]
+        suffixes = distinguishing_suffixes([paired[k]["kinematic"] for k in keys])
+        labels.update({k: method_label({"objective": k[0], "planner": k[1]}) + x for k, x in zip(keys, suffixes)})
     lines = []
-    for (objective, planner), worlds in sorted(by_method.items()):
-        if not {"kinematic", "mujoco"} <= worlds.keys():
-            continue
+    for key, worlds in paired.items():
         kin, phys = worlds["kinematic"], worlds["mujoco"]
-        label = method_label({"objective": objective, "planner": planner})
+        label = labels[key]
         lines += [f"**{label}**: {len(kin)} kinematic and {len(phys)} MuJoCo runs "
                   f"(mean ± SEM over seeds)", "",
                   "| quantity | kinematic | MuJoCo | MuJoCo − kinematic |", "|---|---|---|---|"]
         for name, value, fmt in WORLD_ROWS:
             (ma, sa), (mb, sb) = (map(float, mean_sem(np.array([value(r) for r in runs], dtype=float)))
                                   for runs in (kin, phys))
-            lines.append(f"| {name} | {_cell(ma, sa, fmt)} | {_cell(mb, sb, fmt)} | "
-                         f"{_cell(mb - ma, float(np.hypot(sa, sb)), fmt)} |")
+            lines.append(f"| {name} | {mean_sem_cell(ma, sa, fmt)} | {mean_sem_cell(mb, sb, fmt)} | "
+                         f"{mean_sem_cell(mb - ma, float(np.hypot(sa, sb)), fmt)} |")
         ended = [r for r in phys if not r["status"].startswith("completed")]
         lines += ["", f"MuJoCo episodes that ended early: {len(ended)}" + (":" if ended else "."), ""]
         lines += [f"- seed {r['config']['seed']}: {r['status']}" for r in ended]

@@ -3,10 +3,18 @@
 from __future__ import annotations
 
 import json
+import math
 import os
+import socket
+from contextlib import contextmanager
 from pathlib import Path
 
 TEMP_MARKER = ".tmp-"
+LOCK_NAME = ".rover-ipp.lock"
+
+
+class LockedError(OSError):
+    """An output folder another live rover-ipp process is writing into; one line."""
 
 
 class OutputError(OSError):
@@ -73,15 +81,128 @@ def read_json_object(path: Path) -> dict | None:
     return data if isinstance(data, dict) else None
 
 
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _numbers(value, length: int | None = None) -> bool:
+    return (isinstance(value, list) and all(_is_number(v) for v in value)
+            and (length is None or len(value) == length))
+
+
+SAMPLE_KEYS = ("x", "y", "value", "path_length")
+PLAN_KEYS = ("via_points", "first_segment", "feasible", "planned_length", "driven_path", "step_distance",
+             "step_status", "tracking_error")
+FINAL_GP_KEYS = ("lengthscales", "noise_variance", "y_mean", "y_std", "domain", "refits")
+
+
+def result_problem(data) -> str | None:
+    """What makes ``data`` not a results file that resume, ``plot`` and ``compare-planners`` can
+    use, in a few words, or None if it is one. The one schema check of results."""
+    from .config import ConfigError, EpisodeConfig
+
+    if not isinstance(data, dict):
+        return "not a JSON object"
+    kinds = {"config": dict, "status": str, "samples": list, "metrics": dict, "executed_path": list,
+             "plans": list, "plan_times_s": list, "final_gp": dict}
+    for key, kind in kinds.items():
+        if not isinstance(data.get(key), kind):
+            return f"{key!r} is missing or not a {'JSON object' if kind is dict else kind.__name__}"
+    if not _is_number(data.get("path_length")):
+        return "'path_length' is missing or not a finite number"
+    try:
+        EpisodeConfig.from_dict(data["config"]).validate()
+    except (ConfigError, TypeError, ValueError) as err:
+        return f"its config is not valid ({str(err).splitlines()[0] if str(err) else type(err).__name__})"
+    metrics = data["metrics"]
+    series = [metrics.get(k) for k in ("path_length", "rmse", "simple_regret", "num_observations")]
+    if not all(_numbers(v) for v in series) or not series[0] or len({len(v) for v in series}) != 1:
+        return "'metrics' needs path_length, rmse, simple_regret and num_observations: equal, non-empty lists of numbers"
+    if not data["samples"] or not all(isinstance(s, dict) and all(_is_number(s.get(k)) for k in SAMPLE_KEYS)
+                                      and isinstance(s.get("initial"), bool) for s in data["samples"]):
+        return "'samples' must be a non-empty list of {x, y, value, path_length, initial}"
+    if not all(isinstance(p, dict) and all(k in p for k in PLAN_KEYS) for p in data["plans"]):
+        return f"each plan needs {', '.join(PLAN_KEYS)}"
+    if len(data["plan_times_s"]) != len(data["plans"]) or not _numbers(data["plan_times_s"]):
+        return "'plan_times_s' must hold one number per plan"
+    gp = data["final_gp"]
+    if not all(k in gp for k in FINAL_GP_KEYS) or not _numbers(gp["lengthscales"], 2) \
+            or not _is_number(gp["noise_variance"]) or not _is_number(gp["y_std"]):
+        return f"'final_gp' needs {', '.join(FINAL_GP_KEYS)}"
+    return None
+
+
 def read_result(path: Path) -> dict | None:
-    """A results dict, or None if the file is missing, partial or not a result."""
+    """A results dict, or None if the file is missing, partial or fails :func:`result_problem`."""
     data = read_json_object(path)
-    if data is None or not {"config", "status", "metrics"} <= data.keys():
+    if data is None or result_problem(data) is not None:
         return None
     return data
 
 
 def result_files(directory: Path) -> list[Path]:
-    """Finished results in ``directory``, sorted by name (temp files excluded)."""
+    """Valid results in ``directory``, sorted by name (temp files excluded)."""
     return sorted(p for p in Path(directory).glob("*.json") if TEMP_MARKER not in p.name
                   and read_result(p) is not None)
+
+
+def invalid_result_files(directory: Path) -> list[tuple[Path, str]]:
+    """``(path, why)`` for every ``*.json`` in ``directory`` that is not a valid result."""
+    out = []
+    for path in sorted(Path(directory).glob("*.json")):
+        if TEMP_MARKER in path.name:
+            continue
+        data = read_json_object(path)
+        why = "not readable JSON" if data is None else result_problem(data)
+        if why is not None:
+            out.append((path, why))
+    return out
+
+
+@contextmanager
+def directory_lock(directory: Path):
+    """Hold ``DIRECTORY/.rover-ipp.lock`` (this process's PID and host) while the block runs.
+
+    A lock whose holder is gone (a killed sweep: its PID no longer runs on this host) is stale
+    and taken over. Raises :class:`LockedError` if a live process holds it.
+    """
+    path = Path(directory) / LOCK_NAME
+    me = {"pid": os.getpid(), "host": socket.gethostname()}
+    for _ in range(3):
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            holder = read_json_object(path) or {}
+            if _alive(holder):
+                raise LockedError(f"another rover-ipp (PID {holder['pid']} on {holder['host']}) is writing "
+                                  f"into {directory}; wait for it, or delete {path} if it is gone") from None
+            path.unlink(missing_ok=True)  # stale
+            continue
+        except OSError as err:
+            raise OutputError(f"cannot lock {directory}: {err.strerror or err}") from None
+        with os.fdopen(fd, "w") as handle:
+            json.dump(me, handle)
+        break
+    else:
+        raise LockedError(f"cannot take the lock {path}; another process keeps replacing it")
+    try:
+        yield path
+    finally:
+        if read_json_object(path) == me:
+            path.unlink(missing_ok=True)
+
+
+def _alive(holder: dict) -> bool:
+    """Whether the lock's holder is a running process (on another host: assumed so)."""
+    pid = holder.get("pid")
+    if not isinstance(pid, int) or pid <= 0:
+        return False
+    if holder.get("host") != socket.gethostname():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .config import EpisodeConfig
-from .plots import METHOD_LABELS, curves_on_grid, mean_sem
+from .plots import METHOD_LABELS, curves_on_grid, mean_sem, mean_sem_cell
 
 ASSET_FIELDS = Path(__file__).resolve().parents[1] / "assets" / "fields"
 METHODS = ("aefe", "efe", "ei", "mi")
@@ -112,8 +112,8 @@ def variant_summary(results: list[dict]) -> dict:
     return summary
 
 
-def _ms(pair, digits=3) -> str:
-    return f"{pair[0]:.{digits}f} ± {pair[1]:.{digits}f}"
+def _ms(pair) -> str:
+    return mean_sem_cell(*pair)
 
 
 def sensitivity_table(variants: dict[str, list[dict]]) -> str:

@@ -14,9 +14,13 @@ results on either:
   allowed-failures``, 3 by default, then ``KilledWorker``).
 
 Results travel back to this process, which writes each finished run atomically as
-``DIR/<objective>_<planner>_<world>_seed<S>.json``, so workers need no shared disk and every run
-is written exactly once. A rerun skips runs whose file already holds a result for the same
-config, so a killed sweep resumes and loses nothing; leftover temp files are removed first. A
+``DIR/<objective>_<planner>_<world>_seed<S>_<hash>.json``, so workers need no shared disk and
+every run is written exactly once. ``<hash>`` is the start of the run hash
+(:meth:`~evaluation.config.EpisodeConfig.run_hash`: every setting, the input files' contents,
+the package version), so runs of different configurations never share a file. A rerun skips
+runs whose file holds a valid result with the same hash, so a killed sweep resumes and loses
+nothing; leftover temp files are removed first. A lock file keeps a second sweep out of the
+folder while one runs. A
 run that raises is reported and the others go on; a write that fails (a full disk) stops the
 sweep with :class:`~evaluation.results_io.OutputError`, leaving every finished file intact.
 """
@@ -38,7 +42,8 @@ from pathlib import Path
 from tqdm import tqdm
 
 from .config import EpisodeConfig
-from .results_io import TEMP_MARKER, OutputError, ensure_writable_dir, read_result, write_json_atomic
+from .results_io import (TEMP_MARKER, OutputError, directory_lock, ensure_writable_dir, read_result,
+                         write_json_atomic)
 
 SINGLE_THREAD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 EXECUTORS = ("local", "dask")
@@ -64,13 +69,16 @@ class SweepSummary:
     rerun_after_worker_died: int = 0
 
 
-def result_path(out_dir: Path, config: EpisodeConfig) -> Path:
-    return Path(out_dir) / f"{config.run_name}.json"
+def result_path(out_dir: Path, config: EpisodeConfig, run_hash: str | None = None) -> Path:
+    """``DIR/<run_name>_<short run hash>.json``."""
+    return Path(out_dir) / f"{config.result_name(run_hash)}.json"
 
 
-def is_finished(out_dir: Path, config: EpisodeConfig) -> bool:
-    data = read_result(result_path(out_dir, config))
-    return data is not None and data["config"] == config.to_dict()
+def is_finished(out_dir: Path, config: EpisodeConfig, run_hash: str | None = None) -> bool:
+    """Whether ``out_dir`` holds a valid result of this very run (same run hash)."""
+    run_hash = run_hash or config.run_hash()
+    data = read_result(result_path(out_dir, config, run_hash))
+    return data is not None and data.get("run_hash") == run_hash
 
 
 def run_config(config_dict: dict) -> dict:
@@ -83,14 +91,14 @@ def run_config(config_dict: dict) -> dict:
 class _Collector:
     """Writes finished runs as they arrive and keeps the tallies."""
 
-    def __init__(self, out_dir: Path, total: int, show_progress: bool):
-        self.out_dir = out_dir
+    def __init__(self, out_dir: Path, total: int, show_progress: bool, hashes: dict):
+        self.out_dir, self.hashes = out_dir, hashes
         self.ran, self.failed, self.ended_early = [], {}, {}
         self.bar = tqdm(total=total, desc="sweep", unit="run", disable=not show_progress)
 
     def finished(self, config: EpisodeConfig, result: dict) -> None:
         try:
-            write_json_atomic(result_path(self.out_dir, config), result)
+            write_json_atomic(result_path(self.out_dir, config, self.hashes[config]), result)
         except OutputError as err:
             raise OutputError(f"{err}; the {len(self.ran)} results written by this sweep and every "
                               f"earlier one are intact: free space and rerun to resume") from None
@@ -132,19 +140,28 @@ def run_sweep(configs: list[EpisodeConfig], out_dir: Path, workers: int = 2,
     if max(names.values(), default=1) > 1:
         twice = sorted(n for n, k in names.items() if k > 1)
         raise ValueError(f"a sweep runs each run once; given more than once: {', '.join(twice)}")
-    todo = [c for c in configs if not is_finished(out_dir, c)]
-    skipped = [c.run_name for c in configs if c not in todo]
-    collector = _Collector(out_dir, len(todo), show_progress)
-    rerun = 0
-    try:
-        if todo:
-            with _worker_environment():
-                if executor == "local":
-                    rerun = _run_local(todo, workers, collector, task)
-                else:
-                    _run_dask(todo, workers, scheduler, collector, task)
-    finally:
-        collector.bar.close()
+    with directory_lock(out_dir):
+        hashes, unidentified = {}, {}
+        for c in configs:
+            try:
+                hashes[c] = c.run_hash()
+            except Exception as err:  # an input file gone or unreadable: this run fails alone
+                unidentified[c] = _one_line(err)
+        todo = [c for c in hashes if not is_finished(out_dir, c, hashes[c])]
+        skipped = [c.run_name for c in hashes if c not in todo]
+        collector = _Collector(out_dir, len(todo) + len(unidentified), show_progress, hashes)
+        for config, why in unidentified.items():
+            collector.fail(config, why)
+        rerun = 0
+        try:
+            if todo:
+                with _worker_environment():
+                    if executor == "local":
+                        rerun = _run_local(todo, workers, collector, task)
+                    else:
+                        _run_dask(todo, workers, scheduler, collector, task)
+        finally:
+            collector.bar.close()
     return SweepSummary(sorted(collector.ran), skipped, collector.failed, collector.ended_early, rerun)
 
 

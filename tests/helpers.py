@@ -37,3 +37,28 @@ def kill_the_worker_on_seed_zero(config_dict):
 def kill_the_worker_always(config_dict):
     """A sweep task that kills its worker process before any run can finish."""
     os._exit(1)
+
+
+def without_hash(stem: str) -> str:
+    """A result file's stem without its ``_<run hash>`` suffix: the readable run name."""
+    import re
+
+    return re.sub(r"_[0-9a-f]{10}$", "", stem)
+
+
+def run_names(directory) -> list[str]:
+    """Sorted run names of the result files (``*.json``, temp files aside) in ``directory``."""
+    from pathlib import Path
+
+    from evaluation.results_io import TEMP_MARKER
+
+    return sorted(without_hash(p.stem) for p in Path(directory).glob("*.json") if TEMP_MARKER not in p.name)
+
+
+def result_file(directory, run_name: str):
+    """The one result file of ``run_name`` in ``directory``."""
+    from pathlib import Path
+
+    matches = [p for p in Path(directory).glob(f"{run_name}_*.json") if without_hash(p.stem) == run_name]
+    assert len(matches) == 1, f"{len(matches)} files for {run_name} in {directory}"
+    return matches[0]

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from evaluation.cli import main
+from helpers import result_file, run_names
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -103,19 +104,18 @@ def test_bad_demo_video_options_are_refused_before_the_output_folder_exists(tmp_
 def test_sweep_terrain_goes_to_the_mujoco_runs_and_names_them(tmp_path):
     assert main(["sweep", "--objectives", "aefe", "--world", "kinematic,mujoco", "--terrain", "flat",
                  "--seeds", "1", "--budget", "3", "--workers", "2", "--no-progress", "--out", str(tmp_path)]) == 0
-    assert sorted(p.name for p in tmp_path.glob("*.json")) == [
-        "aefe_de_kinematic_seed000.json", "aefe_de_mujoco-flat_seed000.json"]
-    assert json.loads((tmp_path / "aefe_de_mujoco-flat_seed000.json").read_text())["config"]["terrain"] == "flat"
+    assert run_names(tmp_path) == ["aefe_de_kinematic_seed000", "aefe_de_mujoco-flat_seed000"]
+    assert json.loads(result_file(tmp_path, "aefe_de_mujoco-flat_seed000").read_text())["config"]["terrain"] == "flat"
 
 
 def test_sweep_crosses_planners_and_worlds_with_one_coverage_run_per_world(tmp_path):
     assert main(["sweep", "--objectives", "aefe,coverage", "--planners", "de,casadi", "--world",
                  "kinematic,mujoco", "--seeds", "1", "--budget", "4", "--workers", "2",
                  "--no-progress", "--out", str(tmp_path)]) == 0
-    assert sorted(p.name for p in tmp_path.glob("*.json")) == sorted(
-        [f"aefe_{p}_{w}_seed000.json" for p in ("de", "casadi") for w in ("kinematic", "mujoco")]
-        + [f"coverage_de_{w}_seed000.json" for w in ("kinematic", "mujoco")])
-    mujoco = json.loads((tmp_path / "aefe_casadi_mujoco_seed000.json").read_text())
+    assert run_names(tmp_path) == sorted(
+        [f"aefe_{p}_{w}_seed000" for p in ("de", "casadi") for w in ("kinematic", "mujoco")]
+        + [f"coverage_de_{w}_seed000" for w in ("kinematic", "mujoco")])
+    mujoco = json.loads(result_file(tmp_path, "aefe_casadi_mujoco_seed000").read_text())
     assert mujoco["config"]["planner"] == "casadi" and mujoco["physics"]["simulated_seconds"] > 0
 
 
@@ -129,13 +129,14 @@ def test_run_then_plot_writes_results_figures_and_table(tmp_path, capsys):
         for seed in (0, 1):
             assert main(["run", "--objective", objective, "--seed", str(seed), "--budget", "20",
                          "--out", str(tmp_path)]) == 0
-    result = json.loads((tmp_path / "aefe_de_kinematic_seed001.json").read_text())
+    result = json.loads(result_file(tmp_path, "aefe_de_kinematic_seed001").read_text())
     assert result["config"]["budget"] == 20.0 and result["config"]["seed"] == 1
     assert main(["plot", str(tmp_path)]) == 0
     table = (tmp_path / "comparison.md").read_text()
     assert "| aEFE | 2 |" in table and "| Coverage | 2 |" in table
-    for name in ("comparison.png", "aefe_de_kinematic_seed000.png"):
-        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    single = result_file(tmp_path, "aefe_de_kinematic_seed000").with_suffix(".png")
+    for path in (tmp_path / "comparison.png", single):
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_console_script_help_and_error_exit_codes():

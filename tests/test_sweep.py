@@ -15,14 +15,15 @@ from evaluation.config import EpisodeConfig
 from evaluation.episode import run_episode
 from evaluation.results_io import TEMP_MARKER, read_result
 from evaluation.sweep import run_sweep
-from tests.helpers import kill_the_worker_always, kill_the_worker_on_seed_zero, without_timings
+from tests.helpers import (kill_the_worker_always, kill_the_worker_on_seed_zero, result_file, run_names,
+                           without_hash, without_timings)
 
 ROOT = Path(__file__).resolve().parents[1]
 OBJECTIVES, SEEDS, BUDGET = ("aefe", "ucb", "coverage"), 4, 25.0
 
 
 def expected_names():
-    return {f"{o}_{'de'}_kinematic_seed{s:03d}.json" for o in OBJECTIVES for s in range(SEEDS)}
+    return sorted(f"{o}_{'de'}_kinematic_seed{s:03d}" for o in OBJECTIVES for s in range(SEEDS))
 
 
 def sweep_command(out):
@@ -49,7 +50,7 @@ def test_killed_sweep_resumes_with_every_run_exactly_once(tmp_path):
     assert rerun.returncode == 0, rerun.stderr
     assert f"{len(before)} already finished" in rerun.stdout
     names = {p.name for p in out.iterdir()}
-    assert names == expected_names()  # exactly once each, no temp files left
+    assert sorted(without_hash(Path(n).stem) for n in names) == expected_names()  # once each, no temp or lock files
     for name, data in before.items():
         assert (out / name).read_bytes() == data  # finished runs were not redone or touched
     for name in names:
@@ -62,7 +63,7 @@ def test_sweep_result_equals_a_direct_run_and_a_rerun_runs_nothing(tmp_path):
     summary = run_sweep(configs, tmp_path, workers=2, show_progress=False)
     assert summary.ran == sorted(c.run_name for c in configs) and not summary.failed
     direct = run_episode(configs[1])
-    swept = json.loads((tmp_path / f"{configs[1].run_name}.json").read_text())
+    swept = json.loads(result_file(tmp_path, configs[1].run_name).read_text())
     assert without_timings(swept) == without_timings(json.loads(json.dumps(direct)))
     again = run_sweep(configs, tmp_path, workers=2, show_progress=False)
     assert again.ran == [] and sorted(again.skipped) == sorted(c.run_name for c in configs)
@@ -71,11 +72,12 @@ def test_sweep_result_equals_a_direct_run_and_a_rerun_runs_nothing(tmp_path):
 def test_a_result_with_another_config_is_rerun_not_trusted(tmp_path):
     config = EpisodeConfig(objective="coverage", seed=0, budget=10.0)
     stale = run_episode(EpisodeConfig(objective="coverage", seed=0, budget=12.0))
-    (tmp_path / f"{config.run_name}.json").write_text(json.dumps(stale))
-    (tmp_path / f"{config.run_name}.json{TEMP_MARKER}123").write_text("{partial")
+    own_file = tmp_path / f"{config.result_name()}.json"
+    own_file.write_text(json.dumps(stale))  # another config's result under this run's name
+    (tmp_path / f"{config.result_name()}.json{TEMP_MARKER}123").write_text("{partial")
     summary = run_sweep([config], tmp_path, workers=1, show_progress=False)
     assert summary.ran == [config.run_name]
-    assert read_result(tmp_path / f"{config.run_name}.json")["config"]["budget"] == 10.0
+    assert read_result(own_file)["config"]["budget"] == 10.0
     assert not list(tmp_path.glob(f"*{TEMP_MARKER}*"))
 
 
@@ -127,9 +129,9 @@ def test_a_killed_worker_process_costs_a_rerun_not_a_run(tmp_path):
     stdout, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 0, stderr
     assert "rerun after their worker died" in stdout
-    assert {p.name for p in out.iterdir()} == expected_names()  # exactly once, no temp files
+    assert sorted(without_hash(Path(n).stem) for n in (p.name for p in out.iterdir())) == expected_names()
     direct = run_episode(EpisodeConfig(objective="ucb", seed=2, budget=BUDGET))
-    swept = json.loads((out / "ucb_de_kinematic_seed002.json").read_text())
+    swept = json.loads(result_file(out, "ucb_de_kinematic_seed002").read_text())
     assert without_timings(swept) == without_timings(json.loads(json.dumps(direct)))
 
 
@@ -142,9 +144,9 @@ def test_a_run_that_kills_its_worker_every_time_fails_alone(tmp_path):
     assert summary.failed == {culprit: "its worker process died each of the 3 times it ran alone"}
     assert summary.ran == sorted(c.run_name for c in configs[1:])
     assert summary.rerun_after_worker_died >= 3  # the culprit twice more alone, and maybe a neighbour
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"{c.run_name}.json" for c in configs[1:])
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"{c.result_name()}.json" for c in configs[1:])
     direct = run_episode(configs[3])
-    assert without_timings(json.loads((tmp_path / f"{configs[3].run_name}.json").read_text())) == \
+    assert without_timings(json.loads(result_file(tmp_path, configs[3].run_name).read_text())) == \
         without_timings(json.loads(json.dumps(direct)))
 
 
@@ -221,7 +223,7 @@ def test_runs_that_fail_or_flip_mid_sweep_leave_the_others_intact(tmp_path):
     out = tmp_path / "out"
     good = [EpisodeConfig(objective="ei", seed=s, budget=15.0) for s in (0, 1)]
     run_sweep(good[:1], out, workers=1, show_progress=False)
-    first = (out / f"{good[0].run_name}.json").read_bytes()
+    first = result_file(out, good[0].run_name).read_bytes()
     missing = EpisodeConfig(objective="mi", seed=0, budget=15.0, field=str(tmp_path / "gone.json"))
     flipping = EpisodeConfig(objective="aefe", world="mujoco", seed=0, budget=10.0,
                              terrain=tilted_terrain(tmp_path / "tilted.npy"))
@@ -230,12 +232,12 @@ def test_runs_that_fail_or_flip_mid_sweep_leave_the_others_intact(tmp_path):
     assert summary.failed == {missing.run_name: f"FieldError: field {tmp_path / 'gone.json'}: no such file"}
     assert list(summary.ended_early) == [flipping.run_name]
     assert summary.ended_early[flipping.run_name].startswith("flipped: the rover rolled over")
-    assert (out / f"{good[0].run_name}.json").read_bytes() == first
-    flipped = read_result(out / f"{flipping.run_name}.json")
+    assert result_file(out, good[0].run_name).read_bytes() == first
+    flipped = read_result(result_file(out, flipping.run_name))
     assert flipped["status"].startswith("flipped") and flipped["plans"][-1]["step_status"] == "flipped"
     assert flipped["path_length"] < flipping.budget
-    assert read_result(out / f"{good[1].run_name}.json")["status"] == "completed"
-    assert not (out / f"{missing.run_name}.json").exists()
+    assert read_result(result_file(out, good[1].run_name))["status"] == "completed"
+    assert run_names(out) == sorted(c.run_name for c in (*good, flipping))
     assert not list(out.glob(f"*{TEMP_MARKER}*"))
 
 
@@ -273,7 +275,7 @@ def test_a_full_disk_stops_the_sweep_with_one_line_and_corrupts_nothing(tmp_path
     seed_dir = tmp_path / "seed"
     config = EpisodeConfig(objective="ei", seed=0, budget=15.0)
     run_sweep([config], seed_dir, workers=1, show_progress=False)
-    seed_result = seed_dir / f"{config.run_name}.json"
+    seed_result = result_file(seed_dir, config.run_name)
     paths = {name: tmp_path / name for name in ("disk", "logs", "after")}
     for path in paths.values():
         path.mkdir()
