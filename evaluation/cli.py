@@ -22,7 +22,8 @@ from planners import METHODS, PLANNERS  # noqa: E402
 from rover_env import FieldError, ModelError  # noqa: E402
 from rover_env.rendering import RenderError  # noqa: E402
 
-from .config import HASH_CHARS, WORLDS, ConfigError, EpisodeConfig  # noqa: E402
+from .config import (BUDGET_DIAGONALS, HASH_CHARS, MAX_HORIZON, MAX_NUM_INITIAL, WORLDS,  # noqa: E402
+                     ConfigError, EpisodeConfig)
 from .sensitivity import VARIANTS  # noqa: E402
 from .sweep import EXECUTORS, SweepError  # noqa: E402
 from .video import VIDEO_CAMERAS, VideoOptions  # noqa: E402
@@ -85,15 +86,18 @@ def _add_settings(p: argparse.ArgumentParser, sweep: bool = False) -> None:
         p.add_argument("--world", default=d.world, help=f"world: {', '.join(WORLDS)} (default %(default)s)")
     p.add_argument("--terrain", default=d.terrain, help="mujoco ground: procedural, flat or a .npy file of "
                    "128 x 128 heights in metres (default %(default)s)")
-    p.add_argument("--budget", type=float, default=d.budget, help="travel budget B, m (default %(default)s)")
-    p.add_argument("--field", default=d.field, help="'default', a .json bump file or a .npy grid")
+    p.add_argument("--budget", type=float, default=d.budget, help="travel budget B, m; more than "
+                   f"{BUDGET_DIAGONALS} diagonals of the domain is warned about (default %(default)s)")
+    p.add_argument("--field", default=d.field, help="'default', a .json bump file or a .npy grid; each "
+                   "side of its domain at least delta, and inside [[0, 20], [0, 20]] m for the mujoco world")
     p.add_argument("--start", type=_start, default=None, help="start X,Y in m (default: domain centre)")
     p.add_argument("--max-segment-length", type=float, default=d.max_segment_length,
                    help="L_max, cap on the first segment, m (default %(default)s)")
-    p.add_argument("--horizon", type=int, default=d.horizon, help="via-points n (default %(default)s)")
+    p.add_argument("--horizon", type=int, default=d.horizon, help=f"via-points n, 1 to {MAX_HORIZON} (default %(default)s)")
     p.add_argument("--min-segment-length", type=float, default=d.min_segment_length,
                    help="arc floor delta, m (default %(default)s)")
-    p.add_argument("--num-initial", type=int, default=d.num_initial, help="Sobol seed readings N0 (default %(default)s)")
+    p.add_argument("--num-initial", type=int, default=d.num_initial,
+                   help=f"Sobol seed readings N0, 1 to {MAX_NUM_INITIAL} (default %(default)s)")
     p.add_argument("--sensor-noise", type=float, default=d.sensor_noise_std, help="sigma_n (default %(default)s)")
     p.add_argument("--refit-every", type=int, default=d.refit_every, help="refit the GP every k readings (default %(default)s)")
     p.add_argument("--fixed-noise", action="store_true", help="fix the GP noise to sigma_n^2 instead of fitting it")
@@ -113,7 +117,7 @@ def _add_settings(p: argparse.ArgumentParser, sweep: bool = False) -> None:
 
 def _config(args, objective: str, seed: int, planner: str | None = None,
             world: str | None = None, terrain: str | None = None) -> EpisodeConfig:
-    return EpisodeConfig(
+    config = EpisodeConfig(
         objective=objective, planner=planner or args.planner, world=world or args.world, seed=seed,
         terrain=terrain or args.terrain, budget=args.budget,
         field=args.field, start=args.start, max_segment_length=args.max_segment_length,
@@ -122,6 +126,14 @@ def _config(args, objective: str, seed: int, planner: str | None = None,
         refit_every=args.refit_every, fixed_noise=args.fixed_noise, gp_mean=args.gp_mean, gp_fit=args.gp_fit,
         search_box=args.search_box, y_best=args.y_best, de_maxiter=args.de_maxiter, de_popsize=args.de_popsize,
     ).validate_with_field()
+    for warning in config.warnings():
+        if warning not in _WARNED:
+            _WARNED.add(warning)
+            print(f"rover-ipp: warning: {warning}", file=sys.stderr)
+    return config
+
+
+_WARNED: set[str] = set()  # each warning once per process
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -430,6 +442,7 @@ COMMANDS = {"run": _cmd_run, "sweep": _cmd_sweep, "sensitivity": _cmd_sensitivit
 
 
 def main(argv=None) -> int:
+    args = None
     try:
         args = build_parser().parse_args(argv)
         return COMMANDS[args.command](args)
@@ -438,7 +451,10 @@ def main(argv=None) -> int:
         print(f"rover-ipp: error: {err}" if not str(err).startswith("rover-ipp") else str(err), file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("rover-ipp: interrupted; finished results are kept, rerun to resume", file=sys.stderr)
+        if args is not None and args.command in ("run", "demo"):
+            print(f"rover-ipp: interrupted; the {args.command} wrote no results", file=sys.stderr)
+        else:
+            print("rover-ipp: interrupted; finished results are kept, rerun to resume", file=sys.stderr)
         return 130
 
 

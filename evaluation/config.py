@@ -15,10 +15,13 @@ from planners import METHODS, PLANNERS
 from planners.gp import GP_FITS, GP_MEANS
 from planners.paths import SEARCH_BOXES
 from rover_env import FieldError, load_field
-from rover_env.terrain import TERRAIN_KINDS, TerrainError, check_terrain_spec
+from rover_env.terrain import TERRAIN_KINDS, TerrainError, check_terrain_spec, domain_fit_problem
 
 WORLDS = ("kinematic", "mujoco")
 HASH_CHARS = 10  # of the run hash in result file names: 40 bits
+MAX_HORIZON = 8  # via-points: DE's 390 evaluations spread over 2n dimensions
+MAX_NUM_INITIAL = 500  # seed readings: the GP's cost grows as N^3
+BUDGET_DIAGONALS = 50  # a budget of more domain diagonals than this is warned about
 Y_BESTS = ("reading", "mean")  # y_best: the best noisy reading, or the GP mean's best at the readings
 
 
@@ -81,8 +84,11 @@ class EpisodeConfig:
         for name, low in (("horizon", 1), ("num_initial", 1), ("refit_every", 1),
                           ("de_maxiter", 1), ("de_popsize", 1), ("metric_resolution", 2)):
             value = getattr(self, name)
-            if not isinstance(value, int) or value < low:
+            if not isinstance(value, int) or isinstance(value, bool) or value < low:
                 raise ConfigError(f"{name} must be an integer >= {low}, got {value}")
+        for name, high in (("horizon", MAX_HORIZON), ("num_initial", MAX_NUM_INITIAL)):
+            if getattr(self, name) > high:
+                raise ConfigError(f"{name} must be at most {high}, got {getattr(self, name)}")
         if self.start is not None and (
             len(self.start) != 2 or not all(math.isfinite(v) for v in self.start)
         ):
@@ -102,7 +108,26 @@ class EpisodeConfig:
             raise ConfigError(
                 f"start {list(self.start)} is outside the field's domain {field.domain.tolist()} m"
             )
+        sides = np.diff(field.domain, axis=1).ravel()
+        if sides.min() < self.min_segment_length:
+            raise ConfigError(f"the field's domain {field.domain.tolist()} m has a side shorter than the arc "
+                              f"floor delta = {self.min_segment_length} m: no useful step fits in it")
+        if self.world == "mujoco":
+            problem = domain_fit_problem(field.domain)
+            if problem is not None:
+                raise ConfigError(problem)
         return self
+
+    def warnings(self) -> list[str]:
+        """One-line warnings about settings that are allowed but probably not meant (a budget
+        of more than :data:`BUDGET_DIAGONALS` diagonals of the field's domain)."""
+        domain = load_field(self.field).domain
+        diagonal = float(np.hypot(*np.diff(domain, axis=1).ravel()))
+        if self.budget > BUDGET_DIAGONALS * diagonal:
+            return [f"budget {self.budget:g} m is more than {BUDGET_DIAGONALS} diagonals of the field's domain "
+                    f"({BUDGET_DIAGONALS * diagonal:.0f} m): the GP grows with every reading, so such a "
+                    "run may take hours"]
+        return []
 
     def identity(self) -> dict:
         """Everything that determines this run's results: every setting, the field and terrain

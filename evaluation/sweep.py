@@ -228,7 +228,7 @@ def _pool_pass(configs: list[EpisodeConfig], workers: int, collector: _Collector
     lost to a dead worker: ``(started, not started)``."""
     started_names = context.SimpleQueue()
     pool = concurrent.futures.ProcessPoolExecutor(min(workers, len(configs)), mp_context=context,
-                                                  initializer=_worker_init, initargs=(started_names,))
+                                                  initializer=_worker_init, initargs=(started_names, os.getpid()))
     futures, lost = {}, []
     try:
         for config in configs:
@@ -266,22 +266,44 @@ def _report_start_then(task, config_dict: dict, name: str) -> dict:
     return task(config_dict)
 
 
-def _worker_init(started_names) -> None:
-    """Pool worker start-up: report started runs; leave Ctrl-C to the sweep's own process."""
+def _worker_init(started_names, sweep_pid: int) -> None:
+    """Pool worker start-up: report started runs; leave Ctrl-C to the sweep's own process; die
+    with the sweep (:func:`exit_when_orphaned`)."""
     import signal
 
     global _STARTED
     _STARTED = started_names
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    exit_when_orphaned(sweep_pid)
+
+
+ORPHAN_CHECK_S = 0.2
+
+
+def exit_when_orphaned(parent: int) -> None:
+    """Start a daemon thread that ends this process within :data:`ORPHAN_CHECK_S` once process
+    ``parent`` is no longer its parent (a sweep killed by SIGKILL cannot stop its workers
+    itself; they would run on, and keep multiprocessing's resource tracker alive, under PID 1).
+    ``parent`` is passed in, not read here: the sweep may die while the worker still imports."""
+    import threading
+    import time
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(ORPHAN_CHECK_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-when-orphaned", daemon=True).start()
 
 
 def _terminate(pool: concurrent.futures.ProcessPoolExecutor) -> None:
     """Cancel what has not started and kill the worker processes (their runs are lost and will
     rerun on resume)."""
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in list((getattr(pool, "_processes", None) or {}).values()):
+    processes = list((getattr(pool, "_processes", None) or {}).values())  # shutdown forgets them
+    for process in processes:
         process.terminate()
-    for process in list((getattr(pool, "_processes", None) or {}).values()):
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
         process.join(timeout=5)
 
 

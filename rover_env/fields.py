@@ -27,6 +27,7 @@ import numpy as np
 
 DEFAULT_DOMAIN = ((0.0, 20.0), (0.0, 20.0))
 STANDARDISATION_GRID = 256
+CHUNK_ELEMENTS = 1 << 20  # point-bump pairs evaluated at once: 8 MiB a temporary
 
 # The paper's field: peaks at (5, 6) m and (5, 16) m. Unequal heights make the global maximum
 # unique (at the (5, 6) bump); the bumps are 10 m apart, so the other bump pulls the global
@@ -138,8 +139,15 @@ def gaussian_bumps_field(domain, bumps, description: str = "bumps") -> ScalarFie
     centers, sigmas, heights = np.array(centers), np.array(sigmas), np.array(heights)
 
     def raw(points: np.ndarray) -> np.ndarray:
-        d2 = np.sum((points[..., None, :] - centers) ** 2, axis=-1)
-        return np.exp(-0.5 * d2 / sigmas**2) @ heights
+        # in chunks of points, so that memory stays about CHUNK_ELEMENTS floats whatever the
+        # number of bumps
+        flat = np.asarray(points, dtype=float).reshape(-1, 2)
+        out = np.empty(len(flat))
+        step = max(1, CHUNK_ELEMENTS // len(centers))
+        for k in range(0, len(flat), step):
+            d2 = np.sum((flat[k:k + step, None, :] - centers) ** 2, axis=-1)
+            out[k:k + step] = np.exp(-0.5 * d2 / sigmas**2) @ heights
+        return out.reshape(np.shape(points)[:-1])
 
     return _standardised(domain, raw, description)
 

@@ -274,6 +274,9 @@ class Explore(base.Task):
             raise ValueError(f"budget must be a finite number > 0 m, got {budget}")
         self.field = field or default_field()
         self.domain = np.asarray(self.field.domain, dtype=float)
+        problem = terrain_lib.domain_fit_problem(self.domain)
+        if problem is not None:
+            raise ValueError(problem)
         self.budget = float(budget)
         self.start = self.domain.mean(axis=1) if start is None else np.asarray(start, dtype=float)
         if not self.field.contains(self.start):

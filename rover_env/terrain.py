@@ -23,6 +23,8 @@ from .fields import bilinear
 
 GRID = 128
 EXTENT = (-3.0, 23.0)  # metres, both axes
+MARGIN = 3.0  # metres of terrain around the planning area
+PLANNING_AREA = ((EXTENT[0] + MARGIN, EXTENT[1] - MARGIN),) * 2  # [[0, 20], [0, 20]] m
 ELEVATION_RANGE = 2.0  # metres: hfield size[2]
 MAX_SLOPE_DEG = 12.0
 
@@ -91,6 +93,19 @@ def ramp_heights(slope_deg: float, start_x: float = 8.0) -> np.ndarray:
 
 
 TERRAIN_KINDS = ("procedural", "flat")
+
+
+def domain_fit_problem(domain) -> str | None:
+    """Why the MuJoCo world cannot hold a field on ``domain`` (``[[x0, x1], [y0, y1]]`` m), or
+    None: its 128 x 128 heightfield (0.20 m a cell) covers the planning area [[0, 20], [0, 20]]
+    m plus a 3 m margin, and the field's domain must lie inside that planning area."""
+    domain = np.asarray(domain, dtype=float)
+    area = np.asarray(PLANNING_AREA)
+    if np.all(domain[:, 0] >= area[:, 0]) and np.all(domain[:, 1] <= area[:, 1]):
+        return None
+    return (f"the mujoco world's terrain (128 x 128 cells of {SPACING:.2f} m) holds field domains inside "
+            f"{area.tolist()} m (plus a {MARGIN:g} m margin); this field's domain is {domain.tolist()} m: "
+            "use the kinematic world, or a field inside that area")
 
 
 class TerrainError(ValueError):

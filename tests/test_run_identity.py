@@ -151,3 +151,73 @@ def test_a_one_run_group_has_no_sem_rather_than_a_zero_one(tmp_path):
     row = next(line for line in (out / "comparison.md").read_text().splitlines() if line.startswith("| MI |"))
     assert "(one run)" in row and "± 0.000" not in row
     assert result_file(out, "mi_de_kinematic_seed000").exists()
+
+
+# ------------------------------------------------------------------------------------------
+# worlds that fit their field, bounded settings, bounded memory (cases 6 and 8)
+@pytest.mark.parametrize("domain", [[[0, 50], [0, 10]], [[100, 120], [0, 20]]], ids=["50x10", "offset"])
+def test_a_mujoco_world_refuses_a_field_domain_its_terrain_cannot_hold(tmp_path, capsys, domain):
+    field = tmp_path / "wide.json"
+    centre = [domain[0][0] + 5, domain[1][0] + 6]
+    field.write_text(json.dumps({"domain": domain, "bumps": [{"center": centre, "sigma": 2.5, "height": 1}]}))
+    out = tmp_path / "out"
+    assert main(["run", "--world", "mujoco", "--field", str(field), "--budget", "5", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rover-ipp: error: the mujoco world's terrain (128 x 128 cells of 0.20 m) holds "
+                          "field domains inside [[0.0, 20.0], [0.0, 20.0]] m")
+    assert err.count("\n") == 1 and not out.exists()
+    import rover_env
+    from rover_env import load_field
+
+    with pytest.raises(ValueError, match="holds field domains inside"):
+        rover_env.load("explore", task_kwargs={"field": load_field(field)})
+    # the kinematic world takes it
+    assert main(["run", "--field", str(field), "--budget", "5", "--out", str(out)]) == 0
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--horizon", "9"], "horizon must be at most 8, got 9"),
+    (["--num-initial", "10000"], "num_initial must be at most 500, got 10000"),
+])
+def test_settings_past_their_bound_are_refused_in_one_line(tmp_path, capsys, args, message):
+    assert main(["run", "--out", str(tmp_path / "o"), *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and not (tmp_path / "o").exists()
+
+
+def test_a_domain_smaller_than_delta_is_refused_and_a_huge_budget_warned_about(tmp_path, capsys):
+    tiny = tmp_path / "tiny.json"
+    tiny.write_text(json.dumps({"domain": [[0, 0.1], [0, 0.1]], "bumps": [{"center": [0, 0], "sigma": 1, "height": 1}]}))
+    assert main(["run", "--field", str(tiny), "--out", str(tmp_path / "o")]) == 2
+    assert "has a side shorter than the arc floor delta = 0.3 m" in capsys.readouterr().err
+    config = EpisodeConfig(budget=1e9)
+    assert config.warnings() == [
+        "budget 1e+09 m is more than 50 diagonals of the field's domain (1414 m): the GP grows with every "
+        "reading, so such a run may take hours"]
+    assert EpisodeConfig().warnings() == []
+
+
+def test_a_field_of_many_bumps_is_evaluated_in_bounded_memory(monkeypatch):
+    import numpy as np
+
+    import rover_env.fields as fields
+
+    rng = np.random.default_rng(0)
+    bumps = [{"center": c.tolist(), "sigma": 1.0, "height": 1.0} for c in rng.uniform(0, 20, (5000, 2))]
+    # in a fresh process, its peak resident memory: unchunked, the 65536 standardisation points
+    # x 5000 bumps would need 2.4 GiB a temporary (20,000 bumps: 10 GiB)
+    script = ("import json, resource, sys; from rover_env.fields import gaussian_bumps_field; "
+              "bumps = json.loads(sys.stdin.read()); peak = lambda: resource.getrusage(resource.RUSAGE_SELF).ru_maxrss; "
+              "before = peak(); gaussian_bumps_field([[0, 20], [0, 20]], bumps); print(peak() - before)")
+    done = subprocess.run([sys.executable, "-c", script], input=json.dumps(bumps), capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-500:]
+    assert int(done.stdout) / 1024 < 300, f"the field raised peak memory by {int(done.stdout) / 1024:.0f} MiB"
+    # chunks give the unchunked values: 40 bumps in chunks of 3 points
+    monkeypatch.setattr(fields, "CHUNK_ELEMENTS", 120)
+    field = fields.gaussian_bumps_field([[0, 20], [0, 20]], bumps[:40])
+    points = rng.uniform(0, 20, (11, 2))
+    centres = np.array([b["center"] for b in bumps[:40]])
+    direct = np.exp(-0.5 * ((points[:, None, :] - centres) ** 2).sum(-1)).sum(-1)
+    np.testing.assert_allclose(field.raw(points), direct, rtol=1e-12)
+    assert field.raw(points.reshape(11, 1, 2)).shape == (11, 1)

@@ -297,3 +297,86 @@ def test_a_full_disk_stops_the_sweep_with_one_line_and_corrupts_nothing(tmp_path
     assert 1 <= len(names) < 4 and seed_result.name in names
     for name in names:  # whatever is there is a whole result
         assert read_result(after / name)["status"] == "completed"
+
+
+def descendants(root: int) -> set[int]:
+    """PIDs of every live process below ``root`` (by parent links in /proc), and of every
+    process that was below it and now hangs under PID 1 with the same session."""
+    table = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            table[int(stat.parent.name)] = (int(fields[1]), int(fields[3]), fields[0])
+        except (OSError, ValueError, IndexError):
+            continue
+    found, frontier = set(), {root}
+    while frontier:
+        frontier = {pid for pid, (ppid, _, state) in table.items() if ppid in frontier and state != "Z"}
+        found |= frontier
+    return found
+
+
+def orphans_of_session(session: int) -> set[int]:
+    """Live processes of session ``session`` (a sweep started with start_new_session)."""
+    out = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (OSError, ValueError, IndexError):
+            continue
+        if int(fields[3]) == session and fields[0] != "Z":
+            out.add(int(stat.parent.name))
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("executor", ["local", "dask"])
+def test_no_worker_outlives_a_sweep_killed_by_sigkill(tmp_path, executor):
+    """Case 7: after kill -9 of the sweep's process alone, its workers, nannies and the
+    resource tracker are gone within a few seconds."""
+    out = tmp_path / "sweep"
+    command = [sys.executable, "-m", "evaluation.cli", "sweep", "--objectives", "ucb", "--seeds", "4",
+               "--budget", "200", "--workers", "2", "--no-progress", "--out", str(out), "--executor", executor]
+    proc = subprocess.Popen(command, cwd=ROOT, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and len(descendants(proc.pid)) < 2:
+        time.sleep(0.1)
+    time.sleep(1.0)
+    assert len(descendants(proc.pid)) >= 2, "the sweep should be running its workers"
+    os.kill(proc.pid, signal.SIGKILL)  # the sweep's process only; its workers are left to themselves
+    proc.wait()
+    deadline = time.monotonic() + 5  # a 200 m UCB run takes 15 s or more: they are mid-run
+    while time.monotonic() < deadline and orphans_of_session(proc.pid):
+        time.sleep(0.1)
+    left = {pid: (Path(f"/proc/{pid}/cmdline").read_bytes()[:120] if Path(f"/proc/{pid}").exists() else b"")
+            for pid in orphans_of_session(proc.pid)}
+    for pid in left:  # don't leave them to the next test
+        os.kill(pid, signal.SIGKILL)
+    assert not left, f"{len(left)} processes outlived the sweep by 5 s: {left}"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command", ["sweep", "run"])
+def test_ctrl_c_stops_at_once_keeps_what_is_finished_and_says_what_it_kept(tmp_path, command):
+    """Case 10: a 200 m UCB run takes 15 s or more; Ctrl-C ends the command long before."""
+    out = tmp_path / "out"
+    args = (["sweep", "--objectives", "ucb", "--seeds", "4", "--workers", "2"] if command == "sweep"
+            else ["run", "--objective", "ucb"])
+    proc = subprocess.Popen([sys.executable, "-m", "evaluation.cli", *args, "--budget", "200", "--no-progress",
+                             "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and len(descendants(proc.pid)) < (3 if command == "sweep" else 0):
+        time.sleep(0.1)
+    time.sleep(3.0)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=10)  # not the 15 s or more a run would take to finish
+    assert proc.returncode == 130
+    kept = "finished results are kept" if command == "sweep" else "the run wrote no results"
+    assert kept in stderr.strip().splitlines()[-1]
+    deadline = time.monotonic() + 3  # the resource tracker leaves a moment after the sweep
+    while time.monotonic() < deadline and orphans_of_session(proc.pid):
+        time.sleep(0.05)
+    assert not orphans_of_session(proc.pid)
+    assert not list(out.glob("*.json"))  # no run could finish in 3 s
