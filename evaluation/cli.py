@@ -49,6 +49,25 @@ def _start(text: str):
     return (x, y)
 
 
+def _out_dir(text: str) -> Path:
+    if not text.strip():
+        raise argparse.ArgumentTypeError("the output directory must be a path, not empty (use . for this folder)")
+    return Path(text)
+
+
+def _joined_values(argv: list[str]) -> list[str]:
+    """``--start -1,5`` as ``--start=-1,5``: argparse would take ``-1,5`` for an option."""
+    out, k = [], 0
+    while k < len(argv):
+        if argv[k] == "--start" and k + 1 < len(argv):
+            out.append(f"--start={argv[k + 1]}")
+            k += 2
+        else:
+            out.append(argv[k])
+            k += 1
+    return out
+
+
 def _video_size(text: str):
     try:
         width, height = (int(v) for v in text.lower().split("x"))
@@ -143,7 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="one episode, one results JSON")
     run.add_argument("--objective", default="aefe", help=f"one of {', '.join(METHODS)} (default %(default)s)")
     run.add_argument("--seed", type=int, default=0, help="episode seed >= 0 (default %(default)s)")
-    run.add_argument("--out", type=Path, default=Path("results/run"), help="output directory (default %(default)s)")
+    run.add_argument("--out", type=_out_dir, default=Path("results/run"), help="output directory (default %(default)s)")
     run.add_argument("--figure", action="store_true", help="also write the single-run figure")
     run.add_argument("--video", type=Path, default=None, help="film the episode to this .mp4 (mujoco world)")
     _add_settings(run)
@@ -158,7 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--executor", default="local", help=f"{' or '.join(EXECUTORS)} (default %(default)s)")
     sweep.add_argument("--scheduler", default=None, help="address of a running Dask scheduler, e.g. "
                        "tcp://10.0.0.5:8786 (with --executor dask; default: start a local cluster)")
-    sweep.add_argument("--out", type=Path, default=Path("results/sweep"), help="output directory (default %(default)s)")
+    sweep.add_argument("--out", type=_out_dir, default=Path("results/sweep"), help="output directory (default %(default)s)")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_settings(sweep, sweep=True)
 
@@ -170,7 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
     sens.add_argument("--budget", type=float, default=EpisodeConfig().budget,
                       help="travel budget B, m, for every variant (default %(default)s)")
     sens.add_argument("--workers", type=int, default=2, help="worker processes (default %(default)s)")
-    sens.add_argument("--out", type=Path, default=Path("results/sensitivity"), help="output directory (default %(default)s)")
+    sens.add_argument("--out", type=_out_dir, default=Path("results/sensitivity"), help="output directory (default %(default)s)")
     sens.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     plot = sub.add_parser("plot", help="comparison figure, final table and a single-run figure; "
@@ -191,10 +210,10 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--seeds", type=int, default=5, help="seeds 0..S-1 (default %(default)s)")
     compare.add_argument("--starts", type=int, default=8, help="CasADi starts (default %(default)s)")
     compare.add_argument("--budget", type=float, default=EpisodeConfig().budget, help="travel budget B, m")
-    compare.add_argument("--out", type=Path, default=Path("results/compare"), help="output directory (default %(default)s)")
+    compare.add_argument("--out", type=_out_dir, default=Path("results/compare"), help="output directory (default %(default)s)")
 
     demo = sub.add_parser("demo", help="one aEFE episode in MuJoCo: video, figures and results JSON")
-    demo.add_argument("--out", type=Path, default=Path("results/demo"), help="output directory (default %(default)s)")
+    demo.add_argument("--out", type=_out_dir, default=Path("results/demo"), help="output directory (default %(default)s)")
     demo.add_argument("--seed", type=int, default=0, help="episode seed (default %(default)s)")
     demo.add_argument("--budget", type=float, default=EpisodeConfig().budget, help="travel budget B, m (default %(default)s)")
     _add_video(demo, camera="chase")
@@ -444,7 +463,7 @@ COMMANDS = {"run": _cmd_run, "sweep": _cmd_sweep, "sensitivity": _cmd_sensitivit
 def main(argv=None) -> int:
     args = None
     try:
-        args = build_parser().parse_args(argv)
+        args = build_parser().parse_args(_joined_values(sys.argv[1:] if argv is None else list(argv)))
         return COMMANDS[args.command](args)
     except (UsageError, ConfigError, FieldError, OutputError, LockedError, SweepError, RenderError,
             ModelError) as err:

@@ -81,6 +81,9 @@ class EpisodeConfig:
         _positive("max_segment_length (L_max)", self.max_segment_length, "m")
         _positive("min_segment_length (delta)", self.min_segment_length, "m")
         _positive("sensor_noise_std", self.sensor_noise_std, "")
+        if self.budget < self.min_segment_length:
+            raise ConfigError(f"budget {self.budget} m is shorter than the arc floor delta = "
+                              f"{self.min_segment_length} m: no step fits in it")
         for name, low in (("horizon", 1), ("num_initial", 1), ("refit_every", 1),
                           ("de_maxiter", 1), ("de_popsize", 1), ("metric_resolution", 2)):
             value = getattr(self, name)

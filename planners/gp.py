@@ -476,9 +476,10 @@ def fit_gp(
     standardisation = Standardisation.of(values)
     inputs = normalise(points, domain)
     targets = (values - standardisation.mean) / standardisation.std
-    fixed = None
+    fixed, clamped = None, False
     if fixed_noise_variance is not None:
         fixed = max(fixed_noise_variance / standardisation.std**2, NOISE_BOUNDS[0])
+        clamped = fixed_noise_variance / standardisation.std**2 < NOISE_BOUNDS[0]
     fixed_starts = [GPHyperparameters.prior_mode(dim), GPHyperparameters((0.2,) * dim, 0.05)]
     if warm_start is not None:
         fixed_starts.insert(0, warm_start)
@@ -506,6 +507,8 @@ def fit_gp(
             if result.fun < best.fun - 1e-9 * max(1.0, abs(best.fun)):
                 best = result
     at_bounds = _hyperparameters_at_bounds(best.x, dim, fixed is None)
+    if clamped:  # the sensor noise is below the likelihood's floor in these standardised units
+        at_bounds += (f"noise variance at {NOISE_BOUNDS[0]:g} (the fixed sensor noise, clamped up)",)
     theta = best.x if fixed is None else np.append(best.x, math.log(fixed))
     constant = 0.0 if mean == "zero" else profiled_constant(theta, inputs, targets)
     hyper = GPHyperparameters.from_log(theta, constant)

@@ -27,6 +27,7 @@ import numpy as np
 
 DEFAULT_DOMAIN = ((0.0, 20.0), (0.0, 20.0))
 STANDARDISATION_GRID = 256
+RELATIVE_VARIATION = 1e-9  # a std below this times max(1, |mean|) is rounding, not a field
 CHUNK_ELEMENTS = 1 << 20  # point-bump pairs evaluated at once: 8 MiB a temporary
 
 # The paper's field: peaks at (5, 6) m and (5, 16) m. Unequal heights make the global maximum
@@ -88,10 +89,15 @@ def _standardised(domain: np.ndarray, raw, description: str) -> ScalarField:
     ys = domain[1, 0] + (np.arange(n) + 0.5) * (domain[1, 1] - domain[1, 0]) / n
     gx, gy = np.meshgrid(xs, ys)
     values = raw(np.stack([gx, gy], axis=-1))
-    scale = float(values.std())
-    if not math.isfinite(scale) or scale <= 0.0:
-        raise FieldError(f"field {description} is constant over its domain; it needs variation")
-    return ScalarField(domain, raw, float(values.mean()), scale, description)
+    with np.errstate(over="ignore", invalid="ignore"):
+        mean, scale = float(values.mean()), float(values.std())
+    if not (math.isfinite(mean) and math.isfinite(scale)):
+        raise FieldError(f"field {description}: its values are too large to standardise "
+                         f"(up to {float(np.abs(values).max()):.3g}); scale them to below 1e150")
+    if scale <= RELATIVE_VARIATION * max(1.0, abs(mean)):
+        raise FieldError(f"field {description} is constant over its domain (it varies by {scale:.3g} "
+                         f"around {mean:.6g}, within rounding); it needs variation")
+    return ScalarField(domain, raw, mean, scale, description)
 
 
 def _check_domain(domain, source: str) -> np.ndarray:
@@ -111,6 +117,10 @@ def _check_domain(domain, source: str) -> np.ndarray:
     return domain
 
 
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 def gaussian_bumps_field(domain, bumps, description: str = "bumps") -> ScalarField:
     """Sum of isotropic Gaussian bumps ``h * exp(-|x - c|^2 / (2 s^2))``, standardised.
 
@@ -122,15 +132,16 @@ def gaussian_bumps_field(domain, bumps, description: str = "bumps") -> ScalarFie
     if not isinstance(bumps, (list, tuple)) or not bumps:
         raise FieldError(f"field {description}: 'bumps' must be a non-empty list")
     centers, sigmas, heights = [], [], []
+    form = "{'center': [x, y], 'sigma': s > 0, 'height': h} with numbers"
     for k, bump in enumerate(bumps):
-        try:
-            center = np.asarray(bump["center"], dtype=float)
-            sigma, height = float(bump["sigma"]), float(bump["height"])
-        except (KeyError, TypeError, ValueError):
-            raise FieldError(
-                f"field {description}: bump {k} must be {{'center': [x, y], 'sigma': s > 0, "
-                "'height': h}} with numbers"
-            ) from None
+        if not isinstance(bump, dict) or set(bump) != {"center", "sigma", "height"}:
+            raise FieldError(f"field {description}: bump {k} must be exactly {form}")
+        raw_center = bump["center"]
+        if not (isinstance(raw_center, (list, tuple)) and all(_is_number(v) for v in raw_center)
+                and _is_number(bump["sigma"]) and _is_number(bump["height"])):
+            raise FieldError(f"field {description}: bump {k} must be {form} (JSON numbers, not strings or booleans)")
+        center = np.asarray(raw_center, dtype=float)
+        sigma, height = float(bump["sigma"]), float(bump["height"])
         if center.shape != (2,) or not (np.all(np.isfinite(center)) and math.isfinite(height)):
             raise FieldError(f"field {description}: bump {k} needs a finite 2-D center and height")
         if not (math.isfinite(sigma) and sigma > 0):
@@ -156,9 +167,10 @@ def grid_field(values, domain=DEFAULT_DOMAIN, description: str = "grid") -> Scal
     """Bilinear interpolation of ``values: (rows, cols)`` spanning ``domain`` edge to edge."""
     domain = _check_domain(domain, description)
     values = np.asarray(values)
-    if values.ndim != 2 or min(values.shape) < 2 or not np.issubdtype(values.dtype, np.number):
+    real = np.issubdtype(values.dtype, np.integer) or np.issubdtype(values.dtype, np.floating)
+    if values.ndim != 2 or min(values.shape) < 2 or not real or values.dtype == bool:
         raise FieldError(
-            f"field {description}: a grid must be a 2-D numeric array of at least 2 x 2, "
+            f"field {description}: a grid must be a 2-D array of real numbers of at least 2 x 2, "
             f"got shape {values.shape} and dtype {values.dtype}"
         )
     values = values.astype(float)
@@ -203,6 +215,8 @@ def load_field(spec: str | Path | None) -> ScalarField:
     path = Path(spec)
     if path.suffix not in (".json", ".npy"):
         raise FieldError(f"field {path}: expected 'default', a .json bump file or a .npy grid")
+    if path.is_dir():
+        raise FieldError(f"field {path}: is a directory, not a file")
     if not path.is_file():
         raise FieldError(f"field {path}: no such file")
     if path.suffix == ".npy":

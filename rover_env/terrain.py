@@ -129,10 +129,18 @@ def load_terrain_file(path) -> np.ndarray:
         heights = np.load(path, allow_pickle=False)
     except (OSError, ValueError) as err:
         raise TerrainError(f"terrain {path!s}: cannot read it ({type(err).__name__}); expected {allowed}") from None
-    if (heights.shape != (GRID, GRID) or not np.issubdtype(heights.dtype, np.number)
-            or not np.all(np.isfinite(heights)) or heights.min() < 0.0 or heights.max() > ELEVATION_RANGE):
-        raise TerrainError(f"terrain {path!s}: expected {allowed}")
-    return heights.astype(float)
+    real = np.issubdtype(heights.dtype, np.integer) or np.issubdtype(heights.dtype, np.floating)
+    if heights.shape != (GRID, GRID):
+        why = f"its shape is {heights.shape}"
+    elif not real or heights.dtype == bool:
+        why = f"its dtype is {heights.dtype}, not real numbers"
+    elif not np.all(np.isfinite(heights)):
+        why = "it holds NaN or infinite heights"
+    elif heights.min() < 0.0 or heights.max() > ELEVATION_RANGE:
+        why = f"its heights span [{heights.min():.3g}, {heights.max():.3g}] m"
+    else:
+        return heights.astype(float)
+    raise TerrainError(f"terrain {path!s}: {why}; expected {allowed}")
 
 
 def height_at(heights: np.ndarray, points: np.ndarray) -> np.ndarray:

@@ -38,7 +38,7 @@ BAD_RUNS = [
     (["--field", "missing.json"], "no such file"),
     (["--field", "{broken}"], "not valid JSON"),
     (["--field", "{empty}"], "is empty"),
-    (["--field", "{grid}"], "2-D numeric array"),
+    (["--field", "{grid}"], "2-D array of real numbers"),
     (["--budget", "lots"], "invalid float value"),
     (["--world", "mars"], "unknown world 'mars'; allowed: kinematic, mujoco"),
     (["--terrain", "flat"], "terrain is a setting of the mujoco world"),

@@ -482,7 +482,8 @@ def test_a_fit_that_ends_on_a_bound_says_so():
     fit = fit_gp(DOMAIN, x, y, fixed_noise_variance=1e-6)
     hyper = fit.posterior.hyperparameters
     expected = tuple(f"lengthscale {k} at 0.025" for k in range(2) if abs(hyper.lengthscales[k] - 0.025) < 1e-8)
-    assert expected and fit.at_bounds == expected
+    clamped = ("noise variance at 0.0001 (the fixed sensor noise, clamped up)",)  # 1e-6 is below the floor
+    assert expected and fit.at_bounds == expected + clamped
     smooth = fit_gp(DOMAIN, *_gp_sample(48))
     assert smooth.at_bounds == ()
 

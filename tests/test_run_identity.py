@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from evaluation.cli import main
@@ -221,3 +222,88 @@ def test_a_field_of_many_bumps_is_evaluated_in_bounded_memory(monkeypatch):
     direct = np.exp(-0.5 * ((points[:, None, :] - centres) ** 2).sum(-1)).sum(-1)
     np.testing.assert_allclose(field.raw(points), direct, rtol=1e-12)
     assert field.raw(points.reshape(11, 1, 2)).shape == (11, 1)
+
+
+# ------------------------------------------------------------------------------------------
+# case 9: messages that say what is wrong, and no silent conversions
+def _bumps(**bump):
+    return json.dumps({"domain": [[0, 20], [0, 20]], "bumps": [{"center": [5, 6], "sigma": 2.5, "height": 1, **bump}]})
+
+
+FIELD_FILES = [
+    ("height_string.json", _bumps(height="1"), "bump 0 must be {'center': [x, y], 'sigma': s > 0, 'height': h} "
+                                               "with numbers (JSON numbers, not strings or booleans)"),
+    ("height_bool.json", _bumps(height=True), "(JSON numbers, not strings or booleans)"),
+    ("centre_strings.json", _bumps(center=["5", "6"]), "(JSON numbers, not strings or booleans)"),
+    ("extra_bump_key.json", _bumps(width=3), "bump 0 must be exactly {'center': [x, y], 'sigma': s > 0, 'height': h}"),
+    ("complex.npy", np.array([[1 + 1j, 2], [3, 4]]), "a grid must be a 2-D array of real numbers"),
+    ("huge.npy", np.array([[1e300, -1e300], [1e300, 0.0]]), "its values are too large to standardise"),
+    ("near_constant.npy", 3.0 + 1e-15 * np.random.default_rng(0).normal(size=(8, 8)), "is constant over its domain"),
+]
+
+
+@pytest.mark.parametrize("name, content, message", FIELD_FILES, ids=[f[0] for f in FIELD_FILES])
+def test_field_files_are_checked_strictly_with_one_line_saying_why(tmp_path, capsys, name, content, message):
+    path = tmp_path / name
+    np.save(path, content) if name.endswith(".npy") else path.write_text(content)
+    assert main(["run", "--field", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and "}}" not in err and not (tmp_path / "o").exists()
+
+
+def test_a_field_path_that_is_a_directory_says_so(tmp_path, capsys):
+    folder = tmp_path / "fields.json"
+    folder.mkdir()
+    assert main(["run", "--field", str(folder), "--out", str(tmp_path / "o")]) == 2
+    assert f"field {folder}: is a directory, not a file" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("heights, why", [
+    (np.zeros((64, 64)), "its shape is (64, 64)"),
+    (np.full((128, 128), np.nan), "it holds NaN or infinite heights"),
+    (np.full((128, 128), 3.0), "its heights span [3, 3] m"),
+    (np.zeros((128, 128), dtype=complex), "its dtype is complex128, not real numbers"),
+], ids=["shape", "nan", "range", "complex"])
+def test_terrain_errors_say_which_check_failed(tmp_path, capsys, heights, why):
+    path = tmp_path / "ground.npy"
+    np.save(path, heights)
+    assert main(["run", "--world", "mujoco", "--terrain", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert f"terrain {path}: {why}; expected 'procedural', 'flat' or a .npy file" in err
+
+
+# ------------------------------------------------------------------------------------------
+# case 10: the smaller faults
+def test_a_negative_start_coordinate_works_with_a_space(tmp_path):
+    assert main(["run", "--field", str(_wide_field(tmp_path)), "--start", "-1,5", "--budget", "3",
+                 "--out", str(tmp_path / "o")]) == 0
+    result = json.loads(next((tmp_path / "o").glob("*.json")).read_text())
+    assert result["config"]["start"] == [-1.0, 5.0] and result["executed_path"][0] == [-1.0, 5.0]
+
+
+def _wide_field(tmp_path):
+    path = tmp_path / "around_zero.json"
+    path.write_text(json.dumps({"domain": [[-10, 10], [-10, 10]], "bumps": [{"center": [0, 0], "sigma": 3, "height": 1}]}))
+    return path
+
+
+def test_an_empty_output_directory_and_a_budget_below_delta_are_refused(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "--out", ""]) == 2
+    assert "the output directory must be a path, not empty" in capsys.readouterr().err
+    assert main(["run", "--budget", "0.2", "--out", "o"]) == 2
+    assert "budget 0.2 m is shorter than the arc floor delta = 0.3 m" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_fixed_noise_below_the_floor_is_said_not_silently_clamped():
+    from planners.gp import fit_gp
+
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0, 20, (20, 2))
+    y = 100.0 * np.sin(x[:, 0] / 4.0)  # std about 70: sigma_n = 0.3 is 2e-5 in standardised units
+    fit = fit_gp(np.array([[0, 20], [0, 20]]), x, y, fixed_noise_variance=0.09)
+    assert fit.posterior.hyperparameters.noise_variance == pytest.approx(1e-4, rel=1e-12)
+    assert "noise variance at 0.0001 (the fixed sensor noise, clamped up)" in fit.at_bounds
+    assert not any("clamped" in b for b in fit_gp(np.array([[0, 20], [0, 20]]), x, y / 100.0,
+                                                      fixed_noise_variance=0.09).at_bounds)

@@ -380,3 +380,37 @@ def test_ctrl_c_stops_at_once_keeps_what_is_finished_and_says_what_it_kept(tmp_p
         time.sleep(0.05)
     assert not orphans_of_session(proc.pid)
     assert not list(out.glob("*.json"))  # no run could finish in 3 s
+
+
+@pytest.mark.slow
+def test_a_sweep_killed_at_random_points_five_times_resumes_to_the_uninterrupted_results(tmp_path):
+    """Fault injection: SIGKILL of the sweep's process at 5 random moments, then a resume. Every
+    run exists exactly once, every file is a valid result equal to an uninterrupted sweep's, and
+    no process is left behind."""
+    from evaluation.results_io import result_problem
+
+    objectives, seeds, budget = ("aefe", "mi", "coverage"), 3, 20.0
+    configs = [EpisodeConfig(objective=o, seed=s, budget=budget) for o in objectives for s in range(seeds)]
+    reference = tmp_path / "reference"
+    run_sweep(configs, reference, workers=2, show_progress=False)
+    expected = {p.name: without_timings(json.loads(p.read_text())) for p in finished_files(reference)}
+    out = tmp_path / "killed"
+    command = [sys.executable, "-m", "evaluation.cli", "sweep", "--objectives", ",".join(objectives),
+               "--seeds", str(seeds), "--budget", str(budget), "--workers", "2", "--no-progress", "--out", str(out)]
+    rng = np.random.default_rng(5)
+    for delay in rng.uniform(1.0, 5.0, size=5):
+        proc = subprocess.Popen(command, cwd=ROOT, start_new_session=True,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(delay)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline and orphans_of_session(proc.pid):
+            time.sleep(0.05)
+        assert not orphans_of_session(proc.pid), "a process outlived the killed sweep"
+        for path in finished_files(out):  # whatever is there is whole and valid
+            assert result_problem(json.loads(path.read_text())) is None
+    done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert sorted(p.name for p in out.iterdir()) == sorted(expected)  # once each; no temp or lock file
+    assert {p.name: without_timings(json.loads(p.read_text())) for p in finished_files(out)} == expected
