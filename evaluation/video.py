@@ -58,6 +58,9 @@ class VideoOptions:
                 raise ConfigError(f"video {name} must be a multiple of 16 in [64, 1280] pixels, got {value}")
         if Path(self.path).suffix != ".mp4":
             raise ConfigError(f"video path must end in .mp4, got {self.path}")
+        for path in (self.path, self.still):
+            if path is not None and Path(path).is_dir():
+                raise ConfigError(f"video output {path} is a directory; give a file path")
         if self.still is not None and Path(self.still).suffix != ".png":
             raise ConfigError(f"still frame path must end in .png, got {self.still}")
         return self

@@ -307,3 +307,12 @@ def test_a_fixed_noise_below_the_floor_is_said_not_silently_clamped():
     assert "noise variance at 0.0001 (the fixed sensor noise, clamped up)" in fit.at_bounds
     assert not any("clamped" in b for b in fit_gp(np.array([[0, 20], [0, 20]]), x, y / 100.0,
                                                       fixed_noise_variance=0.09).at_bounds)
+
+
+def test_a_video_path_that_is_a_directory_is_refused_before_the_episode(tmp_path, capsys):
+    folder = tmp_path / "film.mp4"
+    folder.mkdir()
+    assert main(["run", "--world", "mujoco", "--video", str(folder), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert f"video output {folder} is a directory; give a file path" in err and err.count("\n") == 1
+    assert not (tmp_path / "o").exists()
