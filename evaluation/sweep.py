@@ -333,11 +333,29 @@ def _run_dask(todo: list[EpisodeConfig], workers: int, scheduler: str | None,
                                  f"in {CONNECT_TIMEOUT_S:.0f} s); start some with "
                                  f"`dask worker {scheduler}`") from None
         _submit_and_collect(client, todo, collector, task)
+    except BaseException:
+        if cluster is not None:  # our own workers: their runs are lost anyway, stop them now
+            _kill_local_workers(cluster)
+        raise
     finally:
         if client is not None:
             client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _kill_local_workers(cluster) -> None:
+    """SIGKILL the worker processes of a LocalCluster this sweep started (its nannies would
+    wait seconds for workers busy in a run)."""
+    import signal
+
+    for nanny in list(getattr(cluster, "workers", {}).values()):
+        pid = getattr(nanny, "pid", None)
+        if pid:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
 
 
 def _submit_and_collect(client, todo: list[EpisodeConfig], collector: _Collector, task) -> None:

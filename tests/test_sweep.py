@@ -357,23 +357,24 @@ def test_no_worker_outlives_a_sweep_killed_by_sigkill(tmp_path, executor):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("command", ["sweep", "run"])
+@pytest.mark.parametrize("command", ["sweep", "sweep-dask", "run"])
 def test_ctrl_c_stops_at_once_keeps_what_is_finished_and_says_what_it_kept(tmp_path, command):
     """Case 10: a 200 m UCB run takes 15 s or more; Ctrl-C ends the command long before."""
     out = tmp_path / "out"
-    args = (["sweep", "--objectives", "ucb", "--seeds", "4", "--workers", "2"] if command == "sweep"
-            else ["run", "--objective", "ucb"])
+    args = (["run", "--objective", "ucb"] if command == "run" else
+            ["sweep", "--objectives", "ucb", "--seeds", "4", "--workers", "2",
+             "--executor", "dask" if command == "sweep-dask" else "local"])
     proc = subprocess.Popen([sys.executable, "-m", "evaluation.cli", *args, "--budget", "200", "--no-progress",
                              "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True)
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and len(descendants(proc.pid)) < (3 if command == "sweep" else 0):
+    while time.monotonic() < deadline and len(descendants(proc.pid)) < (0 if command == "run" else 3):
         time.sleep(0.1)
     time.sleep(3.0)
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=10)  # not the 15 s or more a run would take to finish
     assert proc.returncode == 130
-    kept = "finished results are kept" if command == "sweep" else "the run wrote no results"
+    kept = "the run wrote no results" if command == "run" else "finished results are kept"
     assert kept in stderr.strip().splitlines()[-1]
     deadline = time.monotonic() + 3  # the resource tracker leaves a moment after the sweep
     while time.monotonic() < deadline and orphans_of_session(proc.pid):
