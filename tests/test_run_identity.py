@@ -14,7 +14,7 @@ import pytest
 from evaluation.cli import main
 from evaluation.config import EpisodeConfig
 from evaluation.results_io import LOCK_NAME, LockedError, directory_lock, read_result, result_problem
-from helpers import result_file, run_names
+from helpers import result_file, run_names, without_timings
 
 BUMPS = {"domain": [[0, 20], [0, 20]], "bumps": [{"center": [5, 6], "sigma": 2.5, "height": 1.0}]}
 
@@ -316,3 +316,21 @@ def test_a_video_path_that_is_a_directory_is_refused_before_the_episode(tmp_path
     err = capsys.readouterr().err
     assert f"video output {folder} is a directory; give a file path" in err and err.count("\n") == 1
     assert not (tmp_path / "o").exists()
+
+
+def test_compare_planners_resumes_its_replays_by_hash_and_redoes_a_broken_one(tmp_path, capsys):
+    out = tmp_path / "c"
+    args = ["compare-planners", "--objectives", "ei", "--seeds", "1", "--budget", "4", "--starts", "2",
+            "--out", str(out)]
+    assert main(args) == 0
+    (replay,) = out.glob("replay_ei_seed000_*.json")
+    first = replay.read_bytes()
+    data = json.loads(first)
+    assert data["starts"] == 2 and data["cycles"] and len(data["run_hash"]) == 64
+    assert main(args) == 0 and replay.read_bytes() == first  # resumed, not redone
+    replay.write_text(json.dumps({**data, "cycles": [{"de": {}}]}))
+    assert main(args) == 0
+    redone = json.loads(replay.read_text())["cycles"]
+    assert without_timings(redone) == without_timings(data["cycles"])  # redone: the same cycles
+    assert main([*args[:-4], "--starts", "3", "--out", str(out)]) == 0
+    assert len(list(out.glob("replay_ei_seed000_*.json"))) == 2  # another number of starts: another replay
