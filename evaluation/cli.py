@@ -28,7 +28,7 @@ from .sensitivity import VARIANTS  # noqa: E402
 from .sweep import EXECUTORS, SweepError  # noqa: E402
 from .video import VIDEO_CAMERAS, VideoOptions  # noqa: E402
 from .results_io import (LockedError, OutputError, directory_lock, ensure_writable_dir,  # noqa: E402
-                         invalid_result_files, read_json_object, read_result, result_files,
+                         read_json_object, scan_results,
                          write_json_atomic, write_text_atomic)
 
 
@@ -340,12 +340,12 @@ def _cmd_sensitivity(args) -> int:
     return 1 if failed else 0
 
 
-def _plot_sensitivity(directory: Path, variants: list[Path]) -> int:
+def _plot_sensitivity(directory: Path, variants: dict[Path, list[dict]]) -> int:
     from .sensitivity import sensitivity_figure, sensitivity_table
 
     order = list(VARIANTS)
-    variants = sorted(variants, key=lambda d: (order.index(d.name) if d.name in order else len(order), d.name))
-    runs = {d.name: [read_result(p) for p in result_files(d)] for d in variants}
+    runs = {d.name: variants[d] for d in sorted(
+        variants, key=lambda d: (order.index(d.name) if d.name in order else len(order), d.name))}
     ensure_writable_dir(directory)
     table = sensitivity_table(runs)
     write_text_atomic(directory / "sensitivity.md", table)
@@ -360,17 +360,19 @@ def _cmd_plot(args) -> int:
 
     if not args.directory.is_dir():
         raise UsageError(f"rover-ipp plot: {args.directory} is not a directory of results")
-    files = result_files(args.directory)
-    variants = sorted(d for d in args.directory.iterdir() if d.is_dir() and result_files(d))
-    for folder in [args.directory, *variants]:
-        for path, why in invalid_result_files(folder):
+    scans = {folder: scan_results(folder) for folder in
+             [args.directory, *(d for d in args.directory.iterdir() if d.is_dir())]}
+    for _, invalid in scans.values():
+        for path, why in invalid:
             print(f"rover-ipp plot: skipped {path}: {why}", file=sys.stderr)
-    if not files and variants:
+    found = scans.pop(args.directory)[0]
+    variants = {d: [data for _, data in valid] for d, (valid, _) in scans.items() if valid}
+    if not found and variants:
         return _plot_sensitivity(args.directory, variants)
-    if not files:
+    if not found:
         raise UsageError(f"rover-ipp plot: no results JSON files in {args.directory}")
-    results = [read_result(p) for p in files]
-    names = [p.stem for p in files]
+    results = [data for _, data in found]
+    names = [path.stem for path, _ in found]
     if args.run is not None:  # a file stem, or a run name without the hash
         matching = [n for n, r in zip(names, results) if args.run in (n, EpisodeConfig.from_dict(r["config"]).run_name)]
         if not matching:

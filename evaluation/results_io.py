@@ -140,23 +140,20 @@ def read_result(path: Path) -> dict | None:
     return data
 
 
-def result_files(directory: Path) -> list[Path]:
-    """Valid results in ``directory``, sorted by name (temp files excluded)."""
-    return sorted(p for p in Path(directory).glob("*.json") if TEMP_MARKER not in p.name
-                  and read_result(p) is not None)
-
-
-def invalid_result_files(directory: Path) -> list[tuple[Path, str]]:
-    """``(path, why)`` for every ``*.json`` in ``directory`` that is not a valid result."""
-    out = []
+def scan_results(directory: Path) -> tuple[list[tuple[Path, dict]], list[tuple[Path, str]]]:
+    """One pass over the ``*.json`` files of ``directory`` (temp files aside), sorted by name:
+    ``(valid results as (path, data), the others as (path, why))``."""
+    valid, invalid = [], []
     for path in sorted(Path(directory).glob("*.json")):
         if TEMP_MARKER in path.name:
             continue
         data = read_json_object(path)
-        why = "not readable JSON" if data is None else result_problem(data)
-        if why is not None:
-            out.append((path, why))
-    return out
+        why = "not a readable JSON object" if data is None else result_problem(data)
+        if why is None:
+            valid.append((path, data))
+        else:
+            invalid.append((path, why))
+    return valid, invalid
 
 
 @contextmanager

@@ -110,13 +110,17 @@ def jax_loss(theta, inputs, targets, fixed_noise=None, mean="constant"):
 
 # ------------------------------------------------------------------------------------------
 # exact posterior
-def test_from_data_predictions_match_rasmussen_williams_algorithm_2_1():
+@pytest.mark.parametrize("constant", [0.0, -0.7])
+def test_from_data_predictions_match_rasmussen_williams_algorithm_2_1(constant):
+    """With the prior mean ``c`` (BoTorch's ConstantMean; 0 for the zero mean)."""
     rng = np.random.default_rng(0)
     x, y = random_data(rng, 30)
     xs = rng.uniform(DOMAIN[:, 0], DOMAIN[:, 1], size=(50, 2))
-    post = GPPosterior.from_data(DOMAIN, x, y, HYPER)
+    hyper = GPHyperparameters(HYPER.lengthscales, HYPER.noise_variance, constant)
+    post = GPPosterior.from_data(DOMAIN, x, y, hyper)
     mean, var = post.predict(xs)
-    ref_mean, ref_var = ref_predict(DOMAIN, x, y, xs, HYPER.lengthscales, HYPER.noise_variance)
+    ref_mean, ref_var = ref_predict(DOMAIN, x, y, xs, HYPER.lengthscales, HYPER.noise_variance,
+                                    constant=constant)
     np.testing.assert_allclose(mean, ref_mean, rtol=0, atol=1e-10)
     np.testing.assert_allclose(var, ref_var, rtol=0, atol=1e-10)
     np.testing.assert_allclose(post.predict(xs)[0], ref_mean, rtol=0, atol=1e-10)
@@ -375,17 +379,10 @@ def test_fit_gp_with_fixed_noise_uses_sensor_variance_over_y_variance():
 HYPER_C = GPHyperparameters((0.23, 0.31), 0.02, constant_mean=-0.7)
 
 
-def test_constant_mean_posterior_matches_the_closed_form():
+def test_far_from_every_reading_the_belief_reverts_to_the_prior_mean():
     rng = np.random.default_rng(40)
     x, y = random_data(rng, 30)
-    xs = rng.uniform(DOMAIN[:, 0], DOMAIN[:, 1], size=(50, 2))
     post = GPPosterior.from_data(DOMAIN, x, y, HYPER_C)
-    mean, var = post.predict(xs)
-    ref_mean, ref_var = ref_predict(DOMAIN, x, y, xs, HYPER_C.lengthscales, HYPER_C.noise_variance,
-                                    constant=-0.7)
-    np.testing.assert_allclose(mean, ref_mean, rtol=0, atol=1e-10)
-    np.testing.assert_allclose(var, ref_var, rtol=0, atol=1e-10)
-    # far from every reading the belief reverts to the prior mean, in field units
     far = post.predict(np.array([[1e4, 1e4]]))[0][0]
     assert far == pytest.approx(post.prior_mean, abs=1e-12)
     assert post.prior_mean == pytest.approx(-0.7 * y.std(ddof=1) + y.mean(), abs=1e-12)
