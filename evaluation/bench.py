@@ -166,9 +166,9 @@ def bench_kinematic_episode(repeats: int = 3) -> dict:
 
 
 def bench_sweep(seeds: int = 20, workers: int = 2) -> dict:
-    from planners import METHODS
+    from .components import method_names
 
-    configs = [EpisodeConfig(objective=m, seed=s) for m in METHODS for s in range(seeds)]
+    configs = [EpisodeConfig(objective=m, seed=s) for m in method_names() for s in range(seeds)]
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         summary = run_sweep(configs, tmp, workers=workers, show_progress=False)

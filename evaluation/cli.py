@@ -1,4 +1,5 @@
-"""The ``rover-ipp`` command line: run, sweep, sensitivity, plot, compare-planners, bench, demo.
+"""The ``rover-ipp`` command line: run, sweep, sensitivity, plot, compare-planners, bench,
+components, demo.
 
 Bad input ends with one line on stderr saying what is wrong and what is allowed, and exit
 status 2, before anything is written.
@@ -18,12 +19,13 @@ import json  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from planners import METHODS, PLANNERS  # noqa: E402
+from planners import OBJECTIVES, PLANNERS, ComponentError, parse_params  # noqa: E402
 from rover_env import FieldError, ModelError  # noqa: E402
 from rover_env.rendering import RenderError  # noqa: E402
 
-from .config import (BUDGET_DIAGONALS, HASH_CHARS, MAX_HORIZON, MAX_NUM_INITIAL, WORLDS,  # noqa: E402
-                     ConfigError, EpisodeConfig)
+from .components import FIELDS, WORLDS, method_names  # noqa: E402
+from .config import COMPONENT_PARAMS, HASH_CHARS, ConfigError, EpisodeConfig  # noqa: E402
+from .experiment import SHIPPED, experiment_configs, read_experiment  # noqa: E402
 from .sensitivity import VARIANTS  # noqa: E402
 from .sweep import EXECUTORS, SweepError  # noqa: E402
 from .video import VIDEO_CAMERAS, VideoOptions  # noqa: E402
@@ -93,66 +95,122 @@ def _video_options(args, path: Path, still: Path | None = None) -> VideoOptions:
     return VideoOptions(path, args.camera, args.timelapse, width, height, still).validate()
 
 
+PARAM_FLAGS = {"objective_params": "--objective-param", "planner_params": "--planner-param",
+               "world_params": "--world-param", "field_params": "--field-param"}
+
+
+def _setting_type(parameter):
+    return {int: int, float: float, str: str}[parameter.type]
+
+
 def _add_settings(p: argparse.ArgumentParser, sweep: bool = False) -> None:
+    """The episode settings as flags, from :meth:`EpisodeConfig.settings` (one declaration).
+
+    Every flag defaults to None ("not given"), so that an experiment file's values hold unless
+    a flag is given beside it; the help states the real default."""
     d = EpisodeConfig()
+    objectives = ", ".join(method_names())
     if sweep:
-        p.add_argument("--planners", default=d.planner, help=f"comma list of optimisers: {', '.join(PLANNERS)} "
-                       "(default %(default)s)")
-        p.add_argument("--world", default=d.world, help=f"{' or '.join(WORLDS)}, or a comma list of both "
-                       "(default %(default)s)")
+        p.add_argument("--objectives", default=None, help=f"'all' or a comma list of methods: {objectives} "
+                       "(default all)")
+        p.add_argument("--planners", default=None, help=f"comma list of planners: {', '.join(PLANNERS.names())} "
+                       f"(default {d.planner})")
+        p.add_argument("--world", dest="worlds", default=None, help=f"comma list of worlds: "
+                       f"{', '.join(WORLDS.names())} (default {d.world})")
     else:
-        p.add_argument("--planner", default=d.planner, help=f"optimiser: {', '.join(PLANNERS)} (default %(default)s)")
-        p.add_argument("--world", default=d.world, help=f"world: {', '.join(WORLDS)} (default %(default)s)")
-    p.add_argument("--terrain", default=d.terrain, help="mujoco ground: procedural, flat or a .npy file of "
-                   "128 x 128 heights in metres (default %(default)s)")
-    p.add_argument("--budget", type=float, default=d.budget, help="travel budget B, m; more than "
-                   f"{BUDGET_DIAGONALS} diagonals of the domain is warned about (default %(default)s)")
-    p.add_argument("--field", default=d.field, help="'default', a .json bump file or a .npy grid; each "
-                   "side of its domain at least delta, and inside [[0, 20], [0, 20]] m for the mujoco world")
+        p.add_argument("--objective", default=None, help=f"the method: {objectives} (default {d.objective})")
+        p.add_argument("--planner", default=None, help=f"planner: {', '.join(PLANNERS.names())} (default {d.planner})")
+        p.add_argument("--world", default=None, help=f"world: {', '.join(WORLDS.names())} (default {d.world})")
+    p.add_argument("--config", default=None, help="an experiment TOML file, or the name of a shipped one ("
+                   f"{', '.join(SHIPPED)}); flags given beside it override its values")
     p.add_argument("--start", type=_start, default=None, help="start X,Y in m (default: domain centre)")
-    p.add_argument("--max-segment-length", type=float, default=d.max_segment_length,
-                   help="L_max, cap on the first segment, m (default %(default)s)")
-    p.add_argument("--horizon", type=int, default=d.horizon, help=f"via-points n, 1 to {MAX_HORIZON} (default %(default)s)")
-    p.add_argument("--min-segment-length", type=float, default=d.min_segment_length,
-                   help="arc floor delta, m (default %(default)s)")
-    p.add_argument("--num-initial", type=int, default=d.num_initial,
-                   help=f"Sobol seed readings N0, 1 to {MAX_NUM_INITIAL} (default %(default)s)")
-    p.add_argument("--sensor-noise", type=float, default=d.sensor_noise_std, help="sigma_n (default %(default)s)")
-    p.add_argument("--refit-every", type=int, default=d.refit_every, help="refit the GP every k readings (default %(default)s)")
-    p.add_argument("--fixed-noise", action="store_true", help="fix the GP noise to sigma_n^2 instead of fitting it")
-    p.add_argument("--gp-mean", default=d.gp_mean, help="the GP's prior mean: constant (fitted, as BoTorch's "
-                   "SingleTaskGP) or zero (the readings' mean) (default %(default)s)")
-    p.add_argument("--gp-fit", default=d.gp_fit, help="the MAP search: screened (fixed starts and the best "
-                   "of 32 screened points) or fixed (the warm start, the priors' mode and one more) "
-                   "(default %(default)s)")
-    p.add_argument("--search-box", default=d.search_box, help="the optimisers' box per via-point: feasible "
-                   "(the smallest box holding every feasible plan) or domain (the whole domain, the "
-                   "paper's literal [0, 20]^2) (default %(default)s)")
-    p.add_argument("--y-best", default=d.y_best, help="y_best of EFE, aEFE and EI: reading (the best noisy "
-                   "reading) or mean (the GP mean's maximum at the readings) (default %(default)s)")
-    p.add_argument("--de-maxiter", type=int, default=d.de_maxiter, help="DE generations (default %(default)s)")
-    p.add_argument("--de-popsize", type=int, default=d.de_popsize, help="DE popsize multiplier (default %(default)s)")
+    for parameter, flag in EpisodeConfig.settings():
+        if flag is None:
+            continue
+        allowed = parameter.spec.choices and f"one of {', '.join(parameter.spec.choices)}" or parameter.allowed()
+        text = f"{parameter.spec.help}; {allowed} (default {parameter.default})"
+        if parameter.type is bool:
+            p.add_argument(flag, dest=parameter.name, action="store_const", const=True, default=None,
+                           help=parameter.spec.help)
+        else:
+            p.add_argument(flag, dest=parameter.name, type=_setting_type(parameter), default=None,
+                           help=text.replace("%", "%%"))
+    for key, flag in PARAM_FLAGS.items():
+        kind = COMPONENT_PARAMS[key][0]
+        p.add_argument(flag, dest=key, default=None, metavar="NAME=VALUE,...",
+                       help=f"parameters of the {kind}{'s' if sweep else ''} (rover-ipp components lists them)")
 
 
-def _config(args, objective: str, seed: int, planner: str | None = None,
-            world: str | None = None, terrain: str | None = None) -> EpisodeConfig:
-    config = EpisodeConfig(
-        objective=objective, planner=planner or args.planner, world=world or args.world, seed=seed,
-        terrain=terrain or args.terrain, budget=args.budget,
-        field=args.field, start=args.start, max_segment_length=args.max_segment_length,
-        horizon=args.horizon, min_segment_length=args.min_segment_length,
-        num_initial=args.num_initial, sensor_noise_std=args.sensor_noise,
-        refit_every=args.refit_every, fixed_noise=args.fixed_noise, gp_mean=args.gp_mean, gp_fit=args.gp_fit,
-        search_box=args.search_box, y_best=args.y_best, de_maxiter=args.de_maxiter, de_popsize=args.de_popsize,
-    ).validate_with_field()
-    for warning in config.warnings():
-        if warning not in _WARNED:
-            _WARNED.add(warning)
-            print(f"rover-ipp: warning: {warning}", file=sys.stderr)
-    return config
+def _experiment(args, sweep: bool) -> tuple[dict, str]:
+    """The experiment the command line describes: the ``--config`` file's, with every flag
+    given beside it on top; and where it came from (for messages)."""
+    experiment = read_experiment(args.config) if args.config else {}
+    where = f"experiment {args.config}" if args.config else "experiment"
+    if sweep:
+        lists = {"objectives": args.objectives, "planners": args.planners, "worlds": args.worlds}
+        for key, text in lists.items():
+            if text is not None:
+                experiment[key] = "all" if text == "all" else [v.strip() for v in text.split(",") if v.strip()] or [text]
+        experiment.setdefault("objectives", "all")
+        if args.seeds is not None:
+            experiment["seeds"] = args.seeds
+        experiment.setdefault("seeds", 20)
+    else:
+        for key, value, allowed, what in (("objectives", args.objective, method_names(), "objective"),
+                                          ("planners", args.planner, PLANNERS.names(), "planner"),
+                                          ("worlds", args.world, WORLDS.names(), "world")):
+            if value is not None:
+                if value not in allowed:
+                    raise ConfigError(f"unknown {what} {value!r}; allowed: {', '.join(allowed)}")
+                experiment[key] = [value]
+        if args.seed is not None:
+            if args.seed < 0:
+                raise ConfigError(f"seed must be an integer >= 0, got {args.seed}")
+            experiment["seeds"] = [args.seed]
+    for parameter, flag in EpisodeConfig.settings():
+        if flag is not None and getattr(args, parameter.name) is not None:
+            experiment[parameter.name] = getattr(args, parameter.name)
+    if args.start is not None:
+        experiment["start"] = list(args.start)
+    d = EpisodeConfig()
+    methods = experiment.get("objectives", [d.objective])
+    methods = method_names() if methods == "all" else methods
+    applies_to = {  # the components each --*-param flag sets, as the experiment names them
+        "objective_params": [m for m in methods if m in OBJECTIVES.names()],
+        "planner_params": [*experiment.get("planners", [d.planner]), *(m for m in methods if m not in OBJECTIVES.names())],
+        "world_params": experiment.get("worlds", [d.world]),
+        "field_params": [experiment.get("field", d.field)],
+    }
+    for key, (kind, registry) in COMPONENT_PARAMS.items():
+        text = getattr(args, key)
+        if text is None:
+            continue
+        tables = experiment.setdefault(key, {})
+        for name in dict.fromkeys(applies_to[key]):
+            try:
+                tables.setdefault(name, {}).update(parse_params(text, registry.get(name)))
+            except ComponentError as err:
+                raise ConfigError(f"{PARAM_FLAGS[key]}: {err}") from None
+    return experiment, where
+
+
+def _configs(args, sweep: bool) -> list[EpisodeConfig]:
+    """The validated runs the command line asks for (each warning printed once)."""
+    experiment, where = _experiment(args, sweep)
+    configs = experiment_configs(experiment, where)
+    for config in configs:
+        for warning in config.warnings():
+            if warning not in _WARNED:
+                _WARNED.add(warning)
+                print(f"rover-ipp: warning: {warning}", file=sys.stderr)
+    return configs
 
 
 _WARNED: set[str] = set()  # each warning once per process
+
+
+def _out(args, experiment_out: str | None, default: str) -> Path:
+    return args.out if args.out is not None else Path(experiment_out or default)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -160,9 +218,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     run = sub.add_parser("run", help="one episode, one results JSON")
-    run.add_argument("--objective", default="aefe", help=f"one of {', '.join(METHODS)} (default %(default)s)")
-    run.add_argument("--seed", type=int, default=0, help="episode seed >= 0 (default %(default)s)")
-    run.add_argument("--out", type=_out_dir, default=Path("results/run"), help="output directory (default %(default)s)")
+    run.add_argument("--seed", type=int, default=None, help="episode seed >= 0 (default 0)")
+    run.add_argument("--out", type=_out_dir, default=None, help="output directory (default: the experiment "
+                     "file's out, else results/run)")
     run.add_argument("--figure", action="store_true", help="also write the single-run figure")
     run.add_argument("--video", type=Path, default=None, help="film the episode to this .mp4 (mujoco world)")
     _add_settings(run)
@@ -170,14 +228,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     sweep = sub.add_parser("sweep", help="every objective x planner x world x seed, on local processes "
                            "or a Dask cluster, resumable")
-    sweep.add_argument("--objectives", default="all", help=f"'all' or a comma list of {', '.join(METHODS)}")
-    sweep.add_argument("--seeds", type=int, default=20, help="seeds 0..S-1 (default %(default)s)")
+    sweep.add_argument("--seeds", type=int, default=None, help="seeds 0..S-1 (default 20)")
     sweep.add_argument("--workers", type=int, default=2, help="worker processes, local pool or local "
                        "Dask cluster (default %(default)s)")
     sweep.add_argument("--executor", default="local", help=f"{' or '.join(EXECUTORS)} (default %(default)s)")
     sweep.add_argument("--scheduler", default=None, help="address of a running Dask scheduler, e.g. "
                        "tcp://10.0.0.5:8786 (with --executor dask; default: start a local cluster)")
-    sweep.add_argument("--out", type=_out_dir, default=Path("results/sweep"), help="output directory (default %(default)s)")
+    sweep.add_argument("--out", type=_out_dir, default=None, help="output directory (default: the experiment "
+                       "file's out, else results/sweep)")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_settings(sweep, sweep=True)
 
@@ -211,6 +269,10 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--starts", type=int, default=8, help="CasADi starts (default %(default)s)")
     compare.add_argument("--budget", type=float, default=EpisodeConfig().budget, help="travel budget B, m")
     compare.add_argument("--out", type=_out_dir, default=Path("results/compare"), help="output directory (default %(default)s)")
+
+    components = sub.add_parser("components", help="every registered objective, planner, world and field "
+                                "(plug-ins included) with its parameters and their defaults")
+    components.add_argument("--kind", default=None, help="only this kind: objective, planner, world or field")
 
     demo = sub.add_parser("demo", help="one aEFE episode in MuJoCo: video, figures and results JSON")
     demo.add_argument("--out", type=_out_dir, default=Path("results/demo"), help="output directory (default %(default)s)")
@@ -254,12 +316,18 @@ def _summary_line(result: dict) -> str:
 def _cmd_run(args) -> int:
     from .plots import run_figure
 
-    config = _config(args, args.objective, args.seed)
+    configs = _configs(args, sweep=False)
+    if len(configs) != 1:
+        raise ConfigError(f"{'experiment ' + args.config if args.config else 'run'} describes {len(configs)} runs; "
+                          "run takes one (use sweep for more, or give --seed, --objective, ...)")
+    config = configs[0]
+    args.out = _out(args, read_experiment(args.config).get("out") if args.config else None, "results/run")
     video = _video_options(args, args.video or Path("unused.mp4"))  # checked even without --video
     if args.video is None:
         video = None
-    if video is not None and config.world != "mujoco":
-        raise ConfigError(f"--video needs --world mujoco (the {config.world} world has nothing to film)")
+    if video is not None and not getattr(WORLDS.get(config.world).factory, "filmable", False):
+        raise ConfigError(f"--video needs --world mujoco, a world that can be filmed (the {config.world} world "
+                          "has nothing to film)")
     out = ensure_writable_dir(args.out)
     with directory_lock(out):
         name = config.result_name()
@@ -285,10 +353,7 @@ def _comma_list(text: str, allowed, what: str) -> list[str]:
 def _cmd_sweep(args) -> int:
     from .sweep import run_sweep
 
-    objectives = _comma_list(args.objectives, METHODS, "objective")
-    planners = _comma_list(args.planners, PLANNERS, "planner")
-    worlds = _comma_list(args.world, WORLDS, "world")
-    if args.seeds < 1:
+    if args.seeds is not None and args.seeds < 1:
         raise ConfigError(f"--seeds must be >= 1, got {args.seeds}")
     if args.workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {args.workers}")
@@ -296,16 +361,8 @@ def _cmd_sweep(args) -> int:
         raise ConfigError(f"unknown executor {args.executor!r}; allowed: {', '.join(EXECUTORS)}")
     if args.scheduler is not None and args.executor != "dask":
         raise ConfigError("--scheduler needs --executor dask")
-    # Coverage ignores the planner: one run per world and seed, under the first planner's name.
-    # --terrain is the mujoco world's; beside it, the kinematic runs keep their (no) ground.
-    def terrain(world: str) -> str:
-        return args.terrain if world == "mujoco" or "mujoco" not in worlds else "procedural"
-
-    configs = list({c.run_name: c for c in (
-        _config(args, objective, seed, planners[0] if objective == "coverage" else planner, world,
-                terrain(world))
-        for objective in objectives for planner in planners for world in worlds
-        for seed in range(args.seeds))}.values())
+    configs = _configs(args, sweep=True)
+    args.out = _out(args, read_experiment(args.config).get("out") if args.config else None, "results/sweep")
     summary = run_sweep(configs, args.out, workers=args.workers, show_progress=not args.no_progress,
                         executor=args.executor, scheduler=args.scheduler)
     died = summary.rerun_after_worker_died
@@ -317,6 +374,23 @@ def _cmd_sweep(args) -> int:
     for name, why in summary.failed.items():
         print(f"failed: {name}: {why}", file=sys.stderr)
     return 1 if summary.failed else 0
+
+
+def _cmd_components(args) -> int:
+    registries = {"objective": OBJECTIVES, "planner": PLANNERS, "world": WORLDS, "field": FIELDS}
+    kinds = [args.kind] if args.kind else list(registries)
+    for kind in kinds:
+        if kind not in registries:
+            raise ConfigError(f"unknown kind {kind!r}; allowed: {', '.join(registries)}")
+    for kind in kinds:
+        print(f"{kind}s:")
+        for name in registries[kind].names():
+            component = registries[kind].get(name)
+            doc = (component.factory.__doc__ or "").strip().splitlines()
+            print(f"  {name} ({component.label}){': ' + doc[0] if doc else ''}")
+            for p in component.parameters:
+                print(f"      {p.name} = {p.default!r}: {p.spec.help + '; ' if p.spec.help else ''}{p.allowed()}")
+    return 0
 
 
 def _cmd_sensitivity(args) -> int:
@@ -382,7 +456,7 @@ def _cmd_plot(args) -> int:
     figure = comparison_figure(results, args.directory / "comparison.png")
     table = final_table(results) + "\n" + along_table(results)
     write_text_atomic(args.directory / "comparison.md", table)
-    chosen = args.run or next((n for n, r in zip(names, results) if r["config"]["objective"] == "aefe"), names[0])
+    chosen = args.run or next((n for n, r in zip(names, results) if r["config"].get("objective") == "aefe"), names[0])
     single = run_figure(results[names.index(chosen)], args.directory / f"{chosen}.png")
     print(table, end="")
     print(f"figures -> {figure}, {single}; table -> {args.directory / 'comparison.md'}")
@@ -408,13 +482,18 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_compare(args) -> int:
+    from planners.casadi_planner import symbolic_objective_problem
+
     from .compare import replay_cycles, replay_problem, summarise, summary_table
 
     names = [o.strip() for o in args.objectives.split(",")]
-    allowed = [m for m in METHODS if m != "coverage"]
+    allowed = OBJECTIVES.names()
     for name in names:
         if name not in allowed:
             raise ConfigError(f"unknown objective {name!r} for compare-planners; allowed: {', '.join(allowed)}")
+        problem = symbolic_objective_problem(OBJECTIVES.get(name).factory)
+        if problem is not None:
+            raise ConfigError(f"compare-planners: {problem}")
     if args.seeds < 1 or args.starts < 1:
         raise ConfigError("--seeds and --starts must be >= 1")
     configs = [EpisodeConfig(objective=n, seed=s, budget=args.budget).validate() for n in names for s in range(args.seeds)]
@@ -458,7 +537,7 @@ def _cmd_demo(args) -> int:
     return 0
 
 
-COMMANDS = {"run": _cmd_run, "sweep": _cmd_sweep, "sensitivity": _cmd_sensitivity, "plot": _cmd_plot, "bench": _cmd_bench,
+COMMANDS = {"run": _cmd_run, "sweep": _cmd_sweep, "components": _cmd_components, "sensitivity": _cmd_sensitivity, "plot": _cmd_plot, "bench": _cmd_bench,
             "compare-planners": _cmd_compare, "demo": _cmd_demo}
 
 
@@ -467,8 +546,8 @@ def main(argv=None) -> int:
     try:
         args = build_parser().parse_args(_joined_values(sys.argv[1:] if argv is None else list(argv)))
         return COMMANDS[args.command](args)
-    except (UsageError, ConfigError, FieldError, OutputError, LockedError, SweepError, RenderError,
-            ModelError) as err:
+    except (UsageError, ConfigError, ComponentError, FieldError, OutputError, LockedError, SweepError,
+            RenderError, ModelError) as err:
         print(f"rover-ipp: error: {err}" if not str(err).startswith("rover-ipp") else str(err), file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planners import CasadiPlanner
+from planners import make_planner
 
 from .config import EpisodeConfig
 from .episode import run_episode
@@ -20,9 +20,10 @@ CHALLENGERS = ("casadi", "de+casadi")
 
 def replay_cycles(config: EpisodeConfig, starts: int = 8) -> list[dict]:
     """One record per planning cycle of the DE episode ``config``."""
-    if config.planner != "de" or config.objective == "coverage":
+    config = config.resolved()
+    if config.planner != "de" or config.objective is None:
         raise ValueError("replay needs a DE episode with a scored objective")
-    planners = {"casadi": CasadiPlanner(starts=starts), "de+casadi": CasadiPlanner(starts=starts, seed_with_de=True)}
+    planners = {name: make_planner(name, {"starts": starts}) for name in CHALLENGERS}
     records = []
 
     def on_cycle(scorer, plan):

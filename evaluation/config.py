@@ -2,107 +2,174 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
+import typing
 from dataclasses import asdict, dataclass, fields
 from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 
-from planners import METHODS, PLANNERS
+from planners import OBJECTIVES, PLANNERS, needs_objective, needs_symbolic
+from planners.casadi_planner import symbolic_objective_problem
 from planners.gp import GP_FITS, GP_MEANS
 from planners.paths import SEARCH_BOXES
-from rover_env import FieldError, load_field
-from rover_env.terrain import TERRAIN_KINDS, TerrainError, check_terrain_spec, domain_fit_problem
+from planners.registry import ComponentError, Param, Parameter
+from rover_env import FieldError
+from rover_env.terrain import TERRAIN_KINDS, TerrainError, check_terrain_spec
 
-WORLDS = ("kinematic", "mujoco")
+from .components import FIELDS, WORLDS, build_field, is_field_file, method_names
+
 HASH_CHARS = 10  # of the run hash in result file names: 40 bits
 MAX_HORIZON = 8  # via-points: DE's 390 evaluations spread over 2n dimensions
 MAX_NUM_INITIAL = 500  # seed readings: the GP's cost grows as N^3
 BUDGET_DIAGONALS = 50  # a budget of more domain diagonals than this is warned about
 Y_BESTS = ("reading", "mean")  # y_best: the best noisy reading, or the GP mean's best at the readings
+COMPONENT_PARAMS = {"objective_params": ("objective", OBJECTIVES), "planner_params": ("planner", PLANNERS),
+                    "world_params": ("world", WORLDS), "field_params": ("field", FIELDS)}
 
 
 class ConfigError(ValueError):
     """A setting outside what is allowed; the message is one line saying both."""
 
 
+def setting(default, help: str, flag: str | None = "", **allowed):
+    """A declared episode setting: its default, its ``--help`` text, its CLI flag (``""``: the
+    name with dashes; None: not on the command line) and the values it allows (``gt``, ``ge``,
+    ``le``, ``choices``: see :class:`planners.registry.Param`)."""
+    return dataclasses.field(default=default, metadata={"param": Param(help, **allowed), "flag": flag})
+
+
 @dataclass(frozen=True)
 class EpisodeConfig:
     """Everything that determines an episode (with the seed, its results are bit-for-bit fixed).
 
-    Distances in metres, the sensor noise in field units.
+    Distances in metres, the sensor noise in field units. The settings declared with
+    :func:`setting` are the command line's flags and the experiment files' keys, and are
+    checked by :meth:`validate` from that declaration. The components (objective, planner,
+    world, field) are registered names; their parameters are ``*_params`` (the defaults filled
+    in by :meth:`resolved`). ``objective`` is None for a planner that scores no objective.
     """
 
-    objective: str = "aefe"
+    objective: str | None = "aefe"
     planner: str = "de"
     world: str = "kinematic"
-    seed: int = 0
-    terrain: str = "procedural"  # the mujoco world's ground: procedural, flat or a .npy file
-    budget: float = 200.0
-    field: str = "default"
+    seed: int = setting(0, "episode seed", flag=None, ge=0)
+    terrain: str = setting("procedural", "the ground of a world that has one (mujoco): procedural, flat or a "
+                           ".npy file of 128 x 128 heights in metres")
+    budget: float = setting(200.0, f"travel budget B, m; more than {BUDGET_DIAGONALS} diagonals of the "
+                            "domain is warned about", gt=0)
+    field: str = setting("default", "a registered field ('default', or a plug-in's), a .json bump file or a "
+                         ".npy grid; each side of its domain at least delta, and inside [[0, 20], [0, 20]] m "
+                         "for the mujoco world")
     start: tuple[float, float] | None = None  # None: the domain's centre
-    max_segment_length: float = 5.0
-    horizon: int = 3
-    min_segment_length: float = 0.3
-    num_initial: int = 3
-    sensor_noise_std: float = 0.3
-    refit_every: int = 5
-    fixed_noise: bool = False
-    gp_mean: str = "constant"  # the GP's prior mean: SingleTaskGP's fitted constant, or zero
-    gp_fit: str = "screened"  # the MAP search: fixed and screened starts, or the fixed ones only
-    search_box: str = "feasible"  # the optimisers' box per via-point: see PlanningProblem
-    y_best: str = "reading"  # the objectives' y_best: the best reading, or max GP mean at readings
-    de_maxiter: int = 12
-    de_popsize: int = 5
-    metric_resolution: int = 100
+    max_segment_length: float = setting(5.0, "L_max, cap on the first segment, m", gt=0)
+    horizon: int = setting(3, "via-points n", ge=1, le=MAX_HORIZON)
+    min_segment_length: float = setting(0.3, "arc floor delta, m", gt=0)
+    num_initial: int = setting(3, "Sobol seed readings N0", ge=1, le=MAX_NUM_INITIAL)
+    sensor_noise_std: float = setting(0.3, "sigma_n, field units", flag="--sensor-noise", gt=0)
+    refit_every: int = setting(5, "refit the GP every k readings", ge=1)
+    fixed_noise: bool = setting(False, "fix the GP noise to sigma_n^2 instead of fitting it")
+    gp_mean: str = setting("constant", "the GP's prior mean: constant (fitted, as BoTorch's SingleTaskGP) or "
+                           "zero (the readings' mean)", choices=GP_MEANS)
+    gp_fit: str = setting("screened", "the MAP search: screened (fixed starts and the best of 64 screened "
+                          "points) or fixed (the warm start, the priors' mode and one more)", choices=GP_FITS)
+    search_box: str = setting("feasible", "the optimisers' box per via-point: feasible (the smallest box "
+                              "holding every feasible plan) or domain (the whole domain, the paper's literal "
+                              "[0, 20]^2)", choices=SEARCH_BOXES)
+    y_best: str = setting("reading", "y_best of EFE, aEFE and EI: reading (the best noisy reading) or mean "
+                          "(the GP mean's maximum at the readings)", choices=Y_BESTS)
+    metric_resolution: int = setting(100, "grid points a side of the map metrics", flag=None, ge=2)
+    objective_params: dict = dataclasses.field(default_factory=dict)
+    planner_params: dict = dataclasses.field(default_factory=dict)
+    world_params: dict = dataclasses.field(default_factory=dict)
+    field_params: dict = dataclasses.field(default_factory=dict)
+
+    def __hash__(self) -> int:  # the params are dicts: hash the canonical JSON
+        return hash(json.dumps(self.to_dict(), sort_keys=True))
+
+    @classmethod
+    def settings(cls) -> list[tuple[Parameter, str | None]]:
+        """The declared settings, each as a :class:`~planners.registry.Parameter` with its CLI
+        flag (None: not on the command line)."""
+        hints = typing.get_type_hints(cls)
+        out = []
+        for f in fields(cls):
+            if "param" in f.metadata:
+                flag = f.metadata["flag"]
+                out.append((Parameter(f.name, hints[f.name], f.default, f.metadata["param"]),
+                            "--" + f.name.replace("_", "-") if flag == "" else flag))
+        return out
+
+    def resolved(self) -> "EpisodeConfig":
+        """This config with its components checked and their parameters complete (defaults
+        filled in); a method name given as ``objective`` (``coverage``) becomes its planner.
+        ConfigError on an unknown component or parameter."""
+        try:
+            objective, planner = self.objective, self.planner
+            if objective is not None and objective not in OBJECTIVES and objective in PLANNERS \
+                    and not needs_objective(PLANNERS.get(objective).factory):
+                objective, planner = None, objective  # the method alias: --objective coverage
+            planner_component = PLANNERS.get(planner)
+            if not needs_objective(planner_component.factory):
+                if self.objective_params and objective is not None and objective != planner:
+                    raise ConfigError(f"planner {planner} scores no objective, so objective parameters "
+                                      f"{sorted(self.objective_params)} have no meaning here")
+                objective = None
+            elif objective is None:
+                raise ConfigError(f"planner {planner} needs an objective; allowed: {', '.join(OBJECTIVES.names())}")
+            elif objective not in OBJECTIVES:
+                raise ConfigError(f"unknown objective {objective!r}; allowed: {', '.join(method_names())}")
+            values = {"objective": objective, "planner": planner,
+                      "objective_params": {} if objective is None else OBJECTIVES.get(objective).resolve(self.objective_params),
+                      "planner_params": planner_component.resolve(self.planner_params),
+                      "world_params": WORLDS.get(self.world).resolve(self.world_params)}
+            if is_field_file(self.field):
+                if self.field_params:
+                    raise ConfigError(f"field {self.field}: a field file takes no parameters, got {sorted(self.field_params)}")
+                values["field_params"] = {}
+            elif isinstance(self.field, str):
+                values["field_params"] = FIELDS.get(self.field).resolve(self.field_params)
+        except ComponentError as err:
+            raise ConfigError(str(err)) from None
+        return dataclasses.replace(self, **values)
 
     def validate(self) -> "EpisodeConfig":
-        """Return self, or raise :class:`ConfigError` on the first bad setting."""
-        if self.objective not in METHODS:
-            raise ConfigError(f"unknown objective {self.objective!r}; allowed: {', '.join(METHODS)}")
-        if self.planner not in PLANNERS:
-            raise ConfigError(f"unknown planner {self.planner!r}; allowed: {', '.join(PLANNERS)}")
-        if self.world not in WORLDS:
-            raise ConfigError(f"unknown world {self.world!r}; allowed: {', '.join(WORLDS)}")
-        if not isinstance(self.terrain, str) or not self.terrain:
-            raise ConfigError(f"terrain must be {' or '.join(TERRAIN_KINDS)} or a .npy file, got {self.terrain!r}")
-        if self.world == "kinematic" and self.terrain != "procedural":
-            raise ConfigError("terrain is a setting of the mujoco world; the kinematic world has "
-                              "no ground to set (use --world mujoco or leave --terrain out)")
-        for name, allowed in (("gp_mean", GP_MEANS), ("gp_fit", GP_FITS), ("search_box", SEARCH_BOXES), ("y_best", Y_BESTS)):
-            if getattr(self, name) not in allowed:
-                raise ConfigError(f"unknown {name} {getattr(self, name)!r}; allowed: {', '.join(allowed)}")
-        if not isinstance(self.seed, int) or self.seed < 0:
-            raise ConfigError(f"seed must be an integer >= 0, got {self.seed}")
-        _positive("budget", self.budget, "m")
-        _positive("max_segment_length (L_max)", self.max_segment_length, "m")
-        _positive("min_segment_length (delta)", self.min_segment_length, "m")
-        _positive("sensor_noise_std", self.sensor_noise_std, "")
-        if self.budget < self.min_segment_length:
-            raise ConfigError(f"budget {self.budget} m is shorter than the arc floor delta = "
-                              f"{self.min_segment_length} m: no step fits in it")
-        for name, low in (("horizon", 1), ("num_initial", 1), ("refit_every", 1),
-                          ("de_maxiter", 1), ("de_popsize", 1), ("metric_resolution", 2)):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < low:
-                raise ConfigError(f"{name} must be an integer >= {low}, got {value}")
-        for name, high in (("horizon", MAX_HORIZON), ("num_initial", MAX_NUM_INITIAL)):
-            if getattr(self, name) > high:
-                raise ConfigError(f"{name} must be at most {high}, got {getattr(self, name)}")
-        if self.start is not None and (
-            len(self.start) != 2 or not all(math.isfinite(v) for v in self.start)
+        """The :meth:`resolved` config, or ConfigError on the first bad setting."""
+        for parameter, _ in self.settings():
+            try:
+                parameter.check(getattr(self, parameter.name))
+            except ComponentError as err:
+                raise ConfigError(str(err)) from None
+        config = self.resolved()
+        world = WORLDS.get(config.world).factory
+        if config.terrain not in TERRAIN_KINDS and not config.terrain.endswith(".npy"):
+            raise ConfigError(f"terrain must be {' or '.join(TERRAIN_KINDS)} or a .npy file, got {config.terrain!r}")
+        if not getattr(world, "has_terrain", False) and config.terrain != "procedural":
+            grounded = [w for w in WORLDS.names() if getattr(WORLDS.get(w).factory, "has_terrain", False)]
+            raise ConfigError(f"terrain is a setting of the {' and '.join(grounded)} world; the {config.world} world "
+                              f"has no ground to set (use --world {grounded[0]} or leave --terrain out)")
+        if needs_symbolic(PLANNERS.get(config.planner).factory):
+            problem = symbolic_objective_problem(OBJECTIVES.get(config.objective).factory)
+            if problem is not None:
+                raise ConfigError(f"planner {config.planner}: {problem}")
+        if config.budget < config.min_segment_length:
+            raise ConfigError(f"budget {config.budget} m is shorter than the arc floor delta = "
+                              f"{config.min_segment_length} m: no step fits in it")
+        if config.start is not None and (
+            len(config.start) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in config.start)
         ):
-            raise ConfigError(f"start must be two finite numbers X,Y in metres, got {self.start}")
-        return self
+            raise ConfigError(f"start must be two finite numbers X,Y in metres, got {config.start}")
+        return config
 
     def validate_with_field(self) -> "EpisodeConfig":
-        """:meth:`validate`, then load the field (FieldError if bad) and the terrain
+        """:meth:`validate`, then build the field (FieldError if bad) and the terrain
         (ConfigError if bad), and check the start is inside the field's domain."""
-        self.validate()
-        field = load_field(self.field)
+        self = self.validate()
+        field = build_field(self.field, self.field_params)
         try:
             check_terrain_spec(self.terrain)
         except TerrainError as err:
@@ -115,16 +182,16 @@ class EpisodeConfig:
         if sides.min() < self.min_segment_length:
             raise ConfigError(f"the field's domain {field.domain.tolist()} m has a side shorter than the arc "
                               f"floor delta = {self.min_segment_length} m: no useful step fits in it")
-        if self.world == "mujoco":
-            problem = domain_fit_problem(field.domain)
-            if problem is not None:
-                raise ConfigError(problem)
+        domain_problem = getattr(WORLDS.get(self.world).factory, "domain_problem", None)
+        problem = None if domain_problem is None else domain_problem(field.domain)
+        if problem is not None:
+            raise ConfigError(problem)
         return self
 
     def warnings(self) -> list[str]:
         """One-line warnings about settings that are allowed but probably not meant (a budget
         of more than :data:`BUDGET_DIAGONALS` diagonals of the field's domain)."""
-        domain = load_field(self.field).domain
+        domain = build_field(self.field, self.field_params).domain
         diagonal = float(np.hypot(*np.diff(domain, axis=1).ravel()))
         if self.budget > BUDGET_DIAGONALS * diagonal:
             return [f"budget {self.budget:g} m is more than {BUDGET_DIAGONALS} diagonals of the field's domain "
@@ -135,8 +202,8 @@ class EpisodeConfig:
     def identity(self) -> dict:
         """Everything that determines this run's results: every setting, the field and terrain
         files by the sha256 of their contents (not their paths), and the package version."""
-        data = self.to_dict()
-        if data["field"] != "default":
+        data = self.resolved().to_dict()
+        if is_field_file(data["field"]):
             data["field"] = {"sha256": file_sha256(data["field"], "field", FieldError)}
         if data["terrain"] not in TERRAIN_KINDS:
             data["terrain"] = {"sha256": file_sha256(data["terrain"], "terrain", ConfigError)}
@@ -157,6 +224,8 @@ class EpisodeConfig:
 
     def to_dict(self) -> dict:
         data = asdict(self)
+        for name in COMPONENT_PARAMS:
+            data[name] = dict(getattr(self, name))
         data["start"] = None if self.start is None else list(self.start)
         return data
 
@@ -166,16 +235,26 @@ class EpisodeConfig:
         values = {k: v for k, v in data.items() if k in known}
         if values.get("start") is not None:
             values["start"] = tuple(values["start"])
+        for name in COMPONENT_PARAMS:
+            if name in values and not isinstance(values[name], dict):
+                raise ConfigError(f"{name} must be a table of NAME = VALUE, got {values[name]!r}")
         return cls(**values)
 
     @property
+    def method(self) -> str:
+        """The objective's name, or the planner's for a planner that scores no objective."""
+        return self.resolved().objective or self.resolved().planner
+
+    @property
     def run_name(self) -> str:
-        """``<objective>_<planner>_<world>_seed<S>``; a terrain other than the procedural one
-        is named after the world (``mujoco-flat``, ``mujoco-<file stem>``)."""
-        world = self.world
+        """``<objective>_<planner>_<world>_seed<S>`` (``<planner>_<world>_seed<S>`` for a planner
+        that scores no objective); a terrain other than the procedural one is named after the
+        world (``mujoco-flat``, ``mujoco-<file stem>``)."""
+        world, config = self.world, self.resolved()
         if self.terrain != "procedural":
             world += "-" + Path(self.terrain).stem.replace("_", "-")
-        return f"{self.objective}_{self.planner}_{world}_seed{self.seed:03d}"
+        head = f"{config.objective}_{config.planner}" if config.objective else config.planner
+        return f"{head}_{world}_seed{self.seed:03d}"
 
 
 def file_sha256(path, what: str = "file", error=None) -> str:
@@ -198,8 +277,3 @@ def package_version() -> str:
         return metadata.version("rover-ipp")
     except metadata.PackageNotFoundError:
         return "unknown"
-
-
-def _positive(name: str, value, unit: str) -> None:
-    if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-        raise ConfigError(f"{name} must be a finite number > 0{(' ' + unit) if unit else ''}, got {value}")

@@ -1,25 +1,35 @@
 """The receding-horizon episode: plan, execute the first segment, measure, update, replan.
 
-One loop for every world with the ``explore`` interface (:mod:`rover_env.explore_interface`):
-the kinematic world and the MuJoCo ``explore`` task. Budget and readings come from the world's
-observations (in MuJoCo: the distance the chassis really moved, and the reading at the pose
-where it stopped). Each step's driven path (the world's ``last_step_path``) is recorded beside
-the planned segment with its tracking error.
+One loop for every :class:`rover_env.World` (the kinematic world, the MuJoCo ``explore`` task,
+a plug-in's). Budget and readings come from the world's observations (in MuJoCo: the distance
+the chassis really moved, and the reading at the pose where it stopped). Each step's driven
+path (the world's ``last_step_path``) is recorded beside the planned segment with its tracking
+error.
+
+The loop (:class:`Episode`) is built from small stages:
+
+* :class:`Belief`: the GP and its update rule (condition on each reading, refit every
+  ``refit_every`` readings);
+* :class:`StopRules`: when an episode ends before its budget (flipped, held, idle, too long);
+* observers (:class:`EpisodeObserver`): the metrics recorder, the progress callback, the
+  per-cycle callback and the video, each told of beliefs, plans and steps;
+* :class:`EpisodeResult`: what the results JSON holds, typed.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
 from planners import (ObjectiveState, PlanningProblem, SplineBasis, TrajectoryScorer, fit_gp,
                       make_objective, make_planner)
-from planners.de import DEPlanner
 from planners.paths import polyline_length
-from rover_env import KinematicExploreEnv, load_field
 from rover_env.explore_interface import STEP_STATUS
 
+from .components import WORLDS, build_field
 from .config import ConfigError, EpisodeConfig
 from .metrics import MapMetrics, tracking_error
 
@@ -31,20 +41,11 @@ STATUS_NAMES = {code: name for name, code in STEP_STATUS.items()}
 
 
 def make_world(config: EpisodeConfig, field, seed: int):
-    """The config's world with the ``explore`` interface, seeded by ``seed``."""
-    settings = dict(budget=config.budget, start=config.start, num_initial=config.num_initial,
-                    sensor_noise_std=config.sensor_noise_std, min_step_length=config.min_segment_length)
-    if config.world == "kinematic":
-        return KinematicExploreEnv(field, seed=seed, **settings)
-    import rover_env
-
-    return rover_env.load("explore", task_kwargs={"field": field, "terrain": config.terrain,
-                                                  "random": seed, **settings})
-
-
-def step_path_of(env) -> np.ndarray:
-    """``(K, 2)`` the path the rover moved along in the world's last step, metres."""
-    return (env.task if hasattr(env, "task") else env).last_step_path
+    """The config's :class:`rover_env.World`, seeded by ``seed``."""
+    return WORLDS.get(config.world).build(
+        config.world_params, field=field, seed=seed, budget=config.budget, start=config.start,
+        num_initial=config.num_initial, sensor_noise_std=config.sensor_noise_std,
+        min_step_length=config.min_segment_length, terrain=config.terrain)
 
 
 def planned_path(scorer: TrajectoryScorer, plan, samples_per_segment: int = 16) -> np.ndarray:
@@ -73,192 +74,320 @@ def episode_seeds(seed: int) -> tuple[int, np.random.Generator]:
     return int(world_seq.generate_state(1)[0]), np.random.default_rng(planner_seq)
 
 
+class Belief:
+    """The GP belief over the field and its update rule: the readings so far (``samples``, as
+    the results record them), the posterior, and a refit every ``refit_every`` readings
+    (between refits the posterior is conditioned in closed form)."""
+
+    def __init__(self, config: EpisodeConfig, domain: np.ndarray, points: list, values: list):
+        self.config, self.domain = config, domain
+        self.fixed_noise = config.sensor_noise_std**2 if config.fixed_noise else None
+        self.samples = [{"x": p[0], "y": p[1], "value": v, "path_length": 0.0, "initial": True}
+                        for p, v in zip(points, values)]
+        self.initial_fit = self.last_fit = self._fit(np.array(points), np.array(values), warm_start=None)
+        self.posterior = self.initial_fit.posterior
+        self.since_fit, self.refits = 0, 1
+
+    def _fit(self, points, values, warm_start):
+        return fit_gp(self.domain, points, values, fixed_noise_variance=self.fixed_noise,
+                      warm_start=warm_start, mean=self.config.gp_mean, starts=self.config.gp_fit)
+
+    @property
+    def best_value(self) -> float:
+        """``y_best`` for the objectives, as the ``y_best`` setting says."""
+        if self.config.y_best == "reading":
+            return self.posterior.best_observed_value
+        return self.posterior.best_mean_at_observations
+
+    def add(self, where: np.ndarray, value: float, traveled: float) -> dict | None:
+        """Take the reading ``value`` at ``where (2,)`` m; returns the refit's record if this
+        reading triggered one, else None."""
+        self.samples.append({"x": float(where[0]), "y": float(where[1]), "value": value,
+                             "path_length": traveled, "initial": False})
+        self.since_fit += 1
+        if self.since_fit < self.config.refit_every:
+            self.posterior = self.posterior.condition(where[None], np.array([value]))
+            return None
+        points = np.array([[s["x"], s["y"]] for s in self.samples])
+        values = np.array([s["value"] for s in self.samples])
+        self.last_fit = self._fit(points, values, warm_start=self.posterior.hyperparameters)
+        self.posterior, self.since_fit, self.refits = self.last_fit.posterior, 0, self.refits + 1
+        return fit_record(self.last_fit)
+
+    def summary(self) -> dict:
+        """The final GP, as the results' ``final_gp``."""
+        hyper, stdz = self.posterior.hyperparameters, self.posterior.standardisation
+        return {"lengthscales": list(hyper.lengthscales), "noise_variance": hyper.noise_variance,
+                "y_mean": stdz.mean, "y_std": stdz.std, "domain": self.domain.tolist(), "refits": self.refits,
+                "constant_mean": hyper.constant_mean, "prior_mean": self.posterior.prior_mean,
+                "initial_fit": fit_record(self.initial_fit), "last_fit": fit_record(self.last_fit)}
+
+
+class StopRules:
+    """When an episode ends before the world says so: after :data:`MAX_STEPS` plans, a flip,
+    :data:`MAX_HELD_STEPS` steps in a row stuck or timed out, or :data:`MAX_IDLE_STEPS` steps in
+    a row that moved less than a millimetre. Each rule's status says why and what was left."""
+
+    def __init__(self, budget: float):
+        self.budget, self.idle, self.held = budget, 0, 0
+
+    def before_plan(self, num_plans: int) -> str | None:
+        return f"stopped: more than {MAX_STEPS} steps" if num_plans >= MAX_STEPS else None
+
+    def after_step(self, plans: list[dict], traveled: float) -> str | None:
+        last = plans[-1]
+        self.idle = self.idle + 1 if last["step_distance"] < 1e-3 else 0
+        self.held = self.held + 1 if last["step_status"] in ("stuck", "timeout") else 0
+        left = self.budget - traveled
+        if last["step_status"] == "flipped":
+            return f"flipped: the rover rolled over after {traveled:.1f} m; the episode ended there"
+        if self.held >= MAX_HELD_STEPS:
+            return f"stopped: {MAX_HELD_STEPS} steps in a row ended stuck or timed out, {left:.2f} m of budget left"
+        if self.idle >= MAX_IDLE_STEPS:
+            why = ("each plan's segment ended within the controller's goal tolerance"
+                   if all(p["step_status"] == "reached" for p in plans[-self.idle:]) else "it was held back")
+            return (f"stopped: the rover moved less than 1 mm in {MAX_IDLE_STEPS} steps in a row "
+                    f"({why}), {left:.2f} m of budget left")
+        return None
+
+
+class EpisodeObserver:
+    """Told of the episode as it runs; every method does nothing unless overridden.
+
+    ``on_belief(belief, traveled, driven, reading)``: after the first fit (``driven`` and
+    ``reading`` None) and after each reading (``reading = (where (2,), value)``).
+    ``on_plan(scorer, plan)``: after each planning cycle, before the plan is driven.
+    ``on_step(traveled, budget)``: after each step. ``close()``: at the end, also on errors.
+    """
+
+    def on_belief(self, belief: Belief, traveled: float, driven=None, reading=None) -> None: ...
+
+    def on_plan(self, scorer: TrajectoryScorer, plan) -> None: ...
+
+    def on_step(self, traveled: float, budget: float) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class MetricsRecorder(EpisodeObserver):
+    """The map errors (RMSE, simple regret) after every belief, against the path length."""
+
+    def __init__(self, metrics: MapMetrics):
+        self.metrics = metrics
+        self.history = {"path_length": [], "rmse": [], "simple_regret": [], "num_observations": []}
+        self.mean = None  # the last belief's mean on the metric grid
+
+    def on_belief(self, belief, traveled, driven=None, reading=None):
+        self.mean = self.metrics.posterior_mean(belief.posterior)
+        rmse, regret = self.metrics.scores(self.mean)
+        for key, value in (("path_length", traveled), ("rmse", rmse), ("simple_regret", regret),
+                           ("num_observations", belief.posterior.num_observations)):
+            self.history[key].append(value)
+
+
+class Callbacks(EpisodeObserver):
+    """The ``progress`` and ``on_cycle`` callbacks of :func:`run_episode`."""
+
+    def __init__(self, progress=None, on_cycle=None):
+        self.progress, self.on_cycle = progress, on_cycle
+
+    def on_plan(self, scorer, plan):
+        if self.on_cycle is not None:
+            self.on_cycle(scorer, plan)
+
+    def on_step(self, traveled, budget):
+        if self.progress is not None:
+            self.progress(traveled, budget)
+
+
+class VideoRecorder(EpisodeObserver):
+    """Films the episode (:class:`evaluation.video.EpisodeVideo`) with the belief panel beside
+    it; the panel's mean is the metrics recorder's."""
+
+    def __init__(self, world, options, recorder: MetricsRecorder, budget: float):
+        self.world, self.options, self.recorder, self.budget = world, options, recorder, budget
+        self.film = None
+
+    def on_belief(self, belief, traveled, driven=None, reading=None):
+        image = self.recorder.metrics.as_image(self.recorder.mean)
+        if self.film is None:
+            from .video import EpisodeVideo
+
+            truth = self.recorder.metrics.truth
+            self.film = EpisodeVideo(self.world.environment, self.options, self.recorder.metrics.xs,
+                                     self.recorder.metrics.ys, (float(truth.min()), float(truth.max())),
+                                     self.budget, image, belief.posterior.train_points)
+        else:
+            self.film.show_belief(image, belief.posterior.train_points, driven, traveled, reading=reading)
+
+    def on_plan(self, scorer, plan):  # a planner that scores nothing shows the segment it drives
+        self.film.show_plan(plan.first_segment if scorer.objective is None else planned_path(scorer, plan))
+
+    def close(self):
+        if self.film is not None:
+            self.film.close()
+
+
+@dataclass
+class EpisodeResult:
+    """One episode's results: exactly what its JSON file holds (:meth:`to_json`).
+
+    ``samples``: every reading (position m, value, path length m, whether a seed reading);
+    ``metrics``: RMSE and regret after each belief against path length; ``plans``: each cycle's
+    plan, what was driven and the refit it triggered; ``final_gp``: the last belief and fits;
+    ``physics``: the world's :meth:`~rover_env.World.physics_summary`; ``video``: what was
+    filmed, or None.
+    """
+
+    run_hash: str
+    identity: dict
+    config: dict
+    status: str
+    path_length: float
+    samples: list
+    metrics: dict
+    executed_path: list
+    plans: list
+    plan_times_s: list
+    final_gp: dict
+    physics: dict | None
+    video: dict | None
+    wall_time_s: float
+
+    def to_json(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+
 def run_episode(config: EpisodeConfig, progress=None, on_cycle=None, video=None) -> dict:
-    """Run one episode and return its results (JSON-ready).
+    """Run one episode and return its results as JSON-ready data (:class:`EpisodeResult`).
 
     Args:
         config: the settings (validated here).
         progress: optional callable ``progress(traveled_m, budget_m)`` after each step.
         on_cycle: optional callable ``on_cycle(scorer, plan)`` after each planning cycle, with
             the cycle's scorer (belief, pose, budget) and the plan that will be executed.
-        video: optional :class:`evaluation.video.VideoOptions` to film the episode (the
-            ``mujoco`` world only); filming does not change the results.
+        video: optional :class:`evaluation.video.VideoOptions` to film the episode (a world
+            that can be filmed only); filming does not change the results.
     """
-    config.validate()
-    if video is not None:
-        video.validate()
-        if config.world != "mujoco":
-            raise ConfigError(f"a video needs the mujoco world, not {config.world!r} (add --world mujoco)")
-    t_start = time.perf_counter()
-    identity = config.identity()
-    field = load_field(config.field)
-    domain = np.asarray(field.domain, dtype=float)
-    world_seed, planner_rng = episode_seeds(config.seed)
-    env = make_world(config, field, world_seed)
-    try:
-        result = _run(config, field, domain, env, planner_rng, progress, on_cycle, video, t_start)
-        return {"run_hash": EpisodeConfig.hash_of(identity), "identity": identity, **result}
-    finally:
-        if hasattr(env, "physics"):
-            env.physics.free()  # the MuJoCo model, data and any GL context, now
+    return Episode(config, video=video, observers=[Callbacks(progress, on_cycle)]).run().to_json()
 
 
-def _run(config, field, domain, env, planner_rng, progress, on_cycle, video, t_start) -> dict:
-    objective = None if config.objective == "coverage" else make_objective(config.objective)
-    planner = make_planner(config.planner, config.objective)
-    de = planner if isinstance(planner, DEPlanner) else getattr(planner, "de", None)
-    if de is not None:
-        de.maxiter, de.popsize = config.de_maxiter, config.de_popsize
-    basis = SplineBasis(config.horizon)
-    metrics = MapMetrics(field, config.metric_resolution)
-    fixed_noise = config.sensor_noise_std**2 if config.fixed_noise else None
+class Episode:
+    """One receding-horizon episode of ``config``, with extra ``observers`` and an optional
+    ``video``; :meth:`run` returns its :class:`EpisodeResult`."""
 
-    timestep = env.reset()
-    obs = timestep.observation
-    start_time = env.physics.data.time if hasattr(env, "physics") else 0.0
-    points = [p.tolist() for p in obs["initial_positions"]]
-    values = obs["initial_values"].tolist()
-    samples = [{"x": p[0], "y": p[1], "value": v, "path_length": 0.0, "initial": True}
-               for p, v in zip(points, values)]
-    fit = fit_gp(domain, np.array(points), np.array(values), fixed_noise_variance=fixed_noise,
-                 mean=config.gp_mean, starts=config.gp_fit)
-    posterior, since_fit, refits, initial_fit = fit.posterior, 0, 1, fit
-    history = {"path_length": [], "rmse": [], "simple_regret": [], "num_observations": []}
+    def __init__(self, config: EpisodeConfig, video=None, observers=()):
+        self.config = config.validate()
+        if video is not None:
+            video.validate()
+            if not getattr(WORLDS.get(self.config.world).factory, "filmable", False):
+                raise ConfigError(f"a video needs the mujoco world (one that can be filmed), not "
+                                  f"{self.config.world!r} (add --world mujoco)")
+        self.video, self.extra_observers = video, list(observers)
 
-    def record(traveled: float) -> np.ndarray:
-        """Append the belief's errors; return its mean on the metric grid."""
-        mean = metrics.posterior_mean(posterior)
-        rmse, regret = metrics.scores(mean)
-        history["path_length"].append(traveled)
-        history["rmse"].append(rmse)
-        history["simple_regret"].append(regret)
-        history["num_observations"].append(posterior.num_observations)
-        return mean
+    def run(self) -> EpisodeResult:
+        config, t_start = self.config, time.perf_counter()
+        identity = config.identity()
+        field = build_field(config.field, config.field_params)
+        world_seed, planner_rng = episode_seeds(config.seed)
+        world = make_world(config, field, world_seed)
+        try:
+            return self._run(world, field, planner_rng, identity, t_start)
+        finally:
+            world.close()
 
-    mean = record(0.0)
-    film = None
-    if video is not None:
-        from .video import EpisodeVideo
+    def _run(self, world, field, planner_rng, identity, t_start) -> EpisodeResult:
+        config = self.config
+        domain = np.asarray(field.domain, dtype=float)
+        objective = None if config.objective is None else make_objective(config.objective, config.objective_params)
+        planner = make_planner(config.planner, config.planner_params)
+        basis = SplineBasis(config.horizon)
+        waypoints = int(world.action_spec().shape[0])
+        recorder = MetricsRecorder(MapMetrics(field, config.metric_resolution))
+        observers = [recorder, *self.extra_observers]
+        if self.video is not None:
+            observers.append(VideoRecorder(world, self.video, recorder, config.budget))
 
-        film = EpisodeVideo(env, video, metrics.xs, metrics.ys,
-                            (float(metrics.truth.min()), float(metrics.truth.max())), config.budget,
-                            metrics.as_image(mean), np.array(points))
-    try:
-        plans, plan_times, executed = [], [], [obs["position"].tolist()]
-        status, idle, held = "completed", 0, 0
-        while not timestep.last():
-            if len(plans) >= MAX_STEPS:
-                status = f"stopped: more than {MAX_STEPS} steps"
-                break
-            traveled = float(obs["traveled_distance"][0])
-            problem = PlanningProblem(
-                domain, obs["position"].copy(), traveled, config.budget, config.max_segment_length,
-                config.horizon, config.min_segment_length, config.search_box,
-            )
-            best_value = (posterior.best_observed_value if config.y_best == "reading"
-                          else posterior.best_mean_at_observations)
-            state = ObjectiveState(best_value, problem.progress, config.sensor_noise_std)
-            scorer = TrajectoryScorer(posterior, objective, state, problem, basis)
-            plan = planner.plan(scorer, planner_rng)
-            if on_cycle is not None:
-                on_cycle(scorer, plan)
-            if film is not None:  # Coverage has no fantasy path: show the segment it drives
-                film.show_plan(plan.first_segment if objective is None else planned_path(scorer, plan))
-            timestep = env.step(plan.first_segment)
-            obs = timestep.observation
-            driven = step_path_of(env)
-            step_status = STATUS_NAMES[int(obs["step_status"][0])]
-            plan_times.append(plan.time_s)
-            plans.append({"via_points": plan.via_points.tolist(),
-                          "first_segment": plan.first_segment[::4].tolist() + [plan.first_segment[-1].tolist()],
-                          "score": _finite_or_none(plan.score),
-                          "feasible": plan.feasible, "nfev": plan.nfev, "message": plan.message,
-                          "planned_length": polyline_length(plan.first_segment),
-                          "driven_path": thinned(driven).tolist(),
-                          "step_distance": float(obs["step_distance"][0]),
-                          "step_status": step_status,
-                          "tracking_error": tracking_error(plan.first_segment, driven)})
-            plans[-1]["refit"] = None
-            executed.append(obs["position"].tolist())
-            traveled = float(obs["traveled_distance"][0])
-            idle = idle + 1 if obs["step_distance"][0] < 1e-3 else 0
-            held = held + 1 if step_status in ("stuck", "timeout") else 0
-            if obs["measurement_valid"][0] > 0:
-                where, value = obs["measurement_position"].copy(), float(obs["measurement"][0])
-                samples.append({"x": float(where[0]), "y": float(where[1]), "value": value,
-                                "path_length": traveled, "initial": False})
-                since_fit += 1
-                if since_fit >= config.refit_every:
-                    all_points = np.array([[s["x"], s["y"]] for s in samples])
-                    all_values = np.array([s["value"] for s in samples])
-                    fit = fit_gp(domain, all_points, all_values, fixed_noise_variance=fixed_noise,
-                                 warm_start=posterior.hyperparameters, mean=config.gp_mean, starts=config.gp_fit)
-                    posterior, since_fit, refits = fit.posterior, 0, refits + 1
-                    plans[-1]["refit"] = _fit_record(fit)
-                else:
-                    posterior = posterior.condition(where[None], np.array([value]))
-                mean = record(traveled)
-                if film is not None:
-                    film.show_belief(metrics.as_image(mean), posterior.train_points, driven, traveled,
-                                     reading=(where, value))
-            if progress is not None:
-                progress(traveled, config.budget)
-            if step_status == "flipped":
-                status = f"flipped: the rover rolled over after {traveled:.1f} m; the episode ended there"
-                break
-            if held >= MAX_HELD_STEPS:
-                status = (f"stopped: {MAX_HELD_STEPS} steps in a row ended stuck or timed out, "
-                          f"{config.budget - traveled:.2f} m of budget left")
-                break
-            if idle >= MAX_IDLE_STEPS:
-                why = ("each plan's segment ended within the controller's goal tolerance"
-                       if all(p["step_status"] == "reached" for p in plans[-idle:]) else "it was held back")
-                status = (f"stopped: the rover moved less than 1 mm in {MAX_IDLE_STEPS} steps in a row "
-                          f"({why}), {config.budget - traveled:.2f} m of budget left")
-                break
-    finally:
-        if film is not None:
-            film.close()
+        timestep = world.reset()
+        obs = timestep.observation
+        belief = Belief(config, domain, [p.tolist() for p in obs["initial_positions"]],
+                        obs["initial_values"].tolist())
+        stop = StopRules(config.budget)
+        plans, plan_times, executed, status = [], [], [obs["position"].tolist()], "completed"
+        try:
+            for observer in observers:
+                observer.on_belief(belief, 0.0)
+            while not timestep.last():
+                ended = stop.before_plan(len(plans))
+                if ended:
+                    status = ended
+                    break
+                problem = PlanningProblem(
+                    domain, obs["position"].copy(), float(obs["traveled_distance"][0]), config.budget,
+                    config.max_segment_length, config.horizon, config.min_segment_length, config.search_box,
+                    waypoints,
+                )
+                state = ObjectiveState(belief.best_value, problem.progress, config.sensor_noise_std)
+                scorer = TrajectoryScorer(belief.posterior, objective, state, problem, basis)
+                plan = planner.plan(scorer, planner_rng)
+                for observer in observers:
+                    observer.on_plan(scorer, plan)
+                timestep = world.step(plan.first_segment)
+                obs = timestep.observation
+                driven = world.last_step_path
+                plan_times.append(plan.time_s)
+                plans.append(plan_record(plan, driven, obs))
+                executed.append(obs["position"].tolist())
+                traveled = float(obs["traveled_distance"][0])
+                if obs["measurement_valid"][0] > 0:
+                    where, value = obs["measurement_position"].copy(), float(obs["measurement"][0])
+                    plans[-1]["refit"] = belief.add(where, value, traveled)
+                    for observer in observers:
+                        observer.on_belief(belief, traveled, driven, (where, value))
+                for observer in observers:
+                    observer.on_step(traveled, config.budget)
+                ended = stop.after_step(plans, traveled)
+                if ended:
+                    status = ended
+                    break
+        finally:
+            for observer in observers:
+                observer.close()
 
-    hyper, stdz = posterior.hyperparameters, posterior.standardisation
-    return {
-        "config": config.to_dict(),
-        "status": status,
-        "path_length": float(obs["traveled_distance"][0]),
-        "samples": samples,
-        "metrics": history,
-        "executed_path": executed,
-        "plans": plans,
-        "plan_times_s": plan_times,
-        "final_gp": {
-            "lengthscales": list(hyper.lengthscales), "noise_variance": hyper.noise_variance,
-            "y_mean": stdz.mean, "y_std": stdz.std, "domain": domain.tolist(), "refits": refits,
-            "constant_mean": hyper.constant_mean, "prior_mean": posterior.prior_mean,
-            "initial_fit": _fit_record(initial_fit), "last_fit": _fit_record(fit),
-        },
-        "physics": _physics_summary(env, float(obs["traveled_distance"][0]), start_time),
-        "video": None if film is None else {
-            "path": str(video.path), "frames": film.frames, "camera": video.camera,
-            "timelapse": video.timelapse, "still": None if video.still is None else str(video.still)},
-        "wall_time_s": time.perf_counter() - t_start,
-    }
+        traveled = float(obs["traveled_distance"][0])
+        film = next((o.film for o in observers if isinstance(o, VideoRecorder)), None)
+        return EpisodeResult(
+            run_hash=EpisodeConfig.hash_of(identity), identity=identity, config=config.to_dict(),
+            status=status, path_length=traveled, samples=belief.samples, metrics=recorder.history,
+            executed_path=executed, plans=plans, plan_times_s=plan_times, final_gp=belief.summary(),
+            physics=world.physics_summary(traveled),
+            video=None if film is None else {
+                "path": str(self.video.path), "frames": film.frames, "camera": self.video.camera,
+                "timelapse": self.video.timelapse, "still": None if self.video.still is None else str(self.video.still)},
+            wall_time_s=time.perf_counter() - t_start,
+        )
 
 
-def _fit_record(fit) -> dict:
+def plan_record(plan, driven: np.ndarray, obs) -> dict:
+    """A planning cycle as the results record it: the plan, what the world did with it, and
+    (set by the loop) the refit its reading triggered."""
+    return {"via_points": plan.via_points.tolist(),
+            "first_segment": plan.first_segment[::4].tolist() + [plan.first_segment[-1].tolist()],
+            "score": _finite_or_none(plan.score),
+            "feasible": plan.feasible, "nfev": plan.nfev, "message": plan.message,
+            "planned_length": polyline_length(plan.first_segment),
+            "driven_path": thinned(driven).tolist(),
+            "step_distance": float(obs["step_distance"][0]),
+            "step_status": STATUS_NAMES[int(obs["step_status"][0])],
+            "tracking_error": tracking_error(plan.first_segment, driven),
+            "refit": None}
+
+
+def fit_record(fit) -> dict:
     """A refit as the results record it: its MAP loss, the readings it saw, its constant mean
     (standardised units) and the hyperparameters that ended on a bound."""
     return {"num_observations": fit.posterior.num_observations, "loss": fit.loss,
             "constant_mean": fit.posterior.constant_mean, "at_bounds": list(fit.at_bounds)}
-
-
-def _physics_summary(env, traveled: float, start_time: float):
-    """The MuJoCo world's mission time (s, from the reset), the distance the rims rolled (m) and
-    the slip (rim distance over chassis distance, minus 1); None for the kinematic world."""
-    if not hasattr(env, "physics"):
-        return None
-    rim = env.physics.rim_distance()
-    return {"simulated_seconds": float(env.physics.data.time - start_time), "rim_distance": rim,
-            "slip": rim / traveled - 1.0 if traveled > 0 else 0.0}
 
 
 def _finite_or_none(value: float):

@@ -23,30 +23,25 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from planners import GPHyperparameters, GPPosterior, ObjectiveState, Standardisation, make_objective  # noqa: E402
-from rover_env import load_field  # noqa: E402
 
-METHOD_ORDER = ("aefe", "efe", "ei", "ucb", "mi", "var", "coverage")
-METHOD_LABELS = {"aefe": "aEFE", "efe": "EFE", "ei": "EI", "ucb": "UCB", "mi": "MI",
-                 "var": "VAR", "coverage": "Coverage"}
+from .components import build_field, method_label, method_labels_in_order  # noqa: E402
+from .config import COMPONENT_PARAMS  # noqa: E402
 
-
-def method_label(config: dict) -> str:
-    label = METHOD_LABELS.get(config["objective"], config["objective"])
-    if config["objective"] != "coverage" and config.get("planner", "de") != "de":
-        label += f" ({config['planner']})"
-    if config.get("world", "kinematic") != "kinematic":
-        label += f" [{config['world']}]"
-    return label
-
-
-GROUPING_EXCLUDES = ("seed", "objective", "planner", "world")  # the seed varies; the rest is in the label
+# The seed varies; the rest is in the label (a world's parameters with the world).
+GROUPING_EXCLUDES = ("seed", "objective", "planner", "world", "world_params")
 
 
 def settings_of(result: dict) -> dict:
     """What makes a run's experiment, less :data:`GROUPING_EXCLUDES`: its settings with input
-    files by content (the recorded identity, when the result has one) and the package version."""
+    files by content (the recorded identity, when the result has one) and the package version;
+    component parameters flattened as ``objective.tau2``."""
     identity = result.get("identity") or {"config": result["config"], "version": None}
-    settings = {k: v for k, v in identity["config"].items() if k not in GROUPING_EXCLUDES}
+    settings = {}
+    for k, v in identity["config"].items():
+        if k in COMPONENT_PARAMS and k not in GROUPING_EXCLUDES and isinstance(v, dict):
+            settings.update({f"{COMPONENT_PARAMS[k][0]}.{name}": value for name, value in v.items()})
+        elif k not in GROUPING_EXCLUDES:
+            settings[k] = v
     return {**settings, "version": identity.get("version")}
 
 
@@ -86,7 +81,7 @@ def group_runs(results: list[dict]) -> dict[str, list[dict]]:
 
     def order(label):
         base = label.split(" ")[0]
-        keys = [METHOD_LABELS[m] for m in METHOD_ORDER]
+        keys = method_labels_in_order()
         return (keys.index(base) if base in keys else len(keys), label)
     return {k: groups[k] for k in sorted(groups, key=order)}
 
@@ -184,7 +179,7 @@ def final_posterior(result: dict) -> GPPosterior:
 
 def run_figure(result: dict, path: Path, resolution: int = 100) -> Path:
     config = result["config"]
-    field = load_field(config["field"])
+    field = build_field(config["field"], config.get("field_params"))
     xs, ys, truth = field.grid(resolution)
     gx, gy = np.meshgrid(xs, ys)
     grid = np.stack([gx, gy], axis=-1)
@@ -210,15 +205,15 @@ def run_figure(result: dict, path: Path, resolution: int = 100) -> Path:
     axes[0, 2].plot(samples[initial, 0], samples[initial, 1], "c^", ms=6, label="Sobol seeds")
     axes[0, 2].legend(fontsize=7, loc="upper right")
 
-    if config["objective"] != "coverage":
-        objective = make_objective(config["objective"])
+    if config.get("objective"):
+        objective = make_objective(config["objective"], config.get("objective_params"))
         state = ObjectiveState(posterior.best_observed_value, min(result["path_length"] / config["budget"], 1.0),
                                config["sensor_noise_std"])
         im = axes[1, 0].imshow(objective(mean, var, state), origin="lower", extent=extent, cmap="magma")
         fig.colorbar(im, ax=axes[1, 0], fraction=0.046)
-        axes[1, 0].set_title(f"{METHOD_LABELS[config['objective']]} objective (final belief)")
+        axes[1, 0].set_title(f"{method_label({**config, 'planner': 'de', 'world': 'kinematic'})} objective (final belief)")
     else:
-        axes[1, 0].set_title("Coverage: no objective")
+        axes[1, 0].set_title(f"{method_label({**config, 'world': 'kinematic'})}: no objective")
     order = np.arange(len(samples))
     sc = axes[1, 1].scatter(samples[:, 0], samples[:, 1], c=order, cmap="plasma", s=12)
     axes[1, 1].plot(executed[:, 0], executed[:, 1], "k-", lw=0.4, alpha=0.4)
@@ -273,14 +268,14 @@ def world_table(results: list[dict]) -> str:
     by_experiment = defaultdict(lambda: defaultdict(list))
     for r in results:
         config = r["config"]
-        key = (config["objective"], config.get("planner", "de"), json.dumps(settings_of(r), sort_keys=True))
+        key = (config.get("objective") or "", config.get("planner", "de"), json.dumps(settings_of(r), sort_keys=True))
         by_experiment[key][config.get("world", "kinematic")].append(r)
     paired = {k: w for k, w in sorted(by_experiment.items()) if {"kinematic", "mujoco"} <= w.keys()}
     labels = {}
     for method in {k[:2] for k in paired}:
         keys = [k for k in paired if k[:2] == method]
         suffixes = distinguishing_suffixes([paired[k]["kinematic"] for k in keys])
-        labels.update({k: method_label({"objective": k[0], "planner": k[1]}) + x for k, x in zip(keys, suffixes)})
+        labels.update({k: method_label({"objective": k[0] or None, "planner": k[1]}) + x for k, x in zip(keys, suffixes)})
     lines = []
     for key, worlds in paired.items():
         kin, phys = worlds["kinematic"], worlds["mujoco"]

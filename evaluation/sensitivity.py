@@ -16,8 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import EpisodeConfig
-from .plots import METHOD_LABELS, curves_on_grid, mean_sem, mean_sem_cell
+from planners import OBJECTIVES
+
+from .config import COMPONENT_PARAMS, EpisodeConfig
+from .plots import curves_on_grid, mean_sem, mean_sem_cell
 
 ASSET_FIELDS = Path(__file__).resolve().parents[1] / "assets" / "fields"
 METHODS = ("aefe", "efe", "ei", "mi")
@@ -48,7 +50,7 @@ def variant_label(results: list[dict]) -> str:
     """What the runs' configs set differently from the defaults (``paper settings`` if
     nothing), e.g. ``gp_mean = zero``; a field or terrain file by its name."""
     default = EpisodeConfig().to_dict()
-    varying = {"objective", "seed", "planner", "world"}
+    varying = {"objective", "seed", "planner", "world", *COMPONENT_PARAMS}  # the methods' own
     changed = {}
     for name in (f.name for f in fields(EpisodeConfig)):
         if name in varying:
@@ -128,9 +130,9 @@ def sensitivity_table(variants: dict[str, list[dict]]) -> str:
                   f"| method | runs | final RMSE | final regret | runs with final regret > {HIGH_REGRET} "
                   "| RMSE at 100 m |", "|---|---|---|---|---|---|"]
         for m, v in s["methods"].items():
-            lines.append(f"| {METHOD_LABELS[m]} | {v['runs']} | {_ms(v['rmse'])} | {_ms(v['regret'])} "
+            lines.append(f"| {OBJECTIVES.label(m)} | {v['runs']} | {_ms(v['rmse'])} | {_ms(v['regret'])} "
                          f"| {v['high_regret']} | {_ms(v['rmse_100'])} |")
-        lines += ["", "Pareto set: " + ", ".join(METHOD_LABELS[m] for m in s["pareto"]) + "."]
+        lines += ["", "Pareto set: " + ", ".join(OBJECTIVES.label(m) for m in s["pareto"]) + "."]
         if "aefe_minus_efe" in s:
             d = s["aefe_minus_efe"]
             lines.append(f"aEFE − EFE over {s['paired_seeds']} paired seeds: RMSE {_ms(d['rmse'])}, "
@@ -162,7 +164,7 @@ def sensitivity_figure(variants: dict[str, list[dict]], path: Path) -> Path:
     for ax, s in zip(axes.flat, summaries):
         for m, v in s["methods"].items():
             ax.errorbar(v["rmse"][0], v["regret"][0], xerr=v["rmse"][1], yerr=v["regret"][1], fmt="o",
-                        ms=4, capsize=2, label=METHOD_LABELS[m])
+                        ms=4, capsize=2, label=OBJECTIVES.label(m))
         ax.set_title(s["label"], fontsize=8)
         ax.set_yscale("symlog", linthresh=1e-2)
         ax.grid(alpha=0.3)

@@ -134,11 +134,10 @@ def run_sweep(configs: list[EpisodeConfig], out_dir: Path, workers: int = 2,
     out_dir = ensure_writable_dir(Path(out_dir))
     for leftover in out_dir.glob(f"*{TEMP_MARKER}*"):
         leftover.unlink(missing_ok=True)
-    for config in configs:
-        config.validate()
-    names = Counter(c.run_name for c in configs)
-    if max(names.values(), default=1) > 1:
-        twice = sorted(n for n, k in names.items() if k > 1)
+    configs = [config.validate() for config in configs]
+    same = Counter(json.dumps(c.to_dict(), sort_keys=True) for c in configs)
+    if max(same.values(), default=1) > 1:
+        twice = sorted({c.run_name for c in configs if same[json.dumps(c.to_dict(), sort_keys=True)] > 1})
         raise ValueError(f"a sweep runs each run once; given more than once: {', '.join(twice)}")
     with directory_lock(out_dir):
         hashes, unidentified = {}, {}

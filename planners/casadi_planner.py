@@ -12,7 +12,7 @@ written symbolically, from the same basis matrices and the same GP state:
 
 The GP state enters as NLP parameters, padded to a multiple of ``PAD`` observations (padded
 inputs sit far outside the domain, their kernel row is 0), so an NLP is built once per padded
-size and objective kind, not per cycle (:attr:`CasadiPlanner.builds` counts).
+size and objective, not per cycle (:attr:`CasadiPlanner.builds` counts).
 
 ``max(dl, delta)``: the NLP uses the smooth ``0.5 (dl + delta + sqrt((dl - delta)^2 + eps^2))``
 with eps = 1 cm (at most 5 mm above the true max, equal away from the kink), so IPOPT sees
@@ -30,78 +30,58 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Annotated
 
 import casadi as ca
 import numpy as np
 from scipy.stats import qmc
 
 from .de import DEPlanner
-from .objectives import (EFE, AdaptiveEFE, ExpectedImprovement, MutualInformation,
-                         PosteriorVariance, UpperConfidenceBound)
+from .objectives import ObjectiveState, has_symbolic_form
 from .paths import NEWTON_STEPS, SplineBasis, straight_plan
-from .result import PlanResult
+from .registry import Param
+from .result import PLANNERS, PlanResult
 from .trajectory import TrajectoryScorer
 
 PAD = 32
 FAR = 1e3  # padded inputs, in lengthscale units: exp(-0.5 * FAR^2) == 0
 SMOOTH_FLOOR_EPS = 0.01  # m
 NLP_CHECK_STRIDE = 4  # the NLP checks the domain at s = 1/3, 2/3, 1 of each segment
-
-
-def _objective_kind(objective) -> str:
-    for kind, cls in (("efe", (EFE, AdaptiveEFE)), ("ei", ExpectedImprovement),
-                      ("ucb", UpperConfidenceBound), ("mi", MutualInformation),
-                      ("var", PosteriorVariance)):
-        if isinstance(objective, cls):
-            return kind
-    raise ValueError(f"the CasADi planner has no symbolic form of {type(objective).__name__}")
+# The objective's parameters fill a block of at least this many (zero-padded): CasADi's order of
+# evaluation follows the parameter layout, and this one keeps the built-ins' plans bit for bit.
+OBJECTIVE_SLOTS = 3
 
 
 def objective_parameters(objective, state) -> np.ndarray:
-    """``[a, b, c]`` of the symbolic objective: EFE ``(y*, tau^2, sigma_n)``, EI ``(y_best,
-    -, -)``, UCB ``(sqrt(beta), -, -)``, MI ``(sigma_n, -, -)``."""
-    if isinstance(objective, AdaptiveEFE):
-        return np.array([state.best_value + objective.kappa, objective.tau2(state.progress), state.sensor_noise_std])
-    if isinstance(objective, EFE):
-        return np.array([state.best_value + objective.kappa, objective.tau2, state.sensor_noise_std])
-    if isinstance(objective, ExpectedImprovement):
-        return np.array([state.best_value, 0.0, 0.0])
-    if isinstance(objective, UpperConfidenceBound):
-        return np.array([math.sqrt(objective.beta), 0.0, 0.0])
-    if isinstance(objective, MutualInformation):
-        return np.array([state.sensor_noise_std, 0.0, 0.0])
-    return np.zeros(3)
+    """The numbers the objective's symbolic form takes from the cycle's state, as an array."""
+    return np.asarray(objective.symbolic_parameters(state), dtype=float).reshape(-1)
 
 
-def _symbolic_score(kind: str, mean, var, a, b, c):
-    if kind == "efe":
-        return -((mean - a) ** 2 + var) / (2.0 * b) + 0.5 * ca.log1p(var / c**2)
-    if kind == "ei":
-        std = ca.sqrt(ca.fmax(var, 1e-300))
-        z = (mean - a) / std
-        return (mean - a) * 0.5 * (1.0 + ca.erf(z / math.sqrt(2.0))) + std * ca.exp(-0.5 * z**2) / math.sqrt(2 * math.pi)
-    if kind == "ucb":
-        return mean + a * ca.sqrt(var)
-    if kind == "mi":
-        return 0.5 * ca.log1p(var / a**2)
-    return var + 0.0 * mean
+def symbolic_objective_problem(objective) -> str | None:
+    """Why ``objective`` (a class or an instance) cannot be written for the NLP, or None."""
+    if has_symbolic_form(objective):
+        return None
+    name = getattr(objective, "__name__", type(objective).__name__)
+    return (f"the CasADi planners need the objective's symbolic form (symbolic_parameters and "
+            f"symbolic_score), and {name} has none; use the de planner, or add them")
 
 
 class CasadiTrajectory:
-    """The symbolic objective and constraints for one horizon, padded size and objective kind.
+    """The symbolic objective and constraints for one horizon, padded size and objective.
 
     Parameters (one vector ``p``): padded scaled inputs ``(M, 2)``, their half squared norms
     ``(M,)``, padded ``L^-1 (M, M)``, ``alpha (M,)``, ``1 / lengthscales (2,)``, noise
     variance, output mean and std, the constant prior mean (standardised), domain ``lo, hi (2,)`` each, start ``(2,)``, remaining
-    budget, ``L_max``, ``delta``, objective parameters ``(3,)``.
+    budget, ``L_max``, ``delta``, the objective's symbolic parameters ``(k,)``.
     """
 
-    def __init__(self, basis: SplineBasis, padded: int, kind: str, max_iter: int = 4):
-        n, m = basis.horizon, padded
-        self.basis, self.padded, self.kind = basis, m, kind
+    def __init__(self, basis: SplineBasis, padded: int, objective, num_objective_parameters: int,
+                 max_iter: int = 4):
+        n, m, k = basis.horizon, padded, num_objective_parameters
+        self.basis, self.padded = basis, m
         x = ca.MX.sym("x", 2 * n)  # [V_1x, V_1y, V_2x, ...], the DE planner's flat layout
         V = ca.reshape(x, 2, n).T
-        shapes = [(m, 2), (m, 1), (m, m), (m, 1), (2, 1), (4, 1), (2, 1), (2, 1), (2, 1), (3, 1), (3, 1)]
+        shapes = [(m, 2), (m, 1), (m, m), (m, 1), (2, 1), (4, 1), (2, 1), (2, 1), (2, 1), (3, 1), (max(k, OBJECTIVE_SLOTS), 1)]
         p = ca.MX.sym("p", sum(r * c for r, c in shapes))
         parts, offset = [], 0
         for rows, cols in shapes:  # column-major blocks, as parameters() writes them
@@ -138,7 +118,7 @@ class CasadiTrajectory:
         var = ca.fmax(ca.vertcat(*var), 0.0)
         mean_f = (constant + mean) * y_std + y_mean
         var_f = var * y_std**2
-        scores = _symbolic_score(kind, mean_f, var_f, obj[0], obj[1], obj[2])
+        scores = objective.symbolic_score(mean_f, var_f, [obj[i] for i in range(k)])
 
         remaining, l_max, delta = limits[0], limits[1], limits[2]
         exact = ca.sum1(scores / ca.fmax(lengths, delta))
@@ -245,7 +225,7 @@ class CasadiTrajectory:
                   np.array([posterior.hyperparameters.noise_variance, s.mean, s.std, posterior.constant_mean]),
                   problem.domain[:, 0], problem.domain[:, 1], problem.start,
                   np.array([problem.remaining, problem.max_segment_length, problem.min_segment_length]),
-                  objective_parameters(scorer.objective, scorer.state)]
+                  _padded(objective_parameters(scorer.objective, scorer.state))]
         return np.concatenate([np.asarray(v, dtype=float).reshape(-1, order="F") for v in values])
 
     def objective(self, via_points: np.ndarray, params: np.ndarray, smooth: bool = False) -> float:
@@ -254,6 +234,10 @@ class CasadiTrajectory:
 
     def gradient(self, via_points: np.ndarray, params: np.ndarray) -> np.ndarray:
         return np.asarray(self.gradient_function(np.asarray(via_points, dtype=float).reshape(-1), params)).reshape(-1, 2)
+
+
+def _padded(values: np.ndarray) -> np.ndarray:
+    return np.concatenate([values, np.zeros(max(OBJECTIVE_SLOTS - len(values), 0))])
 
 
 class CasadiPlanner:
@@ -272,22 +256,33 @@ class CasadiPlanner:
     counted in the result's message.
     """
 
+    needs_symbolic = True
+
     def __init__(self, starts: int = 8, seed_with_de: bool = False, de_planner: DEPlanner | None = None,
-                 segment_samples: int = 32, max_iter: int = 4):
+                 max_iter: int = 4):
         self.starts = starts
         self.max_iter = max_iter
         self.seed_with_de = seed_with_de
-        self.de = de_planner or DEPlanner(segment_samples=segment_samples)
-        self.segment_samples = segment_samples
+        self.de = de_planner or DEPlanner()
         self.name = "de+casadi" if seed_with_de else "casadi"
         self._models: dict = {}
         self.builds = 0
 
-    def model(self, basis: SplineBasis, num_observations: int, objective) -> CasadiTrajectory:
+    def model(self, basis: SplineBasis, num_observations: int, objective, state=None) -> CasadiTrajectory:
+        """The NLP for ``basis``'s horizon, the padded size of ``num_observations`` and
+        ``objective`` (built on first use; ``state`` only counts the objective's symbolic
+        parameters)."""
         padded = PAD * max(1, math.ceil(num_observations / PAD))
-        key = (basis.horizon, padded, _objective_kind(objective))
+        problem = symbolic_objective_problem(objective)
+        if problem is not None:
+            raise ValueError(problem)
+        try:
+            key = (basis.horizon, padded, hash(objective), objective)  # equal objectives share an NLP
+        except TypeError:  # an unhashable plug-in objective: the same object
+            key = (basis.horizon, padded, id(objective), None)
         if key not in self._models:
-            self._models[key] = CasadiTrajectory(basis, padded, key[2], self.max_iter)
+            size = len(objective_parameters(objective, state or ObjectiveState(0.0, 0.0)))
+            self._models[key] = CasadiTrajectory(basis, padded, objective, size, self.max_iter)
             self.builds += 1
         return self._models[key]
 
@@ -310,7 +305,7 @@ class CasadiPlanner:
             sobol = qmc.Sobol(2 * n, scramble=True, rng=rng).random_base2(max(math.ceil(math.log2(missing)), 0))[:missing]
             candidates += list((lo + sobol * (hi - lo)).reshape(-1, n, 2))
         starts = np.array(candidates[: self.starts])
-        model = self.model(basis, scorer.posterior.num_observations, scorer.objective)
+        model = self.model(basis, scorer.posterior.num_observations, scorer.objective, scorer.state)
         params = model.parameters(scorer)
         checks = model.num_checks
         glo = np.concatenate([[-np.inf, -np.inf], np.repeat(problem.domain[:, 0], checks)])
@@ -352,8 +347,34 @@ class CasadiPlanner:
             score, feasible = float(fallback.values[0]), bool(fallback.feasible[0])
             message += "; fallback: no feasible start or solution, straight line"
         control = basis.control_points(problem.start, via_points)
-        segment = np.clip(basis.sample_segment(control, 0, self.segment_samples),
+        segment = np.clip(basis.sample_segment(control, 0, problem.segment_samples),
                           problem.domain[:, 0], problem.domain[:, 1])
         return PlanResult(via_points=np.asarray(via_points), first_segment=segment, score=score,
                           feasible=feasible, nfev=nfev, time_s=time.perf_counter() - t0,
                           message=message)
+
+
+STARTS = Annotated[int, Param("IPOPT starts a cycle", ge=1)]
+MAX_ITER = Annotated[int, Param("IPOPT iterations a start", ge=1)]
+
+
+@PLANNERS.register("casadi", label="CasADi")
+def casadi_planner(starts: STARTS = 8, max_iter: MAX_ITER = 4) -> CasadiPlanner:
+    """IPOPT from ``starts`` scrambled-Sobol starts in the search box."""
+    return CasadiPlanner(starts=starts, max_iter=max_iter)
+
+
+casadi_planner.needs_symbolic = True
+
+
+@PLANNERS.register("de+casadi", label="DE+CasADi")
+def de_casadi_planner(starts: STARTS = 8, max_iter: MAX_ITER = 4,
+                      de_maxiter: Annotated[int, Param("generations of the seeding DE", ge=1)] = 12,
+                      de_popsize: Annotated[int, Param("population per dimension of the seeding DE", ge=1)] = 5,
+                      ) -> CasadiPlanner:
+    """DE's plan and population refined by IPOPT, topped up with Sobol starts."""
+    return CasadiPlanner(starts=starts, seed_with_de=True, de_planner=DEPlanner(de_maxiter, de_popsize),
+                         max_iter=max_iter)
+
+
+de_casadi_planner.needs_symbolic = True

@@ -13,11 +13,13 @@ every other method); it uses no objective and no optimiser.
 from __future__ import annotations
 
 import time
+from typing import Annotated
 
 import numpy as np
 
 from .paths import densify_polyline, resample_polyline
-from .result import PlanResult
+from .registry import Param
+from .result import PLANNERS, PlanResult
 from .trajectory import TrajectoryScorer
 
 
@@ -36,15 +38,17 @@ def lawnmower_waypoints(domain: np.ndarray, margin: float = 2.0, spacing: float 
     return np.array(points)
 
 
+@PLANNERS.register("coverage", label="Coverage")
 class CoveragePlanner:
-    """Follows :func:`lawnmower_waypoints`; keeps its own cursor along the route."""
+    """Follows :func:`lawnmower_waypoints`; keeps its own cursor along the route. Scores
+    nothing: the method is called ``coverage``, whatever the objective."""
 
-    name = "lawnmower"
+    needs_objective = False
 
-    def __init__(self, margin: float = 2.0, spacing: float = 1.5, segment_samples: int = 32):
+    def __init__(self, margin: Annotated[float, Param("distance of the rows from the domain's edge, m", ge=0)] = 2.0,
+                 spacing: Annotated[float, Param("distance between rows, m", gt=0)] = 1.5):
         self.margin = margin
         self.spacing = spacing
-        self.segment_samples = segment_samples
         self._route: np.ndarray | None = None
         self._cursor = 0.0
 
@@ -73,7 +77,7 @@ class CoveragePlanner:
         self._cursor += step
         return PlanResult(
             via_points=segment[[-1]].repeat(problem.horizon, axis=0),
-            first_segment=_as_waypoints(segment, self.segment_samples),
+            first_segment=_as_waypoints(segment, problem.segment_samples),
             score=float("nan"), feasible=True, nfev=0,
             time_s=time.perf_counter() - t0, message="lawnmower",
         )

@@ -4,12 +4,14 @@ generation (``scipy.optimize.differential_evolution`` with ``vectorized=True``).
 from __future__ import annotations
 
 import time
+from typing import Annotated
 
 import numpy as np
 import scipy.optimize
 
-from .paths import SplineBasis, straight_plan
-from .result import PlanResult
+from .paths import straight_plan
+from .registry import Param
+from .result import PLANNERS, PlanResult
 from .trajectory import TrajectoryScorer
 
 # Any infeasible plan costs more than any feasible one: feasible costs are -J, and with the
@@ -18,6 +20,7 @@ from .trajectory import TrajectoryScorer
 INFEASIBLE_COST = 1e6
 
 
+@PLANNERS.register("de", label="DE")
 class DEPlanner:
     """Differential evolution (maxiter 12, popsize 5, no polish) over ``[V_1..V_n]``.
 
@@ -33,12 +36,10 @@ class DEPlanner:
     feasible, the plan is the straight line toward the best member's first via-point.
     """
 
-    name = "de"
-
-    def __init__(self, maxiter: int = 12, popsize: int = 5, segment_samples: int = 32):
+    def __init__(self, maxiter: Annotated[int, Param("DE generations", ge=1)] = 12,
+                 popsize: Annotated[int, Param("DE's population size per dimension", ge=1)] = 5):
         self.maxiter = maxiter
         self.popsize = popsize
-        self.segment_samples = segment_samples
         self.last_population: np.ndarray | None = None
 
     def plan(self, scorer: TrajectoryScorer, rng: np.random.Generator) -> PlanResult:
@@ -71,7 +72,7 @@ class DEPlanner:
         control = basis.control_points(problem.start, via_points)
         # Between domain-check points the curve may graze past the edge by millimetres;
         # projecting onto the (convex) domain can only shorten the segment.
-        segment = np.clip(basis.sample_segment(control, 0, self.segment_samples),
+        segment = np.clip(basis.sample_segment(control, 0, problem.segment_samples),
                           problem.domain[:, 0], problem.domain[:, 1])
         return PlanResult(
             via_points=via_points,

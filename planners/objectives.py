@@ -1,19 +1,23 @@
 """Per-point scores from the GP's mean and variance: EFE, aEFE and the baselines.
 
 Every objective maps ``mean: (...)`` and latent ``variance: (...)`` in field units (the
-de-standardised GP posterior) to a score ``(...)`` to maximise. The context of the current
-planning cycle (best reading so far, budget progress, sensor noise) is an
-:class:`ObjectiveState`. The lawnmower Coverage baseline needs no score: it is a planner of its
-own (:mod:`planners.coverage`).
+de-standardised GP posterior) to a score ``(...)`` to maximise (the :class:`Objective`
+contract). The context of the current planning cycle (best reading so far, budget progress,
+sensor noise) is an :class:`ObjectiveState`. Objectives are registered in :data:`OBJECTIVES`;
+their parameters are their dataclass fields. The lawnmower Coverage baseline needs no score:
+it is a planner of its own (:mod:`planners.coverage`).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Annotated, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 from scipy.special import ndtr
+
+from .registry import Param, Registry
 
 SENSOR_NOISE_STD = 0.3
 
@@ -33,11 +37,47 @@ class ObjectiveState:
     sensor_noise_std: float = SENSOR_NOISE_STD
 
 
+@runtime_checkable
+class Objective(Protocol):
+    """A per-point score to maximise; built from keyword parameters (see
+    :mod:`planners.registry`).
+
+    ``__call__(mean, variance, state)``: ``mean`` and latent ``variance`` are arrays of one
+    shape, field units; returns the score, same shape. It must be vectorised (the scorer calls
+    it on ``(S, n, K)`` arrays) and deterministic.
+
+    Optional, for gradient planners (``casadi``, ``de+casadi``): ``symbolic_parameters(state)``
+    returns the numbers the score needs from the cycle's state (a short sequence of floats,
+    fed to the NLP as parameters so it is built once per run, not per cycle), and
+    ``symbolic_score(mean, variance, p)`` the same score as a CasADi expression of symbolic
+    ``mean``, ``variance`` and ``p`` (a list of symbols, one per parameter). A planner that
+    needs them and finds them missing says so in one line before the run.
+    """
+
+    def __call__(self, mean, variance, state: "ObjectiveState"): ...
+
+
+def has_symbolic_form(objective) -> bool:
+    """Whether ``objective`` (a class or an instance) has the optional CasADi form."""
+    return callable(getattr(objective, "symbolic_score", None)) and callable(
+        getattr(objective, "symbolic_parameters", None))
+
+
+OBJECTIVES = Registry("objective", "rover_ipp.objectives")
+
+
 def efe_score(mean, variance, target: float, tau2: float, sensor_noise_std: float):
     """Paper eq. 4: ``-((mu - y*)^2 + s^2) / (2 tau^2) + 0.5 log(1 + s^2 / sigma_n^2)``."""
     pragmatic = -((mean - target) ** 2 + variance) / (2.0 * tau2)
     epistemic = 0.5 * np.log1p(variance / sensor_noise_std**2)
     return pragmatic + epistemic
+
+
+def symbolic_efe(mean, variance, target, tau2, sensor_noise_std):
+    """:func:`efe_score` as a CasADi expression."""
+    import casadi as ca
+
+    return -((mean - target) ** 2 + variance) / (2.0 * tau2) + 0.5 * ca.log1p(variance / sensor_noise_std**2)
 
 
 def logistic_tau2(progress, tau2_max: float = 20.0, tau2_min: float = 0.6, p0: float = 0.4,
@@ -50,29 +90,19 @@ def logistic_tau2(progress, tau2_max: float = 20.0, tau2_min: float = 0.6, p0: f
     return tau2_min + (tau2_max - tau2_min) / (1.0 + np.exp(k * (np.asarray(progress) - p0)))
 
 
-@dataclass(frozen=True)
-class EFE:
-    """Expected free energy with a fixed temperature; ``y* = y_best + kappa``."""
-
-    tau2: float = 7.0
-    kappa: float = 0.1
-    name = "efe"
-
-    def __call__(self, mean, variance, state: ObjectiveState):
-        return efe_score(mean, variance, state.best_value + self.kappa, self.tau2,
-                         state.sensor_noise_std)
+KAPPA = Annotated[float, Param("the target's offset above y_best: y* = y_best + kappa, field units")]
 
 
+@OBJECTIVES.register("aefe", label="aEFE")
 @dataclass(frozen=True)
 class AdaptiveEFE:
     """aEFE: EFE with the budget-aware logistic schedule ``tau^2(p)``: 20 -> 0.6."""
 
-    tau2_max: float = 20.0
-    tau2_min: float = 0.6
-    p0: float = 0.4
-    k: float = 10.0
-    kappa: float = 0.1
-    name = "aefe"
+    tau2_max: Annotated[float, Param("tau^2 at the start of the budget", gt=0)] = 20.0
+    tau2_min: Annotated[float, Param("tau^2 once the budget is spent", gt=0)] = 0.6
+    p0: Annotated[float, Param("the progress p = l / B at the schedule's midpoint", ge=0, le=1)] = 0.4
+    k: Annotated[float, Param("the schedule's steepness", gt=0)] = 10.0
+    kappa: KAPPA = 0.1
 
     def tau2(self, progress: float) -> float:
         return logistic_tau2(progress, self.tau2_max, self.tau2_min, self.p0, self.k)
@@ -81,12 +111,36 @@ class AdaptiveEFE:
         return efe_score(mean, variance, state.best_value + self.kappa,
                          self.tau2(state.progress), state.sensor_noise_std)
 
+    def symbolic_parameters(self, state: ObjectiveState) -> Sequence[float]:
+        return [state.best_value + self.kappa, self.tau2(state.progress), state.sensor_noise_std]
 
+    def symbolic_score(self, mean, variance, p):
+        return symbolic_efe(mean, variance, *p)
+
+
+@OBJECTIVES.register("efe", label="EFE")
+@dataclass(frozen=True)
+class EFE:
+    """Expected free energy with a fixed temperature; ``y* = y_best + kappa``."""
+
+    tau2: Annotated[float, Param("the temperature tau^2 of the pragmatic term", gt=0)] = 7.0
+    kappa: KAPPA = 0.1
+
+    def __call__(self, mean, variance, state: ObjectiveState):
+        return efe_score(mean, variance, state.best_value + self.kappa, self.tau2,
+                         state.sensor_noise_std)
+
+    def symbolic_parameters(self, state: ObjectiveState) -> Sequence[float]:
+        return [state.best_value + self.kappa, self.tau2, state.sensor_noise_std]
+
+    def symbolic_score(self, mean, variance, p):
+        return symbolic_efe(mean, variance, *p)
+
+
+@OBJECTIVES.register("ei", label="EI")
 @dataclass(frozen=True)
 class ExpectedImprovement:
     """``EI = (mu - y_best) Phi(z) + s phi(z)``, ``z = (mu - y_best) / s``."""
-
-    name = "ei"
 
     def __call__(self, mean, variance, state: ObjectiveState):
         std = np.sqrt(np.maximum(variance, 1e-300))
@@ -95,51 +149,68 @@ class ExpectedImprovement:
         pdf = np.exp(-0.5 * z**2) / math.sqrt(2.0 * math.pi)
         return improvement * ndtr(z) + std * pdf
 
+    def symbolic_parameters(self, state: ObjectiveState) -> Sequence[float]:
+        return [state.best_value]
 
+    def symbolic_score(self, mean, variance, p):
+        import casadi as ca
+
+        std = ca.sqrt(ca.fmax(variance, 1e-300))
+        z = (mean - p[0]) / std
+        return (mean - p[0]) * 0.5 * (1.0 + ca.erf(z / math.sqrt(2.0))) + std * ca.exp(-0.5 * z**2) / math.sqrt(2 * math.pi)
+
+
+@OBJECTIVES.register("ucb", label="UCB")
 @dataclass(frozen=True)
 class UpperConfidenceBound:
     """``UCB = mu + sqrt(beta) s``."""
 
-    beta: float = 2.5
-    name = "ucb"
+    beta: Annotated[float, Param("the exploration weight beta", ge=0)] = 2.5
 
     def __call__(self, mean, variance, state: ObjectiveState):
         return mean + math.sqrt(self.beta) * np.sqrt(variance)
 
+    def symbolic_parameters(self, state: ObjectiveState) -> Sequence[float]:
+        return [math.sqrt(self.beta)]
 
+    def symbolic_score(self, mean, variance, p):
+        import casadi as ca
+
+        return mean + p[0] * ca.sqrt(variance)
+
+
+@OBJECTIVES.register("mi", label="MI")
 @dataclass(frozen=True)
 class MutualInformation:
     """``MI = 0.5 log(1 + s^2 / sigma_n^2)``: information a noisy reading gives about f."""
 
-    name = "mi"
-
     def __call__(self, mean, variance, state: ObjectiveState):
         return 0.5 * np.log1p(variance / state.sensor_noise_std**2)
 
+    def symbolic_parameters(self, state: ObjectiveState) -> Sequence[float]:
+        return [state.sensor_noise_std]
 
+    def symbolic_score(self, mean, variance, p):
+        import casadi as ca
+
+        return 0.5 * ca.log1p(variance / p[0] ** 2)
+
+
+@OBJECTIVES.register("var", label="VAR")
 @dataclass(frozen=True)
 class PosteriorVariance:
     """``VAR = s^2``."""
 
-    name = "var"
-
     def __call__(self, mean, variance, state: ObjectiveState):
         return np.asarray(variance, dtype=float) + 0.0 * mean
 
+    def symbolic_parameters(self, state: ObjectiveState) -> Sequence[float]:
+        return []
 
-OBJECTIVES = {
-    "aefe": AdaptiveEFE,
-    "efe": EFE,
-    "ei": ExpectedImprovement,
-    "ucb": UpperConfidenceBound,
-    "mi": MutualInformation,
-    "var": PosteriorVariance,
-}
-METHODS = (*OBJECTIVES, "coverage")
+    def symbolic_score(self, mean, variance, p):
+        return variance + 0.0 * mean
 
 
-def make_objective(name: str):
-    """The objective called ``name`` with the paper's settings."""
-    if name not in OBJECTIVES:
-        raise ValueError(f"unknown objective {name!r}; allowed: {', '.join(OBJECTIVES)}")
-    return OBJECTIVES[name]()
+def make_objective(name: str, params: dict | None = None):
+    """The objective called ``name``, with ``params`` over its defaults (the paper's)."""
+    return OBJECTIVES.get(name).build(params)

@@ -58,6 +58,7 @@ class PlanningProblem:
         search_box: the optimisers' box per via-point, ``"feasible"`` (the smallest box that
             holds every feasible plan) or ``"domain"`` (the whole domain, the paper's literal
             ``[0, 20]^2``); see :meth:`search_bounds`.
+        segment_samples: waypoints of a first segment, as the world's action takes them.
     """
 
     domain: np.ndarray
@@ -68,6 +69,7 @@ class PlanningProblem:
     horizon: int = 3
     min_segment_length: float = 0.3
     search_box: str = "feasible"
+    segment_samples: int = 32
 
     @property
     def remaining(self) -> float:

@@ -23,17 +23,17 @@ except Exception as err:  # ImportError, RuntimeError, AttributeError from PyOpe
     os.environ["MUJOCO_GL"] = "disable"
     import dm_control._render  # noqa: F401
 
-from .explore_interface import SEGMENT_SAMPLES, explore_action_spec, explore_observation_spec
-from .fields import FieldError, ScalarField, default_field, gaussian_bumps_field, grid_field, load_field
+from .explore_interface import SEGMENT_SAMPLES, World, explore_action_spec, explore_observation_spec
+from .fields import Field, FieldError, ScalarField, as_scalar_field, default_field, gaussian_bumps_field, grid_field, load_field
 from .kinematic import KinematicExploreEnv, sobol_points
-from .rover import SUITE, Drive, Explore, ModelError, Physics, load
+from .rover import SUITE, Drive, Explore, ExploreWorld, ModelError, Physics, load
 from . import rendering as _rendering
 
 if _gl_error is not None:
     _rendering.GL_STARTUP_ERROR.append(_gl_error)
 
 __all__ = [
-    "Drive", "Explore", "FieldError", "KinematicExploreEnv", "ModelError", "Physics", "SUITE", "load", "SEGMENT_SAMPLES", "ScalarField", "default_field",
+    "Drive", "Explore", "ExploreWorld", "Field", "FieldError", "as_scalar_field", "KinematicExploreEnv", "ModelError", "Physics", "SUITE", "load", "SEGMENT_SAMPLES", "ScalarField", "default_field",
     "explore_action_spec", "explore_observation_spec", "gaussian_bumps_field", "grid_field",
-    "load_field", "sobol_points",
+    "load_field", "sobol_points", "World",
 ]

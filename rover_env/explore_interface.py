@@ -20,17 +20,55 @@ Observations (all float64):
 Reward: the reading ``y`` when one was taken, else 0 (a return that favours sampling high
 values). Discount: 1, and the episode ends (LAST) when the remaining budget falls below
 ``delta`` (the objective's 0.3 m arc floor: no worthwhile segment is that short).
+
+:class:`World` is what the episode loop needs of a world beyond ``dm_env``; both built-in
+worlds have it (the MuJoCo task through :class:`~rover_env.rover.ExploreWorld`).
 """
 
 from __future__ import annotations
 
 from collections import OrderedDict
+from typing import Protocol, runtime_checkable
 
+import dm_env
 import numpy as np
 from dm_env import specs
 
 SEGMENT_SAMPLES = 32
 STEP_STATUS = {"reached": 0, "budget": 1, "timeout": 2, "stuck": 3, "flipped": 4}
+
+
+@runtime_checkable
+class World(Protocol):
+    """A world the receding-horizon loop can drive: the ``explore`` interface above, plus:
+
+    * ``reset() -> TimeStep`` and ``step(waypoints (K, 2)) -> TimeStep``, with the
+      observations above; ``action_spec()`` gives K (``waypoints_per_step``);
+    * ``last_step_path`` (property): ``(M, 2)`` the path the rover moved along in the last
+      step, metres, start first;
+    * ``mission_time()``: seconds of simulated time since the reset (0 for a world without a
+      clock);
+    * ``physics_summary(traveled)``: a JSON-ready dict of what the physics did (or None);
+    * ``close()``: free what the world holds (models, GL contexts), at once.
+
+    A world that can be filmed also has ``environment``: the dm-control Environment the video
+    renders.
+    """
+
+    def reset(self) -> dm_env.TimeStep: ...
+
+    def step(self, action) -> dm_env.TimeStep: ...
+
+    def action_spec(self) -> specs.BoundedArray: ...
+
+    @property
+    def last_step_path(self) -> np.ndarray: ...
+
+    def mission_time(self) -> float: ...
+
+    def physics_summary(self, traveled: float) -> dict | None: ...
+
+    def close(self) -> None: ...
 
 
 def explore_action_spec(domain: np.ndarray) -> specs.BoundedArray:

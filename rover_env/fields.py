@@ -13,6 +13,9 @@ Three sources, one class:
 * a ``.npy`` grid of shape ``(rows, cols)`` covering the default domain, row ``i`` at
   ``y = y0 + i * (y1 - y0) / (rows - 1)`` and column ``j`` at ``x = x0 + j * (x1 - x0) / (cols -
   1)``; values between grid nodes by bilinear interpolation.
+
+Any object with the :class:`Field` interface (a plug-in's field) becomes a
+:class:`ScalarField`, standardised the same way, through :func:`as_scalar_field`.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -41,6 +44,16 @@ DEFAULT_BUMPS = (
 
 class FieldError(ValueError):
     """A field specification that cannot be used; the message says what is allowed."""
+
+
+@runtime_checkable
+class Field(Protocol):
+    """A scalar field: ``domain``, ``(2, 2)`` ``[[x_min, x_max], [y_min, y_max]]`` metres, and
+    its values at ``points: (..., 2)`` metres as ``(...)`` (any units: they are standardised)."""
+
+    domain: np.ndarray
+
+    def __call__(self, points: np.ndarray) -> np.ndarray: ...
 
 
 @dataclass(frozen=True, eq=False)
@@ -98,6 +111,26 @@ def _standardised(domain: np.ndarray, raw, description: str) -> ScalarField:
         raise FieldError(f"field {description} is constant over its domain (it varies by {scale:.3g} "
                          f"around {mean:.6g}, within rounding); it needs variation")
     return ScalarField(domain, raw, mean, scale, description)
+
+
+def as_scalar_field(field, description: str) -> ScalarField:
+    """``field`` (with the :class:`Field` interface) as a standardised :class:`ScalarField`;
+    FieldError with one line if its domain or its values are unusable."""
+    if isinstance(field, ScalarField):
+        return field
+    if not callable(field) or not hasattr(field, "domain"):
+        raise FieldError(f"field {description}: expected an object with a 'domain' and values at points "
+                         f"(the Field interface), got {type(field).__name__}")
+    domain = _check_domain(field.domain, description)
+
+    def raw(points: np.ndarray) -> np.ndarray:
+        values = np.asarray(field(points), dtype=float)
+        if values.shape != points.shape[:-1]:
+            raise FieldError(f"field {description}: values at points of shape {points.shape} must have "
+                             f"shape {points.shape[:-1]}, got {values.shape}")
+        return values
+
+    return _standardised(domain, raw, description)
 
 
 def _check_domain(domain, source: str) -> np.ndarray:

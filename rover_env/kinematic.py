@@ -132,6 +132,16 @@ class KinematicExploreEnv(dm_env.Environment):
         the same property."""
         return self._step_path.copy()
 
+    def mission_time(self) -> float:
+        """The kinematic world has no clock: 0."""
+        return 0.0
+
+    def physics_summary(self, traveled: float) -> None:
+        return None
+
+    def close(self) -> None:
+        pass
+
     def _read(self, points: np.ndarray) -> np.ndarray:
         noise = self._rng.normal(0.0, self.sensor_noise_std, size=len(points))
         return self.field(points) + noise

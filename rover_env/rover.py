@@ -433,6 +433,47 @@ def explore(random=None, environment_kwargs=None, **task_kwargs):
                                **(environment_kwargs or {}))
 
 
+class ExploreWorld:
+    """The MuJoCo ``explore`` task as a :class:`~rover_env.explore_interface.World`: the
+    dm-control Environment (``environment``) with the episode loop's accessors."""
+
+    def __init__(self, environment: control.Environment):
+        self.environment = environment
+        self._start_time = 0.0
+
+    def reset(self):
+        timestep = self.environment.reset()
+        self._start_time = float(self.environment.physics.data.time)
+        return timestep
+
+    def step(self, action):
+        return self.environment.step(action)
+
+    def action_spec(self):
+        return self.environment.action_spec()
+
+    def observation_spec(self):
+        return self.environment.observation_spec()
+
+    @property
+    def last_step_path(self) -> np.ndarray:
+        return self.environment.task.last_step_path
+
+    def mission_time(self) -> float:
+        """Simulated seconds since the reset."""
+        return float(self.environment.physics.data.time) - self._start_time
+
+    def physics_summary(self, traveled: float) -> dict:
+        """The mission time (s, from the reset), the distance the rims rolled (m) and the slip
+        (rim distance over chassis distance, minus 1)."""
+        rim = self.environment.physics.rim_distance()
+        return {"simulated_seconds": self.mission_time(), "rim_distance": rim,
+                "slip": rim / traveled - 1.0 if traveled > 0 else 0.0}
+
+    def close(self) -> None:
+        self.environment.physics.free()  # the MuJoCo model, data and any GL context, now
+
+
 def load(task_name: str, task_kwargs: dict | None = None, environment_kwargs: dict | None = None):
     """Build the rover task ``task_name`` (``drive`` or ``explore``) as a dm-control Environment."""
     if task_name not in SUITE:

@@ -62,3 +62,29 @@ def result_file(directory, run_name: str):
     matches = [p for p in Path(directory).glob(f"{run_name}_*.json") if without_hash(p.stem) == run_name]
     assert len(matches) == 1, f"{len(matches)} files for {run_name} in {directory}"
     return matches[0]
+
+
+MOVED_TO_PLANNER_PARAMS = {"de_maxiter": "maxiter", "de_popsize": "popsize"}
+
+
+def todays_config(old: dict):
+    """The config of a result recorded before the plug-in API, in today's layout: DE's
+    ``de_maxiter`` / ``de_popsize`` are the de planner's parameters, Coverage is the coverage
+    planner (``objective`` None)."""
+    from evaluation.config import EpisodeConfig
+
+    old = dict(old)
+    planner_params = {MOVED_TO_PLANNER_PARAMS[k]: old.pop(k) for k in list(old) if k in MOVED_TO_PLANNER_PARAMS}
+    if old["objective"] == "coverage":
+        old["objective"], old["planner"], planner_params = None, "coverage", {}
+    elif old["planner"] != "de":
+        planner_params = {}  # DE's settings were recorded for every planner, used by DE only
+    return EpisodeConfig.from_dict({**old, "planner_params": planner_params})
+
+
+def todays_config_dict(old: dict) -> dict:
+    """``old``'s keys that exist today, with the values today's results write for them."""
+    out = {k: v for k, v in old.items() if k not in MOVED_TO_PLANNER_PARAMS}
+    if out["objective"] == "coverage":
+        out.update(objective=None, planner="coverage")
+    return out

@@ -28,8 +28,8 @@ BAD_RUNS = [
     (["--budget", "-5"], "budget must be a finite number > 0"),
     (["--budget", "inf"], "budget must be a finite number > 0"),
     (["--budget", "nan"], "budget must be a finite number > 0"),
-    (["--max-segment-length", "0"], "L_max"),
-    (["--horizon", "0"], "horizon must be an integer >= 1"),
+    (["--max-segment-length", "0"], "max_segment_length must be a finite number > 0, got 0.0"),
+    (["--horizon", "0"], "horizon must be an integer from 1 to 8, got 0"),
     (["--objective", "greedy"], "unknown objective 'greedy'; allowed: aefe"),
     (["--planner", "cmaes"], "unknown planner 'cmaes'; allowed: de"),
     (["--start", "25,3"], "outside the field's domain"),
@@ -114,7 +114,7 @@ def test_sweep_crosses_planners_and_worlds_with_one_coverage_run_per_world(tmp_p
                  "--no-progress", "--out", str(tmp_path)]) == 0
     assert run_names(tmp_path) == sorted(
         [f"aefe_{p}_{w}_seed000" for p in ("de", "casadi") for w in ("kinematic", "mujoco")]
-        + [f"coverage_de_{w}_seed000" for w in ("kinematic", "mujoco")])
+        + [f"coverage_{w}_seed000" for w in ("kinematic", "mujoco")])
     mujoco = json.loads(result_file(tmp_path, "aefe_casadi_mujoco_seed000").read_text())
     assert mujoco["config"]["planner"] == "casadi" and mujoco["physics"]["simulated_seconds"] > 0
 

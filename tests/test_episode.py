@@ -9,7 +9,9 @@ from evaluation.config import EpisodeConfig
 from evaluation.episode import run_episode
 from evaluation.metrics import MapMetrics
 from evaluation.plots import final_posterior
-from planners import METHODS
+from evaluation.components import method_names
+
+METHODS = method_names()
 from rover_env import default_field
 from tests.helpers import without_timings
 from planners.gp import fit_gp
@@ -73,7 +75,8 @@ def test_results_hold_the_documented_fields(short_runs):
     assert {"config", "samples", "metrics", "path_length", "plan_times_s", "status"} <= result.keys()
     assert set(result["samples"][0]) == {"x", "y", "value", "path_length", "initial"}
     assert {"path_length", "rmse", "simple_regret"} <= result["metrics"].keys()
-    assert result["config"] == EpisodeConfig(objective="ei", seed=3, **SHORT).to_dict()
+    assert result["config"] == EpisodeConfig(objective="ei", seed=3, **SHORT).validate().to_dict()
+    assert result["config"]["planner_params"] == {"maxiter": 12, "popsize": 5}  # recorded in full
     assert len(result["plan_times_s"]) == len(result["plans"])
 
 

@@ -11,7 +11,10 @@ import pytest
 from evaluation.config import EpisodeConfig
 from evaluation.episode import run_episode, thinned
 from evaluation.metrics import distance_to_polyline, tracking_error
-from planners import METHODS, PLANNERS
+from evaluation.components import method_names
+
+METHODS = method_names()
+PLANNERS = ("de", "casadi", "de+casadi")  # the optimisers
 from rover_env import default_field
 from rover_env.rover import CONTROL_PERIOD
 from tests.helpers import without_timings

@@ -10,7 +10,6 @@ import scipy.stats
 
 from planners.objectives import (
     EFE,
-    METHODS,
     OBJECTIVES,
     AdaptiveEFE,
     ExpectedImprovement,
@@ -134,11 +133,16 @@ def test_posterior_variance_is_the_variance_broadcast_to_the_means_shape():
     np.testing.assert_array_equal(out, np.broadcast_to(var, (2, 3)))
 
 
-def test_make_objective_builds_each_named_objective_with_matching_name():
-    assert set(OBJECTIVES) == {"aefe", "efe", "ei", "ucb", "mi", "var"}
-    assert METHODS[-1] == "coverage"
-    for name, cls in OBJECTIVES.items():
-        objective = make_objective(name)
-        assert isinstance(objective, cls) and objective.name == name
-    with pytest.raises(ValueError, match="unknown objective"):
-        make_objective("coverage")
+def test_make_objective_builds_each_named_objective_with_the_papers_parameters():
+    assert OBJECTIVES.names()[:6] == ["aefe", "efe", "ei", "ucb", "mi", "var"]
+    classes = {"aefe": AdaptiveEFE, "efe": EFE, "ei": ExpectedImprovement, "ucb": UpperConfidenceBound,
+               "mi": MutualInformation, "var": PosteriorVariance}
+    for name, cls in classes.items():
+        assert type(make_objective(name)) is cls and make_objective(name) == cls()
+    assert make_objective("efe", {"tau2": 5}) == EFE(tau2=5.0, kappa=0.1)
+    with pytest.raises(ValueError, match="unknown objective 'coverage'; allowed: aefe, efe"):
+        make_objective("coverage")  # a planner, not an objective
+    with pytest.raises(ValueError, match=r"objective efe: tau2 must be a finite number > 0, got -1"):
+        make_objective("efe", {"tau2": -1})
+    with pytest.raises(ValueError, match="objective ei has no parameter 'beta'; its parameters: none"):
+        make_objective("ei", {"beta": 1.0})

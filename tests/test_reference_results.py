@@ -5,7 +5,8 @@ results then differ): every value those files hold, timings aside.
 
 The files were written by ``tests/data/reference/record.py`` at that commit. Today's results
 also hold keys that did not exist then (the new settings in ``config``, each plan's ``refit``
-record, the fit's diagnostics in ``final_gp``); the comparison is over the recorded keys.
+record, the fit's diagnostics in ``final_gp``); the comparison is over the recorded keys, the
+config mapped to the plug-in API's layout (:func:`helpers.todays_config`).
 """
 
 from __future__ import annotations
@@ -15,10 +16,9 @@ from pathlib import Path
 
 import pytest
 
-from evaluation.config import EpisodeConfig
 from evaluation.episode import run_episode
 
-from helpers import without_timings
+from helpers import todays_config, todays_config_dict, without_timings
 
 REFERENCE = Path(__file__).parent / "data" / "reference"
 FILES = sorted(REFERENCE.glob("*.json"))
@@ -45,7 +45,8 @@ def test_the_reference_files_are_there():
                                   for p in FILES], ids=lambda p: p.stem)
 def test_zero_mean_reproduces_the_results_recorded_before_the_constant_mean(path):
     recorded = without_timings(json.loads(path.read_text()))
-    config = EpisodeConfig.from_dict({**recorded["config"], "gp_mean": "zero", "gp_fit": "fixed"})
+    config = todays_config({**recorded["config"], "gp_mean": "zero", "gp_fit": "fixed"})
     result = json.loads(json.dumps(without_timings(run_episode(config))))
     assert result["config"]["gp_mean"] == "zero"
+    recorded["config"] = todays_config_dict(recorded["config"])  # the plug-in API's layout
     assert recorded_part(result, recorded) == recorded

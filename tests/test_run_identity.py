@@ -177,8 +177,8 @@ def test_a_mujoco_world_refuses_a_field_domain_its_terrain_cannot_hold(tmp_path,
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--horizon", "9"], "horizon must be at most 8, got 9"),
-    (["--num-initial", "10000"], "num_initial must be at most 500, got 10000"),
+    (["--horizon", "9"], "horizon must be an integer from 1 to 8, got 9"),
+    (["--num-initial", "10000"], "num_initial must be an integer from 1 to 500, got 10000"),
 ])
 def test_settings_past_their_bound_are_refused_in_one_line(tmp_path, capsys, args, message):
     assert main(["run", "--out", str(tmp_path / "o"), *args]) == 2

@@ -1,0 +1,155 @@
+"""Experiments as data: which methods, planners, worlds, seeds and settings to run.
+
+An experiment is a TOML file (``rover-ipp sweep --config FILE``) or the command line's flags;
+both become the same dict and :func:`experiment_configs` expands it. Keys:
+
+* ``objectives``: ``"all"`` or a list of methods (objectives, or planners that score none such
+  as ``coverage``); ``planners``, ``worlds``: lists; ``seeds``: a count S (seeds 0..S-1) or a
+  list of seeds;
+* any episode setting of :class:`~evaluation.config.EpisodeConfig` by its name (``budget``,
+  ``gp_mean``, ...); a list is a grid over its values (``start`` is a grid when it is a list
+  of pairs);
+* ``[objective_params.NAME]``, ``[planner_params.NAME]``, ``[world_params.NAME]``,
+  ``[field_params.NAME]``: parameters of the component NAME, a list again a grid;
+* ``out``: the default output directory.
+
+Every combination is one run (a planner that scores no objective runs once per world, seed
+and settings, whatever the objectives). ``terrain`` applies to the worlds that have a ground.
+The experiments shipped with rover-ipp (:data:`SHIPPED`) are found by name
+(``--config comparison``).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import tomllib
+from pathlib import Path
+
+from planners import OBJECTIVES, PLANNERS, needs_objective
+
+from .components import WORLDS, method_names
+from .config import COMPONENT_PARAMS, ConfigError, EpisodeConfig
+
+EXPERIMENTS_DIR = Path(__file__).resolve().parent / "experiments"
+SHIPPED = {p.stem: p for p in sorted(EXPERIMENTS_DIR.glob("*.toml"))}
+LIST_KEYS = ("objectives", "planners", "worlds", "seeds")
+
+
+def setting_names() -> list[str]:
+    return [p.name for p, _ in EpisodeConfig.settings() if p.name != "seed"] + ["start"]
+
+
+def read_experiment(spec: str | Path) -> dict:
+    """The experiment in the TOML file ``spec`` (or the shipped one of that name), checked for
+    unknown keys; ConfigError with one line naming the file."""
+    path = Path(spec)
+    if not path.exists() and str(spec) in SHIPPED:
+        path = SHIPPED[str(spec)]
+    if path.is_dir():
+        raise ConfigError(f"experiment {spec}: is a directory, not a TOML file")
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"experiment {spec}: no such file; shipped experiments: {', '.join(SHIPPED)}") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"experiment {spec}: cannot read it ({err})") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"experiment {spec}: not valid TOML ({err})") from None
+    allowed = [*LIST_KEYS, *setting_names(), *COMPONENT_PARAMS, "out"]
+    for key in data:
+        if key not in allowed:
+            raise ConfigError(f"experiment {spec}: unknown key {key!r}; allowed: {', '.join(allowed)}")
+    for key in COMPONENT_PARAMS:
+        tables = data.get(key, {})
+        if not isinstance(tables, dict) or not all(isinstance(t, dict) for t in tables.values()):
+            raise ConfigError(f"experiment {spec}: {key} must be tables [{key}.NAME] of parameters")
+    if "out" in data and (not isinstance(data["out"], str) or not data["out"].strip()):
+        raise ConfigError(f"experiment {spec}: out must be a directory path, got {data['out']!r}")
+    return data
+
+
+def _names(value, allowed: list[str], what: str) -> list[str]:
+    if value == "all":
+        return list(allowed)
+    names = [value] if isinstance(value, str) else value
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+        raise ConfigError(f"{what}s must be 'all' or a list of names; allowed: {', '.join(allowed)}")
+    for name in names:
+        if name not in allowed:
+            raise ConfigError(f"unknown {what} {name!r}; allowed: a comma list of {', '.join(allowed)}")
+    return list(dict.fromkeys(names))
+
+
+def _seeds(value) -> list[int]:
+    if isinstance(value, int) and not isinstance(value, bool):
+        if value < 1:
+            raise ConfigError(f"seeds must be a count >= 1 or a list of seeds >= 0, got {value}")
+        return list(range(value))
+    if isinstance(value, list) and value and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in value):
+        return list(dict.fromkeys(value))
+    raise ConfigError(f"seeds must be a count >= 1 or a list of seeds >= 0, got {value!r}")
+
+
+def _grid(values: dict, pairs: tuple[str, ...] = ()) -> list[dict]:
+    """Every combination of ``values`` (a list is a grid; for a key in ``pairs``, a list of
+    lists is)."""
+    axes = []
+    for key, value in values.items():
+        is_grid = isinstance(value, list) and (key not in pairs or (value and all(isinstance(v, list) for v in value)))
+        if is_grid and not value:
+            raise ConfigError(f"{key}: an empty list of values")
+        axes.append([(key, v) for v in value] if is_grid else [(key, value)])
+    return [dict(combo) for combo in itertools.product(*axes)]
+
+
+def experiment_configs(experiment: dict, where: str = "experiment") -> list[EpisodeConfig]:
+    """Every run of ``experiment`` (see the module docstring), validated with its field;
+    ConfigError (prefixed with ``where``) on the first bad value."""
+    try:
+        return _expand(experiment)
+    except ConfigError as err:
+        raise ConfigError(f"{where}: {err}" if where != "experiment" else str(err)) from None
+
+
+def _expand(experiment: dict) -> list[EpisodeConfig]:
+    default = EpisodeConfig()
+    methods = _names(experiment.get("objectives", [default.objective]), method_names(), "objective")
+    planners = _names(experiment.get("planners", [default.planner]), PLANNERS.names(), "planner")
+    worlds = _names(experiment.get("worlds", [default.world]), WORLDS.names(), "world")
+    seeds = _seeds(experiment.get("seeds", 1))
+    settings = {k: v for k, v in experiment.items() if k in setting_names()}
+    for value in ([settings["start"]] if "start" in settings else []):
+        if value is not None and not isinstance(value, list):
+            raise ConfigError(f"start must be [X, Y] in metres (or a list of them), got {value!r}")
+    params = {k: experiment.get(k, {}) for k in COMPONENT_PARAMS}
+    for key, (kind, registry) in COMPONENT_PARAMS.items():
+        for name in params[key]:
+            if name not in registry.names():
+                raise ConfigError(f"{key}: unknown {kind} {name!r}; allowed: {', '.join(registry.names())}")
+    configs = {}
+    for method, planner, world in itertools.product(methods, planners, worlds):
+        if method in PLANNERS.names() and method not in OBJECTIVES.names():
+            objective, planner = None, method  # a method that is a planner (coverage)
+        else:
+            objective = method
+        if not needs_objective(PLANNERS.get(planner).factory):
+            objective = None
+        has_terrain = getattr(WORLDS.get(world).factory, "has_terrain", False)
+        for values in _grid(settings, pairs=("start",)):
+            if not has_terrain and "terrain" in values and any(
+                    getattr(WORLDS.get(w).factory, "has_terrain", False) for w in worlds):
+                values = {**values, "terrain": "procedural"}  # the ground of the worlds that have one
+            if isinstance(values.get("start"), list):
+                values["start"] = tuple(values["start"])
+            field = values.get("field", default.field)
+            grids = [_grid(params["objective_params"].get(objective, {})) if objective else [{}],
+                     _grid(params["planner_params"].get(planner, {})), _grid(params["world_params"].get(world, {})),
+                     _grid(params["field_params"].get(field, {}))]
+            for op, pp, wp, fp in itertools.product(*grids):
+                for seed in seeds:
+                    config = EpisodeConfig(objective=objective, planner=planner, world=world, seed=seed,
+                                           objective_params=op, planner_params=pp, world_params=wp,
+                                           field_params=fp, **values).validate_with_field()
+                    configs.setdefault(json.dumps(config.to_dict(), sort_keys=True), config)
+    return list(configs.values())

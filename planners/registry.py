@@ -1,0 +1,268 @@
+"""Registries of components: objectives, planners, worlds and fields, built-in or plug-in.
+
+A component is a factory (a class or a function) registered under a name. Its *parameters* are
+its keyword arguments that have a default and a plain type (``int``, ``float``, ``bool``,
+``str``), declared once, in its signature; ``typing.Annotated[float, Param("...", gt=0)]`` adds
+the help text and the bounds. From that one declaration come the CLI's ``--objective-param``
+(and ``--planner-param``, ...) values, their one-line errors, the resolved parameters recorded
+in each result's ``config``, and the keys an experiment file accepts::
+
+    @OBJECTIVES.register("mine", label="Mine")
+    @dataclass(frozen=True)
+    class Mine:
+        weight: Annotated[float, Param("weight of the variance", gt=0)] = 1.0
+        ...
+
+Third-party packages register components without importing anything here at import time,
+through entry points in the groups ``rover_ipp.objectives``, ``rover_ipp.planners``,
+``rover_ipp.worlds`` and ``rover_ipp.fields`` (the entry point's name is the component's name;
+its object is the factory). Registries are read at use time: a component registered after
+rover-ipp was imported, or installed beside it, is found.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import typing
+from dataclasses import dataclass
+from importlib import metadata
+
+PLAIN_TYPES = (bool, int, float, str)
+
+
+class ComponentError(ValueError):
+    """An unknown component, a bad parameter or a plug-in that cannot load; one line."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """What a parameter means and which values it allows (``gt``/``ge``/``le`` for numbers,
+    ``choices`` for strings)."""
+
+    help: str = ""
+    gt: float | None = None
+    ge: float | None = None
+    le: float | None = None
+    choices: tuple | None = None
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One declared parameter of a component: its name, type, default and :class:`Param`."""
+
+    name: str
+    type: type
+    default: object
+    spec: Param
+
+    def allowed(self) -> str:
+        """What values are allowed, in words: ``a number > 0``, ``an integer >= 1``, ..."""
+        if self.type is bool:
+            return "true or false"
+        if self.type is str:
+            return "one of " + ", ".join(self.spec.choices) if self.spec.choices else "a string"
+        what = "an integer" if self.type is int else "a finite number"
+        low = self.spec.ge if self.spec.ge is not None else None
+        if low is not None and self.spec.le is not None and self.spec.gt is None:
+            return f"{what} from {low:g} to {self.spec.le:g}"
+        bounds = [f"> {self.spec.gt:g}" if self.spec.gt is not None else "",
+                  f">= {self.spec.ge:g}" if self.spec.ge is not None else "",
+                  f"<= {self.spec.le:g}" if self.spec.le is not None else ""]
+        return " ".join([what, *filter(None, bounds)])
+
+    def check(self, value, owner: str = ""):
+        """``value`` as this parameter's type (an int is a float too), or ComponentError whose
+        message starts with ``owner`` (e.g. ``"objective efe: "``)."""
+        bad = ComponentError(f"{owner}{self.name} must be {self.allowed()}, got {value!r}")
+        if self.type is bool:
+            if not isinstance(value, bool):
+                raise bad
+            return value
+        if self.type is str:
+            if self.spec.choices and isinstance(value, str) and value not in self.spec.choices:
+                raise ComponentError(f"{owner}unknown {self.name} {value!r}; allowed: {', '.join(self.spec.choices)}")
+            if not isinstance(value, str):
+                raise bad
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad
+        if self.type is int and not isinstance(value, int):
+            raise bad
+        value = float(value) if self.type is float else value
+        if not math.isfinite(value):
+            raise bad
+        s = self.spec
+        if (s.gt is not None and not value > s.gt) or (s.ge is not None and not value >= s.ge) \
+                or (s.le is not None and not value <= s.le):
+            raise bad
+        return value
+
+    def parse(self, text: str, owner: str = ""):
+        """A value from command-line text (``tau2=5``), checked."""
+        if self.type is bool:
+            lowered = text.strip().lower()
+            value = {"true": True, "false": False, "1": True, "0": False}.get(lowered, text)
+        elif self.type is str:
+            value = text
+        else:
+            try:
+                value = int(text) if self.type is int else float(text)
+            except ValueError:
+                value = text
+        return self.check(value, owner)
+
+
+def parameters_of(factory, context: tuple[str, ...] = ()) -> tuple[Parameter, ...]:
+    """The declared parameters of ``factory``: its keyword arguments with a default and a plain
+    type, in signature order, less the ``context`` arguments its registry passes itself."""
+    target = factory.__init__ if inspect.isclass(factory) else factory
+    try:
+        hints = typing.get_type_hints(target, include_extras=True)
+    except Exception:  # an annotation that does not resolve: no typed parameters from it
+        hints = {}
+    out = []
+    for name, p in inspect.signature(factory).parameters.items():
+        if name in context or p.default is inspect.Parameter.empty or p.kind not in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD):
+            continue
+        hint, spec = hints.get(name), Param()
+        if typing.get_origin(hint) is typing.Annotated:
+            hint, *extras = typing.get_args(hint)
+            spec = next((e for e in extras if isinstance(e, Param)), spec)
+        if hint is None and isinstance(p.default, PLAIN_TYPES):
+            hint = type(p.default)
+        if hint in PLAIN_TYPES:
+            out.append(Parameter(name, hint, p.default, spec))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class Component:
+    """A registered factory with its name, its label for figures and its parameters."""
+
+    kind: str
+    name: str
+    factory: typing.Callable
+    label: str
+    context: tuple[str, ...] = ()
+
+    @property
+    def parameters(self) -> tuple[Parameter, ...]:
+        return parameters_of(self.factory, self.context)
+
+    @property
+    def owner(self) -> str:
+        return f"{self.kind} {self.name}: "
+
+    def describe(self) -> str:
+        """``name (label): param = default, ...`` for --help texts."""
+        params = ", ".join(f"{p.name}={p.default}" for p in self.parameters)
+        return f"{self.name}" + (f" ({params})" if params else "")
+
+    def resolve(self, params: dict | None) -> dict:
+        """Every parameter's value: the defaults, overridden by ``params`` (checked)."""
+        declared = {p.name: p for p in self.parameters}
+        if not isinstance(params or {}, dict):
+            raise ComponentError(f"{self.owner}parameters must be a table of NAME = VALUE, got {params!r}")
+        params = dict(params or {})
+        unknown = sorted(set(params) - set(declared))
+        if unknown:
+            allowed = ", ".join(declared) or "none"
+            raise ComponentError(f"{self.kind} {self.name} has no parameter {unknown[0]!r}; its parameters: {allowed}")
+        return {name: p.check(params[name], self.owner) if name in params else p.default
+                for name, p in declared.items()}
+
+    def build(self, params: dict | None = None, **context):
+        """The component, built from its resolved parameters (and ``context``: arguments that
+        are not parameters, such as a world's field and seed)."""
+        return self.factory(**context, **self.resolve(params))
+
+
+class Registry:
+    """Named components of one kind, built-in (:meth:`register`) or from entry points.
+
+    Args:
+        kind: "objective", "planner", "world" or "field", for messages.
+        group: the entry-point group of plug-ins, e.g. ``rover_ipp.objectives``.
+        context: keyword arguments the caller passes every factory itself (a world's budget,
+            say): not parameters.
+    """
+
+    def __init__(self, kind: str, group: str, context: tuple[str, ...] = ()):
+        self.kind, self.group, self.context = kind, group, context
+        self._components: dict[str, Component] = {}
+        self._loaded_entry_points: set[str] = set()
+
+    def register(self, name: str, *, label: str | None = None, factory=None):
+        """Register ``factory`` under ``name``; as a decorator when ``factory`` is left out.
+        ``label``: its name in figures and tables (default: the factory's ``label`` attribute,
+        else ``name``)."""
+
+        def add(f):
+            if not name or not isinstance(name, str) or any(c in name for c in " ,=/_"):
+                raise ComponentError(f"{self.kind} name {name!r}: a non-empty name without spaces, "
+                                     "commas, '=', '/' or '_' (it becomes part of file names)")
+            self._components[name] = Component(self.kind, name, f, label or getattr(f, "label", None) or name,
+                                               self.context)
+            return f
+
+        return add if factory is None else add(factory)
+
+    def _discover(self) -> None:
+        for ep in metadata.entry_points(group=self.group):
+            if ep.name in self._loaded_entry_points:
+                continue
+            self._loaded_entry_points.add(ep.name)
+            try:
+                factory = ep.load()
+            except Exception as err:
+                raise ComponentError(f"plug-in {self.kind} {ep.name!r} ({ep.value}) failed to load: "
+                                     f"{type(err).__name__}: {err}") from None
+            if ep.name not in self._components:  # its module may have registered it on import
+                self.register(ep.name, factory=factory)
+
+    def names(self) -> list[str]:
+        """Every registered name: the built-ins first, then plug-ins, in registration order."""
+        self._discover()
+        return list(self._components)
+
+    def get(self, name: str) -> Component:
+        """The component called ``name``, or ComponentError naming the allowed ones."""
+        if name not in self._components:
+            self._discover()
+        if name not in self._components:
+            raise ComponentError(f"unknown {self.kind} {name!r}; allowed: {', '.join(self._components)}")
+        return self._components[name]
+
+    def __contains__(self, name) -> bool:
+        return isinstance(name, str) and name in self.names()
+
+    def __iter__(self):
+        return iter(self.names())
+
+    def label(self, name: str) -> str:
+        """The label of ``name`` (``name`` itself if it is not registered here, e.g. a result
+        written with a plug-in that is not installed now)."""
+        try:
+            return self.get(name).label
+        except ComponentError:
+            return name
+
+
+def parse_params(text: str, component: Component) -> dict:
+    """``"tau2=5,kappa=0.2"`` as ``{"tau2": 5.0, "kappa": 0.2}``, each value parsed by its
+    declared type; ComponentError for an unknown name or a bad value."""
+    declared = {p.name: p for p in component.parameters}
+    out = {}
+    for item in filter(None, (t.strip() for t in text.split(","))):
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise ComponentError(f"{component.kind} parameters must be NAME=VALUE pairs separated by "
+                                 f"commas, got {item!r}")
+        if name not in declared:
+            allowed = ", ".join(declared) or "none"
+            raise ComponentError(f"{component.kind} {component.name} has no parameter {name!r}; "
+                                 f"its parameters: {allowed}")
+        out[name] = declared[name].parse(value.strip(), component.owner)
+    return out
