@@ -19,15 +19,15 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -n 2 -q
 
 sweep: $(STAMP)
-	$(BIN)/rover-ipp sweep --objectives all --seeds 20 --workers 2 --out results/sweep
+	$(BIN)/rover-ipp sweep --config comparison --workers 2
 	$(BIN)/rover-ipp plot results/sweep
 
 worlds: $(STAMP)
-	$(BIN)/rover-ipp sweep --objectives aefe --world kinematic,mujoco --seeds 20 --workers 2 --out results/worlds
+	$(BIN)/rover-ipp sweep --config worlds --workers 2
 	$(BIN)/rover-ipp plot results/worlds
 
 planners: $(STAMP)
-	$(BIN)/rover-ipp sweep --objectives aefe,efe --planners de,casadi,de+casadi --seeds 20 --workers 2 --out results/planners
+	$(BIN)/rover-ipp sweep --config planners --workers 2
 	$(BIN)/rover-ipp plot results/planners
 	$(BIN)/rover-ipp compare-planners --objectives aefe,efe --seeds 5 --out results/compare
 

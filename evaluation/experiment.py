@@ -43,9 +43,7 @@ def setting_names() -> list[str]:
 def read_experiment(spec: str | Path) -> dict:
     """The experiment in the TOML file ``spec`` (or the shipped one of that name), checked for
     unknown keys; ConfigError with one line naming the file."""
-    path = Path(spec)
-    if not path.exists() and str(spec) in SHIPPED:
-        path = SHIPPED[str(spec)]
+    path = SHIPPED[str(spec)] if str(spec) in SHIPPED else Path(spec)  # a bare name is a shipped one
     if path.is_dir():
         raise ConfigError(f"experiment {spec}: is a directory, not a TOML file")
     try:
