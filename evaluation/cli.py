@@ -103,24 +103,42 @@ def _setting_type(parameter):
     return {int: int, float: float, str: str}[parameter.type]
 
 
-def _add_settings(p: argparse.ArgumentParser, sweep: bool = False) -> None:
-    """The episode settings as flags, from :meth:`EpisodeConfig.settings` (one declaration).
+def _add_settings(p: argparse.ArgumentParser, sweep: bool = False, defaults: dict | None = None,
+                  planners: bool = True) -> None:
+    """The episode settings as flags, from :meth:`EpisodeConfig.settings` (one declaration),
+    for ``run``, ``sweep``, ``compare-planners`` and ``demo``.
 
     Every flag defaults to None ("not given"), so that an experiment file's values hold unless
-    a flag is given beside it; the help states the real default."""
-    d = EpisodeConfig()
+    a flag is given beside it; the help states the real default. ``sweep``: the components and
+    seeds as comma lists and a count (``--objectives``, ``--seeds``), else one of each
+    (``--objective``, ``--seed``). ``defaults``: the command's own experiment defaults (e.g.
+    ``{"worlds": ["mujoco"]}``); ``planners``: whether the planner can be chosen."""
+    d, defaults = EpisodeConfig(), dict(defaults or {})
+    p.set_defaults(settings_sweep=sweep, settings_defaults=defaults)
+
+    def default_of(key: str, single: str) -> str:
+        value = defaults.get(key, single)
+        return value if isinstance(value, (str, int)) else ",".join(map(str, value))
+
     objectives = ", ".join(method_names())
     if sweep:
         p.add_argument("--objectives", default=None, help=f"'all' or a comma list of methods: {objectives} "
-                       "(default all)")
-        p.add_argument("--planners", default=None, help=f"comma list of planners: {', '.join(PLANNERS.names())} "
-                       f"(default {d.planner})")
+                       f"(default {default_of('objectives', 'all')})")
+        if planners:
+            p.add_argument("--planners", default=None, help=f"comma list of planners: {', '.join(PLANNERS.names())} "
+                           f"(default {default_of('planners', d.planner)})")
         p.add_argument("--world", dest="worlds", default=None, help=f"comma list of worlds: "
-                       f"{', '.join(WORLDS.names())} (default {d.world})")
+                       f"{', '.join(WORLDS.names())} (default {default_of('worlds', d.world)})")
+        p.add_argument("--seeds", type=int, default=None, help=f"seeds 0..S-1 (default {default_of('seeds', 20)})")
     else:
-        p.add_argument("--objective", default=None, help=f"the method: {objectives} (default {d.objective})")
-        p.add_argument("--planner", default=None, help=f"planner: {', '.join(PLANNERS.names())} (default {d.planner})")
-        p.add_argument("--world", default=None, help=f"world: {', '.join(WORLDS.names())} (default {d.world})")
+        p.add_argument("--objective", default=None, help=f"the method: {objectives} "
+                       f"(default {default_of('objectives', d.objective)})")
+        if planners:
+            p.add_argument("--planner", default=None, help=f"planner: {', '.join(PLANNERS.names())} "
+                           f"(default {default_of('planners', d.planner)})")
+        p.add_argument("--world", default=None, help=f"world: {', '.join(WORLDS.names())} "
+                       f"(default {default_of('worlds', d.world)})")
+        p.add_argument("--seed", type=int, default=None, help=f"episode seed >= 0 (default {default_of('seeds', 0)})")
     p.add_argument("--config", default=None, help="an experiment TOML file, or the name of a shipped one ("
                    f"{', '.join(SHIPPED)}); flags given beside it override its values")
     p.add_argument("--start", type=_start, default=None, help="start X,Y in m (default: domain centre)")
@@ -141,23 +159,23 @@ def _add_settings(p: argparse.ArgumentParser, sweep: bool = False) -> None:
                        help=f"parameters of the {kind}{'s' if sweep else ''} (rover-ipp components lists them)")
 
 
-def _experiment(args, sweep: bool) -> tuple[dict, str]:
-    """The experiment the command line describes: the ``--config`` file's, with every flag
-    given beside it on top; and where it came from (for messages)."""
-    experiment = read_experiment(args.config) if args.config else {}
+def _experiment(args) -> tuple[dict, str]:
+    """The experiment the command line describes: the command's defaults, then the
+    ``--config`` file's values, then every flag given; and where it came from (for messages)."""
+    sweep = args.settings_sweep
+    experiment = {**({"objectives": "all", "seeds": 20} if sweep else {}), **args.settings_defaults}
+    experiment.update(read_experiment(args.config) if args.config else {})
     where = f"experiment {args.config}" if args.config else "experiment"
     if sweep:
-        lists = {"objectives": args.objectives, "planners": args.planners, "worlds": args.worlds}
+        lists = {"objectives": args.objectives, "planners": getattr(args, "planners", None), "worlds": args.worlds}
         for key, text in lists.items():
             if text is not None:
                 experiment[key] = "all" if text == "all" else [v.strip() for v in text.split(",") if v.strip()] or [text]
-        experiment.setdefault("objectives", "all")
         if args.seeds is not None:
             experiment["seeds"] = args.seeds
-        experiment.setdefault("seeds", 20)
     else:
         for key, value, allowed, what in (("objectives", args.objective, method_names(), "objective"),
-                                          ("planners", args.planner, PLANNERS.names(), "planner"),
+                                          ("planners", getattr(args, "planner", None), PLANNERS.names(), "planner"),
                                           ("worlds", args.world, WORLDS.names(), "world")):
             if value is not None:
                 if value not in allowed:
@@ -194,9 +212,9 @@ def _experiment(args, sweep: bool) -> tuple[dict, str]:
     return experiment, where
 
 
-def _configs(args, sweep: bool) -> list[EpisodeConfig]:
+def _configs(args) -> list[EpisodeConfig]:
     """The validated runs the command line asks for (each warning printed once)."""
-    experiment, where = _experiment(args, sweep)
+    experiment, where = _experiment(args)
     configs = experiment_configs(experiment, where)
     for config in configs:
         for warning in config.warnings():
@@ -218,7 +236,6 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     run = sub.add_parser("run", help="one episode, one results JSON")
-    run.add_argument("--seed", type=int, default=None, help="episode seed >= 0 (default 0)")
     run.add_argument("--out", type=_out_dir, default=None, help="output directory (default: the experiment "
                      "file's out, else results/run)")
     run.add_argument("--figure", action="store_true", help="also write the single-run figure")
@@ -228,7 +245,6 @@ def build_parser() -> argparse.ArgumentParser:
 
     sweep = sub.add_parser("sweep", help="every objective x planner x world x seed, on local processes "
                            "or a Dask cluster, resumable")
-    sweep.add_argument("--seeds", type=int, default=None, help="seeds 0..S-1 (default 20)")
     sweep.add_argument("--workers", type=int, default=2, help="worker processes, local pool or local "
                        "Dask cluster (default %(default)s)")
     sweep.add_argument("--executor", default="local", help=f"{' or '.join(EXECUTORS)} (default %(default)s)")
@@ -264,11 +280,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     compare = sub.add_parser("compare-planners", help="DE, casadi and de+casadi on the identical "
                              "beliefs of DE episodes' planning cycles")
-    compare.add_argument("--objectives", default="aefe,efe", help="comma list (default %(default)s)")
-    compare.add_argument("--seeds", type=int, default=5, help="seeds 0..S-1 (default %(default)s)")
     compare.add_argument("--starts", type=int, default=8, help="CasADi starts (default %(default)s)")
-    compare.add_argument("--budget", type=float, default=EpisodeConfig().budget, help="travel budget B, m")
     compare.add_argument("--out", type=_out_dir, default=Path("results/compare"), help="output directory (default %(default)s)")
+    _add_settings(compare, sweep=True, defaults={"objectives": ["aefe", "efe"], "seeds": 5, "planners": ["de"]},
+                  planners=False)
 
     components = sub.add_parser("components", help="every registered objective, planner, world and field "
                                 "(plug-ins included) with its parameters and their defaults")
@@ -276,8 +291,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     demo = sub.add_parser("demo", help="one aEFE episode in MuJoCo: video, figures and results JSON")
     demo.add_argument("--out", type=_out_dir, default=Path("results/demo"), help="output directory (default %(default)s)")
-    demo.add_argument("--seed", type=int, default=0, help="episode seed (default %(default)s)")
-    demo.add_argument("--budget", type=float, default=EpisodeConfig().budget, help="travel budget B, m (default %(default)s)")
+    _add_settings(demo, defaults={"objectives": ["aefe"], "worlds": ["mujoco"]})
     _add_video(demo, camera="chase")
     return parser
 
@@ -316,7 +330,7 @@ def _summary_line(result: dict) -> str:
 def _cmd_run(args) -> int:
     from .plots import run_figure
 
-    configs = _configs(args, sweep=False)
+    configs = _configs(args)
     if len(configs) != 1:
         raise ConfigError(f"{'experiment ' + args.config if args.config else 'run'} describes {len(configs)} runs; "
                           "run takes one (use sweep for more, or give --seed, --objective, ...)")
@@ -361,7 +375,7 @@ def _cmd_sweep(args) -> int:
         raise ConfigError(f"unknown executor {args.executor!r}; allowed: {', '.join(EXECUTORS)}")
     if args.scheduler is not None and args.executor != "dask":
         raise ConfigError("--scheduler needs --executor dask")
-    configs = _configs(args, sweep=True)
+    configs = _configs(args)
     args.out = _out(args, read_experiment(args.config).get("out") if args.config else None, "results/sweep")
     summary = run_sweep(configs, args.out, workers=args.workers, show_progress=not args.no_progress,
                         executor=args.executor, scheduler=args.scheduler)
@@ -486,17 +500,16 @@ def _cmd_compare(args) -> int:
 
     from .compare import replay_cycles, replay_problem, summarise, summary_table
 
-    names = [o.strip() for o in args.objectives.split(",")]
-    allowed = OBJECTIVES.names()
-    for name in names:
-        if name not in allowed:
-            raise ConfigError(f"unknown objective {name!r} for compare-planners; allowed: {', '.join(allowed)}")
-        problem = symbolic_objective_problem(OBJECTIVES.get(name).factory)
+    if args.starts < 1:
+        raise ConfigError(f"--starts must be >= 1, got {args.starts}")
+    configs = _configs(args)
+    for config in configs:
+        if config.objective is None:
+            raise ConfigError(f"compare-planners replays the cycles of a scored objective; planner {config.planner} "
+                              f"scores none; allowed: {', '.join(OBJECTIVES.names())}")
+        problem = symbolic_objective_problem(OBJECTIVES.get(config.objective).factory)
         if problem is not None:
             raise ConfigError(f"compare-planners: {problem}")
-    if args.seeds < 1 or args.starts < 1:
-        raise ConfigError("--seeds and --starts must be >= 1")
-    configs = [EpisodeConfig(objective=n, seed=s, budget=args.budget).validate() for n in names for s in range(args.seeds)]
     out = ensure_writable_dir(args.out)
     every = []
     for config in configs:
@@ -520,8 +533,12 @@ def _cmd_compare(args) -> int:
 def _cmd_demo(args) -> int:
     from .plots import run_figure
 
-    config = EpisodeConfig(objective="aefe", world="mujoco", seed=args.seed,
-                           budget=args.budget).validate_with_field()
+    configs = _configs(args)
+    if len(configs) != 1:
+        raise ConfigError(f"experiment {args.config} describes {len(configs)} runs; demo films one")
+    config = configs[0]
+    if not getattr(WORLDS.get(config.world).factory, "filmable", False):
+        raise ConfigError(f"demo films its episode: it needs --world mujoco, not {config.world!r}")
     name = config.result_name()
     video = _video_options(args, args.out / f"{name}.mp4", still=args.out / f"{name}_frame.png")
     out = ensure_writable_dir(args.out)

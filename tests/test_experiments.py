@@ -13,7 +13,7 @@ from evaluation.experiment import SHIPPED, experiment_configs, read_experiment
 
 def configs_of(*argv):
     args = build_parser().parse_args(list(argv))
-    return _configs(args, sweep=args.command == "sweep")
+    return _configs(args)
 
 
 def hashes(configs) -> set[str]:
@@ -107,3 +107,12 @@ def test_a_sweep_from_a_file_writes_where_the_file_says_unless_out_is_given(tmp_
     assert main(["sweep", "--config", "exp.toml", "--workers", "1", "--no-progress"]) == 0
     (path,) = (tmp_path / "from_file").glob("mi_de_kinematic_seed000_*.json")
     assert json.loads(path.read_text())["config"]["budget"] == 4.0
+
+
+def test_demo_and_compare_planners_take_the_same_settings_as_run_and_sweep():
+    (demo,) = configs_of("demo", "--budget", "30", "--horizon", "4", "--objective-param", "kappa=0.2")
+    assert (demo.objective, demo.world, demo.seed, demo.budget, demo.horizon) == ("aefe", "mujoco", 0, 30.0, 4)
+    assert demo.objective_params["kappa"] == 0.2
+    compare = configs_of("compare-planners", "--budget", "40", "--gp-mean", "zero")
+    assert {(c.objective, c.planner, c.seed) for c in compare} == {(o, "de", s) for o in ("aefe", "efe") for s in range(5)}
+    assert {(c.budget, c.gp_mean) for c in compare} == {(40.0, "zero")}
