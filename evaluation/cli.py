@@ -145,8 +145,8 @@ def _add_settings(p: argparse.ArgumentParser, sweep: bool = False, defaults: dic
     for parameter, flag in EpisodeConfig.settings():
         if flag is None:
             continue
-        allowed = parameter.spec.choices and f"one of {', '.join(parameter.spec.choices)}" or parameter.allowed()
-        text = f"{parameter.spec.help}; {allowed} (default {parameter.default})"
+        allowed = "" if parameter.type is str and not parameter.spec.choices else f"; {parameter.allowed()}"
+        text = f"{parameter.spec.help}{allowed} (default {parameter.default})"
         if parameter.type is bool:
             p.add_argument(flag, dest=parameter.name, action="store_const", const=True, default=None,
                            help=parameter.spec.help)

@@ -23,7 +23,8 @@ OBJECTIVES, SEEDS, BUDGET = ("aefe", "ucb", "coverage"), 4, 25.0
 
 
 def expected_names():
-    return sorted(f"{o}_{'de'}_kinematic_seed{s:03d}" for o in OBJECTIVES for s in range(SEEDS))
+    return sorted(f"{o}_kinematic_seed{s:03d}" if o == "coverage" else f"{o}_de_kinematic_seed{s:03d}"
+                  for o in OBJECTIVES for s in range(SEEDS))
 
 
 def sweep_command(out):
@@ -375,7 +376,10 @@ def test_ctrl_c_stops_at_once_keeps_what_is_finished_and_says_what_it_kept(tmp_p
     _, stderr = proc.communicate(timeout=10)  # not the 15 s or more a run would take to finish
     assert proc.returncode == 130
     kept = "the run wrote no results" if command == "run" else "finished results are kept"
-    assert kept in stderr.strip().splitlines()[-1]
+    # the command's own last word; a Dask worker killed mid-start may add its own line after it
+    assert [line for line in stderr.splitlines() if line.startswith("rover-ipp: interrupted")] == [
+        f"rover-ipp: interrupted; {'the run wrote no results' if command == 'run' else 'finished results are kept, rerun to resume'}"]
+    assert kept in stderr
     deadline = time.monotonic() + 3  # the resource tracker leaves a moment after the sweep
     while time.monotonic() < deadline and orphans_of_session(proc.pid):
         time.sleep(0.05)
