@@ -23,7 +23,7 @@ from planners import OBJECTIVES, PLANNERS, ComponentError, parse_params  # noqa:
 from rover_env import FieldError, ModelError  # noqa: E402
 from rover_env.rendering import RenderError  # noqa: E402
 
-from .components import FIELDS, WORLDS, method_names  # noqa: E402
+from .components import FIELDS, WORLDS, is_field_file, method_names  # noqa: E402
 from .config import COMPONENT_PARAMS, HASH_CHARS, ConfigError, EpisodeConfig  # noqa: E402
 from .experiment import SHIPPED, experiment_configs, read_experiment  # noqa: E402
 from .sensitivity import VARIANTS  # noqa: E402
@@ -191,20 +191,27 @@ def _experiment(args) -> tuple[dict, str]:
     if args.start is not None:
         experiment["start"] = list(args.start)
     d = EpisodeConfig()
-    methods = experiment.get("objectives", [d.objective])
-    methods = method_names() if methods == "all" else methods
+
+    def listed(key: str, default: str, every: list[str]) -> list:
+        value = experiment.get(key, [default])
+        return every if value == "all" else value if isinstance(value, list) else [value]
+
+    methods = listed("objectives", d.objective, method_names())
     applies_to = {  # the components each --*-param flag sets, as the experiment names them
         "objective_params": [m for m in methods if m in OBJECTIVES.names()],
-        "planner_params": [*experiment.get("planners", [d.planner]), *(m for m in methods if m not in OBJECTIVES.names())],
-        "world_params": experiment.get("worlds", [d.world]),
-        "field_params": [experiment.get("field", d.field)],
+        "planner_params": [*listed("planners", d.planner, PLANNERS.names()),
+                           *(m for m in methods if m in PLANNERS.names() and m not in OBJECTIVES.names())],
+        "world_params": listed("worlds", d.world, WORLDS.names()),
+        "field_params": listed("field", d.field, FIELDS.names()),
     }
     for key, (kind, registry) in COMPONENT_PARAMS.items():
         text = getattr(args, key)
         if text is None:
             continue
         tables = experiment.setdefault(key, {})
-        for name in dict.fromkeys(applies_to[key]):
+        for name in dict.fromkeys(n for n in applies_to[key] if isinstance(n, str)):
+            if key == "field_params" and is_field_file(name):
+                raise ConfigError(f"--field-param: field {name} is a file, and a field file takes no parameters")
             try:
                 tables.setdefault(name, {}).update(parse_params(text, registry.get(name)))
             except ComponentError as err:
@@ -212,8 +219,9 @@ def _experiment(args) -> tuple[dict, str]:
     return experiment, where
 
 
-def _configs(args) -> list[EpisodeConfig]:
-    """The validated runs the command line asks for (each warning printed once)."""
+def _configs(args) -> tuple[list[EpisodeConfig], str | None]:
+    """The validated runs the command line asks for (each warning printed once), and the
+    experiment file's output directory (None if it names none)."""
     experiment, where = _experiment(args)
     configs = experiment_configs(experiment, where)
     for config in configs:
@@ -221,13 +229,14 @@ def _configs(args) -> list[EpisodeConfig]:
             if warning not in _WARNED:
                 _WARNED.add(warning)
                 print(f"rover-ipp: warning: {warning}", file=sys.stderr)
-    return configs
+    return configs, experiment.get("out")
 
 
 _WARNED: set[str] = set()  # each warning once per process
 
 
 def _out(args, experiment_out: str | None, default: str) -> Path:
+    """``--out`` if given, else the experiment file's ``out``, else ``default``."""
     return args.out if args.out is not None else Path(experiment_out or default)
 
 
@@ -330,12 +339,12 @@ def _summary_line(result: dict) -> str:
 def _cmd_run(args) -> int:
     from .plots import run_figure
 
-    configs = _configs(args)
+    configs, experiment_out = _configs(args)
     if len(configs) != 1:
         raise ConfigError(f"{'experiment ' + args.config if args.config else 'run'} describes {len(configs)} runs; "
                           "run takes one (use sweep for more, or give --seed, --objective, ...)")
     config = configs[0]
-    args.out = _out(args, read_experiment(args.config).get("out") if args.config else None, "results/run")
+    args.out = _out(args, experiment_out, "results/run")
     video = _video_options(args, args.video or Path("unused.mp4"))  # checked even without --video
     if args.video is None:
         video = None
@@ -375,8 +384,8 @@ def _cmd_sweep(args) -> int:
         raise ConfigError(f"unknown executor {args.executor!r}; allowed: {', '.join(EXECUTORS)}")
     if args.scheduler is not None and args.executor != "dask":
         raise ConfigError("--scheduler needs --executor dask")
-    configs = _configs(args)
-    args.out = _out(args, read_experiment(args.config).get("out") if args.config else None, "results/sweep")
+    configs, experiment_out = _configs(args)
+    args.out = _out(args, experiment_out, "results/sweep")
     summary = run_sweep(configs, args.out, workers=args.workers, show_progress=not args.no_progress,
                         executor=args.executor, scheduler=args.scheduler)
     died = summary.rerun_after_worker_died
@@ -502,7 +511,7 @@ def _cmd_compare(args) -> int:
 
     if args.starts < 1:
         raise ConfigError(f"--starts must be >= 1, got {args.starts}")
-    configs = _configs(args)
+    configs, _ = _configs(args)
     for config in configs:
         if config.objective is None:
             raise ConfigError(f"compare-planners replays the cycles of a scored objective; planner {config.planner} "
@@ -533,7 +542,7 @@ def _cmd_compare(args) -> int:
 def _cmd_demo(args) -> int:
     from .plots import run_figure
 
-    configs = _configs(args)
+    configs, _ = _configs(args)
     if len(configs) != 1:
         raise ConfigError(f"experiment {args.config} describes {len(configs)} runs; demo films one")
     config = configs[0]

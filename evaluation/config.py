@@ -115,7 +115,7 @@ class EpisodeConfig:
                 objective, planner = None, objective  # the method alias: --objective coverage
             planner_component = PLANNERS.get(planner)
             if not needs_objective(planner_component.factory):
-                if self.objective_params and objective is not None and objective != planner:
+                if self.objective_params:
                     raise ConfigError(f"planner {planner} scores no objective, so objective parameters "
                                       f"{sorted(self.objective_params)} have no meaning here")
                 objective = None
@@ -239,11 +239,6 @@ class EpisodeConfig:
             if name in values and not isinstance(values[name], dict):
                 raise ConfigError(f"{name} must be a table of NAME = VALUE, got {values[name]!r}")
         return cls(**values)
-
-    @property
-    def method(self) -> str:
-        """The objective's name, or the planner's for a planner that scores no objective."""
-        return self.resolved().objective or self.resolved().planner
 
     @property
     def run_name(self) -> str:

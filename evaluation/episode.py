@@ -216,7 +216,7 @@ class VideoRecorder(EpisodeObserver):
             truth = self.recorder.metrics.truth
             self.film = EpisodeVideo(self.world.environment, self.options, self.recorder.metrics.xs,
                                      self.recorder.metrics.ys, (float(truth.min()), float(truth.max())),
-                                     self.budget, image, belief.posterior.train_points)
+                                     self.budget, image, np.array([[s["x"], s["y"]] for s in belief.samples]))
         else:
             self.film.show_belief(image, belief.posterior.train_points, driven, traveled, reading=reading)
 

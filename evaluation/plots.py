@@ -24,7 +24,7 @@ import numpy as np  # noqa: E402
 
 from planners import GPHyperparameters, GPPosterior, ObjectiveState, Standardisation, make_objective  # noqa: E402
 
-from .components import build_field, method_label, method_labels_in_order  # noqa: E402
+from .components import WORLDS, build_field, method_label, method_labels_in_order  # noqa: E402
 from .config import COMPONENT_PARAMS  # noqa: E402
 
 # The seed varies; the rest is in the label (a world's parameters with the world).
@@ -261,35 +261,37 @@ def _metric_at(result: dict, metric: str, length: float) -> float:
     return float(curves_on_grid([result], metric, np.array([length]))[0, 0])
 
 
-def world_table(results: list[dict]) -> str:
-    """Markdown: for each method run in both worlds, every :data:`WORLD_ROWS` quantity as mean
-    ± SEM over seeds in the kinematic and the MuJoCo world, and MuJoCo minus kinematic (with
-    the SEM of the difference of two independent means). Empty when no method ran in both."""
+def world_table(results: list[dict], reference: str = "kinematic") -> str:
+    """Markdown: for each method run in the ``reference`` world and another (MuJoCo, or a
+    plug-in's), every :data:`WORLD_ROWS` quantity as mean ± SEM over seeds in both, and the
+    other minus the reference (with the SEM of the difference of two independent means).
+    Empty when no method ran in two worlds."""
     by_experiment = defaultdict(lambda: defaultdict(list))
     for r in results:
         config = r["config"]
         key = (config.get("objective") or "", config.get("planner", "de"), json.dumps(settings_of(r), sort_keys=True))
-        by_experiment[key][config.get("world", "kinematic")].append(r)
-    paired = {k: w for k, w in sorted(by_experiment.items()) if {"kinematic", "mujoco"} <= w.keys()}
+        by_experiment[key][config.get("world", reference)].append(r)
+    paired = {(k, other): w for k, w in sorted(by_experiment.items()) if reference in w
+              for other in sorted(w) if other != reference}
     labels = {}
-    for method in {k[:2] for k in paired}:
-        keys = [k for k in paired if k[:2] == method]
-        suffixes = distinguishing_suffixes([paired[k]["kinematic"] for k in keys])
+    for method in {k[:2] for k, _ in paired}:
+        keys = [k for k in by_experiment if k[:2] == method and any(k == p for p, _ in paired)]
+        suffixes = distinguishing_suffixes([by_experiment[k][reference] for k in keys])
         labels.update({k: method_label({"objective": k[0] or None, "planner": k[1]}) + x for k, x in zip(keys, suffixes)})
     lines = []
-    for key, worlds in paired.items():
-        kin, phys = worlds["kinematic"], worlds["mujoco"]
-        label = labels[key]
-        lines += [f"**{label}**: {len(kin)} kinematic and {len(phys)} MuJoCo runs "
+    for (key, other), worlds in paired.items():
+        kin, phys = worlds[reference], worlds[other]
+        label, world_name, ref_name = labels[key], WORLDS.label(other), WORLDS.label(reference)
+        lines += [f"**{label}**: {len(kin)} {ref_name} and {len(phys)} {world_name} runs "
                   f"(mean ± SEM over seeds)", "",
-                  "| quantity | kinematic | MuJoCo | MuJoCo − kinematic |", "|---|---|---|---|"]
+                  f"| quantity | {ref_name} | {world_name} | {world_name} − {ref_name} |", "|---|---|---|---|"]
         for name, value, fmt in WORLD_ROWS:
             (ma, sa), (mb, sb) = (map(float, mean_sem(np.array([value(r) for r in runs], dtype=float)))
                                   for runs in (kin, phys))
             lines.append(f"| {name} | {mean_sem_cell(ma, sa, fmt)} | {mean_sem_cell(mb, sb, fmt)} | "
                          f"{mean_sem_cell(mb - ma, float(np.hypot(sa, sb)), fmt)} |")
         ended = [r for r in phys if not r["status"].startswith("completed")]
-        lines += ["", f"MuJoCo episodes that ended early: {len(ended)}" + (":" if ended else "."), ""]
+        lines += ["", f"{world_name} episodes that ended early: {len(ended)}" + (":" if ended else "."), ""]
         lines += [f"- seed {r['config']['seed']}: {r['status']}" for r in ended]
         lines.append("")
     return "\n".join(lines) + ("\n" if lines else "")

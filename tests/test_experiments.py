@@ -13,7 +13,7 @@ from evaluation.experiment import SHIPPED, experiment_configs, read_experiment
 
 def configs_of(*argv):
     args = build_parser().parse_args(list(argv))
-    return _configs(args)
+    return _configs(args)[0]
 
 
 def hashes(configs) -> set[str]:
