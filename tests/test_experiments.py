@@ -116,3 +116,29 @@ def test_demo_and_compare_planners_take_the_same_settings_as_run_and_sweep():
     compare = configs_of("compare-planners", "--budget", "40", "--gp-mean", "zero")
     assert {(c.objective, c.planner, c.seed) for c in compare} == {(o, "de", s) for o in ("aefe", "efe") for s in range(5)}
     assert {(c.budget, c.gp_mean) for c in compare} == {(40.0, "zero")}
+
+
+def test_every_declared_setting_reaches_the_config_from_the_flag_and_from_a_file(tmp_path):
+    """One declaration (EpisodeConfig's settings) makes the flag, the file key and the config."""
+    from evaluation.config import EpisodeConfig
+
+    changed = {}
+    for parameter, flag in EpisodeConfig.settings():
+        if flag is None or parameter.type is str and not parameter.spec.choices:
+            continue  # the seed has --seed/--seeds; terrain and field are files or names
+        if parameter.spec.choices:
+            value = next(c for c in parameter.spec.choices if c != parameter.default)
+        elif parameter.type is bool:
+            value = not parameter.default
+        else:
+            value = parameter.type(parameter.default * 3 // 2 if parameter.type is int else parameter.default * 1.5)
+        changed[parameter.name] = (flag, value)
+    assert len(changed) == 12
+    argv = [a for flag, value in changed.values()
+            for a in ([flag] if isinstance(value, bool) else [flag, str(value)])]
+    (from_flags,) = configs_of("run", *argv)
+    toml = "\n".join(f"{name} = {json.dumps(value)}" for name, (_, value) in changed.items())
+    (from_file,) = configs_of("run", "--config", str(write(tmp_path, toml)))
+    for name, (_, value) in changed.items():
+        assert getattr(from_flags, name) == value == getattr(from_file, name), name
+    assert from_flags.run_hash() == from_file.run_hash()
