@@ -141,7 +141,7 @@ class CasadiTrajectory:
         fixed_lengths = self._segment_lengths(ca.vertcat(start.T, V), splits)
         fixed_lengths = ca.Function("lengths", [x, p, p_nlp], [fixed_lengths])(x, p_nlp[:self.num_params], p_nlp)
         nlp_scores = terms(x, p_nlp[:self.num_params])
-        delta_nlp = p_nlp[self.num_params - 3 - 1]
+        delta_nlp = p_nlp[self.num_params - max(k, OBJECTIVE_SLOTS) - 1]  # the last limit, before the objective's block
         floor = 0.5 * (fixed_lengths + delta_nlp + ca.sqrt((fixed_lengths - delta_nlp) ** 2 + SMOOTH_FLOOR_EPS**2))
         rest = ca.Function("rest", [x, p], [checks, limits])(x, p_nlp[:self.num_params])
         checks_nlp, limits_nlp = rest[0], rest[1]

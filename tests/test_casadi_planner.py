@@ -1,6 +1,8 @@
 """The CasADi/IPOPT planner: the same objective as the numpy scorer, feasible plans, never
 worse than DE when seeded from it, and solver failures that never escape."""
 
+from dataclasses import dataclass
+
 import numpy as np
 import pytest
 
@@ -148,3 +150,41 @@ def test_every_objective_plans_with_every_planner(objective):
         fresh = scorer.score(result.via_points[None])
         assert result.feasible and bool(fresh.feasible[0])
         assert result.score == pytest.approx(float(fresh.values[0]), abs=1e-12)
+
+
+@dataclass(frozen=True)
+class FiveParameters:
+    """A plug-in-like objective whose symbolic form takes more parameters than the built-ins'
+    three slots: ``a mu + b s^2 + c mu s^2 + d + e s``."""
+
+    def __call__(self, mean, variance, state):
+        a, b, c, d, e = self.symbolic_parameters(state)
+        return a * mean + b * variance + c * mean * variance + d + e * np.sqrt(variance)
+
+    def symbolic_parameters(self, state):
+        return [0.7, -0.4, 0.25, state.best_value, 1.1]
+
+    def symbolic_score(self, mean, variance, p):
+        import casadi as ca
+
+        return p[0] * mean + p[1] * variance + p[2] * mean * variance + p[3] + p[4] * ca.sqrt(variance)
+
+
+def test_an_objective_with_more_symbolic_parameters_than_the_slots_is_written_exactly(planner):
+    post = posterior()
+    problem = PlanningProblem(DOMAIN, np.array([10.0, 10.0]), 60.0, 200.0)
+    scorer = TrajectoryScorer(post, FiveParameters(), ObjectiveState(post.best_observed_value, problem.progress),
+                              problem, SplineBasis(3))
+    model = planner.model(scorer.basis, post.num_observations, scorer.objective, scorer.state)
+    params = model.parameters(scorer)
+    plans = feasible_plans(scorer, 10)
+    np.testing.assert_allclose([model.objective(v, params) for v in plans], scorer.score(plans).values, rtol=0, atol=1e-9)
+    # the NLP's own f, at a plan whose first segment is shorter than delta: its smooth floor
+    # reads delta from the parameter vector, behind the objective's block of five
+    short = np.array([[10.05, 10.02], [11.0, 10.5], [12.0, 11.0]])
+    control = scorer.basis.control_points(problem.start, short)
+    splits = scorer.basis.slowest_points(scorer.basis.speed_polynomials(scorer.basis.velocity_coefficients(control)))
+    nlp_f = model.solver.get_function("nlp_f")
+    f = float(nlp_f(short.reshape(-1), np.concatenate([params, splits.reshape(-1)]))[0])
+    assert scorer.basis.segment_lengths(control)[0] < problem.min_segment_length
+    assert -f == pytest.approx(model.objective(short, params, smooth=True), abs=1e-6)
