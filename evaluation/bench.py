@@ -88,6 +88,30 @@ def bench_casadi_plan_cycle(num_observations: int = 60, starts: int = 8, repeats
             "median_score_ratio_to_de": float(np.median([r.score for r in results]) / np.median(de))}
 
 
+def bench_horizon_cycles(horizons=(2, 3, 5, 8), num_observations: int = 60, repeats: int = 5) -> dict:
+    """Each planner's cycle at ``n`` via-points (N = 60, default settings): median time, and
+    its median J over DE's at the same n (DE measured in the same run)."""
+    from planners import make_planner
+
+    field, posterior = _belief(num_observations)
+    out = {}
+    for n in horizons:
+        problem = PlanningProblem(np.asarray(field.domain), np.array([10.0, 10.0]), 50.0, 200.0, horizon=n)
+        state = ObjectiveState(posterior.best_observed_value, problem.progress)
+        scorer = TrajectoryScorer(posterior, make_objective("aefe"), state, problem, SplineBasis(n))
+        row, de_scores = {}, None
+        for name in ("de", "casadi", "de+casadi"):
+            planner = make_planner(name)
+            planner.plan(scorer, np.random.default_rng(0))  # builds its NLP
+            results = [planner.plan(scorer, np.random.default_rng(k)) for k in range(repeats)]
+            scores = [r.score for r in results]
+            de_scores = de_scores or scores
+            row[name] = {"median_s": float(np.median([r.time_s for r in results])),
+                         "median_score_ratio_to_de": float(np.median(scores) / np.median(de_scores))}
+        out[str(n)] = row
+    return out
+
+
 def bench_fantasy_matmul(sizes=(60, 500), queries: int = 90, repeats: int = 201) -> dict:
     out = {}
     rng = np.random.default_rng(0)
@@ -218,6 +242,7 @@ def bench_rendering(frames: int = 20, width: int = 640, height: int = 480) -> di
 BENCHMARKS = {
     "de_plan_cycle": bench_de_plan_cycle,
     "casadi_plan_cycle": bench_casadi_plan_cycle,
+    "horizon_cycles": bench_horizon_cycles,
     "fantasy_matmul": bench_fantasy_matmul,
     "gp_gradient": bench_gp_gradient,
     "gp_fit": bench_gp_fit,

@@ -23,17 +23,18 @@ def posterior(n=25, seed=0, constant_mean=-0.6):
     return GPPosterior.from_data(DOMAIN, x, y, GPHyperparameters((0.2, 0.3), 0.02, constant_mean))
 
 
-def scorer_for(objective, post=None, start=(10.0, 10.0), traveled=60.0):
+def scorer_for(objective, post=None, start=(10.0, 10.0), traveled=60.0, horizon=3):
     post = post or posterior()
-    problem = PlanningProblem(DOMAIN, np.array(start), traveled, 200.0)
+    problem = PlanningProblem(DOMAIN, np.array(start), traveled, 200.0, horizon=horizon)
     state = ObjectiveState(post.best_observed_value, problem.progress)
-    return TrajectoryScorer(post, make_objective(objective), state, problem, SplineBasis(3))
+    return TrajectoryScorer(post, make_objective(objective), state, problem, SplineBasis(horizon))
 
 
 def feasible_plans(scorer, count, seed=1):
     rng = np.random.default_rng(seed)
     bounds = scorer.problem.search_bounds()
-    plans = rng.uniform(bounds[..., 0], bounds[..., 1], size=(40 * count, 3, 2))
+    n = scorer.problem.horizon
+    plans = rng.uniform(bounds[..., 0], bounds[..., 1], size=(40 * count * n, n, 2))
     return plans[scorer.score(plans).feasible][:count]
 
 
@@ -188,3 +189,29 @@ def test_an_objective_with_more_symbolic_parameters_than_the_slots_is_written_ex
     f = float(nlp_f(short.reshape(-1), np.concatenate([params, splits.reshape(-1)]))[0])
     assert scorer.basis.segment_lengths(control)[0] < problem.min_segment_length
     assert -f == pytest.approx(model.objective(short, params, smooth=True), abs=1e-6)
+
+
+@pytest.mark.parametrize("horizon", [pytest.param(n, marks=pytest.mark.slow) if n >= 6 else n for n in range(2, 9)])
+def test_the_symbolic_objective_equals_the_numpy_score_at_every_horizon(planner, horizon):
+    """For n = 2 to 8 via-points and every objective, to 1e-9; the NLP is built once per
+    (padded N, n, objective)."""
+    for objective in OBJECTIVES:
+        scorer = scorer_for(objective, horizon=horizon)
+        model = planner.model(scorer.basis, scorer.posterior.num_observations, scorer.objective, scorer.state)
+        assert model is planner.model(scorer.basis, scorer.posterior.num_observations, scorer.objective, scorer.state)
+        params = model.parameters(scorer)
+        plans = feasible_plans(scorer, 6)
+        assert len(plans) >= 4, objective
+        symbolic = np.array([model.objective(v, params) for v in plans])
+        np.testing.assert_allclose(symbolic, scorer.score(plans).values, rtol=0, atol=1e-9, err_msg=objective)
+
+
+@pytest.mark.parametrize("horizon", (2, 5, 8))
+def test_every_planner_plans_feasibly_at_every_horizon(horizon):
+    scorer = scorer_for("aefe", horizon=horizon)
+    for planner in (DEPlanner(), CasadiPlanner(starts=2), CasadiPlanner(starts=2, seed_with_de=True)):
+        result = planner.plan(scorer, np.random.default_rng(0))
+        assert result.via_points.shape == (horizon, 2)
+        control = scorer.basis.control_points(scorer.problem.start, result.via_points)
+        violation, _ = constraint_violation(scorer.problem, scorer.basis, control)
+        assert result.feasible and violation <= FEASIBILITY_TOLERANCE, (horizon, result.message)
