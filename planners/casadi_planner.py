@@ -88,6 +88,7 @@ class CasadiTrajectory:
             parts.append(ca.reshape(p[offset:offset + rows * cols], rows, cols))
             offset += rows * cols
         train, train_sq, chol_inv, alpha, inv_ls, scalars, lo, hi, start, limits, obj = parts
+        chol_inv = ca.tril(chol_inv)  # L^-1 is lower triangular: its upper zeros cost nothing
 
         control = ca.vertcat(start.T, V)  # (n + 1, 2)
         lengths = self._segment_lengths(control)
