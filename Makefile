@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test sweep worlds planners sensitivity bench clean
+.PHONY: demo test sweep worlds planners horizons sensitivity bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -30,6 +30,9 @@ planners: $(STAMP)
 	$(BIN)/rover-ipp sweep --config planners --workers 2
 	$(BIN)/rover-ipp plot results/planners
 	$(BIN)/rover-ipp compare-planners --objectives aefe,efe --seeds 5 --out results/compare
+
+horizons: $(STAMP)
+	$(BIN)/rover-ipp horizons --seeds 20 --workers 2 --out results/horizons
 
 sensitivity: $(STAMP)
 	$(BIN)/rover-ipp sensitivity --seeds 20 --workers 2 --out results/sensitivity

@@ -24,13 +24,13 @@ from rover_env import FieldError, ModelError  # noqa: E402
 from rover_env.rendering import RenderError  # noqa: E402
 
 from .components import FIELDS, WORLDS, is_field_file, method_names  # noqa: E402
-from .config import COMPONENT_PARAMS, HASH_CHARS, ConfigError, EpisodeConfig  # noqa: E402
+from .config import COMPONENT_PARAMS, ConfigError, EpisodeConfig  # noqa: E402
 from .experiment import SHIPPED, experiment_configs, read_experiment  # noqa: E402
 from .sensitivity import VARIANTS  # noqa: E402
 from .sweep import EXECUTORS, SweepError  # noqa: E402
 from .video import VIDEO_CAMERAS, VideoOptions  # noqa: E402
 from .results_io import (LockedError, OutputError, directory_lock, ensure_writable_dir,  # noqa: E402
-                         read_json_object, scan_results,
+                         scan_results,
                          write_json_atomic, write_text_atomic)
 
 
@@ -294,6 +294,22 @@ def build_parser() -> argparse.ArgumentParser:
     _add_settings(compare, sweep=True, defaults={"objectives": ["aefe", "efe"], "seeds": 5, "planners": ["de"]},
                   planners=False)
 
+    horizons = sub.add_parser("horizons", help="the horizon study: DE, casadi and de+casadi at n = 2, 3, 5, 8 "
+                              "via-points, at default settings and at equal planning time; writes horizons.md")
+    horizons.add_argument("--seeds", type=int, default=20, help="missions a setting (default %(default)s)")
+    horizons.add_argument("--replay-seeds", type=int, default=5, help="DE missions replayed per cycle a setting "
+                          "(default %(default)s)")
+    horizons.add_argument("--budget", type=float, default=EpisodeConfig().budget, help="travel budget B, m "
+                          "(default %(default)s)")
+    horizons.add_argument("--workers", type=int, default=2, help="worker processes (default %(default)s)")
+    horizons.add_argument("--out", type=_out_dir, default=Path("results/horizons"), help="output directory "
+                          "(default %(default)s)")
+    horizons.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    calibrate = sub.add_parser("calibrate", help="measure what a second of planning buys on this machine "
+                               "(for --planning-time) and keep it in the rates file")
+    calibrate.add_argument("--horizons", default="2,3,5,8", help="comma list of via-point counts (default %(default)s)")
+
     components = sub.add_parser("components", help="every registered objective, planner, world and field "
                                 "(plug-ins included) with its parameters and their defaults")
     components.add_argument("--kind", default=None, help="only this kind: objective, planner, world or field")
@@ -397,6 +413,36 @@ def _cmd_sweep(args) -> int:
     for name, why in summary.failed.items():
         print(f"failed: {name}: {why}", file=sys.stderr)
     return 1 if summary.failed else 0
+
+
+def _cmd_horizons(args) -> int:
+    from .horizons import horizon_report, run_study
+
+    for name in ("seeds", "replay_seeds", "workers"):
+        if getattr(args, name) < 1:
+            raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    EpisodeConfig(budget=args.budget).validate()
+    failed = run_study(args.out, args.seeds, args.replay_seeds, args.workers, args.budget, not args.no_progress)
+    print(horizon_report(args.out), end="")
+    print(f"horizons -> {args.out / 'horizons.md'}, {args.out / 'horizons.png'}")
+    return 1 if failed else 0
+
+
+def _cmd_calibrate(args) -> int:
+    from planners.calibration import cache_path, planning_rates
+
+    try:
+        horizons = [int(h) for h in args.horizons.split(",")]
+    except ValueError:
+        raise ConfigError(f"--horizons must be a comma list of integers, got {args.horizons!r}") from None
+    for n in horizons:
+        EpisodeConfig(horizon=n).validate()
+    for n in horizons:
+        rates = planning_rates(n, remeasure=True)
+        print(f"n = {n}: {rates.plans_per_second:.0f} scored plans a second; a CasADi start costs "
+              f"{rates.plans_per_start:.0f} of them")
+    print(f"rates -> {cache_path()}")
+    return 0
 
 
 def _cmd_components(args) -> int:
@@ -507,7 +553,7 @@ def _cmd_bench(args) -> int:
 def _cmd_compare(args) -> int:
     from planners.casadi_planner import symbolic_objective_problem
 
-    from .compare import replay_cycles, replay_problem, summarise, summary_table
+    from .compare import replay_all, summary_table
 
     if args.starts < 1:
         raise ConfigError(f"--starts must be >= 1, got {args.starts}")
@@ -519,23 +565,8 @@ def _cmd_compare(args) -> int:
         problem = symbolic_objective_problem(OBJECTIVES.get(config.objective).factory)
         if problem is not None:
             raise ConfigError(f"compare-planners: {problem}")
-    out = ensure_writable_dir(args.out)
-    every = []
-    for config in configs:
-        run_hash = EpisodeConfig.hash_of({**config.identity(), "starts": args.starts})
-        path = out / f"replay_{config.objective}_seed{config.seed:03d}_{run_hash[:HASH_CHARS]}.json"
-        data = read_json_object(path)
-        if replay_problem(data, config, run_hash) is not None:
-            data = {"config": config.to_dict(), "starts": args.starts, "run_hash": run_hash,
-                    "cycles": replay_cycles(config, starts=args.starts)}
-            write_json_atomic(path, data)
-        every += data["cycles"]
-        print(f"{path.name}: {len(data['cycles'])} cycles")
-    summary = summarise(every)
-    write_json_atomic(out / "summary.json", summary)
-    table = summary_table(summary)
-    write_text_atomic(out / "summary.md", table)
-    print(table, end="")
+    summary = replay_all(configs, args.out, args.starts, report=print)
+    print(summary_table(summary), end="")
     return 0
 
 
@@ -563,7 +594,7 @@ def _cmd_demo(args) -> int:
     return 0
 
 
-COMMANDS = {"run": _cmd_run, "sweep": _cmd_sweep, "components": _cmd_components, "sensitivity": _cmd_sensitivity, "plot": _cmd_plot, "bench": _cmd_bench,
+COMMANDS = {"run": _cmd_run, "sweep": _cmd_sweep, "components": _cmd_components, "calibrate": _cmd_calibrate, "horizons": _cmd_horizons, "sensitivity": _cmd_sensitivity, "plot": _cmd_plot, "bench": _cmd_bench,
             "compare-planners": _cmd_compare, "demo": _cmd_demo}
 
 

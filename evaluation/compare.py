@@ -4,18 +4,34 @@ Each DE episode runs as usual; at every cycle, ``casadi`` and ``de+casadi`` plan
 same scorer (belief, pose, remaining budget), each with its own generator seeded from the
 episode seed and the cycle. Every plan is scored by the shared numpy scorer. The episode then
 executes DE's plan, so all planners always see the states DE reached.
+
+With ``planning_time`` set, every planner gets that time's work (DE in the episode, and each
+challenger by its own planning-time rule, :mod:`planners.calibration`); else the challengers
+run with ``starts`` starts.
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
+
+from pathlib import Path
 
 from planners import make_planner
 
-from .config import EpisodeConfig
+from .config import HASH_CHARS, EpisodeConfig
 from .episode import run_episode
+from .results_io import ensure_writable_dir, read_json_object, write_json_atomic, write_text_atomic
 
 CHALLENGERS = ("casadi", "de+casadi")
+
+
+def challenger_params(config: EpisodeConfig, name: str, starts: int) -> dict:
+    """The parameters challenger ``name`` plans with in the replay of ``config``."""
+    if config.planning_time is None:
+        return {"starts": starts}
+    return dataclasses.replace(config, planner=name, planner_params={}).resolved().planner_params
 
 
 def replay_cycles(config: EpisodeConfig, starts: int = 8) -> list[dict]:
@@ -23,7 +39,7 @@ def replay_cycles(config: EpisodeConfig, starts: int = 8) -> list[dict]:
     config = config.resolved()
     if config.planner != "de" or config.objective is None:
         raise ValueError("replay needs a DE episode with a scored objective")
-    planners = {name: make_planner(name, {"starts": starts}) for name in CHALLENGERS}
+    planners = {name: make_planner(name, challenger_params(config, name, starts)) for name in CHALLENGERS}
     records = []
 
     def on_cycle(scorer, plan):
@@ -96,3 +112,26 @@ def summary_table(summary: dict) -> str:
         rows.append(f"| {name} | {quart} | {e['wins_over_de']:.0%} | {e['ties_with_de']:.0%} | {e['feasible']:.0%} "
                     f"| {e['time_median_s']*1e3:.0f} ms | {e['time_p90_s']*1e3:.0f} ms |")
     return "\n".join(rows) + "\n"
+
+
+def replay_all(configs: list[EpisodeConfig], out_dir: Path, starts: int = 8, report=None) -> dict:
+    """Replay every config into ``out_dir`` (one file a replay, named and resumed by a run hash
+    of the config and ``starts``; a broken one is redone) and write ``summary.json`` and
+    ``summary.md`` of all their cycles; returns the summary. ``report(line)`` is told of each."""
+    out = ensure_writable_dir(Path(out_dir))
+    every = []
+    for config in configs:
+        run_hash = EpisodeConfig.hash_of({**config.identity(), "starts": starts})
+        path = out / f"replay_{config.objective}_seed{config.seed:03d}_{run_hash[:HASH_CHARS]}.json"
+        data = read_json_object(path)
+        if replay_problem(data, config, run_hash) is not None:
+            data = {"config": config.to_dict(), "starts": starts, "run_hash": run_hash,
+                    "cycles": replay_cycles(config, starts=starts)}
+            write_json_atomic(path, data)
+        every += data["cycles"]
+        if report is not None:
+            report(f"{path.name}: {len(data['cycles'])} cycles")
+    summary = summarise(every)
+    write_json_atomic(out / "summary.json", summary)
+    write_text_atomic(out / "summary.md", summary_table(summary))
+    return summary

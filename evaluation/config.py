@@ -6,6 +6,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import types
 import typing
 from dataclasses import asdict, dataclass, fields
 from importlib import metadata
@@ -14,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from planners import OBJECTIVES, PLANNERS, needs_objective, needs_symbolic
+from planners.calibration import PlanningRates, planning_rates
 from planners.casadi_planner import symbolic_objective_problem
 from planners.gp import GP_FITS, GP_MEANS
 from planners.paths import SEARCH_BOXES
@@ -83,6 +85,10 @@ class EpisodeConfig:
     y_best: str = setting("reading", "y_best of EFE, aEFE and EI: reading (the best noisy reading) or mean "
                           "(the GP mean's maximum at the readings)", choices=Y_BESTS)
     metric_resolution: int = setting(100, "grid points a side of the map metrics", flag=None, ge=2)
+    planning_time: float | None = setting(None, "seconds of planning a cycle, for every planner alike, counted as "
+                                          "work (DE's generations, CasADi's starts) at this machine's measured rates; "
+                                          "unset: each planner's own settings", gt=0)
+    planning_rates: dict = dataclasses.field(default_factory=dict)  # filled in with planning_time
     objective_params: dict = dataclasses.field(default_factory=dict)
     planner_params: dict = dataclasses.field(default_factory=dict)
     world_params: dict = dataclasses.field(default_factory=dict)
@@ -100,7 +106,10 @@ class EpisodeConfig:
         for f in fields(cls):
             if "param" in f.metadata:
                 flag = f.metadata["flag"]
-                out.append((Parameter(f.name, hints[f.name], f.default, f.metadata["param"]),
+                hint, optional = hints[f.name], False
+                if typing.get_origin(hint) in (typing.Union, types.UnionType) and type(None) in typing.get_args(hint):
+                    (hint,), optional = [a for a in typing.get_args(hint) if a is not type(None)], True
+                out.append((Parameter(f.name, hint, f.default, f.metadata["param"], optional),
                             "--" + f.name.replace("_", "-") if flag == "" else flag))
         return out
 
@@ -127,6 +136,7 @@ class EpisodeConfig:
                       "objective_params": {} if objective is None else OBJECTIVES.get(objective).resolve(self.objective_params),
                       "planner_params": planner_component.resolve(self.planner_params),
                       "world_params": WORLDS.get(self.world).resolve(self.world_params)}
+            values.update(self._planning_work(planner, values["planner_params"]))
             if is_field_file(self.field):
                 if self.field_params:
                     raise ConfigError(f"field {self.field}: a field file takes no parameters, got {sorted(self.field_params)}")
@@ -136,6 +146,25 @@ class EpisodeConfig:
         except ComponentError as err:
             raise ConfigError(str(err)) from None
         return dataclasses.replace(self, **values)
+
+    def _planning_work(self, planner: str, params: dict) -> dict:
+        """``planning_time`` as the planner's parameters, at this machine's rates (recorded in
+        ``planning_rates``; those of a recorded config are kept, so it resolves alike anywhere)."""
+        factory = PLANNERS.get(planner).factory
+        if self.planning_time is None or not needs_objective(factory):
+            return {"planning_rates": {}}  # a planner that scores nothing takes no time to plan
+        rule = getattr(factory, "planning_params", None)
+        if rule is None:
+            raise ConfigError(f"planner {planner} has no planning-time rule (planning_params); leave --planning-time out")
+        if not (isinstance(self.planning_time, (int, float)) and not isinstance(self.planning_time, bool)
+                and math.isfinite(self.planning_time) and self.planning_time > 0):
+            raise ConfigError(f"planning_time must be a finite number > 0, got {self.planning_time!r}")
+        rates = PlanningRates(**self.planning_rates) if self.planning_rates else planning_rates(self.horizon)
+        work = rule(float(self.planning_time), self.horizon, rates, params)
+        clash = sorted(k for k in work if k in self.planner_params and self.planner_params[k] != work[k])
+        if clash:
+            raise ConfigError(f"--planning-time sets {', '.join(clash)} of planner {planner}; give one or the other")
+        return {"planner_params": {**params, **work}, "planning_rates": dataclasses.asdict(rates)}
 
     def validate(self) -> "EpisodeConfig":
         """The :meth:`resolved` config, or ConfigError on the first bad setting."""
@@ -224,7 +253,7 @@ class EpisodeConfig:
 
     def to_dict(self) -> dict:
         data = asdict(self)
-        for name in COMPONENT_PARAMS:
+        for name in (*COMPONENT_PARAMS, "planning_rates"):
             data[name] = dict(getattr(self, name))
         data["start"] = None if self.start is None else list(self.start)
         return data

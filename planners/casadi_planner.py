@@ -36,6 +36,7 @@ import casadi as ca
 import numpy as np
 from scipy.stats import qmc
 
+from .calibration import plans_in
 from .de import DEPlanner
 from .objectives import ObjectiveState, has_symbolic_form
 from .paths import NEWTON_STEPS, SplineBasis, straight_plan
@@ -368,6 +369,14 @@ def casadi_planner(starts: STARTS = 8, max_iter: MAX_ITER = 4) -> CasadiPlanner:
 casadi_planner.needs_symbolic = True
 
 
+def _casadi_planning_params(seconds: float, horizon: int, rates, params: dict) -> dict:
+    """``--planning-time``: as many IPOPT starts as ``seconds`` buys (at least one)."""
+    return {"starts": max(1, int(plans_in(seconds, rates) // rates.plans_per_start))}
+
+
+casadi_planner.planning_params = _casadi_planning_params
+
+
 @PLANNERS.register("de+casadi", label="DE+CasADi")
 def de_casadi_planner(starts: STARTS = 8, max_iter: MAX_ITER = 4,
                       de_maxiter: Annotated[int, Param("generations of the seeding DE", ge=1)] = 12,
@@ -379,3 +388,16 @@ def de_casadi_planner(starts: STARTS = 8, max_iter: MAX_ITER = 4,
 
 
 de_casadi_planner.needs_symbolic = True
+
+
+def _de_casadi_planning_params(seconds: float, horizon: int, rates, params: dict) -> dict:
+    """``--planning-time``: DE with its generations, then as many IPOPT starts as the rest
+    buys; if that is not one start, DE gets half the time and IPOPT one start."""
+    plans, population = plans_in(seconds, rates), params["de_popsize"] * 2 * horizon
+    rest = plans - (params["de_maxiter"] + 1) * population
+    if rest >= rates.plans_per_start:
+        return {"de_maxiter": params["de_maxiter"], "starts": int(rest // rates.plans_per_start)}
+    return {"de_maxiter": max(1, (plans // 2) // population - 1), "starts": 1}
+
+
+de_casadi_planner.planning_params = _de_casadi_planning_params

@@ -9,6 +9,7 @@ from typing import Annotated
 import numpy as np
 import scipy.optimize
 
+from .calibration import plans_in
 from .paths import straight_plan
 from .registry import Param
 from .result import PLANNERS, PlanResult
@@ -41,6 +42,13 @@ class DEPlanner:
         self.maxiter = maxiter
         self.popsize = popsize
         self.last_population: np.ndarray | None = None
+
+    @staticmethod
+    def planning_params(seconds: float, horizon: int, rates, params: dict) -> dict:
+        """``--planning-time``: as many generations as ``seconds`` buys (at least one), the
+        population (``popsize`` x 2n, scored once more at the start) kept."""
+        population = params["popsize"] * 2 * horizon
+        return {"maxiter": max(1, plans_in(seconds, rates) // population - 1)}
 
     def plan(self, scorer: TrajectoryScorer, rng: np.random.Generator) -> PlanResult:
         t0 = time.perf_counter()

@@ -55,6 +55,7 @@ class Parameter:
     type: type
     default: object
     spec: Param
+    optional: bool = False  # None is allowed too (the setting is then off)
 
     def allowed(self) -> str:
         """What values are allowed, in words: ``a number > 0``, ``an integer >= 1``, ..."""
@@ -74,6 +75,8 @@ class Parameter:
     def check(self, value, owner: str = ""):
         """``value`` as this parameter's type (an int is a float too), or ComponentError whose
         message starts with ``owner`` (e.g. ``"objective efe: "``)."""
+        if value is None and self.optional:
+            return None
         bad = ComponentError(f"{owner}{self.name} must be {self.allowed()}, got {value!r}")
         if self.type is bool:
             if not isinstance(value, bool):

@@ -1,0 +1,153 @@
+"""The horizon study: where do exact gradients beat evolution?
+
+``rover-ipp horizons`` runs, for n in :data:`HORIZONS` via-points and each of :data:`PLANNERS`,
+aEFE and EFE, twice: at each planner's default settings, and at equal planning time
+(:data:`EQUAL_TIME_S` a cycle for every planner, counted as work, :mod:`planners.calibration`).
+The missions are the shipped experiments ``horizons`` and ``horizons_equal_time``:
+
+* missions: ``seeds`` kinematic missions each (``OUT/<mode>/missions``), for final RMSE and
+  regret, RMSE at 100 m and planning time per mission;
+* cycles on identical beliefs: ``compare-planners``' replays of DE missions
+  (``OUT/<mode>/cycles-n<n>``), for J / J(DE) quartiles, feasibility and time per cycle.
+
+Both resume. :func:`horizon_report` then writes ``OUT/horizons.md`` and ``OUT/horizons.png``.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .compare import CHALLENGERS, replay_all  # noqa: E402
+from .config import EpisodeConfig  # noqa: E402
+from .experiment import experiment_configs, read_experiment  # noqa: E402
+from .plots import curves_on_grid, mean_sem, mean_sem_cell  # noqa: E402
+from .results_io import read_json_object, scan_results, write_text_atomic  # noqa: E402
+
+EXPERIMENTS = {"default": "horizons", "equal-time": "horizons_equal_time"}  # the shipped missions
+_DEFAULT = read_experiment(EXPERIMENTS["default"])
+HORIZONS = tuple(_DEFAULT["horizon"])
+PLANNERS = tuple(_DEFAULT["planners"])
+OBJECTIVES = tuple(_DEFAULT["objectives"])
+EQUAL_TIME_S = read_experiment(EXPERIMENTS["equal-time"])["planning_time"]  # about a de+casadi cycle at n = 3
+MODES = {"default": None, "equal-time": EQUAL_TIME_S}
+
+
+def mission_configs(mode: str, seeds: int, budget: float = 200.0) -> list[EpisodeConfig]:
+    """The missions of ``mode`` (its shipped experiment file), with ``seeds`` and ``budget``."""
+    return experiment_configs({**read_experiment(EXPERIMENTS[mode]), "seeds": seeds, "budget": budget})
+
+
+def replay_configs(horizon: int, seeds: int, planning_time: float | None, budget: float = 200.0) -> list[EpisodeConfig]:
+    experiment = {"objectives": list(OBJECTIVES), "planners": ["de"], "seeds": seeds, "horizon": horizon,
+                  "budget": budget}
+    if planning_time is not None:
+        experiment["planning_time"] = planning_time
+    return experiment_configs(experiment)
+
+
+def run_study(out: Path, seeds: int = 20, replay_seeds: int = 5, workers: int = 2, budget: float = 200.0,
+              show_progress: bool = True, report=print) -> int:
+    """Every mission and replay of the study into ``out`` (resuming); returns the failures."""
+    from .sweep import run_sweep
+
+    failed = 0
+    for mode, planning_time in MODES.items():
+        summary = run_sweep(mission_configs(mode, seeds, budget), out / mode / "missions", workers=workers,
+                            show_progress=show_progress)
+        failed += len(summary.failed)
+        report(f"horizons {mode} missions: {len(summary.ran)} ran, {len(summary.skipped)} already finished, "
+               f"{len(summary.failed)} failed")
+        for n in HORIZONS:
+            replay_all(replay_configs(n, replay_seeds, planning_time, budget), out / mode / f"cycles-n{n}")
+            report(f"horizons {mode} cycles at n = {n}: done")
+    return failed
+
+
+def _missions(directory: Path) -> dict:
+    """``(planner, objective, n) -> runs`` of a missions folder."""
+    groups = defaultdict(list)
+    for _, r in scan_results(directory)[0]:
+        c = r["config"]
+        groups[(c["planner"], c["objective"], c["horizon"])].append(r)
+    return groups
+
+
+def horizon_report(out: Path) -> str:
+    """``horizons.md`` (returned) and ``horizons.png`` from a study folder."""
+    lines = ["# DE against CasADi across planning horizons", ""]
+    ratios = {}  # (mode, planner, n) -> median J / J(DE) per cycle
+    finals = {}  # (mode, planner, objective, n) -> (rmse mean, sem)
+    for mode, planning_time in MODES.items():
+        title = "default settings" if planning_time is None else f"equal planning time, {planning_time * 1e3:.0f} ms a cycle"
+        lines += [f"## {title}", "", "Per cycle, on the identical beliefs of DE missions (aEFE and EFE pooled):", "",
+                  "| n | planner | J / J(DE), quartiles | beats DE | feasible | time median |", "|---|---|---|---|---|---|"]
+        for n in HORIZONS:
+            summary = read_json_object(out / mode / f"cycles-n{n}" / "summary.json")
+            if summary is None:
+                continue
+            lines.append(f"| {n} | de | 1 | - | {summary['de']['feasible']:.0%} | {summary['de']['time_median_s'] * 1e3:.0f} ms |")
+            for name in CHALLENGERS:
+                e = summary[name]
+                q = e["ratio_to_de_quartiles"]
+                ratios[(mode, name, n)] = q[1] if q else float("nan")
+                quart = " / ".join(f"{v:.2f}" for v in q) if q else "n/a"
+                lines.append(f"| {n} | {name} | {quart} | {e['wins_over_de']:.0%} | {e['feasible']:.0%} "
+                             f"| {e['time_median_s'] * 1e3:.0f} ms |")
+        groups = _missions(out / mode / "missions")
+        lines += ["", "Per mission (kinematic, mean ± SEM over seeds):", "",
+                  "| objective | n | planner | runs | final RMSE | final regret | RMSE at 100 m | planning time [s] |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for objective in OBJECTIVES:
+            for n in HORIZONS:
+                for planner in PLANNERS:
+                    runs = groups.get((planner, objective, n), [])
+                    if not runs:
+                        continue
+                    cells = []
+                    for values in ([r["metrics"]["rmse"][-1] for r in runs], [r["metrics"]["simple_regret"][-1] for r in runs],
+                                   curves_on_grid(runs, "rmse", np.array([100.0]))[:, 0], [sum(r["plan_times_s"]) for r in runs]):
+                        m, s = map(float, mean_sem(np.asarray(values, dtype=float)))
+                        cells.append((m, s))
+                    finals[(mode, planner, objective, n)] = cells[0]
+                    lines.append(f"| {objective} | {n} | {planner} | {len(runs)} | {mean_sem_cell(*cells[0])} | "
+                                 f"{mean_sem_cell(*cells[1])} | {mean_sem_cell(*cells[2])} | {mean_sem_cell(*cells[3], '{:.1f}')} |")
+        lines.append("")
+    text = "\n".join(lines) + "\n"
+    write_text_atomic(out / "horizons.md", text)
+    _figure(ratios, finals, out / "horizons.png")
+    return text
+
+
+def _figure(ratios: dict, finals: dict, path: Path) -> Path:
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    styles = {"default": "-", "equal-time": "--"}
+    for mode, style in styles.items():
+        for name, colour in zip(CHALLENGERS, ("tab:orange", "tab:green")):
+            ys = [ratios.get((mode, name, n), np.nan) for n in HORIZONS]
+            axes[0].plot(HORIZONS, ys, style, marker="o", color=colour, label=f"{name}, {mode}")
+        for ax, objective in zip(axes[1:], OBJECTIVES):
+            for planner, colour in zip(PLANNERS, ("tab:blue", "tab:orange", "tab:green")):
+                cells = [finals.get((mode, planner, objective, n), (np.nan, np.nan)) for n in HORIZONS]
+                ax.errorbar(HORIZONS, [c[0] for c in cells], yerr=[c[1] for c in cells], fmt=style, marker="o",
+                            color=colour, capsize=2, label=f"{planner}, {mode}")
+    axes[0].axhline(1.0, color="grey", lw=0.8)
+    axes[0].set_title("per cycle: median J / J(DE) on identical beliefs")
+    for ax, objective in zip(axes[1:], OBJECTIVES):
+        ax.set_title(f"{objective}: final map RMSE (mean ± SEM)")
+    for ax in axes:
+        ax.set_xlabel("via-points n")
+        ax.set_xticks(HORIZONS)
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
