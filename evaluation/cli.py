@@ -1,5 +1,5 @@
-"""The ``rover-ipp`` command line: run, sweep, sensitivity, plot, compare-planners, bench,
-components, demo.
+"""The ``rover-ipp`` command line: run, sweep, sensitivity, plot, compare-planners, horizons,
+calibrate, bench, components, demo.
 
 Bad input ends with one line on stderr saying what is wrong and what is allowed, and exit
 status 2, before anything is written.

@@ -40,12 +40,22 @@ DRIVEN_PATH_SPACING = 0.2  # m between the driven-path points kept in the result
 STATUS_NAMES = {code: name for name, code in STEP_STATUS.items()}
 
 
+WORLD_METHODS = ("reset", "step", "action_spec", "last_step_path", "mission_time", "physics_summary", "close")
+
+
 def make_world(config: EpisodeConfig, field, seed: int):
-    """The config's :class:`rover_env.World`, seeded by ``seed``."""
-    return WORLDS.get(config.world).build(
+    """The config's :class:`rover_env.World`, seeded by ``seed``; ConfigError naming what a
+    plug-in's world lacks of the contract."""
+    world = WORLDS.get(config.world).build(
         config.world_params, field=field, seed=seed, budget=config.budget, start=config.start,
         num_initial=config.num_initial, sensor_noise_std=config.sensor_noise_std,
         min_step_length=config.min_segment_length, terrain=config.terrain)
+    missing = [name for name in WORLD_METHODS  # on the class: a property may need a reset first
+               if not (hasattr(type(world), name) or name in getattr(world, "__dict__", {}))]
+    if missing:
+        raise ConfigError(f"world {config.world}: its factory returned a {type(world).__name__} without "
+                          f"{', '.join(missing)} (see rover_env.World)")
+    return world
 
 
 def planned_path(scorer: TrajectoryScorer, plan, samples_per_segment: int = 16) -> np.ndarray:
@@ -301,6 +311,9 @@ class Episode:
         domain = np.asarray(field.domain, dtype=float)
         objective = None if config.objective is None else make_objective(config.objective, config.objective_params)
         planner = make_planner(config.planner, config.planner_params)
+        if not callable(getattr(planner, "plan", None)):
+            raise ConfigError(f"planner {config.planner}: its factory returned a {type(planner).__name__} "
+                              "without plan(scorer, rng) (see planners.Planner)")
         basis = SplineBasis(config.horizon)
         waypoints = int(world.action_spec().shape[0])
         recorder = MetricsRecorder(MapMetrics(field, config.metric_resolution))

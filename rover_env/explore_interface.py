@@ -43,7 +43,7 @@ class World(Protocol):
     """A world the receding-horizon loop can drive: the ``explore`` interface above, plus:
 
     * ``reset() -> TimeStep`` and ``step(waypoints (K, 2)) -> TimeStep``, with the
-      observations above; ``action_spec()`` gives K (``waypoints_per_step``);
+      observations above; ``action_spec().shape`` is ``(K, 2)``, K the waypoints a step takes;
     * ``last_step_path`` (property): ``(M, 2)`` the path the rover moved along in the last
       step, metres, start first;
     * ``mission_time()``: seconds of simulated time since the reset (0 for a world without a

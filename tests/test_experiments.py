@@ -98,7 +98,7 @@ def test_a_bad_experiment_file_is_one_line_and_exit_2_before_anything_runs(tmp_p
 
 def test_a_missing_experiment_names_the_shipped_ones(tmp_path, capsys):
     assert main(["sweep", "--config", str(tmp_path / "none.toml")]) == 2
-    assert "no such file; shipped experiments: comparison, planners, worlds" in capsys.readouterr().err
+    assert "no such file; shipped experiments: comparison, horizons, horizons_equal_time, planners, worlds" in capsys.readouterr().err
 
 
 def test_a_sweep_from_a_file_writes_where_the_file_says_unless_out_is_given(tmp_path, monkeypatch):

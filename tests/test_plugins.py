@@ -147,3 +147,24 @@ def test_parameters_are_declared_once_and_checked_from_that_declaration():
     with pytest.raises(ValueError, match="planner de: maxiter must be an integer >= 1, got True"):
         de.resolve({"maxiter": True})
     assert Param("x", gt=0) == Param("x", gt=0)
+
+
+def test_a_world_or_planner_that_breaks_its_contract_is_named_in_one_line():
+    from evaluation.components import WORLDS
+    from rover_env import KinematicExploreEnv
+
+    def forgetful_world(field, seed, **settings):
+        world = KinematicExploreEnv(field, seed=seed, **{k: v for k, v in settings.items() if k != "terrain"})
+        return type("NoClock", (), {"reset": world.reset, "step": world.step, "action_spec": world.action_spec,
+                                    "last_step_path": None, "physics_summary": None, "close": None})()
+
+    WORLDS.register("forgetful", factory=forgetful_world)
+    PLANNERS.register("planless", factory=lambda: object())
+    try:
+        with pytest.raises(ConfigError, match=r"world forgetful: its factory returned a NoClock without mission_time"):
+            run_episode(EpisodeConfig(world="forgetful", budget=4.0))
+        with pytest.raises(ConfigError, match=r"planner planless: its factory returned a object without plan"):
+            run_episode(EpisodeConfig(planner="planless", budget=4.0))
+    finally:
+        WORLDS._components.pop("forgetful")
+        PLANNERS._components.pop("planless")
