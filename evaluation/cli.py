@@ -423,7 +423,7 @@ def _cmd_horizons(args) -> int:
             raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     EpisodeConfig(budget=args.budget).validate()
     failed = run_study(args.out, args.seeds, args.replay_seeds, args.workers, args.budget, not args.no_progress)
-    print(horizon_report(args.out), end="")
+    print(horizon_report(args.out, args.seeds), end="")
     print(f"horizons -> {args.out / 'horizons.md'}, {args.out / 'horizons.png'}")
     return 1 if failed else 0
 

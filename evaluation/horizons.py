@@ -70,17 +70,20 @@ def run_study(out: Path, seeds: int = 20, replay_seeds: int = 5, workers: int = 
     return failed
 
 
-def _missions(directory: Path) -> dict:
-    """``(planner, objective, n) -> runs`` of a missions folder."""
+def _missions(directory: Path, seeds: int | None) -> dict:
+    """``(planner, objective, n) -> runs`` of a missions folder (seeds below ``seeds`` only,
+    when given)."""
     groups = defaultdict(list)
     for _, r in scan_results(directory)[0]:
         c = r["config"]
-        groups[(c["planner"], c["objective"], c["horizon"])].append(r)
+        if seeds is None or c["seed"] < seeds:
+            groups[(c["planner"], c["objective"], c["horizon"])].append(r)
     return groups
 
 
-def horizon_report(out: Path) -> str:
-    """``horizons.md`` (returned) and ``horizons.png`` from a study folder."""
+def horizon_report(out: Path, seeds: int | None = None) -> str:
+    """``horizons.md`` (returned) and ``horizons.png`` from a study folder; the missions of
+    seeds below ``seeds`` only, when given (so both modes compare the same seeds)."""
     lines = ["# DE against CasADi across planning horizons", ""]
     ratios = {}  # (mode, planner, n) -> median J / J(DE) per cycle
     finals = {}  # (mode, planner, objective, n) -> (rmse mean, sem)
@@ -100,7 +103,7 @@ def horizon_report(out: Path) -> str:
                 quart = " / ".join(f"{v:.2f}" for v in q) if q else "n/a"
                 lines.append(f"| {n} | {name} | {quart} | {e['wins_over_de']:.0%} | {e['feasible']:.0%} "
                              f"| {e['time_median_s'] * 1e3:.0f} ms |")
-        groups = _missions(out / mode / "missions")
+        groups = _missions(out / mode / "missions", seeds)
         lines += ["", "Per mission (kinematic, mean ± SEM over seeds):", "",
                   "| objective | n | planner | runs | final RMSE | final regret | RMSE at 100 m | planning time [s] |",
                   "|---|---|---|---|---|---|---|---|"]
