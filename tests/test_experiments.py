@@ -118,9 +118,14 @@ def test_demo_and_compare_planners_take_the_same_settings_as_run_and_sweep():
     assert {(c.budget, c.gp_mean) for c in compare} == {(40.0, "zero")}
 
 
-def test_every_declared_setting_reaches_the_config_from_the_flag_and_from_a_file(tmp_path):
+def test_every_declared_setting_reaches_the_config_from_the_flag_and_from_a_file(tmp_path, monkeypatch):
     """One declaration (EpisodeConfig's settings) makes the flag, the file key and the config."""
     from evaluation.config import EpisodeConfig
+    from planners.calibration import CACHE_ENV
+
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path))  # known rates for --planning-time, none measured
+    rates = {"plans_per_second": 40000.0, "plans_per_start": 200.0}
+    (tmp_path / "planning_rates.json").write_text(json.dumps({"4": rates}))
 
     changed = {}
     for parameter, flag in EpisodeConfig.settings():
@@ -130,10 +135,12 @@ def test_every_declared_setting_reaches_the_config_from_the_flag_and_from_a_file
             value = next(c for c in parameter.spec.choices if c != parameter.default)
         elif parameter.type is bool:
             value = not parameter.default
+        elif parameter.default is None:  # an optional setting, off by default
+            value = 0.05
         else:
             value = parameter.type(parameter.default * 3 // 2 if parameter.type is int else parameter.default * 1.5)
         changed[parameter.name] = (flag, value)
-    assert len(changed) == 12
+    assert len(changed) == 13
     argv = [a for flag, value in changed.values()
             for a in ([flag] if isinstance(value, bool) else [flag, str(value)])]
     (from_flags,) = configs_of("run", *argv)

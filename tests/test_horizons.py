@@ -13,7 +13,10 @@ from evaluation.experiment import read_experiment
 from planners.calibration import CACHE_ENV
 
 
-def test_the_studys_missions_are_the_shipped_experiments():
+def test_the_studys_missions_are_the_shipped_experiments(tmp_path, monkeypatch):
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path))  # known rates: nothing measured, nothing written at home
+    rates = {"plans_per_second": 30000.0, "plans_per_start": 300.0}
+    (tmp_path / "planning_rates.json").write_text(json.dumps({str(n): rates for n in (2, 3, 5, 8)}))
     default, equal = (horizons.mission_configs(mode, seeds=2) for mode in ("default", "equal-time"))
     assert len(default) == len(equal) == 2 * 3 * 4 * 2  # objectives x planners x horizons x seeds
     assert {(c.objective, c.planner, c.horizon) for c in default} == {
