@@ -160,7 +160,11 @@ class EpisodeConfig:
                 and math.isfinite(self.planning_time) and self.planning_time > 0):
             raise ConfigError(f"planning_time must be a finite number > 0, got {self.planning_time!r}")
         rates = PlanningRates(**self.planning_rates) if self.planning_rates else planning_rates(self.horizon)
-        work = rule(float(self.planning_time), self.horizon, rates, params)
+        # The rule reads the planner's other parameters at their given or default values, never
+        # its own earlier output (a resolved config resolves to itself).
+        ruled = rule(float(self.planning_time), self.horizon, rates, params).keys()
+        given = {k: v for k, v in self.planner_params.items() if k not in ruled}
+        work = rule(float(self.planning_time), self.horizon, rates, PLANNERS.get(planner).resolve(given))
         clash = sorted(k for k in work if k in self.planner_params and self.planner_params[k] != work[k])
         if clash:
             raise ConfigError(f"--planning-time sets {', '.join(clash)} of planner {planner}; give one or the other")

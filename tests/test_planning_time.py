@@ -41,6 +41,8 @@ def test_seconds_become_each_planners_work_by_the_recorded_rates(rates_file, pla
 def test_too_little_time_for_de_and_a_start_halves_it_and_a_coverage_run_takes_none(rates_file):
     config = EpisodeConfig(planner="de+casadi", planning_time=0.01).validate()  # 400 plans: less than 390 + 200
     assert (config.planner_params["de_maxiter"], config.planner_params["starts"]) == (5, 1)  # 200 plans to DE
+    assert config.resolved() == config and config.validate() == config  # a resolved config resolves to itself
+    assert config.run_hash() == EpisodeConfig.from_dict(config.to_dict()).validate().run_hash()
     coverage = EpisodeConfig(objective="coverage", planning_time=0.01).validate()
     assert coverage.planner_params == {"margin": 2.0, "spacing": 1.5} and coverage.planning_rates == {}
 
