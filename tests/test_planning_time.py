@@ -78,3 +78,13 @@ def test_measured_rates_are_what_the_planners_cost():
     rates = measure_rates(2, repeats=3)
     assert isinstance(rates, PlanningRates)
     assert 1e3 < rates.plans_per_second < 1e7 and rates.plans_per_start > 2.0
+
+
+def test_a_resolved_fallback_resolves_to_itself(rates_file):
+    """de+casadi's fallback (DE halved, one start) must not read its own halved DE when the
+    config is resolved again (for its name, its hash, in a sweep worker)."""
+    rates_file.write_text(json.dumps({"3": {"plans_per_second": 40000.0, "plans_per_start": 100.0}}))
+    config = EpisodeConfig(planner="de+casadi", planning_time=0.012).validate()  # 480 plans: < 390 + 100
+    assert (config.planner_params["de_maxiter"], config.planner_params["starts"]) == (7, 1)  # 240 plans to DE
+    assert config.resolved() == config
+    assert config.run_hash() == EpisodeConfig.from_dict(config.to_dict()).validate().run_hash()
