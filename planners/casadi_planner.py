@@ -37,7 +37,7 @@ import numpy as np
 from scipy.stats import qmc
 
 from .calibration import plans_in
-from .de import DEPlanner
+from .de import DEPlanner, generations_in
 from .objectives import ObjectiveState, has_symbolic_form
 from .paths import NEWTON_STEPS, SplineBasis, straight_plan
 from .registry import Param
@@ -258,8 +258,6 @@ class CasadiPlanner:
     counted in the result's message.
     """
 
-    needs_symbolic = True
-
     def __init__(self, starts: int = 8, seed_with_de: bool = False, de_planner: DEPlanner | None = None,
                  max_iter: int = 4):
         self.starts = starts
@@ -397,7 +395,7 @@ def _de_casadi_planning_params(seconds: float, horizon: int, rates, params: dict
     rest = plans - (params["de_maxiter"] + 1) * population
     if rest >= rates.plans_per_start:
         return {"de_maxiter": params["de_maxiter"], "starts": int(rest // rates.plans_per_start)}
-    return {"de_maxiter": max(1, (plans // 2) // population - 1), "starts": 1}
+    return {"de_maxiter": generations_in(plans // 2, params["de_popsize"], horizon), "starts": 1}
 
 
 de_casadi_planner.planning_params = _de_casadi_planning_params

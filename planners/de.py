@@ -21,6 +21,12 @@ from .trajectory import TrajectoryScorer
 INFEASIBLE_COST = 1e6
 
 
+def generations_in(plans: int, popsize: int, horizon: int) -> int:
+    """DE generations (at least one) that ``plans`` scored plans buy, at ``popsize`` x 2n
+    members a generation and one more for the initial population."""
+    return max(1, plans // (popsize * 2 * horizon) - 1)
+
+
 @PLANNERS.register("de", label="DE")
 class DEPlanner:
     """Differential evolution (maxiter 12, popsize 5, no polish) over ``[V_1..V_n]``.
@@ -47,8 +53,7 @@ class DEPlanner:
     def planning_params(seconds: float, horizon: int, rates, params: dict) -> dict:
         """``--planning-time``: as many generations as ``seconds`` buys (at least one), the
         population (``popsize`` x 2n, scored once more at the start) kept."""
-        population = params["popsize"] * 2 * horizon
-        return {"maxiter": max(1, plans_in(seconds, rates) // population - 1)}
+        return {"maxiter": generations_in(plans_in(seconds, rates), params["popsize"], horizon)}
 
     def plan(self, scorer: TrajectoryScorer, rng: np.random.Generator) -> PlanResult:
         t0 = time.perf_counter()

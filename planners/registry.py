@@ -157,11 +157,6 @@ class Component:
     def owner(self) -> str:
         return f"{self.kind} {self.name}: "
 
-    def describe(self) -> str:
-        """``name (label): param = default, ...`` for --help texts."""
-        params = ", ".join(f"{p.name}={p.default}" for p in self.parameters)
-        return f"{self.name}" + (f" ({params})" if params else "")
-
     def resolve(self, params: dict | None) -> dict:
         """Every parameter's value: the defaults, overridden by ``params`` (checked)."""
         declared = {p.name: p for p in self.parameters}
@@ -195,6 +190,7 @@ class Registry:
         self.kind, self.group, self.context = kind, group, context
         self._components: dict[str, Component] = {}
         self._loaded_entry_points: set[str] = set()
+        self._scanned = False  # the installed packages' entry points read once, again on a miss
 
     def register(self, name: str, *, label: str | None = None, factory=None):
         """Register ``factory`` under ``name``; as a decorator when ``factory`` is left out.
@@ -211,7 +207,10 @@ class Registry:
 
         return add if factory is None else add(factory)
 
-    def _discover(self) -> None:
+    def _discover(self, again: bool = False) -> None:
+        if self._scanned and not again:
+            return
+        self._scanned = True
         for ep in metadata.entry_points(group=self.group):
             if ep.name in self._loaded_entry_points:
                 continue
@@ -232,13 +231,15 @@ class Registry:
     def get(self, name: str) -> Component:
         """The component called ``name``, or ComponentError naming the allowed ones."""
         if name not in self._components:
-            self._discover()
+            self._discover(again=True)  # a plug-in installed since the last scan
         if name not in self._components:
             raise ComponentError(f"unknown {self.kind} {name!r}; allowed: {', '.join(self._components)}")
         return self._components[name]
 
     def __contains__(self, name) -> bool:
-        return isinstance(name, str) and name in self.names()
+        if isinstance(name, str) and name not in self._components:
+            self._discover(again=True)
+        return isinstance(name, str) and name in self._components
 
     def __iter__(self):
         return iter(self.names())

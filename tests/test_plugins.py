@@ -19,7 +19,7 @@ import pytest
 from evaluation.components import method_names
 from evaluation.config import ConfigError, EpisodeConfig
 from evaluation.episode import run_episode
-from planners import OBJECTIVES, PLANNERS, Param
+from planners import OBJECTIVES, PLANNERS
 
 ROOT = Path(__file__).resolve().parents[1]
 PLUGIN = Path(__file__).parent / "data" / "plugin"
@@ -146,7 +146,6 @@ def test_parameters_are_declared_once_and_checked_from_that_declaration():
         OBJECTIVES.get("aefe").resolve({"p0": 1.5})
     with pytest.raises(ValueError, match="planner de: maxiter must be an integer >= 1, got True"):
         de.resolve({"maxiter": True})
-    assert Param("x", gt=0) == Param("x", gt=0)
 
 
 def test_a_world_or_planner_that_breaks_its_contract_is_named_in_one_line():

@@ -48,5 +48,8 @@ def test_zero_mean_reproduces_the_results_recorded_before_the_constant_mean(path
     config = todays_config({**recorded["config"], "gp_mean": "zero", "gp_fit": "fixed"})
     result = json.loads(json.dumps(without_timings(run_episode(config))))
     assert result["config"]["gp_mean"] == "zero"
+    if config.planner == "de":  # DE's settings, recorded then at the top level, are the planner's now
+        assert result["config"]["planner_params"] == {"maxiter": recorded["config"]["de_maxiter"],
+                                                      "popsize": recorded["config"]["de_popsize"]}
     recorded["config"] = todays_config_dict(recorded["config"])  # the plug-in API's layout
     assert recorded_part(result, recorded) == recorded

@@ -375,11 +375,10 @@ def test_ctrl_c_stops_at_once_keeps_what_is_finished_and_says_what_it_kept(tmp_p
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=10)  # not the 15 s or more a run would take to finish
     assert proc.returncode == 130
-    kept = "the run wrote no results" if command == "run" else "finished results are kept"
+    kept = "the run wrote no results" if command == "run" else "finished results are kept, rerun to resume"
     # the command's own last word; a Dask worker killed mid-start may add its own line after it
     assert [line for line in stderr.splitlines() if line.startswith("rover-ipp: interrupted")] == [
-        f"rover-ipp: interrupted; {'the run wrote no results' if command == 'run' else 'finished results are kept, rerun to resume'}"]
-    assert kept in stderr
+        f"rover-ipp: interrupted; {kept}"]
     deadline = time.monotonic() + 3  # the resource tracker leaves a moment after the sweep
     while time.monotonic() < deadline and orphans_of_session(proc.pid):
         time.sleep(0.05)
