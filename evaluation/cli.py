@@ -440,7 +440,7 @@ def _cmd_calibrate(args) -> int:
     for n in horizons:
         rates = planning_rates(n, remeasure=True)
         print(f"n = {n}: {rates.plans_per_second:.0f} scored plans a second; a CasADi start costs "
-              f"{rates.plans_per_start:.0f} of them")
+              f"{rates.plans_per_start:.0f} of them (an IPOPT start {rates.plans_per_ipopt_start:.0f})")
     print(f"rates -> {cache_path()}")
     return 0
 

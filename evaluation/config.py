@@ -162,9 +162,12 @@ class EpisodeConfig:
         rates = PlanningRates(**self.planning_rates) if self.planning_rates else planning_rates(self.horizon)
         # The rule reads the planner's other parameters at their given or default values, never
         # its own earlier output (a resolved config resolves to itself).
-        ruled = rule(float(self.planning_time), self.horizon, rates, params).keys()
-        given = {k: v for k, v in self.planner_params.items() if k not in ruled}
-        work = rule(float(self.planning_time), self.horizon, rates, PLANNERS.get(planner).resolve(given))
+        try:
+            ruled = rule(float(self.planning_time), self.horizon, rates, params).keys()
+            given = {k: v for k, v in self.planner_params.items() if k not in ruled}
+            work = rule(float(self.planning_time), self.horizon, rates, PLANNERS.get(planner).resolve(given))
+        except ValueError as err:
+            raise ConfigError(f"--planning-time with planner {planner}: {err}") from None
         clash = sorted(k for k in work if k in self.planner_params and self.planner_params[k] != work[k])
         if clash:
             raise ConfigError(f"--planning-time sets {', '.join(clash)} of planner {planner}; give one or the other")

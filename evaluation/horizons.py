@@ -35,7 +35,7 @@ _DEFAULT = read_experiment(EXPERIMENTS["default"])
 HORIZONS = tuple(_DEFAULT["horizon"])
 PLANNERS = tuple(_DEFAULT["planners"])
 OBJECTIVES = tuple(_DEFAULT["objectives"])
-EQUAL_TIME_S = read_experiment(EXPERIMENTS["equal-time"])["planning_time"]  # about a de+casadi cycle at n = 3
+EQUAL_TIME_S = read_experiment(EXPERIMENTS["equal-time"])["planning_time"]  # about five DE cycles at n = 3
 MODES = {"default": None, "equal-time": EQUAL_TIME_S}
 
 

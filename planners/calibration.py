@@ -9,8 +9,10 @@ recorded in the results' ``config``.
 
 Rates (:class:`PlanningRates`), measured on a synthetic belief of :data:`CALIBRATION_N`
 readings: ``plans_per_second``, plans DE scores a second in its default cycle (scipy's
-bookkeeping included); ``plans_per_start``, the cost of one CasADi start (an IPOPT refinement
-and its scoring) in those plans. A mission's beliefs grow past and stay below that N, so equal time
+bookkeeping included); ``plans_per_start``, the cost of one CasADi start (its share of the
+batched Newton refinement, and its scoring) in those plans; ``plans_per_ipopt_start``, the same
+for one IPOPT solve (``solver=ipopt``). Rates without the IPOPT figure (measured before it was
+added) are measured anew. A mission's beliefs grow past and stay below that N, so equal time
 is equal on average, not in every cycle.
 """
 
@@ -34,6 +36,14 @@ class PlanningRates:
 
     plans_per_second: float
     plans_per_start: float
+    plans_per_ipopt_start: float | None = None
+
+    def per_start(self, solver: str) -> float:
+        """The plans one start of ``solver`` (``newton`` or ``ipopt``) costs."""
+        rate = self.plans_per_ipopt_start if solver == "ipopt" else self.plans_per_start
+        if rate is None:
+            raise ValueError("these planning rates have no IPOPT figure; run rover-ipp calibrate")
+        return rate
 
 
 def cache_path() -> Path:
@@ -62,10 +72,13 @@ def measure_rates(horizon: int, repeats: int = 5) -> PlanningRates:
     de.plan(scorer, np.random.default_rng(0))
     cycles = [de.plan(scorer, np.random.default_rng(k)) for k in range(repeats)]
     plans_per_second = float(np.median([c.nfev / c.time_s for c in cycles]))
-    planner = CasadiPlanner(starts=4)
-    planner.plan(scorer, np.random.default_rng(0))  # builds the NLP
-    per_start = [planner.plan(scorer, np.random.default_rng(k)).time_s / planner.starts for k in range(repeats)]
-    return PlanningRates(plans_per_second, float(np.median(per_start)) * plans_per_second)
+    per_start = {}
+    for solver in ("newton", "ipopt"):
+        planner = CasadiPlanner(starts=4, solver=solver)
+        planner.plan(scorer, np.random.default_rng(0))  # builds the NLP
+        per_start[solver] = float(np.median([planner.plan(scorer, np.random.default_rng(k)).time_s / planner.starts
+                                             for k in range(repeats)])) * plans_per_second
+    return PlanningRates(plans_per_second, per_start["newton"], per_start["ipopt"])
 
 
 def planning_rates(horizon: int, remeasure: bool = False) -> PlanningRates:
@@ -77,7 +90,9 @@ def planning_rates(horizon: int, remeasure: bool = False) -> PlanningRates:
     except (OSError, ValueError):
         cached = {}
     key = str(horizon)
-    if remeasure or not isinstance(cached.get(key), dict):
+    entry = cached.get(key)
+    complete = isinstance(entry, dict) and entry.get("plans_per_ipopt_start") is not None
+    if remeasure or not complete:
         cached[key] = asdict(measure_rates(horizon))
         try:
             path.parent.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,5 @@
-"""A gradient-based planner over the same objective: CasADi + IPOPT, multi-start.
+"""A gradient-based planner over the same objective: CasADi's exact derivatives, multi-start,
+refined by a batched trust-region Newton method (default) or IPOPT.
 
 The via-points ``V (n, 2)`` are the decision variables. Everything the numpy scorer computes is
 written symbolically, from the same basis matrices and the same GP state:
@@ -16,11 +17,13 @@ size and objective, not per cycle (:attr:`CasadiPlanner.builds` counts).
 
 ``max(dl, delta)``: the NLP uses the smooth ``0.5 (dl + delta + sqrt((dl - delta)^2 + eps^2))``
 with eps = 1 cm (at most 5 mm above the true max, equal away from the kink), so IPOPT sees
-continuous second derivatives; :meth:`CasadiTrajectory.objective` with ``smooth=False`` is the
-exact floor, equal to the numpy score. The NLP enforces the domain at 3 of the 12 check points
-of each segment; candidates that graze the edge in between are caught by the numpy check. In
-the NLP, the quadrature's split points are parameters, computed (as numpy does) at each
-solve's start: they only place the quadrature nodes, and leaving the grid search out of the
+continuous second derivatives (both solvers plan on it); :meth:`CasadiTrajectory.objective`
+with ``smooth=False`` is the
+exact floor, equal to the numpy score. IPOPT's NLP enforces the domain at 3 of the 12 check
+points of each segment; candidates that graze the edge in between are caught by the numpy
+check (the Newton solver accepts steps by that check alone). In the NLP, the quadrature's split
+points are parameters, computed (as numpy does) at each solve's start, or at each Newton
+iterate: they only place the quadrature nodes, and leaving the grid search out of the
 graph makes the Hessian several times cheaper (65 against 75 ms a cycle). Whatever the NLP uses, every plan is finally scored and
 checked by the shared numpy scorer: the planner returns the best plan that scorer calls
 feasible, and never an infeasible one.
@@ -30,6 +33,7 @@ from __future__ import annotations
 
 import math
 import time
+from functools import cached_property
 from typing import Annotated
 
 import casadi as ca
@@ -38,6 +42,7 @@ from scipy.stats import qmc
 
 from .calibration import plans_in
 from .de import DEPlanner, generations_in
+from .newton import minimise
 from .objectives import ObjectiveState, has_symbolic_form
 from .paths import NEWTON_STEPS, SplineBasis, straight_plan
 from .registry import Param
@@ -51,6 +56,7 @@ NLP_CHECK_STRIDE = 4  # the NLP checks the domain at s = 1/3, 2/3, 1 of each seg
 # The objective's parameters fill a block of at least this many (zero-padded): CasADi's order of
 # evaluation follows the parameter layout, and this one keeps the built-ins' plans bit for bit.
 OBJECTIVE_SLOTS = 3
+SOLVERS = ("newton", "ipopt")
 
 
 def objective_parameters(objective, state) -> np.ndarray:
@@ -148,9 +154,30 @@ class CasadiTrajectory:
         rest = ca.Function("rest", [x, p], [checks, limits])(x, p_nlp[:self.num_params])
         checks_nlp, limits_nlp = rest[0], rest[1]
         g_nlp = ca.vertcat(fixed_lengths[0] - limits_nlp[1], ca.sum1(fixed_lengths) - limits_nlp[0], ca.vec(checks_nlp))
-        self.solver = ca.nlpsol("plan", "ipopt", {"x": x, "p": p_nlp, "f": -ca.sum1(nlp_scores / floor), "g": g_nlp}, {
+        self._nlp = {"x": x, "p": p_nlp, "f": -ca.sum1(nlp_scores / floor), "g": g_nlp}
+        self._max_iter = max_iter
+        # The Newton solver's model: -J (smooth floor, fixed split points), its gradient and
+        # its exact Hessian, as one expanded function of (x, split points, p); sharing the
+        # forward sweep makes it cheaper than three functions.
+        nlp_f = ca.Function("nlp_f", [x, p_nlp], [self._nlp["f"]]).expand()
+        xs, splits_s, ps = ca.SX.sym("x", 2 * n), ca.SX.sym("splits", 2 * n), ca.SX.sym("p", self.num_params)
+        value = nlp_f(xs, ca.vertcat(ps, splits_s))
+        hessian, gradient = ca.hessian(value, xs)
+        self.model_function = ca.Function("model", [xs, splits_s, ps], [value, gradient, hessian])
+        self._batched_models: dict = {}
+
+    def batched_model(self, starts: int) -> ca.Function:
+        """:attr:`model_function` over ``starts`` columns of ``x`` and split points, one ``p``."""
+        if starts not in self._batched_models:
+            self._batched_models[starts] = self.model_function.map(starts)
+        return self._batched_models[starts]
+
+    @cached_property
+    def solver(self):
+        """IPOPT on the NLP (exact Hessian, at most ``max_iter`` iterations), built on first use."""
+        return ca.nlpsol("plan", "ipopt", self._nlp, {
             "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-            "ipopt.max_iter": max_iter, "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4,
+            "ipopt.max_iter": self._max_iter, "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4,
             "error_on_fail": False, "expand": True,
         })
 
@@ -238,30 +265,69 @@ class CasadiTrajectory:
         return np.asarray(self.gradient_function(np.asarray(via_points, dtype=float).reshape(-1), params)).reshape(-1, 2)
 
 
+def shrink_to_feasible(scorer: TrajectoryScorer, starts: np.ndarray,
+                       factors: np.ndarray = 0.8 ** np.arange(1, 16)) -> tuple[np.ndarray, int]:
+    """Each infeasible start of ``starts (K, n, 2)`` pulled toward the rover by the largest of
+    ``factors`` that makes it feasible, and the plans scored.
+
+    The spline is affine in its control points, so scaling every via-point toward the start by
+    ``t`` scales the path about the start: each segment's length by ``t``, and (the domain
+    being convex and holding the start) a path that leaves the domain comes back into it as
+    ``t`` shrinks. A start no factor makes feasible is returned as it was.
+    """
+    starts = np.asarray(starts, dtype=float)
+    feasible = scorer.score(starts).feasible
+    if feasible.all():
+        return starts, len(starts)
+    origin = scorer.problem.start
+    bad = np.flatnonzero(~feasible)
+    shrunk = origin + factors[None, :, None, None] * (starts[bad][:, None] - origin)  # (B, F, n, 2)
+    ok = scorer.score(shrunk.reshape(-1, *starts.shape[1:])).feasible.reshape(len(bad), len(factors))
+    restored = starts.copy()
+    for row, index in enumerate(bad):
+        if ok[row].any():
+            restored[index] = shrunk[row, int(np.argmax(ok[row]))]
+    return restored, len(starts) + shrunk.shape[0] * shrunk.shape[1]
+
+
 def _padded(values: np.ndarray) -> np.ndarray:
     return np.concatenate([values, np.zeros(max(OBJECTIVE_SLOTS - len(values), 0))])
 
 
 class CasadiPlanner:
-    """Multi-start IPOPT refinement of the via-points; ``seed_with_de`` makes it ``de+casadi``.
+    """Multi-start refinement of the via-points with exact derivatives; ``seed_with_de`` makes
+    it ``de+casadi``.
 
-    IPOPT (exact Hessian) runs at most ``max_iter`` iterations a start: a refinement, not
-    always to convergence. From DE's plan the objective keeps climbing for about 40 iterations
-    on this non-convex landscape. At N = 60 with 8 starts, 4 iterations a start take about
-    65 ms a cycle on the 2-core machine, most of it IPOPT's own work.
+    Two solvers over the same NLP (``solver``):
+
+    * ``newton`` (default): every start at once by :func:`planners.newton.minimise`, a batched
+      trust-region Newton method on the NLP's objective (CasADi's exact gradient and Hessian,
+      one mapped call for all starts), each step accepted by the numpy scorer's J and
+      feasibility checks, so every iterate is a feasible plan. Infeasible starts are first
+      pulled toward the rover (:func:`shrink_to_feasible`). ``max_iter`` is Hessian
+      evaluations a start: at N = 60 with 8 starts, 2 take about 12 ms of a 21 ms cycle.
+    * ``ipopt``: IPOPT (exact Hessian, MUMPS) on the NLP, one start at a time, at most
+      ``max_iter`` iterations: about 1.4 ms of set-up and bookkeeping a solve beside the
+      derivatives (52 ms a cycle with 4 iterations).
+
+    Both are refinements, not solves to convergence: from DE's plan the objective keeps
+    climbing for tens of iterations on this non-convex landscape.
 
     Starts: for ``de+casadi``, DE's plan and other members of DE's last population; then
     scrambled-Sobol points in the search box, up to ``starts`` in all. Each start and each
-    IPOPT solution is scored by the numpy scorer; the best feasible one wins (with DE's plan
-    among the candidates, ``de+casadi`` never scores below DE). IPOPT failures (iteration
-    limit, restoration failure, NaN, exceptions) only lose that start; their messages are
-    counted in the result's message.
+    solution is scored by the numpy scorer; the best feasible one wins (with DE's plan among
+    the candidates, ``de+casadi`` never scores below DE). Solver failures (IPOPT's iteration
+    limit, restoration failure, NaN, exceptions) only lose that start, or with Newton the
+    refinement; their messages are counted in the result's message.
     """
 
     def __init__(self, starts: int = 8, seed_with_de: bool = False, de_planner: DEPlanner | None = None,
-                 max_iter: int = 4):
+                 max_iter: int = 2, solver: str = "newton"):
+        if solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
         self.starts = starts
         self.max_iter = max_iter
+        self.solver = solver
         self.seed_with_de = seed_with_de
         self.de = de_planner or DEPlanner()
         self.name = "de+casadi" if seed_with_de else "casadi"
@@ -307,30 +373,16 @@ class CasadiPlanner:
         starts = np.array(candidates[: self.starts])
         model = self.model(basis, scorer.posterior.num_observations, scorer.objective, scorer.state)
         params = model.parameters(scorer)
-        checks = model.num_checks
-        glo = np.concatenate([[-np.inf, -np.inf], np.repeat(problem.domain[:, 0], checks)])
-        ghi = np.concatenate([[0.0, 0.0], np.repeat(problem.domain[:, 1], checks)])
-        solutions = []
-        for start in starts:
-            try:
-                control = basis.control_points(problem.start, start)
-                splits = basis.slowest_points(basis.speed_polynomials(basis.velocity_coefficients(control)))
-                sol = model.solver(x0=start.reshape(-1), p=np.concatenate([params, splits.reshape(-1)]),
-                                   lbx=lo, ubx=hi, lbg=glo, ubg=ghi)
-                status = model.solver.stats()["return_status"]
-                x = np.asarray(sol["x"]).reshape(n, 2)
-                if not np.all(np.isfinite(x)):
-                    status = "NaN in the solution"
-                else:
-                    solutions.append(np.clip(x, bounds[..., 0], bounds[..., 1]))
-            except Exception as err:  # a solver crash loses this start only
-                status = f"{type(err).__name__}"
-            if status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
-                failures[status] = failures.get(status, 0) + 1
+        if self.solver == "newton":
+            solutions, failures, evaluations, note = self._newton(scorer, model, params, starts, lo, hi)
+            nfev += evaluations
+        else:
+            solutions, failures = self._ipopt(scorer, model, params, starts, lo, hi)
+            note = f"{len(solutions)} of {len(starts)} starts solved"
         pool = np.concatenate([starts, np.array(solutions).reshape(-1, n, 2)]) if solutions else starts
         scores = scorer.score(pool)
         nfev += len(pool)
-        message = f"{self.name}: {len(solutions)} of {len(starts)} starts solved"
+        message = f"{self.name}: {note}"
         if failures:
             message += "; " + ", ".join(f"{k} x{v}" for k, v in sorted(failures.items()))
         if scores.feasible.any():
@@ -353,48 +405,106 @@ class CasadiPlanner:
                           feasible=feasible, nfev=nfev, time_s=time.perf_counter() - t0,
                           message=message)
 
+    def _ipopt(self, scorer, model, params, starts, lo, hi):
+        """One IPOPT solve per start: the solutions (clipped to the box) and failure counts."""
+        problem, basis = scorer.problem, scorer.basis
+        bounds = problem.search_bounds()
+        checks = model.num_checks
+        glo = np.concatenate([[-np.inf, -np.inf], np.repeat(problem.domain[:, 0], checks)])
+        ghi = np.concatenate([[0.0, 0.0], np.repeat(problem.domain[:, 1], checks)])
+        solutions, failures = [], {}
+        for start in starts:
+            try:
+                control = basis.control_points(problem.start, start)
+                splits = basis.slowest_points(basis.speed_polynomials(basis.velocity_coefficients(control)))
+                sol = model.solver(x0=start.reshape(-1), p=np.concatenate([params, splits.reshape(-1)]),
+                                   lbx=lo, ubx=hi, lbg=glo, ubg=ghi)
+                status = model.solver.stats()["return_status"]
+                x = np.asarray(sol["x"]).reshape(problem.horizon, 2)
+                if not np.all(np.isfinite(x)):
+                    status = "NaN in the solution"
+                else:
+                    solutions.append(np.clip(x, bounds[..., 0], bounds[..., 1]))
+            except Exception as err:  # a solver crash loses this start only
+                status = f"{type(err).__name__}"
+            if status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+                failures[status] = failures.get(status, 0) + 1
+        return solutions, failures
+
+    def _newton(self, scorer, model, params, starts, lo, hi):
+        """All starts refined together by :func:`planners.newton.minimise`: steps planned on
+        the NLP's model, accepted by the numpy scorer's J and feasibility."""
+        problem, basis = scorer.problem, scorer.basis
+        n, count = problem.horizon, len(starts)
+        batched, p = model.batched_model(count), ca.DM(params)
+        evaluations = 0
+
+        def derivatives(x):
+            control = basis.control_points(problem.start, x.reshape(count, n, 2))
+            splits = basis.slowest_points(basis.speed_polynomials(basis.velocity_coefficients(control)))
+            value, gradient, hessian = batched(x.T, splits.reshape(count, 2 * n).T, p)
+            hessian = np.asarray(hessian).reshape(2 * n, count, 2 * n).transpose(1, 0, 2)  # [H_1 | H_2 | ...]
+            return np.asarray(value).reshape(-1), np.asarray(gradient).T, hessian
+
+        def merit(x):
+            nonlocal evaluations
+            evaluations += len(x)
+            scores = scorer.score(x.reshape(-1, n, 2))
+            return -scores.values, scores.feasible
+
+        restored, evaluations = shrink_to_feasible(scorer, starts)
+        try:
+            result = minimise(derivatives, merit, restored.reshape(count, -1), lo, hi, self.max_iter)
+        except Exception as err:  # a failed refinement keeps the starts
+            return [], {type(err).__name__: count}, evaluations, f"Newton failed ({type(err).__name__})"
+        moved = int(np.count_nonzero(result.accepted))
+        note = f"{moved} of {count} starts improved ({result.iterations} Hessians)"
+        return list(result.x.reshape(count, n, 2)), {}, evaluations, note
 
 STARTS = Annotated[int, Param("IPOPT starts a cycle", ge=1)]
-MAX_ITER = Annotated[int, Param("IPOPT iterations a start", ge=1)]
+MAX_ITER = Annotated[int, Param("iterations a start (Newton: Hessians; IPOPT: its iterations)", ge=1)]
+SOLVER = Annotated[str, Param("the refinement: batched trust-region Newton, or IPOPT a start at a time",
+                              choices=SOLVERS)]
 
 
 @PLANNERS.register("casadi", label="CasADi")
-def casadi_planner(starts: STARTS = 8, max_iter: MAX_ITER = 4) -> CasadiPlanner:
-    """IPOPT from ``starts`` scrambled-Sobol starts in the search box."""
-    return CasadiPlanner(starts=starts, max_iter=max_iter)
+def casadi_planner(starts: STARTS = 8, max_iter: MAX_ITER = 2, solver: SOLVER = "newton") -> CasadiPlanner:
+    """Exact-derivative refinement from ``starts`` scrambled-Sobol starts in the search box."""
+    return CasadiPlanner(starts=starts, max_iter=max_iter, solver=solver)
 
 
 casadi_planner.needs_symbolic = True
 
 
 def _casadi_planning_params(seconds: float, horizon: int, rates, params: dict) -> dict:
-    """``--planning-time``: as many IPOPT starts as ``seconds`` buys (at least one)."""
-    return {"starts": max(1, int(plans_in(seconds, rates) // rates.plans_per_start))}
+    """``--planning-time``: as many starts as ``seconds`` buys (at least one), at the rate of
+    the planner's solver."""
+    return {"starts": max(1, int(plans_in(seconds, rates) // rates.per_start(params["solver"])))}
 
 
 casadi_planner.planning_params = _casadi_planning_params
 
 
 @PLANNERS.register("de+casadi", label="DE+CasADi")
-def de_casadi_planner(starts: STARTS = 8, max_iter: MAX_ITER = 4,
+def de_casadi_planner(starts: STARTS = 8, max_iter: MAX_ITER = 2, solver: SOLVER = "newton",
                       de_maxiter: Annotated[int, Param("generations of the seeding DE", ge=1)] = 12,
                       de_popsize: Annotated[int, Param("population per dimension of the seeding DE", ge=1)] = 5,
                       ) -> CasadiPlanner:
-    """DE's plan and population refined by IPOPT, topped up with Sobol starts."""
+    """DE's plan and population refined with exact derivatives, topped up with Sobol starts."""
     return CasadiPlanner(starts=starts, seed_with_de=True, de_planner=DEPlanner(de_maxiter, de_popsize),
-                         max_iter=max_iter)
+                         max_iter=max_iter, solver=solver)
 
 
 de_casadi_planner.needs_symbolic = True
 
 
 def _de_casadi_planning_params(seconds: float, horizon: int, rates, params: dict) -> dict:
-    """``--planning-time``: DE with its generations, then as many IPOPT starts as the rest
-    buys; if that is not one start, DE gets half the time and IPOPT one start."""
+    """``--planning-time``: DE with its generations, then as many starts as the rest buys; if
+    that is not one start, DE gets half the time and the refinement one start."""
     plans, population = plans_in(seconds, rates), params["de_popsize"] * 2 * horizon
-    rest = plans - (params["de_maxiter"] + 1) * population
-    if rest >= rates.plans_per_start:
-        return {"de_maxiter": params["de_maxiter"], "starts": int(rest // rates.plans_per_start)}
+    rest, per_start = plans - (params["de_maxiter"] + 1) * population, rates.per_start(params["solver"])
+    if rest >= per_start:
+        return {"de_maxiter": params["de_maxiter"], "starts": int(rest // per_start)}
     return {"de_maxiter": generations_in(plans // 2, params["de_popsize"], horizon), "starts": 1}
 
 

@@ -70,15 +70,16 @@ MOVED_TO_PLANNER_PARAMS = {"de_maxiter": "maxiter", "de_popsize": "popsize"}
 def todays_config(old: dict):
     """The config of a result recorded before the plug-in API, in today's layout: DE's
     ``de_maxiter`` / ``de_popsize`` are the de planner's parameters, Coverage is the coverage
-    planner (``objective`` None)."""
+    planner (``objective`` None), and the CasADi planners ran IPOPT, 4 iterations a start
+    (today's defaults are the Newton solver, 2 Hessians)."""
     from evaluation.config import EpisodeConfig
 
     old = dict(old)
     planner_params = {MOVED_TO_PLANNER_PARAMS[k]: old.pop(k) for k in list(old) if k in MOVED_TO_PLANNER_PARAMS}
     if old["objective"] == "coverage":
         old["objective"], old["planner"], planner_params = None, "coverage", {}
-    elif old["planner"] != "de":
-        planner_params = {}  # DE's settings were recorded for every planner, used by DE only
+    elif old["planner"] != "de":  # DE's settings were recorded for every planner, used by DE only
+        planner_params = {"solver": "ipopt", "max_iter": 4} if "casadi" in old["planner"] else {}
     return EpisodeConfig.from_dict({**old, "planner_params": planner_params})
 
 

@@ -103,19 +103,20 @@ def test_the_nlp_is_built_once_per_padded_size(planner):
 
 def test_solver_failures_never_escape_and_are_recorded():
     scorer = scorer_for("efe")
-    starved = CasadiPlanner(starts=3, max_iter=1)
+    starved = CasadiPlanner(starts=3, max_iter=1, solver="ipopt")
     result = starved.plan(scorer, np.random.default_rng(0))
     assert result.feasible and "Maximum_Iterations_Exceeded" in result.message
 
-    broken = CasadiPlanner(starts=3)
-    model = broken.model(scorer.basis, scorer.posterior.num_observations, scorer.objective)
-
-    def crash(**kwargs):
+    def crash(*args, **kwargs):
         raise RuntimeError("solver crashed")
 
-    model.solver = crash  # every start fails: the best feasible start (or the fallback) wins
-    result = broken.plan(scorer, np.random.default_rng(0))
-    assert result.feasible and "RuntimeError x3" in result.message
+    for solver in ("ipopt", "newton"):
+        broken = CasadiPlanner(starts=3, solver=solver)
+        model = broken.model(scorer.basis, scorer.posterior.num_observations, scorer.objective)
+        model.solver = crash  # every start fails: the best feasible start (or the fallback) wins
+        model._batched_models[3] = crash
+        result = broken.plan(scorer, np.random.default_rng(0))
+        assert result.feasible and "RuntimeError x3" in result.message, solver
 
 
 def test_replay_runs_every_planner_on_the_de_episodes_own_cycles():
@@ -215,3 +216,39 @@ def test_every_planner_plans_feasibly_at_every_horizon(horizon):
         control = scorer.basis.control_points(scorer.problem.start, result.via_points)
         violation, _ = constraint_violation(scorer.problem, scorer.basis, control)
         assert result.feasible and violation <= FEASIBILITY_TOLERANCE, (horizon, result.message)
+
+
+def test_an_infeasible_start_is_pulled_toward_the_rover_by_the_largest_feasible_factor():
+    from planners.casadi_planner import shrink_to_feasible
+
+    scorer = scorer_for("aefe")
+    origin = scorer.problem.start
+    far = np.array([[[18.0, 18.0], [19.0, 2.0], [1.0, 1.0]]])  # a first segment far past L_max = 5 m
+    good = feasible_plans(scorer, 1)
+    starts = np.concatenate([good, far])
+    assert list(scorer.score(starts).feasible) == [True, False]
+    factors = 0.8 ** np.arange(1, 16)
+    restored, scored = shrink_to_feasible(scorer, starts, factors)
+    np.testing.assert_array_equal(restored[0], good[0])
+    t = (restored[1] - origin) / (far[0] - origin)
+    k = int(np.argmin(np.abs(factors - t[0, 0])))
+    np.testing.assert_allclose(t, factors[k], rtol=1e-12)  # the whole plan scaled about the rover
+    assert scorer.score(restored[1:]).feasible[0]
+    assert k == 0 or not scorer.score((origin + factors[k - 1] * (far - origin))).feasible[0]
+    assert scored == 2 + len(factors)
+
+
+@pytest.mark.parametrize("horizon", (2, 5))
+def test_the_newton_refinement_raises_every_start_it_moves_and_keeps_it_feasible(horizon):
+    scorer = scorer_for("aefe", horizon=horizon)
+    planner = CasadiPlanner(starts=4, max_iter=3)
+    model = planner.model(scorer.basis, scorer.posterior.num_observations, scorer.objective)
+    starts = feasible_plans(scorer, 4, seed=3)
+    bounds = scorer.problem.search_bounds()
+    solutions, failures, _, note = planner._newton(scorer, model, model.parameters(scorer), starts,
+                                                   bounds[..., 0].reshape(-1), bounds[..., 1].reshape(-1))
+    before, after = scorer.score(starts), scorer.score(np.array(solutions))
+    assert not failures and after.feasible.all()
+    moved = np.any(np.array(solutions) != starts, axis=(1, 2))
+    assert moved.any() and note.startswith(f"{moved.sum()} of 4 starts improved")
+    assert np.all(after.values[moved] > before.values[moved]) and np.all(after.values[~moved] == before.values[~moved])

@@ -124,7 +124,7 @@ def test_every_declared_setting_reaches_the_config_from_the_flag_and_from_a_file
     from planners.calibration import CACHE_ENV
 
     monkeypatch.setenv(CACHE_ENV, str(tmp_path))  # known rates for --planning-time, none measured
-    rates = {"plans_per_second": 40000.0, "plans_per_start": 200.0}
+    rates = {"plans_per_second": 40000.0, "plans_per_start": 200.0, "plans_per_ipopt_start": 400.0}
     (tmp_path / "planning_rates.json").write_text(json.dumps({"4": rates}))
 
     changed = {}

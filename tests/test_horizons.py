@@ -15,7 +15,7 @@ from planners.calibration import CACHE_ENV
 
 def test_the_studys_missions_are_the_shipped_experiments(tmp_path, monkeypatch):
     monkeypatch.setenv(CACHE_ENV, str(tmp_path))  # known rates: nothing measured, nothing written at home
-    rates = {"plans_per_second": 30000.0, "plans_per_start": 300.0}
+    rates = {"plans_per_second": 30000.0, "plans_per_start": 300.0, "plans_per_ipopt_start": 600.0}
     (tmp_path / "planning_rates.json").write_text(json.dumps({str(n): rates for n in (2, 3, 5, 8)}))
     default, equal = (horizons.mission_configs(mode, seeds=2) for mode in ("default", "equal-time"))
     assert len(default) == len(equal) == 2 * 3 * 4 * 2  # objectives x planners x horizons x seeds
@@ -29,7 +29,7 @@ def test_a_small_study_reports_what_its_files_hold(tmp_path, monkeypatch):
     monkeypatch.setenv(CACHE_ENV, str(tmp_path / "cache"))
     (tmp_path / "cache").mkdir()
     (tmp_path / "cache" / "planning_rates.json").write_text(
-        json.dumps({"2": {"plans_per_second": 30000.0, "plans_per_start": 300.0}}))
+        json.dumps({"2": {"plans_per_second": 30000.0, "plans_per_start": 300.0, "plans_per_ipopt_start": 600.0}}))
     monkeypatch.setattr(horizons, "HORIZONS", (2,))
     monkeypatch.setattr(horizons, "OBJECTIVES", ("efe",))
     real = horizons.mission_configs
