@@ -422,8 +422,11 @@ def _cmd_horizons(args) -> int:
         if getattr(args, name) < 1:
             raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     EpisodeConfig(budget=args.budget).validate()
-    failed = run_study(args.out, args.seeds, args.replay_seeds, args.workers, args.budget, not args.no_progress)
-    print(horizon_report(args.out, args.seeds), end="")
+    try:
+        failed = run_study(args.out, args.seeds, args.replay_seeds, args.workers, args.budget, not args.no_progress)
+        print(horizon_report(args.out, args.seeds), end="")
+    except ValueError as err:  # a folder holding another study's missions
+        raise ConfigError(str(err)) from None
     print(f"horizons -> {args.out / 'horizons.md'}, {args.out / 'horizons.png'}")
     return 1 if failed else 0
 

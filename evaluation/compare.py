@@ -18,7 +18,7 @@ import numpy as np
 
 from pathlib import Path
 
-from planners import make_planner
+from planners import PLANNERS, make_planner
 
 from .config import HASH_CHARS, EpisodeConfig
 from .episode import run_episode
@@ -32,6 +32,13 @@ def challenger_params(config: EpisodeConfig, name: str, starts: int) -> dict:
     if config.planning_time is None:
         return {"starts": starts}
     return dataclasses.replace(config, planner=name, planner_params={}).resolved().planner_params
+
+
+def challenger_settings(config: EpisodeConfig, starts: int) -> dict:
+    """Every challenger's full parameters (defaults filled in) in the replay of ``config``: part
+    of a replay's identity, so a replay made with other planner settings is never reused."""
+    resolved = config.resolved()
+    return {name: PLANNERS.get(name).resolve(challenger_params(resolved, name, starts)) for name in CHALLENGERS}
 
 
 def replay_cycles(config: EpisodeConfig, starts: int = 8) -> list[dict]:
@@ -116,17 +123,18 @@ def summary_table(summary: dict) -> str:
 
 def replay_all(configs: list[EpisodeConfig], out_dir: Path, starts: int = 8, report=None) -> dict:
     """Replay every config into ``out_dir`` (one file a replay, named and resumed by a run hash
-    of the config and ``starts``; a broken one is redone) and write ``summary.json`` and
+    of the config, ``starts`` and the challengers' settings; a broken one is redone) and write ``summary.json`` and
     ``summary.md`` of all their cycles; returns the summary. ``report(line)`` is told of each."""
     out = ensure_writable_dir(Path(out_dir))
     every = []
     for config in configs:
-        run_hash = EpisodeConfig.hash_of({**config.identity(), "starts": starts})
+        run_hash = EpisodeConfig.hash_of({**config.identity(), "starts": starts,
+                                          "challengers": challenger_settings(config, starts)})
         path = out / f"replay_{config.objective}_seed{config.seed:03d}_{run_hash[:HASH_CHARS]}.json"
         data = read_json_object(path)
         if replay_problem(data, config, run_hash) is not None:
-            data = {"config": config.to_dict(), "starts": starts, "run_hash": run_hash,
-                    "cycles": replay_cycles(config, starts=starts)}
+            data = {"config": config.to_dict(), "starts": starts, "challengers": challenger_settings(config, starts),
+                    "run_hash": run_hash, "cycles": replay_cycles(config, starts=starts)}
             write_json_atomic(path, data)
         every += data["cycles"]
         if report is not None:

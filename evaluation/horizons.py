@@ -15,6 +15,7 @@ Both resume. :func:`horizon_report` then writes ``OUT/horizons.md`` and ``OUT/ho
 
 from __future__ import annotations
 
+import json
 from collections import defaultdict
 from pathlib import Path
 
@@ -58,6 +59,8 @@ def run_study(out: Path, seeds: int = 20, replay_seeds: int = 5, workers: int = 
     from .sweep import run_sweep
 
     failed = 0
+    for mode in MODES:
+        _refuse_other_settings(mission_configs(mode, seeds, budget), out / mode / "missions")
     for mode, planning_time in MODES.items():
         summary = run_sweep(mission_configs(mode, seeds, budget), out / mode / "missions", workers=workers,
                             show_progress=show_progress)
@@ -70,14 +73,38 @@ def run_study(out: Path, seeds: int = 20, replay_seeds: int = 5, workers: int = 
     return failed
 
 
+def _refuse_other_settings(configs: list[EpisodeConfig], directory: Path) -> None:
+    """ValueError if ``directory`` holds a mission of one of ``configs``' cells (planner,
+    objective, n, seed) made with other settings: the study would sit beside it, and its
+    report could not tell them apart."""
+    if not Path(directory).is_dir():
+        return
+    wanted = {}
+    for config in configs:
+        c = config.resolved()
+        wanted[(c.planner, c.objective, c.horizon, c.seed)] = c.run_hash()
+    for path, r in scan_results(directory)[0]:
+        c = r["config"]
+        key = (c["planner"], c["objective"], c["horizon"], c["seed"])
+        if key in wanted and r["run_hash"] != wanted[key]:
+            raise ValueError(f"{directory} holds {Path(path).name}, a mission of {key[0]} / {key[1]} / n = {key[2]} / "
+                             f"seed {key[3]} made with other settings; move it away or use another --out")
+
+
 def _missions(directory: Path, seeds: int | None) -> dict:
     """``(planner, objective, n) -> runs`` of a missions folder (seeds below ``seeds`` only,
-    when given)."""
-    groups = defaultdict(list)
-    for _, r in scan_results(directory)[0]:
+    when given). Runs of one cell must share every setting but the seed: a folder that mixes
+    two settings of a planner (an older study's results, say) is refused, never pooled."""
+    groups, settings = defaultdict(list), {}
+    for path, r in scan_results(directory)[0]:
         c = r["config"]
         if seeds is None or c["seed"] < seeds:
-            groups[(c["planner"], c["objective"], c["horizon"])].append(r)
+            key = (c["planner"], c["objective"], c["horizon"])
+            rest = json.dumps({k: v for k, v in c.items() if k != "seed"}, sort_keys=True)
+            if settings.setdefault(key, (rest, path))[0] != rest:
+                raise ValueError(f"{directory} mixes runs of {key[0]} / {key[1]} / n = {key[2]} made with other "
+                                 f"settings ({settings[key][1].name} and {Path(path).name}); use one folder a study")
+            groups[key].append(r)
     return groups
 
 

@@ -49,6 +49,25 @@ def test_a_small_study_reports_what_its_files_hold(tmp_path, monkeypatch):
     assert {r["config"]["planner_params"]["maxiter"] for r in equal} == {0.05 * 30000 // 20 - 1}  # 74 generations
     assert (tmp_path / "study" / "horizons.png").stat().st_size > 10_000
 
+    # The same folder for the study with IPOPT under the CasADi planners: refused before any run,
+    # and a report over a folder that mixes the two refuses to pool them.
+    import dataclasses
+
+    ipopt = lambda mode, seeds, budget=200.0: [  # noqa: E731
+        dataclasses.replace(c, planner_params={"solver": "ipopt"}) if "casadi" in c.planner else c
+        for c in real(mode, seeds, budget) if c.horizon == 2 and c.objective == "efe"]
+    monkeypatch.setattr(horizons, "mission_configs", ipopt)
+    before = sorted(p.name for p in (tmp_path / "study").rglob("*.json"))
+    with pytest.raises(ValueError, match="made with other settings; move it away or use another --out"):
+        horizons.run_study(tmp_path / "study", seeds=2, replay_seeds=1, workers=1, budget=5.0,
+                           show_progress=False, report=lambda line: None)
+    assert sorted(p.name for p in (tmp_path / "study").rglob("*.json")) == before
+    other = dict(runs[0], config={**runs[0]["config"], "planner_params": {**runs[0]["config"]["planner_params"],
+                                                                          "solver": "ipopt"}})
+    (tmp_path / "study" / "default" / "missions" / "efe_casadi_other.json").write_text(json.dumps(other))
+    with pytest.raises(ValueError, match="mixes runs of casadi / efe / n = 2 made with other settings"):
+        horizons.horizon_report(tmp_path / "study")
+
 
 @pytest.mark.parametrize("args, message", [(["--seeds", "0"], "--seeds must be >= 1, got 0"),
                                            (["--budget", "-3"], "budget must be a finite number > 0")])
