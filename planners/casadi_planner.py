@@ -461,7 +461,7 @@ class CasadiPlanner:
         note = f"{moved} of {count} starts improved ({result.iterations} Hessians)"
         return list(result.x.reshape(count, n, 2)), {}, evaluations, note
 
-STARTS = Annotated[int, Param("IPOPT starts a cycle", ge=1)]
+STARTS = Annotated[int, Param("starts a cycle", ge=1)]
 MAX_ITER = Annotated[int, Param("iterations a start (Newton: Hessians; IPOPT: its iterations)", ge=1)]
 SOLVER = Annotated[str, Param("the refinement: batched trust-region Newton, or IPOPT a start at a time",
                               choices=SOLVERS)]

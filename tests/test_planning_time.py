@@ -62,6 +62,16 @@ def test_a_planning_time_run_is_deterministic_and_resolves_alike_from_its_record
     assert again.run_hash() == first["run_hash"]
 
 
+def test_a_de_casadi_planning_time_run_is_deterministic(rates_file):
+    """The Newton refinement under --planning-time: the same starts from the same rates, the
+    same plans bit for bit."""
+    config = EpisodeConfig(objective="aefe", planner="de+casadi", planning_time=0.02, budget=6.0)
+    first, second = run_episode(config), run_episode(config)
+    assert first["config"]["planner_params"]["starts"] == (0.02 * 40000 - 13 * 30) // 200  # 2 starts
+    assert json.dumps(without_timings(first)) == json.dumps(without_timings(second))
+    assert all("starts improved" in p["message"] for p in first["plans"])
+
+
 def test_the_planning_time_and_the_planners_own_setting_cannot_both_be_given(rates_file):
     with pytest.raises(ConfigError, match="--planning-time sets maxiter of planner de; give one or the other"):
         EpisodeConfig(planning_time=0.05, planner_params={"maxiter": 3}).validate()
