@@ -34,7 +34,8 @@ from .config import ConfigError, EpisodeConfig
 from .metrics import MapMetrics, tracking_error
 
 MAX_STEPS = 100_000
-MAX_IDLE_STEPS = 20  # steps in a row that move the rover less than a millimetre
+MAX_IDLE_STEPS = 20  # steps in a row that move the rover less than IDLE_FRACTION of delta
+IDLE_FRACTION = 0.1  # J floors every segment at delta, so it cannot tell apart steps far shorter
 MAX_HELD_STEPS = 20  # steps in a row that end stuck or timed out
 DRIVEN_PATH_SPACING = 0.2  # m between the driven-path points kept in the results
 STATUS_NAMES = {code: name for name, code in STEP_STATUS.items()}
@@ -136,17 +137,26 @@ class Belief:
 class StopRules:
     """When an episode ends before the world says so: after :data:`MAX_STEPS` plans, a flip,
     :data:`MAX_HELD_STEPS` steps in a row stuck or timed out, or :data:`MAX_IDLE_STEPS` steps in
-    a row that moved less than a millimetre. Each rule's status says why and what was left."""
+    a row that moved less than :data:`IDLE_FRACTION` of the arc floor delta. Each rule's status
+    says why and what was left.
 
-    def __init__(self, budget: float):
+    The idle rule catches a rover that cannot move (its plans end within the controller's goal
+    tolerance, or it is held back) and a planner that keeps planning steps far shorter than
+    delta. The objective floors every segment's length at delta, so once less than about n
+    delta of budget remains it no longer depends on the lengths, and a planner that maximises it
+    exactly (the CasADi planners) may step a millimetre a cycle, reading at almost the same
+    place hundreds of times in the budget's last metre."""
+
+    def __init__(self, budget: float, min_segment_length: float):
         self.budget, self.idle, self.held = budget, 0, 0
+        self.idle_step = IDLE_FRACTION * min_segment_length
 
     def before_plan(self, num_plans: int) -> str | None:
         return f"stopped: more than {MAX_STEPS} steps" if num_plans >= MAX_STEPS else None
 
     def after_step(self, plans: list[dict], traveled: float) -> str | None:
         last = plans[-1]
-        self.idle = self.idle + 1 if last["step_distance"] < 1e-3 else 0
+        self.idle = self.idle + 1 if last["step_distance"] < self.idle_step else 0
         self.held = self.held + 1 if last["step_status"] in ("stuck", "timeout") else 0
         left = self.budget - traveled
         if last["step_status"] == "flipped":
@@ -154,10 +164,15 @@ class StopRules:
         if self.held >= MAX_HELD_STEPS:
             return f"stopped: {MAX_HELD_STEPS} steps in a row ended stuck or timed out, {left:.2f} m of budget left"
         if self.idle >= MAX_IDLE_STEPS:
-            why = ("each plan's segment ended within the controller's goal tolerance"
-                   if all(p["step_status"] == "reached" for p in plans[-self.idle:]) else "it was held back")
-            return (f"stopped: the rover moved less than 1 mm in {MAX_IDLE_STEPS} steps in a row "
-                    f"({why}), {left:.2f} m of budget left")
+            recent = plans[-self.idle:]
+            if all(p["step_status"] == "reached" and p["planned_length"] < self.idle_step for p in recent):
+                why = "each plan was shorter than that"
+            elif all(p["step_status"] == "reached" for p in recent):
+                why = "each plan's segment ended within the controller's goal tolerance"
+            else:
+                why = "it was held back"
+            return (f"stopped: the rover moved less than {self.idle_step:.3g} m (a tenth of delta) in "
+                    f"{MAX_IDLE_STEPS} steps in a row ({why}), {left:.2f} m of budget left")
         return None
 
 
@@ -325,7 +340,7 @@ class Episode:
         obs = timestep.observation
         belief = Belief(config, domain, [p.tolist() for p in obs["initial_positions"]],
                         obs["initial_values"].tolist())
-        stop = StopRules(config.budget)
+        stop = StopRules(config.budget, config.min_segment_length)
         plans, plan_times, executed, status = [], [], [obs["position"].tolist()], "completed"
         try:
             for observer in observers:

@@ -137,3 +137,18 @@ def test_domain_search_box_spans_the_domain_and_keeps_plans_feasible():
     assert result["status"] == "completed" and result["path_length"] <= SHORT["budget"]
     tight = run_episode(EpisodeConfig(objective="aefe", seed=3, **SHORT))
     assert tight["samples"] != result["samples"]
+
+
+def test_twenty_steps_shorter_than_a_tenth_of_delta_end_the_episode():
+    """L_max = 2 cm: every step is shorter than delta / 10 = 3 cm, which the objective (its
+    lengths floored at delta) cannot tell from standing still; twenty of them end the mission."""
+    result = run_episode(EpisodeConfig(objective="mi", max_segment_length=0.02, budget=5.0))
+    assert len(result["plans"]) == 20
+    assert result["status"] == (f"stopped: the rover moved less than 0.03 m (a tenth of delta) in 20 steps in a "
+                                f"row (each plan was shorter than that), {5.0 - result['path_length']:.2f} m of "
+                                f"budget left")
+    assert all(0 < p["step_distance"] <= 0.02 + 1e-12 for p in result["plans"])
+    # a step of a tenth of delta or more resets the count: delta = 0.15 m makes 2 cm steps idle
+    # no longer (0.015 m), and the mission spends its budget
+    spent = run_episode(EpisodeConfig(objective="mi", max_segment_length=0.02, min_segment_length=0.15, budget=0.5))
+    assert spent["status"] == "completed" and len(spent["plans"]) > 20

@@ -162,8 +162,9 @@ def test_thinned_keeps_the_ends_and_spaces_the_rest():
 
 def test_plans_shorter_than_the_goal_tolerance_leave_the_rover_in_place_and_end_the_episode():
     result = run_episode(mujoco_config("de", max_segment_length=0.05, budget=5.0))
-    assert result["status"].startswith("stopped: the rover moved less than 1 mm in 20 steps in a row "
-                                       "(each plan's segment ended within the controller's goal tolerance)")
+    assert result["status"].startswith("stopped: the rover moved less than 0.03 m (a tenth of delta) in 20 "
+                                       "steps in a row (each plan's segment ended within the controller's "
+                                       "goal tolerance)")
     assert result["status"].endswith(f"{5.0 - result['path_length']:.2f} m of budget left")
     assert all(p["step_status"] == "reached" for p in result["plans"])
     assert all(p["planned_length"] <= 0.05 + 1e-9 for p in result["plans"])
