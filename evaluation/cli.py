@@ -289,7 +289,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     compare = sub.add_parser("compare-planners", help="DE, casadi and de+casadi on the identical "
                              "beliefs of DE episodes' planning cycles")
-    compare.add_argument("--starts", type=int, default=8, help="CasADi starts (default %(default)s)")
+    compare.add_argument("--casadi-starts", type=int, default=8, help="the challengers' CasADi starts a cycle "
+                         "(default %(default)s)")
     compare.add_argument("--out", type=_out_dir, default=Path("results/compare"), help="output directory (default %(default)s)")
     _add_settings(compare, sweep=True, defaults={"objectives": ["aefe", "efe"], "seeds": 5, "planners": ["de"]},
                   planners=False)
@@ -558,8 +559,8 @@ def _cmd_compare(args) -> int:
 
     from .compare import replay_all, summary_table
 
-    if args.starts < 1:
-        raise ConfigError(f"--starts must be >= 1, got {args.starts}")
+    if args.casadi_starts < 1:
+        raise ConfigError(f"--casadi-starts must be >= 1, got {args.casadi_starts}")
     configs, _ = _configs(args)
     for config in configs:
         if config.objective is None:
@@ -568,7 +569,7 @@ def _cmd_compare(args) -> int:
         problem = symbolic_objective_problem(OBJECTIVES.get(config.objective).factory)
         if problem is not None:
             raise ConfigError(f"compare-planners: {problem}")
-    summary = replay_all(configs, args.out, args.starts, report=print)
+    summary = replay_all(configs, args.out, args.casadi_starts, report=print)
     print(summary_table(summary), end="")
     return 0
 

@@ -4,8 +4,10 @@
 * A **world** factory is called ``factory(field, seed, budget=..., start=..., num_initial=...,
   sensor_noise_std=..., min_step_length=..., terrain=..., **params)`` and returns a
   :class:`rover_env.World`. Optional attributes: ``has_terrain`` (it takes ``--terrain``),
-  ``filmable`` (it has an ``environment`` to film) and ``domain_problem(domain) -> str | None``
-  (why it cannot hold a field's domain).
+  ``filmable`` (it has an ``environment`` to film), ``domain_problem(domain) -> str | None``
+  (why it cannot hold a field's domain) and ``fleet(field, seed, starts=..., budget=...,
+  sharing=..., num_initial=..., sensor_noise_std=..., min_step_length=...)``, a factory of
+  its :class:`rover_env.fleet.FleetWorld` for teams of rovers.
 * A **field** factory is called ``factory(**params)`` and returns a :class:`rover_env.Field`
   (standardised here as the built-in fields are).
 * A **method** is what a figure's row is: the objective's name, or, for a planner that scores
@@ -18,6 +20,7 @@ from planners import OBJECTIVES, PLANNERS, needs_objective
 from planners.registry import ComponentError, Registry
 from rover_env import FieldError, ExploreWorld, KinematicExploreEnv, as_scalar_field, load_field
 from rover_env.fields import default_field
+from rover_env.fleet import KinematicFleet
 from rover_env.terrain import domain_fit_problem
 
 WORLD_CONTEXT = ("field", "seed", "budget", "start", "num_initial", "sensor_noise_std", "min_step_length",
@@ -47,7 +50,14 @@ def mujoco_world(field, seed, *, budget, start, num_initial, sensor_noise_std, m
     return ExploreWorld(environment)
 
 
+def kinematic_fleet(field, seed, *, starts, budget, sharing, num_initial, sensor_noise_std, min_step_length):
+    """A team in the kinematic world, timed by the MuJoCo rover's speed model."""
+    return KinematicFleet(field, starts, budget=budget, sharing=sharing, num_initial=num_initial,
+                          sensor_noise_std=sensor_noise_std, min_step_length=min_step_length, seed=seed)
+
+
 kinematic_world.has_terrain, kinematic_world.filmable = False, False
+kinematic_world.fleet = kinematic_fleet
 mujoco_world.has_terrain, mujoco_world.filmable = True, True
 mujoco_world.domain_problem = domain_fit_problem
 

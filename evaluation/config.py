@@ -21,6 +21,7 @@ from planners.gp import GP_FITS, GP_MEANS
 from planners.paths import SEARCH_BOXES
 from planners.registry import ComponentError, Param, Parameter
 from rover_env import FieldError
+from rover_env.fleet import BUDGET_SHARING, MAX_ROVERS, SEPARATION, default_starts
 from rover_env.terrain import TERRAIN_KINDS, TerrainError, check_terrain_spec
 
 from .components import FIELDS, WORLDS, build_field, is_field_file, method_names
@@ -29,6 +30,8 @@ HASH_CHARS = 10  # of the run hash in result file names: 40 bits
 MAX_HORIZON = 8  # via-points: DE's 390 evaluations spread over 2n dimensions
 MAX_NUM_INITIAL = 500  # seed readings: the GP's cost grows as N^3
 BUDGET_DIAGONALS = 50  # a budget of more domain diagonals than this is warned about
+TEAM_FANTASIES = ("on", "off")
+TEAM_DEFAULTS = {"rovers": 1, "starts": None, "budget_sharing": "team", "team_fantasies": "on"}
 Y_BESTS = ("reading", "mean")  # y_best: the best noisy reading, or the GP mean's best at the readings
 COMPONENT_PARAMS = {"objective_params": ("objective", OBJECTIVES), "planner_params": ("planner", PLANNERS),
                     "world_params": ("world", WORLDS), "field_params": ("field", FIELDS)}
@@ -89,6 +92,15 @@ class EpisodeConfig:
                                           "work (DE's generations, CasADi's starts) at this machine's measured rates; "
                                           "unset: each planner's own settings", gt=0)
     planning_rates: dict = dataclasses.field(default_factory=dict)  # filled in with planning_time
+    rovers: int = setting(1, "rovers in the team, sharing one belief and one budget (1 to "
+                          f"{MAX_ROVERS}; 1: a lone rover, as before)", ge=1, le=MAX_ROVERS)
+    starts: str | None = setting(None, "the rovers' start positions 'X,Y;X,Y;...' in metres, one a rover, inside "
+                                 f"the domain and at least {SEPARATION} m apart; unset: the domain's centre for one "
+                                 "rover, else evenly on a circle of 3 m about it")
+    budget_sharing: str = setting("team", "team: the rovers' distances sum to at most the budget; per-rover: each "
+                                  "drives at most budget / rovers", choices=BUDGET_SHARING)
+    team_fantasies: str = setting("on", "on: a rover plans with the readings its teammates are driving to as "
+                                  "mean-valued fantasies in its belief; off: without them", choices=TEAM_FANTASIES)
     objective_params: dict = dataclasses.field(default_factory=dict)
     planner_params: dict = dataclasses.field(default_factory=dict)
     world_params: dict = dataclasses.field(default_factory=dict)
@@ -199,7 +211,50 @@ class EpisodeConfig:
             len(config.start) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in config.start)
         ):
             raise ConfigError(f"start must be two finite numbers X,Y in metres, got {config.start}")
+        config._check_team()
         return config
+
+    def _check_team(self) -> None:
+        """The team settings that need no field: a start count equal to the rovers, settings
+        that mean something only for a team, planners and worlds that can run one."""
+        if self.starts is not None:
+            starts = parse_starts(self.starts)
+            if len(starts) != self.rovers:
+                raise ConfigError(f"--starts gives {len(starts)} position{'s' if len(starts) != 1 else ''} for "
+                                  f"{self.rovers} rover{'s' if self.rovers != 1 else ''}; give one a rover")
+            if self.rovers == 1 and self.start is not None:
+                raise ConfigError("give the start once: start or --starts, not both")
+        if self.rovers == 1:
+            for name, default in TEAM_DEFAULTS.items():
+                if name != "starts" and getattr(self, name) != default:
+                    raise ConfigError(f"--{name.replace('_', '-')} is a team setting; it needs --rovers 2 or more")
+            return
+        if not needs_objective(PLANNERS.get(self.planner).factory):
+            raise ConfigError(f"planner {self.planner} follows its own route and plans alone; use --rovers 1")
+        if not getattr(WORLDS.get(self.world).factory, "fleet", None):
+            fleets = [w for w in WORLDS.names() if getattr(WORLDS.get(w).factory, "fleet", None)]
+            raise ConfigError(f"the {self.world} world has no team of rovers yet; use --world {' or '.join(fleets)} "
+                              "with --rovers 2 or more")
+
+    def team_starts(self, domain: np.ndarray) -> np.ndarray:
+        """``(K, 2)`` the rovers' start positions, m (``starts``, or the default spread), checked
+        against ``domain``: ConfigError if one is outside it or two are closer than the
+        separation."""
+        starts = parse_starts(self.starts) if self.starts is not None else default_starts(domain, self.rovers)
+        if self.rovers == 1 and self.starts is None and self.start is not None:
+            starts = np.asarray(self.start, dtype=float)[None]
+        domain = np.asarray(domain, dtype=float)
+        for k, point in enumerate(starts):
+            if np.any(point < domain[:, 0]) or np.any(point > domain[:, 1]):
+                raise ConfigError(f"--starts: rover {k + 1}'s start {point.tolist()} is outside the field's domain "
+                                  f"{domain.tolist()} m")
+        for a in range(len(starts)):
+            for b in range(a + 1, len(starts)):
+                gap = float(np.linalg.norm(starts[a] - starts[b]))
+                if gap < SEPARATION:
+                    raise ConfigError(f"--starts: rovers {a + 1} and {b + 1} start {gap:.2f} m apart; they must "
+                                      f"be at least {SEPARATION} m apart")
+        return starts
 
     def validate_with_field(self) -> "EpisodeConfig":
         """:meth:`validate`, then build the field (FieldError if bad) and the terrain
@@ -214,6 +269,8 @@ class EpisodeConfig:
             raise ConfigError(
                 f"start {list(self.start)} is outside the field's domain {field.domain.tolist()} m"
             )
+        if self.rovers > 1 or self.starts is not None:
+            self.team_starts(field.domain)
         sides = np.diff(field.domain, axis=1).ravel()
         if sides.min() < self.min_segment_length:
             raise ConfigError(f"the field's domain {field.domain.tolist()} m has a side shorter than the arc "
@@ -263,6 +320,10 @@ class EpisodeConfig:
         for name in (*COMPONENT_PARAMS, "planning_rates"):
             data[name] = dict(getattr(self, name))
         data["start"] = None if self.start is None else list(self.start)
+        if self.rovers == 1:  # a lone rover's record (and hash) is what it was before teams
+            for name, default in TEAM_DEFAULTS.items():
+                if data[name] == default:
+                    del data[name]
         return data
 
     @classmethod
@@ -284,8 +345,21 @@ class EpisodeConfig:
         world, config = self.world, self.resolved()
         if self.terrain != "procedural":
             world += "-" + Path(self.terrain).stem.replace("_", "-")
+        if self.rovers > 1:
+            world += f"-{self.rovers}rovers"
         head = f"{config.objective}_{config.planner}" if config.objective else config.planner
         return f"{head}_{world}_seed{self.seed:03d}"
+
+
+def parse_starts(text: str) -> np.ndarray:
+    """``(K, 2)`` start positions from ``'X,Y;X,Y;...'`` metres; ConfigError if malformed."""
+    try:
+        starts = np.array([[float(v) for v in pair.split(",")] for pair in str(text).split(";")], dtype=float)
+    except ValueError:
+        starts = None
+    if starts is None or starts.ndim != 2 or starts.shape[1] != 2 or not np.all(np.isfinite(starts)):
+        raise ConfigError(f"--starts must be 'X,Y;X,Y;...' in metres, one pair a rover, got {text!r}")
+    return starts
 
 
 def file_sha256(path, what: str = "file", error=None) -> str:

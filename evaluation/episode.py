@@ -278,9 +278,13 @@ class EpisodeResult:
     physics: dict | None
     video: dict | None
     wall_time_s: float
+    team: dict | None = None  # a team's mission (evaluation.fleet): per-rover paths, distances, status
 
     def to_json(self) -> dict:
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        data = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        if data["team"] is None:  # a lone rover's file is what it was before teams
+            del data["team"]
+        return data
 
 
 def run_episode(config: EpisodeConfig, progress=None, on_cycle=None, video=None) -> dict:
@@ -294,6 +298,12 @@ def run_episode(config: EpisodeConfig, progress=None, on_cycle=None, video=None)
         video: optional :class:`evaluation.video.VideoOptions` to film the episode (a world
             that can be filmed only); filming does not change the results.
     """
+    if config.rovers > 1:
+        from .fleet import FleetEpisode
+
+        if video is not None:
+            raise ConfigError("a team's mission cannot be filmed yet; leave --video out with --rovers 2 or more")
+        return FleetEpisode(config, observers=[Callbacks(progress, on_cycle)]).run().to_json()
     return Episode(config, video=video, observers=[Callbacks(progress, on_cycle)]).run().to_json()
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from planners.gp import GPPosterior, normalise, se_kernel
+from planners.paths import distance_to_polyline
 
 
 class MapMetrics:
@@ -61,19 +62,6 @@ class MapMetrics:
         rmse = float(np.sqrt(np.mean((mean - self.truth) ** 2)))
         regret = self.best_truth - float(self.truth[np.argmax(mean)])
         return rmse, regret
-
-
-def distance_to_polyline(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
-    """``(M,)`` distance from each of ``points (M, 2)`` to the polyline ``(K, 2)``, metres."""
-    points, polyline = np.asarray(points, dtype=float), np.asarray(polyline, dtype=float)
-    if len(polyline) == 1:
-        return np.linalg.norm(points - polyline[0], axis=1)
-    a, b = polyline[:-1], polyline[1:]
-    edge = b - a
-    squared = np.maximum((edge**2).sum(axis=1), 1e-300)
-    t = np.clip(((points[:, None, :] - a) * edge).sum(axis=2) / squared, 0.0, 1.0)  # (M, K-1)
-    nearest = a + t[..., None] * edge
-    return np.linalg.norm(points[:, None, :] - nearest, axis=2).min(axis=1)
 
 
 def tracking_error(planned: np.ndarray, driven: np.ndarray) -> dict:

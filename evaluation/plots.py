@@ -25,7 +25,7 @@ import numpy as np  # noqa: E402
 from planners import GPHyperparameters, GPPosterior, ObjectiveState, Standardisation, make_objective  # noqa: E402
 
 from .components import WORLDS, build_field, method_label, method_labels_in_order  # noqa: E402
-from .config import COMPONENT_PARAMS  # noqa: E402
+from .config import COMPONENT_PARAMS, TEAM_DEFAULTS  # noqa: E402
 
 # The seed varies; the rest is in the label (a world's parameters with the world).
 GROUPING_EXCLUDES = ("seed", "objective", "planner", "world", "world_params")
@@ -36,7 +36,7 @@ def settings_of(result: dict) -> dict:
     files by content (the recorded identity, when the result has one) and the package version;
     component parameters flattened as ``objective.tau2``."""
     identity = result.get("identity") or {"config": result["config"], "version": None}
-    settings = {}
+    settings = dict(TEAM_DEFAULTS)  # a lone rover's record leaves the team settings out
     for k, v in identity["config"].items():
         if k in COMPONENT_PARAMS and k not in GROUPING_EXCLUDES and isinstance(v, dict):
             settings.update({f"{COMPONENT_PARAMS[k][0]}.{name}": value for name, value in v.items()})
@@ -189,8 +189,9 @@ def run_figure(result: dict, path: Path, resolution: int = 100) -> Path:
     initial = np.array([s["initial"] for s in result["samples"]])
     executed = np.array(result["executed_path"])
     extent = (xs[0], xs[-1], ys[0], ys[-1])
+    team = result.get("team")
 
-    fig, axes = plt.subplots(2, 3, figsize=(14, 8.4))
+    fig, axes = plt.subplots(2, 4 if team else 3, figsize=(18.5 if team else 14, 8.4))
     panels = [(truth, "Ground truth f"), (mean, "Posterior mean"), (np.sqrt(var), "Posterior std")]
     vmin, vmax = truth.min(), truth.max()
     for ax, (image, title) in zip(axes[0], panels):
@@ -214,23 +215,43 @@ def run_figure(result: dict, path: Path, resolution: int = 100) -> Path:
         axes[1, 0].set_title(f"{method_label({**config, 'planner': 'de', 'world': 'kinematic'})} objective (final belief)")
     else:
         axes[1, 0].set_title(f"{method_label({**config, 'world': 'kinematic'})}: no objective")
-    order = np.arange(len(samples))
-    sc = axes[1, 1].scatter(samples[:, 0], samples[:, 1], c=order, cmap="plasma", s=12)
-    axes[1, 1].plot(executed[:, 0], executed[:, 1], "k-", lw=0.4, alpha=0.4)
+    if team:  # each rover's stops and path in its own colour
+        for k, rover in enumerate(team["per_rover"]):
+            colour = plt.cm.tab10(k % 10)
+            path_k = np.array(rover["executed_path"])
+            axes[1, 1].plot(path_k[:, 0], path_k[:, 1], "-", color=colour, lw=0.9,
+                            label=f"rover {k + 1}: {rover['distance']:.1f} m, {rover['samples']} readings")
+            axes[1, 1].plot(path_k[0, 0], path_k[0, 1], "o", color=colour, ms=6)
+        axes[1, 1].legend(fontsize=7, loc="upper right")
+        axes[1, 1].set_title(f"The team's paths ({team['budget_sharing']} budget)")
+    else:
+        order = np.arange(len(samples))
+        sc = axes[1, 1].scatter(samples[:, 0], samples[:, 1], c=order, cmap="plasma", s=12)
+        axes[1, 1].plot(executed[:, 0], executed[:, 1], "k-", lw=0.4, alpha=0.4)
+        fig.colorbar(sc, ax=axes[1, 1], fraction=0.046, label="sample order")
+        axes[1, 1].set_title("Sample order")
     axes[1, 1].set_xlim(extent[:2]), axes[1, 1].set_ylim(extent[2:])
     axes[1, 1].set_aspect("equal")
-    fig.colorbar(sc, ax=axes[1, 1], fraction=0.046, label="sample order")
-    axes[1, 1].set_title("Sample order")
     lengths = result["metrics"]["path_length"]
     axes[1, 2].plot(lengths, result["metrics"]["rmse"], label="map RMSE")
     axes[1, 2].plot(lengths, result["metrics"]["simple_regret"], label="simple regret")
-    axes[1, 2].set_xlabel("path length [m]")
+    axes[1, 2].set_xlabel("team distance [m]" if team else "path length [m]")
     axes[1, 2].legend()
     axes[1, 2].grid(alpha=0.3)
     axes[1, 2].set_title("Errors against path length")
+    if team:
+        times = result["metrics"]["mission_time"]
+        axes[1, 3].plot(times, result["metrics"]["rmse"], label="map RMSE")
+        axes[1, 3].plot(times, result["metrics"]["simple_regret"], label="simple regret")
+        axes[1, 3].set_xlabel("mission time [s]")
+        axes[1, 3].legend()
+        axes[1, 3].grid(alpha=0.3)
+        axes[1, 3].set_title("Errors against mission time")
+        axes[0, 3].axis("off")
     for ax in list(axes[0]) + [axes[1, 0]]:
         ax.set_xlabel("x [m]"), ax.set_ylabel("y [m]")
-    fig.suptitle(f"{method_label(config)}, seed {config['seed']}: {len(samples)} samples, "
+    who = f", {team['rovers']} rovers" if team else ""
+    fig.suptitle(f"{method_label(config)}{who}, seed {config['seed']}: {len(samples)} samples, "
                  f"{result['path_length']:.1f} m")
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -18,7 +18,7 @@ import numpy as np
 
 from planners import OBJECTIVES
 
-from .config import COMPONENT_PARAMS, EpisodeConfig
+from .config import COMPONENT_PARAMS, TEAM_DEFAULTS, EpisodeConfig
 from .plots import curves_on_grid, mean_sem, mean_sem_cell
 
 ASSET_FIELDS = Path(__file__).resolve().parents[1] / "assets" / "fields"
@@ -49,7 +49,7 @@ def variant_configs(settings: dict, seeds: int) -> list[EpisodeConfig]:
 def variant_label(results: list[dict]) -> str:
     """What the runs' configs set differently from the defaults (``paper settings`` if
     nothing), e.g. ``gp_mean = zero``; a field or terrain file by its name."""
-    default = EpisodeConfig().to_dict()
+    default = {**TEAM_DEFAULTS, **EpisodeConfig().to_dict()}  # a lone rover's record leaves the team out
     varying = {"objective", "seed", "planner", "world", *COMPONENT_PARAMS}  # the methods' own
     changed = {}
     for name in (f.name for f in fields(EpisodeConfig)):

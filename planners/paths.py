@@ -59,6 +59,8 @@ class PlanningProblem:
             holds every feasible plan) or ``"domain"`` (the whole domain, the paper's literal
             ``[0, 20]^2``); see :meth:`search_bounds`.
         segment_samples: waypoints of a first segment, as the world's action takes them.
+        teammate_segments: ``(M, 2)`` polylines, m, the segments teammates are driving; the first
+            segment keeps at least ``separation`` m from each (a fleet's rover; empty alone).
     """
 
     domain: np.ndarray
@@ -70,6 +72,8 @@ class PlanningProblem:
     min_segment_length: float = 0.3
     search_box: str = "feasible"
     segment_samples: int = 32
+    teammate_segments: tuple = ()
+    separation: float = 1.5
 
     @property
     def remaining(self) -> float:
@@ -278,8 +282,10 @@ def constraint_violation(problem: PlanningProblem, basis: SplineBasis,
                          control: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """How far each plan is from feasible (0 when feasible) and its segment lengths.
 
-    The constraints: ``dl_1 <= L_max``, ``sum_i dl_i <= B - l`` and every domain-check point
-    inside the domain. Returns ``(violation (...,) metres, lengths (..., n) metres)``.
+    The constraints: ``dl_1 <= L_max``, ``sum_i dl_i <= B - l``, every domain-check point
+    inside the domain, and (in a fleet) the first segment's check points at least
+    ``separation`` m from every teammate's segment. Returns ``(violation (...,) metres,
+    lengths (..., n) metres)``.
     """
     lengths = basis.segment_lengths(control)
     points = basis.domain_check_points(control)
@@ -290,6 +296,10 @@ def constraint_violation(problem: PlanningProblem, basis: SplineBasis,
         + np.maximum(lengths.sum(axis=-1) - problem.remaining, 0.0)
         + outside.sum(axis=(-1, -2))
     )
+    if problem.teammate_segments:
+        first = points[..., : points.shape[-2] // problem.horizon, :]  # the first segment's checks
+        for segment in problem.teammate_segments:
+            violation = violation + np.maximum(problem.separation - distance_to_polyline(first, segment), 0.0).sum(axis=-1)
     return violation, lengths
 
 
@@ -312,6 +322,19 @@ def straight_plan(problem: PlanningProblem, toward: np.ndarray) -> np.ndarray:
     total = max(min(problem.remaining, problem.horizon * problem.max_segment_length, float(exits.min())), 0.0)
     steps = np.arange(1, problem.horizon + 1) / problem.horizon
     return problem.start + np.outer(steps * total, unit)
+
+
+def distance_to_polyline(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
+    """``(...,)`` distance from each of ``points (..., 2)`` to the polyline ``(K, 2)``, metres."""
+    points, polyline = np.asarray(points, dtype=float), np.asarray(polyline, dtype=float)
+    if len(polyline) == 1:
+        return np.linalg.norm(points - polyline[0], axis=-1)
+    a, b = polyline[:-1], polyline[1:]
+    edge = b - a
+    squared = np.maximum((edge**2).sum(axis=1), 1e-300)
+    t = np.clip(((points[..., None, :] - a) * edge).sum(axis=-1) / squared, 0.0, 1.0)  # (..., K-1)
+    nearest = a + t[..., None] * edge
+    return np.linalg.norm(points[..., None, :] - nearest, axis=-1).min(axis=-1)
 
 
 def polyline_length(points: np.ndarray) -> float:
@@ -355,5 +378,5 @@ def arc_length_floor(lengths: np.ndarray, delta: float) -> np.ndarray:
 
 __all__ = [
     "FEASIBILITY_TOLERANCE", "PlanningProblem", "SplineBasis", "constraint_violation", "straight_plan",
-    "polyline_length", "resample_polyline", "densify_polyline", "arc_length_floor",
+    "distance_to_polyline", "polyline_length", "resample_polyline", "densify_polyline", "arc_length_floor",
 ]

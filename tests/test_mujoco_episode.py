@@ -10,7 +10,8 @@ import pytest
 
 from evaluation.config import EpisodeConfig
 from evaluation.episode import run_episode, thinned
-from evaluation.metrics import distance_to_polyline, tracking_error
+from evaluation.metrics import tracking_error
+from planners.paths import distance_to_polyline
 from evaluation.components import method_names
 
 METHODS = method_names()

@@ -75,7 +75,7 @@ def test_sweep_plot_and_compare_planners_take_a_plugin_method_and_plot_labels_it
     table = (tmp_path / "sweep" / "comparison.md").read_text()
     assert "| Greedy | 2 |" in table and "| MI | 2 |" in table
     compare = rover_ipp("compare-planners", "--objectives", "greedy", "--seeds", "1", "--budget", "6",
-                        "--starts", "2", "--out", tmp_path / "compare")
+                        "--casadi-starts", "2", "--out", tmp_path / "compare")
     assert compare.returncode == 0, compare.stderr
     summary = json.loads((tmp_path / "compare" / "summary.json").read_text())
     assert summary and "replay_greedy_seed000" in compare.stdout

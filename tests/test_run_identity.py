@@ -320,7 +320,7 @@ def test_a_video_path_that_is_a_directory_is_refused_before_the_episode(tmp_path
 
 def test_compare_planners_resumes_its_replays_by_hash_and_redoes_a_broken_one(tmp_path, capsys):
     out = tmp_path / "c"
-    args = ["compare-planners", "--objectives", "ei", "--seeds", "1", "--budget", "4", "--starts", "2",
+    args = ["compare-planners", "--objectives", "ei", "--seeds", "1", "--budget", "4", "--casadi-starts", "2",
             "--out", str(out)]
     assert main(args) == 0
     (replay,) = out.glob("replay_ei_seed000_*.json")
@@ -332,5 +332,5 @@ def test_compare_planners_resumes_its_replays_by_hash_and_redoes_a_broken_one(tm
     assert main(args) == 0
     redone = json.loads(replay.read_text())["cycles"]
     assert without_timings(redone) == without_timings(data["cycles"])  # redone: the same cycles
-    assert main([*args[:-4], "--starts", "3", "--out", str(out)]) == 0
+    assert main([*args[:-4], "--casadi-starts", "3", "--out", str(out)]) == 0
     assert len(list(out.glob("replay_ei_seed000_*.json"))) == 2  # another number of starts: another replay

@@ -88,7 +88,7 @@ def test_a_video_of_the_kinematic_world_is_refused(tmp_path):
 
 
 def test_dense_polyline_points_are_close_together_and_on_the_polyline():
-    from evaluation.metrics import distance_to_polyline
+    from planners.paths import distance_to_polyline
     from evaluation.video import _dense
 
     polyline = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 0.37]])  # a repeated vertex too

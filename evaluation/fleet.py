@@ -1,0 +1,171 @@
+"""A team's mission: several rovers sharing one GP belief and one budget, driving at once.
+
+The loop is driven by the world's events (:class:`rover_env.fleet.FleetWorld`): each rover
+that is stopped plans and commits its first segment; the world then runs until the next rover
+stops, its reading goes into the one shared belief (refits counted on real readings, as for a
+lone rover), and that rover plans again while the others keep driving.
+
+A rover plans with (``team_fantasies = "on"``) the readings its teammates are driving to, the
+ends of their committed segments, in its belief as fantasies: the GP conditioned on its own
+mean there, which leaves the mean alone and shrinks the variance, as along the paper's fantasy
+path; ``y_best`` comes from the real readings only. Its first segment must keep
+:data:`~rover_env.fleet.SEPARATION` m from every teammate's committed segment (a constraint of
+the planning problem, so every planner meets it); a rover with no feasible plan waits, without
+a reading, until the next teammate stops. The budget it plans with is the team's remainder
+(``team``) or its own share's (``per-rover``).
+
+``K = 1`` is the lone rover's loop (:class:`evaluation.episode.Episode`), not this one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from planners import ObjectiveState, PlanningProblem, SplineBasis, TrajectoryScorer, make_objective, make_planner
+from rover_env.explore_interface import SEGMENT_SAMPLES, STEP_STATUS
+from rover_env.fleet import SEPARATION
+
+from .components import WORLDS, build_field
+from .config import EpisodeConfig
+from .episode import MAX_STEPS, Belief, EpisodeResult, MetricsRecorder, episode_seeds, plan_record
+from .metrics import MapMetrics
+
+
+class FleetEpisode:
+    """One team mission of ``config`` (``rovers >= 2``); :meth:`run` returns its
+    :class:`~evaluation.episode.EpisodeResult`, with ``team`` filled in."""
+
+    def __init__(self, config: EpisodeConfig, observers=()):
+        self.config = config.validate()
+        if self.config.rovers < 2:
+            raise ValueError("a fleet episode needs rovers >= 2; one rover runs evaluation.episode.Episode")
+        self.extra_observers = list(observers)
+
+    def run(self) -> EpisodeResult:
+        config, t_start = self.config, time.perf_counter()
+        identity = config.identity()
+        field = build_field(config.field, config.field_params)
+        world_seed, planner_rng = episode_seeds(config.seed)
+        starts = config.team_starts(field.domain)
+        world = WORLDS.get(config.world).factory.fleet(
+            field, world_seed, starts=starts, budget=config.budget, sharing=config.budget_sharing,
+            num_initial=config.num_initial, sensor_noise_std=config.sensor_noise_std,
+            min_step_length=config.min_segment_length)
+        try:
+            return self._run(world, field, starts, planner_rng, identity, t_start)
+        finally:
+            world.close()
+
+    def _run(self, world, field, starts, planner_rng, identity, t_start) -> EpisodeResult:
+        config, rovers = self.config, self.config.rovers
+        domain = np.asarray(field.domain, dtype=float)
+        objective = make_objective(config.objective, config.objective_params)
+        planner = make_planner(config.planner, config.planner_params)
+        basis = SplineBasis(config.horizon)
+        share = config.budget if config.budget_sharing == "team" else config.budget / rovers
+        recorder = MetricsRecorder(MapMetrics(field, config.metric_resolution))
+        recorder.history["mission_time"] = []
+        observers = [recorder, *self.extra_observers]
+
+        initial_positions, initial_values = world.reset()
+        belief = Belief(config, domain, initial_positions.tolist(), initial_values.tolist())
+        for sample in belief.samples:
+            sample.update(rover=None, mission_time=0.0)
+        for observer in observers:
+            observer.on_belief(belief, 0.0)
+        recorder.history["mission_time"].append(0.0)
+
+        plans, executed = [], []
+        paths = [[starts[k].tolist()] for k in range(rovers)]
+        status_of = ["driving"] * rovers
+        ready, waiting, waits, status = list(range(rovers)), [], 0, "completed"
+        try:
+            while True:
+                for k in sorted(ready):
+                    if world.budget_left(k) < config.min_segment_length:
+                        status_of[k] = "completed"
+                        continue
+                    if len(plans) >= MAX_STEPS:
+                        status = f"stopped: more than {MAX_STEPS} steps"
+                        break
+                    teammates = tuple(world.committed(j) for j in range(rovers) if j != k and world.committed(j) is not None)
+                    traveled = float(world.distances.sum()) if config.budget_sharing == "team" else float(world.distances[k])
+                    problem = PlanningProblem(
+                        domain, world.positions[k].copy(), traveled, share, config.max_segment_length, config.horizon,
+                        config.min_segment_length, config.search_box, SEGMENT_SAMPLES,
+                        teammate_segments=teammates, separation=SEPARATION)
+                    state = ObjectiveState(belief.best_value, problem.progress, config.sensor_noise_std)
+                    posterior = belief.posterior
+                    if teammates and config.team_fantasies == "on":
+                        ends = np.array([segment[-1] for segment in teammates])
+                        posterior = posterior.condition(ends, posterior.predict(ends)[0])
+                    scorer = TrajectoryScorer(posterior, objective, state, problem, basis)
+                    plan = planner.plan(scorer, planner_rng)
+                    if not plan.feasible and teammates and _clear_alone(scorer, plan):
+                        waiting.append(k)  # no segment keeps clear of the teammates: wait
+                        waits += 1
+                        continue
+                    for observer in observers:
+                        observer.on_plan(scorer, plan)
+                    world.commit(k, plan.first_segment)
+                    plans.append({"rover": k, "time": world.mission_time(), "plan": plan})
+                ready = []
+                if status != "completed" or all(world.committed(k) is None for k in range(rovers)):
+                    break
+                arrival = world.advance()
+                k = arrival.rover
+                record = next(p for p in reversed(plans) if p["rover"] == k and "step" not in p)
+                record["step"] = plan_record(record["plan"], arrival.path, {
+                    "step_distance": np.array([arrival.distance]), "step_status": np.array([_status_code(arrival.status)])})
+                record["arrival"] = arrival.time
+                paths[k].append(arrival.position.tolist())
+                executed.append(arrival.position.tolist())
+                team_distance = float(world.distances.sum())
+                record["step"]["refit"] = belief.add(arrival.position, arrival.value, team_distance)
+                belief.samples[-1].update(rover=k, mission_time=arrival.time)
+                for observer in observers:
+                    observer.on_belief(belief, team_distance, arrival.path, (arrival.position, arrival.value))
+                recorder.history["mission_time"].append(arrival.time)
+                for observer in observers:
+                    observer.on_step(team_distance, config.budget)
+                if arrival.retired:
+                    status_of[k] = "completed"
+                else:
+                    ready.append(k)
+                ready += waiting
+                waiting = []
+        finally:
+            for observer in observers:
+                observer.close()
+
+        if waiting and status == "completed":
+            status = (f"stopped: rovers {', '.join(str(k + 1) for k in waiting)} had no segment clear of their "
+                      f"teammates and no teammate was driving")
+        steps = [dict(p["step"], rover=p["rover"], time=p["time"], arrival=p["arrival"]) for p in plans if "step" in p]
+        team_distance = float(world.distances.sum())
+        team = {"rovers": rovers, "starts": starts.tolist(), "budget_sharing": config.budget_sharing,
+                "team_fantasies": config.team_fantasies, "separation": SEPARATION, "mission_time": world.mission_time(),
+                "waits": waits,
+                "per_rover": [{"distance": float(world.distances[k]), "status": status_of[k],
+                               "samples": sum(1 for s in belief.samples if s.get("rover") == k),
+                               "executed_path": paths[k]} for k in range(rovers)]}
+        return EpisodeResult(
+            run_hash=EpisodeConfig.hash_of(identity), identity=identity, config=config.to_dict(),
+            status=status, path_length=team_distance, samples=belief.samples, metrics=recorder.history,
+            executed_path=executed, plans=steps, plan_times_s=[p["plan"].time_s for p in plans if "step" in p],
+            final_gp=belief.summary(),
+            physics=None, video=None, wall_time_s=time.perf_counter() - t_start, team=team)
+
+
+def _status_code(name: str) -> int:
+    return STEP_STATUS[name]
+
+
+def _clear_alone(scorer: TrajectoryScorer, plan) -> bool:
+    """Whether ``plan``, infeasible, would be feasible without its teammates' segments: the
+    separation alone rules it out."""
+    alone = dataclasses.replace(scorer.problem, teammate_segments=())
+    return bool(dataclasses.replace(scorer, problem=alone).score(plan.via_points[None]).feasible[0])

@@ -1,0 +1,195 @@
+"""A team of rovers in the kinematic world: the hard team budget, readings where each rover
+stopped, the separation from teammates' segments, teammates' fantasies in the planning belief,
+the speed model's clock, one-line errors, and a lone rover unchanged."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from evaluation.cli import main
+from evaluation.config import ConfigError, EpisodeConfig
+from evaluation.episode import run_episode
+from planners import SplineBasis
+from planners.paths import distance_to_polyline
+from rover_env import default_field
+from rover_env.fleet import BRAKE, SEPARATION, STRAIGHT_SPEED, TURN_RATE, KinematicFleet, default_starts, drive_time
+
+from helpers import without_timings
+
+
+@pytest.fixture(scope="module")
+def missions():
+    """Short random team missions, both sharing modes, 2 to 4 rovers, DE and MI or aEFE."""
+    rng = np.random.default_rng(7)
+    out = []
+    for k in range(8):
+        config = EpisodeConfig(objective=("aefe", "mi")[k % 2], rovers=int(rng.integers(2, 5)),
+                               budget=float(rng.uniform(8.0, 22.0)), seed=k,
+                               budget_sharing=("team", "per-rover")[k // 4], max_segment_length=float(rng.uniform(1.5, 5.0)))
+        out.append((config, run_episode(config)))
+    return out
+
+
+def test_the_budget_is_never_exceeded_and_each_rovers_distance_is_its_steps(missions):
+    for config, result in missions:
+        per_rover = [r["distance"] for r in result["team"]["per_rover"]]
+        assert sum(per_rover) <= config.budget + 1e-9
+        if config.budget_sharing == "per-rover":
+            assert max(per_rover) <= config.budget / config.rovers + 1e-9
+        else:
+            assert config.budget - sum(per_rover) < config.min_segment_length + 1e-9  # the team spends it
+        for k, distance in enumerate(per_rover):
+            steps = [p["step_distance"] for p in result["plans"] if p["rover"] == k]
+            assert distance == pytest.approx(sum(steps), abs=1e-9)
+        assert result["path_length"] == pytest.approx(sum(per_rover), abs=1e-12)
+
+
+def test_each_reading_is_where_the_rover_that_took_it_stopped(missions):
+    for config, result in missions:
+        readings = [s for s in result["samples"] if not s["initial"]]
+        assert len(readings) == len(result["plans"])
+        for sample, plan in zip(readings, sorted(result["plans"], key=lambda p: (p["arrival"], p["rover"]))):
+            assert sample["rover"] == plan["rover"] and sample["mission_time"] == plan["arrival"]
+            assert [sample["x"], sample["y"]] == plan["driven_path"][-1]
+        for k, rover in enumerate(result["team"]["per_rover"]):
+            stops = [p["driven_path"][-1] for p in sorted(result["plans"], key=lambda p: p["arrival"]) if p["rover"] == k]
+            assert rover["executed_path"][1:] == stops and rover["samples"] == len(stops)
+
+
+def test_the_clock_runs_forward_and_every_step_takes_the_speed_models_time(missions):
+    for config, result in missions:
+        times = result["metrics"]["mission_time"]
+        assert times[0] == 0.0 and np.all(np.diff(times) >= 0) and times[-1] == result["team"]["mission_time"]
+        for k in range(config.rovers):
+            steps = sorted((p for p in result["plans"] if p["rover"] == k), key=lambda p: p["time"])
+            for before, after in zip(steps, steps[1:]):
+                assert after["time"] >= before["arrival"] - 1e-12  # a rover drives one segment at a time
+            for step in steps:
+                assert step["arrival"] - step["time"] >= step["step_distance"] / STRAIGHT_SPEED - 1e-9
+
+
+def test_a_committed_segment_keeps_clear_of_every_teammate_in_flight(missions):
+    basis = SplineBasis(3)
+    checked = 0
+    for config, result in missions:
+        plans = result["plans"]
+        starts = {k: np.array(p) for k, p in enumerate(result["team"]["starts"])}
+        position, ordered = dict(starts), sorted(plans, key=lambda p: (p["time"], p["arrival"]))
+        origin = {}
+        for p in sorted(plans, key=lambda p: p["arrival"]):  # where each step started
+            origin[id(p)] = position[p["rover"]]
+            position[p["rover"]] = np.array(p["driven_path"][-1])
+        for p in ordered:
+            control = basis.control_points(origin[id(p)], np.array(p["via_points"]))
+            first = basis.domain_check_points(control)[:12]
+            for q in plans:
+                if q["rover"] != p["rover"] and q["time"] <= p["time"] < q["arrival"]:
+                    assert distance_to_polyline(first, np.array(q["driven_path"])).min() >= SEPARATION - 1e-6
+                    checked += 1
+    assert checked > 20
+
+
+def test_teammates_readings_to_come_are_mean_valued_fantasies_in_the_planning_belief():
+    """With fantasies on, a rover's planning belief holds, after the real readings, one point
+    at the end of each teammate's committed segment, valued at the belief's own mean there:
+    conditioning on its mean leaves the mean there unchanged. Off: the real readings only."""
+    seen = {"on": [], "off": []}
+    for fantasies in seen:
+        config = EpisodeConfig(objective="mi", rovers=3, budget=10.0, team_fantasies=fantasies, seed=3)
+        run_episode(config, on_cycle=lambda scorer, plan, f=fantasies: seen[f].append(
+            (scorer.posterior, np.array([s[-1] for s in scorer.problem.teammate_segments]))))
+    for mode, cycles in seen.items():
+        real = 3  # the seed readings, then one a finished step
+        assert any(len(ends) for _, ends in cycles)
+        for posterior, ends in cycles:
+            m = len(ends) if mode == "on" else 0
+            assert posterior.num_observations - m >= real
+            if m:
+                np.testing.assert_allclose(posterior.train_points[-m:], ends, rtol=0, atol=1e-12)
+                mean, _ = posterior.predict(ends)
+                np.testing.assert_allclose(mean, posterior.observed_values[-m:], rtol=0, atol=1e-9)
+
+
+def test_drive_time_is_the_speed_models_closed_form():
+    straight = np.array([[0.0, 0.0], [4.5, 0.0]])
+    assert drive_time(straight, 0.0) == pytest.approx(4.5 / STRAIGHT_SPEED + STRAIGHT_SPEED / BRAKE, rel=1e-12)
+    assert drive_time(straight, math.pi) == pytest.approx(math.pi / TURN_RATE + 4.5 / STRAIGHT_SPEED
+                                                          + STRAIGHT_SPEED / BRAKE, rel=1e-12)
+    short = np.array([[1.0, 1.0], [1.0, 1.1]])  # 0.1 m: it never reaches full speed
+    assert drive_time(short, math.pi / 2) == pytest.approx(2 * math.sqrt(0.1 / BRAKE), rel=1e-12)
+    assert drive_time(short[:1], 0.0) == 0.0
+
+
+def test_the_fleet_world_cuts_a_segment_where_the_team_budget_ends():
+    fleet = KinematicFleet(default_field(), np.array([[5.0, 5.0], [15.0, 15.0]]), budget=6.0)
+    fleet.reset()
+    fleet.commit(0, np.array([[5.0, 9.0]]))  # 4 m
+    fleet.commit(1, np.array([[15.0, 10.0]]))  # 5 m asked, 2 m left to the team
+    assert fleet.distances.tolist() == [4.0, 2.0] and fleet.budget_left(0) == 0.0
+    first, second = fleet.advance(), fleet.advance()
+    assert (first.rover, second.rover) == (1, 0)  # the shorter drive stops first
+    assert second.status == "reached" and first.status == "budget" and first.retired
+    np.testing.assert_allclose(first.position, [15.0, 13.0])
+    with pytest.raises(ValueError, match="no rover is driving"):
+        fleet.advance()
+
+
+def test_default_starts_are_apart_and_inside():
+    domain = np.array([[0.0, 20.0], [0.0, 20.0]])
+    np.testing.assert_array_equal(default_starts(domain, 1), [[10.0, 10.0]])
+    for k in range(2, 9):
+        starts = default_starts(domain, k)
+        gaps = np.linalg.norm(starts[:, None] - starts[None], axis=-1)[np.triu_indices(k, 1)]
+        assert gaps.min() >= SEPARATION and np.all(np.abs(starts - 10.0) <= 3.0 + 1e-12)
+
+
+def test_a_team_mission_is_deterministic():
+    config = EpisodeConfig(objective="aefe", rovers=2, budget=8.0, seed=5, starts="4,4;16,16")
+    first, second = run_episode(config), run_episode(config)
+    assert without_timings(first) == without_timings(second)
+    assert first["team"]["starts"] == [[4.0, 4.0], [16.0, 16.0]]
+
+
+def test_a_lone_rover_is_recorded_and_hashed_as_before_teams():
+    lone = EpisodeConfig(rovers=1)
+    assert lone.run_hash() == EpisodeConfig().run_hash()
+    assert not {"rovers", "starts", "budget_sharing", "team_fantasies"} & set(lone.to_dict())
+    result = run_episode(EpisodeConfig(budget=3.0))
+    assert "team" not in result and "rover" not in result["samples"][-1]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--rovers", "0"], "rovers must be an integer from 1 to 8, got 0"),
+    (["--rovers", "9"], "rovers must be an integer from 1 to 8, got 9"),
+    (["--rovers", "2", "--starts", "1,1;30,2"], "--starts: rover 2's start [30.0, 2.0] is outside the field's domain"),
+    (["--rovers", "2", "--starts", "5,5;5.5,5.5"], "--starts: rovers 1 and 2 start 0.71 m apart; they must be at least 1.5 m apart"),
+    (["--rovers", "3", "--starts", "5,5;9,9"], "--starts gives 2 positions for 3 rovers; give one a rover"),
+    (["--rovers", "2", "--starts", "5;9"], "--starts must be 'X,Y;X,Y;...' in metres"),
+    (["--budget-sharing", "per-rover"], "--budget-sharing is a team setting; it needs --rovers 2 or more"),
+    (["--rovers", "2", "--world", "mujoco"], "the mujoco world has no team of rovers yet"),
+    (["--rovers", "2", "--objective", "coverage"], "planner coverage follows its own route and plans alone"),
+])
+def test_bad_team_input_is_one_line_exit_2(tmp_path, capsys, args, message):
+    assert main(["run", *args, "--budget", "5", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_team_missions_sweep_resume_plot_and_replay(tmp_path, capsys):
+    out = tmp_path / "team"
+    args = ["sweep", "--objectives", "mi", "--rovers", "2", "--seeds", "2", "--budget", "6", "--workers", "2",
+            "--out", str(out), "--no-progress"]
+    assert main(args) == 0
+    assert main(args) == 0 and "0 ran, 2 already finished" in capsys.readouterr().out
+    names = sorted(p.name for p in out.glob("*.json"))
+    assert len(names) == 2 and all(n.startswith("mi_de_kinematic-2rovers_seed00") for n in names)
+    assert main(["plot", str(out)]) == 0
+    assert (out / "comparison.png").stat().st_size > 10_000 and len(list(out.glob("mi_de_*.png"))) == 1
+    assert main(["compare-planners", "--objectives", "mi", "--rovers", "2", "--seeds", "1", "--budget", "5",
+                 "--casadi-starts", "2", "--out", str(tmp_path / "replay")]) == 0
+    summary = (tmp_path / "replay" / "summary.md").read_text()
+    assert "| de+casadi |" in summary
