@@ -2,6 +2,8 @@
 
 * ``de_plan_cycle``: one DE plan (390 scored paths, paper settings) at N observations;
 * ``casadi_plan_cycle``: one ``de+casadi`` plan at N = 60 with 8 starts, and NLP builds;
+* ``team_plan_cycle``: a DE cycle at N = 60 with 3 teammates' fantasies and separation
+  constraints, against a lone rover's on the same belief;
 * ``fantasy_matmul``: the scoring's dominant product ``(P n, N) x (N, N)`` in GFLOP/s, beside a
   plain square numpy matmul on this machine;
 * ``gp_gradient``: the MAP loss + gradient, hand-written numpy against ``jax.jit(value_and_grad)``;
@@ -110,6 +112,41 @@ def bench_horizon_cycles(horizons=(2, 3, 5, 8), num_observations: int = 60, repe
                          "median_score_ratio_to_de": float(np.median(scores) / np.median(de_scores))}
         out[str(n)] = row
     return out
+
+
+def bench_team_plan_cycle(num_observations: int = 60, teammates: int = 3, repeats: int = 21) -> dict:
+    """A DE cycle at N = 60 for a rover with ``teammates`` driving: its belief conditioned on
+    their segments' ends (mean-valued fantasies) and its first segment kept 1.5 m from their
+    segments, against a lone rover's cycle on the same belief (same rng draws)."""
+    from rover_env.fleet import SEPARATION
+
+    field, posterior = _belief(num_observations)
+    angles = np.arange(teammates) * 2 * np.pi / teammates
+    segments = tuple(np.linspace(10.0 + 4.0 * np.array([np.cos(a), np.sin(a)]),
+                                 10.0 + 7.0 * np.array([np.cos(a), np.sin(a)]), 32) for a in angles)
+    times = {}
+    for name, team in (("lone", ()), ("team", segments)):
+        problem = PlanningProblem(np.asarray(field.domain), np.array([10.0, 10.0]), 50.0, 200.0,
+                                  teammate_segments=team, separation=SEPARATION)
+        state = ObjectiveState(posterior.best_observed_value, problem.progress)
+
+        def cycle(k, problem=problem, team=team):
+            belief = posterior
+            if team:  # the fantasies are part of the cycle's cost
+                ends = np.array([s[-1] for s in team])
+                belief = belief.condition(ends, belief.predict(ends)[0])
+            scorer = TrajectoryScorer(belief, make_objective("aefe"), state, problem, SplineBasis(3))
+            return DEPlanner().plan(scorer, np.random.default_rng(k))
+
+        cycle(0)
+        times[name] = []
+        for k in range(repeats):
+            t0 = time.perf_counter()
+            cycle(k)
+            times[name].append(time.perf_counter() - t0)
+    lone, team = float(np.median(times["lone"])), float(np.median(times["team"]))
+    return {"num_observations": num_observations, "teammates": teammates, "lone_median_s": lone,
+            "team_median_s": team, "ratio": team / lone}
 
 
 def bench_fantasy_matmul(sizes=(60, 500), queries: int = 90, repeats: int = 201) -> dict:
@@ -243,6 +280,7 @@ BENCHMARKS = {
     "de_plan_cycle": bench_de_plan_cycle,
     "casadi_plan_cycle": bench_casadi_plan_cycle,
     "horizon_cycles": bench_horizon_cycles,
+    "team_plan_cycle": bench_team_plan_cycle,
     "fantasy_matmul": bench_fantasy_matmul,
     "gp_gradient": bench_gp_gradient,
     "gp_fit": bench_gp_fit,

@@ -75,6 +75,14 @@ class PlanningProblem:
     teammate_segments: tuple = ()
     separation: float = 1.5
 
+    @cached_property
+    def teammates_in_reach(self) -> tuple:
+        """The teammates' segments the first segment could come within ``separation`` of: it
+        stays within ``min(L_max, B - l)`` of the start, so a segment farther than that plus the
+        separation cannot be too close."""
+        reach = min(self.max_segment_length, self.remaining) + self.separation
+        return tuple(s for s in self.teammate_segments if distance_to_polyline(self.start, s) < reach)
+
     @property
     def remaining(self) -> float:
         return max(self.budget - self.traveled, 0.0)
@@ -296,10 +304,11 @@ def constraint_violation(problem: PlanningProblem, basis: SplineBasis,
         + np.maximum(lengths.sum(axis=-1) - problem.remaining, 0.0)
         + outside.sum(axis=(-1, -2))
     )
-    if problem.teammate_segments:
+    near = problem.teammates_in_reach
+    if near:
         first = points[..., : points.shape[-2] // problem.horizon, :]  # the first segment's checks
-        for segment in problem.teammate_segments:
-            violation = violation + np.maximum(problem.separation - distance_to_polyline(first, segment), 0.0).sum(axis=-1)
+        gaps = distances_to_polylines(first, near)
+        violation = violation + np.maximum(problem.separation - gaps, 0.0).sum(axis=(-1, -2))
     return violation, lengths
 
 
@@ -329,12 +338,27 @@ def distance_to_polyline(points: np.ndarray, polyline: np.ndarray) -> np.ndarray
     points, polyline = np.asarray(points, dtype=float), np.asarray(polyline, dtype=float)
     if len(polyline) == 1:
         return np.linalg.norm(points - polyline[0], axis=-1)
-    a, b = polyline[:-1], polyline[1:]
-    edge = b - a
-    squared = np.maximum((edge**2).sum(axis=1), 1e-300)
-    t = np.clip(((points[..., None, :] - a) * edge).sum(axis=-1) / squared, 0.0, 1.0)  # (..., K-1)
-    nearest = a + t[..., None] * edge
-    return np.linalg.norm(points[..., None, :] - nearest, axis=-1).min(axis=-1)
+    (ax, ay), (ex, ey) = polyline[:-1].T, np.diff(polyline, axis=0).T
+    squared = np.maximum(ex * ex + ey * ey, 1e-300)
+    px, py = points[..., 0, None] - ax, points[..., 1, None] - ay  # (..., K-1): from each edge's start
+    t = np.clip((px * ex + py * ey) / squared, 0.0, 1.0)
+    dx, dy = px - t * ex, py - t * ey
+    return np.sqrt((dx * dx + dy * dy).min(axis=-1))
+
+
+def distances_to_polylines(points: np.ndarray, polylines: tuple) -> np.ndarray:
+    """``(..., J)`` distance from each of ``points (..., 2)`` to each of ``J`` polylines (each
+    ``(K_j, 2)``, ``K_j >= 2``), metres: :func:`distance_to_polyline` for all at once."""
+    edges = [(np.asarray(p, dtype=float)[:-1], np.diff(np.asarray(p, dtype=float), axis=0)) for p in polylines]
+    (ax, ay), (ex, ey) = np.concatenate([a for a, _ in edges]).T, np.concatenate([e for _, e in edges]).T
+    owner = np.repeat(np.arange(len(edges)), [len(a) for a, _ in edges])
+    squared = np.maximum(ex * ex + ey * ey, 1e-300)
+    px, py = points[..., 0, None] - ax, points[..., 1, None] - ay
+    t = np.clip((px * ex + py * ey) / squared, 0.0, 1.0)
+    dx, dy = px - t * ex, py - t * ey
+    d2 = dx * dx + dy * dy
+    starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+    return np.sqrt(np.minimum.reduceat(d2, starts, axis=-1))
 
 
 def polyline_length(points: np.ndarray) -> float:
@@ -378,5 +402,5 @@ def arc_length_floor(lengths: np.ndarray, delta: float) -> np.ndarray:
 
 __all__ = [
     "FEASIBILITY_TOLERANCE", "PlanningProblem", "SplineBasis", "constraint_violation", "straight_plan",
-    "distance_to_polyline", "polyline_length", "resample_polyline", "densify_polyline", "arc_length_floor",
+    "distance_to_polyline", "distances_to_polylines", "polyline_length", "resample_polyline", "densify_polyline", "arc_length_floor",
 ]
