@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test sweep worlds planners horizons sensitivity bench clean
+.PHONY: demo test sweep worlds planners horizons fleet sensitivity bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -33,6 +33,9 @@ planners: $(STAMP)
 
 horizons: $(STAMP)
 	$(BIN)/rover-ipp horizons --seeds 20 --workers 2 --out results/horizons
+
+fleet: $(STAMP)
+	$(BIN)/rover-ipp fleet --seeds 20 --workers 2 --out results/fleet
 
 sensitivity: $(STAMP)
 	$(BIN)/rover-ipp sensitivity --seeds 20 --workers 2 --out results/sensitivity

@@ -1,4 +1,4 @@
-"""The ``rover-ipp`` command line: run, sweep, sensitivity, plot, compare-planners, horizons,
+"""The ``rover-ipp`` command line: run, sweep, sensitivity, plot, compare-planners, horizons, fleet,
 calibrate, bench, components, demo.
 
 Bad input ends with one line on stderr saying what is wrong and what is allowed, and exit
@@ -307,6 +307,16 @@ def build_parser() -> argparse.ArgumentParser:
                           "(default %(default)s)")
     horizons.add_argument("--no-progress", action="store_true", help="no progress bar")
 
+    fleet = sub.add_parser("fleet", help="the team study: aEFE with 1, 2 and 4 rovers sharing one belief and budget, "
+                           "teammates' fantasies on and off; writes fleet.md")
+    fleet.add_argument("--seeds", type=int, default=20, help="missions a setting (default %(default)s)")
+    fleet.add_argument("--budget", type=float, default=EpisodeConfig().budget, help="the team's travel budget B, m "
+                       "(default %(default)s)")
+    fleet.add_argument("--workers", type=int, default=2, help="worker processes (default %(default)s)")
+    fleet.add_argument("--out", type=_out_dir, default=Path("results/fleet"), help="output directory "
+                       "(default %(default)s)")
+    fleet.add_argument("--no-progress", action="store_true", help="no progress bar")
+
     calibrate = sub.add_parser("calibrate", help="measure what a second of planning buys on this machine "
                                "(for --planning-time) and keep it in the rates file")
     calibrate.add_argument("--horizons", default="2,3,5,8", help="comma list of via-point counts (default %(default)s)")
@@ -429,6 +439,19 @@ def _cmd_horizons(args) -> int:
     except ValueError as err:  # a folder holding another study's missions
         raise ConfigError(str(err)) from None
     print(f"horizons -> {args.out / 'horizons.md'}, {args.out / 'horizons.png'}")
+    return 1 if failed else 0
+
+
+def _cmd_fleet(args) -> int:
+    from .fleet_study import fleet_report, run_study
+
+    for name in ("seeds", "workers"):
+        if getattr(args, name) < 1:
+            raise ConfigError(f"--{name} must be >= 1, got {getattr(args, name)}")
+    EpisodeConfig(budget=args.budget).validate()
+    failed = run_study(args.out, args.seeds, args.workers, args.budget, not args.no_progress)
+    print(fleet_report(args.out, args.seeds), end="")
+    print(f"fleet -> {args.out / 'fleet.md'}, {args.out / 'fleet.png'}")
     return 1 if failed else 0
 
 
@@ -598,7 +621,7 @@ def _cmd_demo(args) -> int:
     return 0
 
 
-COMMANDS = {"run": _cmd_run, "sweep": _cmd_sweep, "components": _cmd_components, "calibrate": _cmd_calibrate, "horizons": _cmd_horizons, "sensitivity": _cmd_sensitivity, "plot": _cmd_plot, "bench": _cmd_bench,
+COMMANDS = {"run": _cmd_run, "sweep": _cmd_sweep, "components": _cmd_components, "calibrate": _cmd_calibrate, "horizons": _cmd_horizons, "fleet": _cmd_fleet, "sensitivity": _cmd_sensitivity, "plot": _cmd_plot, "bench": _cmd_bench,
             "compare-planners": _cmd_compare, "demo": _cmd_demo}
 
 

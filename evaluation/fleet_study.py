@@ -1,0 +1,147 @@
+"""The team study: does a team map and find the maximum sooner in time, and at what cost in
+distance? With and without teammates' fantasies.
+
+``rover-ipp fleet`` runs the shipped experiments ``fleet`` (aEFE, 1, 2 and 4 rovers, a 200 m
+team budget, fantasies on) and ``fleet_no_fantasies`` (2 and 4 rovers, off) into
+``OUT/fantasies-on`` and ``OUT/fantasies-off``, and :func:`fleet_report` writes
+``OUT/fleet.md`` and ``OUT/fleet.png``: the map error and the regret against mission time and
+against the team's distance, mean and SEM over seeds.
+
+A lone rover's mission has no clock of its own in the kinematic world; :func:`mission_times`
+times its steps with the same speed model as a team's (:func:`rover_env.fleet.drive_time`, from
+rest, facing its last direction of travel), so the two compare alike.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from rover_env.fleet import drive_time  # noqa: E402
+
+from .experiment import experiment_configs, read_experiment  # noqa: E402
+from .plots import mean_sem, mean_sem_cell  # noqa: E402
+from .results_io import scan_results, write_text_atomic  # noqa: E402
+
+EXPERIMENTS = {"fantasies-on": "fleet", "fantasies-off": "fleet_no_fantasies"}
+TIMES = (120.0, 240.0, 360.0)  # s: the report's columns
+
+
+def mission_configs(mode: str, seeds: int, budget: float = 200.0):
+    return experiment_configs({**read_experiment(EXPERIMENTS[mode]), "seeds": seeds, "budget": budget})
+
+
+def run_study(out: Path, seeds: int = 20, workers: int = 2, budget: float = 200.0, show_progress: bool = True,
+              report=print) -> int:
+    """Every mission of the study into ``out`` (resuming); returns the failures."""
+    from .sweep import run_sweep
+
+    failed = 0
+    for mode in EXPERIMENTS:
+        summary = run_sweep(mission_configs(mode, seeds, budget), out / mode / "missions", workers=workers,
+                            show_progress=show_progress)
+        failed += len(summary.failed)
+        report(f"fleet {mode}: {len(summary.ran)} ran, {len(summary.skipped)} already finished, "
+               f"{len(summary.failed)} failed")
+    return failed
+
+
+def mission_times(result: dict) -> np.ndarray:
+    """Mission time (s) at each entry of ``result['metrics']``: a team's own clock, or a lone
+    kinematic rover's steps timed by :func:`~rover_env.fleet.drive_time` (its heading the
+    direction of its last motion, +x at the start)."""
+    if "mission_time" in result["metrics"]:
+        return np.asarray(result["metrics"]["mission_time"], dtype=float)
+    heading, clock, times = 0.0, 0.0, [0.0]
+    for plan in result["plans"]:
+        path = np.asarray(plan["driven_path"], dtype=float)
+        clock += drive_time(path, heading)
+        edges = np.diff(path, axis=0)
+        moving = edges[np.linalg.norm(edges, axis=1) > 0]
+        if len(moving):
+            heading = math.atan2(moving[-1][1], moving[-1][0])
+        times.append(clock)
+    return np.asarray(times)
+
+
+def _on_grid(runs: list[dict], metric: str, grid: np.ndarray, axis: str) -> np.ndarray:
+    """``(R, G)``: each run's metric as a step function of ``axis`` (``time`` or ``distance``)
+    on ``grid``, held at its last value beyond the run's end."""
+    rows = []
+    for r in runs:
+        x = mission_times(r) if axis == "time" else np.asarray(r["metrics"]["path_length"], dtype=float)
+        y = np.asarray(r["metrics"][metric], dtype=float)
+        rows.append(y[np.clip(np.searchsorted(x, grid, side="right") - 1, 0, len(y) - 1)])
+    return np.array(rows)
+
+
+def _groups(out: Path, seeds: int | None) -> dict:
+    """``label -> runs``: ``K = 1``, ``K = 2``, ... and ``K = 2, no fantasies``, ..."""
+    groups = defaultdict(list)
+    for mode in EXPERIMENTS:
+        for _, r in scan_results(out / mode / "missions")[0]:
+            c = r["config"]
+            if seeds is not None and c["seed"] >= seeds:
+                continue
+            k = c.get("rovers", 1)
+            label = f"K = {k}" + (", no fantasies" if c.get("team_fantasies", "on") == "off" else "")
+            groups[label].append(r)
+    return dict(sorted(groups.items(), key=lambda kv: (int(kv[0].split()[2].rstrip(",")), "no" in kv[0])))
+
+
+def fleet_report(out: Path, seeds: int | None = None) -> str:
+    """``fleet.md`` (returned) and ``fleet.png`` from a study folder."""
+    groups = _groups(out, seeds)
+    lines = ["# Teams of rovers: one belief, one 200 m budget", "",
+             "aEFE, kinematic world, mean ± SEM over seeds; time by the MuJoCo rover's speed model.", "",
+             "| team | runs | RMSE at " + " / ".join(f"{t:.0f}" for t in TIMES) + " s | regret at "
+             + " / ".join(f"{t:.0f}" for t in TIMES) + " s | final RMSE | final regret | mission time [s] | "
+             "team distance [m] | readings | waits |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    grid_t = np.array(TIMES)
+    for label, runs in groups.items():
+        rmse_t = [mean_sem_cell(*map(float, mean_sem(col))) for col in _on_grid(runs, "rmse", grid_t, "time").T]
+        regret_t = [mean_sem_cell(*map(float, mean_sem(col))) for col in _on_grid(runs, "simple_regret", grid_t, "time").T]
+        cells = [mean_sem_cell(*map(float, mean_sem(np.array(v, dtype=float))), fmt) for v, fmt in (
+            ([r["metrics"]["rmse"][-1] for r in runs], "{:.3f}"), ([r["metrics"]["simple_regret"][-1] for r in runs], "{:.3f}"),
+            ([mission_times(r)[-1] for r in runs], "{:.0f}"), ([r["path_length"] for r in runs], "{:.1f}"),
+            ([len(r["samples"]) for r in runs], "{:.0f}"), ([(r.get("team") or {}).get("waits", 0) for r in runs], "{:.1f}"))]
+        lines.append(f"| {label} | {len(runs)} | {' / '.join(rmse_t)} | {' / '.join(regret_t)} | " + " | ".join(cells) + " |")
+    text = "\n".join(lines) + "\n"
+    write_text_atomic(out / "fleet.md", text)
+    _figure(groups, out / "fleet.png")
+    return text
+
+
+def _figure(groups: dict, path: Path) -> Path:
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8))
+    longest = max((mission_times(r)[-1] for runs in groups.values() for r in runs), default=1.0)
+    budget = max((r["config"]["budget"] for runs in groups.values() for r in runs), default=1.0)
+    for label, runs in groups.items():
+        style = "--" if "no fantasies" in label else "-"
+        for row, (axis, grid) in enumerate((("time", np.linspace(0.0, longest, 301)),
+                                            ("distance", np.linspace(0.0, budget, 301)))):
+            for col, metric in enumerate(("rmse", "simple_regret")):
+                mean, sem = mean_sem(_on_grid(runs, metric, grid, axis))
+                (line,) = axes[row, col].plot(grid, mean, style, label=f"{label} (n={len(runs)})")
+                axes[row, col].fill_between(grid, mean - sem, mean + sem, color=line.get_color(), alpha=0.15)
+    for row, xlabel in enumerate(("mission time [s]", "team distance [m]")):
+        for col, title in enumerate(("Map RMSE", "Simple regret")):
+            ax = axes[row, col]
+            ax.set_xlabel(xlabel)
+            ax.set_title(f"{title} (mean ± SEM)")
+            ax.grid(alpha=0.3)
+            if col == 1:
+                ax.set_yscale("symlog", linthresh=1e-2)
+    axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,49 @@
+"""The team study, small: its runs are the shipped experiments' and its report's numbers are
+the files' own; a lone rover's steps are timed by the team's speed model."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import evaluation.fleet_study as study
+from evaluation.config import EpisodeConfig
+from evaluation.episode import run_episode
+from rover_env.fleet import drive_time
+
+
+def test_the_studys_missions_are_the_shipped_experiments():
+    on, off = study.mission_configs("fantasies-on", seeds=2), study.mission_configs("fantasies-off", seeds=2)
+    assert sorted((c.rovers, c.team_fantasies, c.seed) for c in on) == [(k, "on", s) for k in (1, 2, 4) for s in (0, 1)]
+    assert sorted((c.rovers, c.team_fantasies) for c in off) == [(2, "off"), (2, "off"), (4, "off"), (4, "off")]
+    assert {c.budget for c in on + off} == {200.0} and {c.objective for c in on + off} == {"aefe"}
+
+
+def test_a_lone_rovers_mission_is_timed_step_by_step_by_the_speed_model():
+    result = run_episode(EpisodeConfig(objective="mi", budget=6.0))
+    times = study.mission_times(result)
+    assert len(times) == len(result["metrics"]["rmse"]) and times[0] == 0.0
+    heading, clock = 0.0, 0.0
+    for plan, t in zip(result["plans"], times[1:]):
+        path = np.array(plan["driven_path"])
+        clock += drive_time(path, heading)
+        heading = math.atan2(*(path[-1] - path[-2])[::-1])
+        assert t == pytest.approx(clock, rel=1e-12)
+
+
+def test_a_small_study_reports_what_its_files_hold(tmp_path, monkeypatch, capsys):
+    real = study.mission_configs
+    monkeypatch.setattr(study, "mission_configs", lambda mode, seeds, budget=200.0: real(mode, seeds, 6.0))
+    assert study.run_study(tmp_path / "fleet", seeds=2, workers=2, show_progress=False, report=lambda line: None) == 0
+    text = study.fleet_report(tmp_path / "fleet")
+    runs = [json.loads(p.read_text()) for p in (tmp_path / "fleet" / "fantasies-off" / "missions").glob("*4rovers*.json")]
+    assert len(runs) == 2
+    rmse = np.array([r["metrics"]["rmse"][-1] for r in runs])
+    row = next(line for line in text.splitlines() if line.startswith("| K = 4, no fantasies |"))
+    assert f"| {rmse.mean():.3f} ± {rmse.std(ddof=1) / np.sqrt(2):.3f} |" in row
+    assert [line.split(" |")[0] for line in text.splitlines() if line.startswith("| K = ")] == [
+        "| K = 1", "| K = 2", "| K = 2, no fantasies", "| K = 4", "| K = 4, no fantasies"]
+    assert (tmp_path / "fleet" / "fleet.png").stat().st_size > 10_000
