@@ -18,15 +18,14 @@ size and objective, not per cycle (:attr:`CasadiPlanner.builds` counts).
 ``max(dl, delta)``: the NLP uses the smooth ``0.5 (dl + delta + sqrt((dl - delta)^2 + eps^2))``
 with eps = 1 cm (at most 5 mm above the true max, equal away from the kink), so IPOPT sees
 continuous second derivatives (both solvers plan on it); :meth:`CasadiTrajectory.objective`
-with ``smooth=False`` is the
-exact floor, equal to the numpy score. IPOPT's NLP enforces the domain at 3 of the 12 check
-points of each segment; candidates that graze the edge in between are caught by the numpy
-check (the Newton solver accepts steps by that check alone). In the NLP, the quadrature's split
-points are parameters, computed (as numpy does) at each solve's start, or at each Newton
-iterate: they only place the quadrature nodes, and leaving the grid search out of the
-graph makes the Hessian several times cheaper (65 against 75 ms a cycle). Whatever the NLP uses, every plan is finally scored and
-checked by the shared numpy scorer: the planner returns the best plan that scorer calls
-feasible, and never an infeasible one.
+with ``smooth=False`` is the exact floor, equal to the numpy score. IPOPT's NLP enforces the
+domain at 3 of the 12 check points of each segment; candidates that graze the edge in between
+are caught by the numpy check (the Newton solver accepts steps by that check alone). In the
+NLP, the quadrature's split points are parameters, computed (as numpy does) at each solve's
+start, or at each Newton iterate: they only place the quadrature nodes, and leaving the grid search out of the graph
+makes the Hessian several times cheaper (with IPOPT, 65 against 75 ms a cycle). Whatever the
+NLP uses, every plan is finally scored and checked by the shared numpy scorer: the planner
+returns the best plan that scorer calls feasible, and never an infeasible one.
 """
 
 from __future__ import annotations
