@@ -14,6 +14,10 @@ the planning problem, so every planner meets it); a rover with no feasible plan 
 a reading, until the next teammate stops. The budget it plans with is the team's remainder
 (``team``) or its own share's (``per-rover``).
 
+The team's distance recorded with each reading (``path_length`` of the samples and metrics) is
+the budget spent when it arrived: every rover's distance driven or under way. A rover that
+steps less than a tenth of delta twenty times in a row stops, as a lone rover would.
+
 ``K = 1`` is the lone rover's loop (:class:`evaluation.episode.Episode`), not this one.
 """
 
@@ -30,7 +34,8 @@ from rover_env.fleet import SEPARATION
 
 from .components import WORLDS, build_field
 from .config import EpisodeConfig
-from .episode import MAX_STEPS, Belief, EpisodeResult, MetricsRecorder, episode_seeds, plan_record
+from .episode import (IDLE_FRACTION, MAX_IDLE_STEPS, MAX_STEPS, Belief, EpisodeResult, MetricsRecorder,
+                      episode_seeds, plan_record)
 from .metrics import MapMetrics
 
 
@@ -81,6 +86,8 @@ class FleetEpisode:
         plans, executed = [], []
         paths = [[starts[k].tolist()] for k in range(rovers)]
         status_of = ["driving"] * rovers
+        idle = [0] * rovers  # steps in a row shorter than a tenth of delta, per rover (StopRules' rule)
+        idle_step = IDLE_FRACTION * config.min_segment_length
         ready, waiting, waits, status = list(range(rovers)), [], 0, "completed"
         try:
             while True:
@@ -131,8 +138,12 @@ class FleetEpisode:
                 recorder.history["mission_time"].append(arrival.time)
                 for observer in observers:
                     observer.on_step(team_distance, config.budget)
+                idle[k] = idle[k] + 1 if arrival.distance < idle_step else 0
                 if arrival.retired:
                     status_of[k] = "completed"
+                elif idle[k] >= MAX_IDLE_STEPS:
+                    status_of[k] = (f"stopped: it moved less than {idle_step:.3g} m (a tenth of delta) in "
+                                    f"{MAX_IDLE_STEPS} steps in a row")
                 else:
                     ready.append(k)
                 ready += waiting
@@ -141,6 +152,8 @@ class FleetEpisode:
             for observer in observers:
                 observer.close()
 
+        for k in waiting:
+            status_of[k] = "waiting: no segment clear of its teammates"
         if waiting and status == "completed":
             status = (f"stopped: rovers {', '.join(str(k + 1) for k in waiting)} had no segment clear of their "
                       f"teammates and no teammate was driving")

@@ -193,3 +193,10 @@ def test_team_missions_sweep_resume_plot_and_replay(tmp_path, capsys):
                  "--casadi-starts", "2", "--out", str(tmp_path / "replay")]) == 0
     summary = (tmp_path / "replay" / "summary.md").read_text()
     assert "| de+casadi |" in summary
+
+
+def test_a_rover_stepping_less_than_a_tenth_of_delta_twenty_times_stops_alone():
+    result = run_episode(EpisodeConfig(objective="mi", rovers=2, max_segment_length=0.02, budget=5.0))
+    for k, rover in enumerate(result["team"]["per_rover"]):
+        assert rover["status"] == "stopped: it moved less than 0.03 m (a tenth of delta) in 20 steps in a row"
+        assert sum(p["rover"] == k for p in result["plans"]) == 20
