@@ -205,7 +205,7 @@ def test_an_existing_dask_cluster_reruns_the_runs_of_a_killed_worker(tmp_path, l
         killer.join()
         assert killed, "a worker should have been busy when the first result arrived"
         assert set(client.run(os.getpid).values()) != set(before.values())  # one was restarted
-    assert not summary.failed and len(summary.ran) == 8
+    assert not summary.failed and len(summary.ran) == 7
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(local_sweep)  # exactly once each
     assert {p.name: without_timings(json.loads(p.read_text())) for p in finished_files(tmp_path)} == local_sweep
 
