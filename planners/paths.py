@@ -307,9 +307,24 @@ def constraint_violation(problem: PlanningProblem, basis: SplineBasis,
     near = problem.teammates_in_reach
     if near:
         first = points[..., : points.shape[-2] // problem.horizon, :]  # the first segment's checks
-        gaps = distances_to_polylines(first, near)
-        violation = violation + np.maximum(problem.separation - gaps, 0.0).sum(axis=(-1, -2))
+        violation = violation + _separation_violation(first, near, problem.separation)
     return violation, lengths
+
+
+def _separation_violation(points: np.ndarray, segments: tuple, separation: float) -> np.ndarray:
+    """``(...,)`` the metres by which ``points (..., S, 2)`` come closer than ``separation`` to
+    the polylines ``segments``, summed over points and polylines. Only the points within
+    ``separation`` of a polyline's bounding box can come that close; the others are skipped."""
+    flat = points.reshape(-1, 2)
+    close = np.zeros(len(flat), dtype=bool)
+    for segment in segments:
+        lo, hi = segment.min(axis=0) - separation, segment.max(axis=0) + separation
+        close |= np.all((flat >= lo) & (flat <= hi), axis=1)
+    out = np.zeros(len(flat))
+    if close.any():
+        gaps = distances_to_polylines(flat[close], segments)
+        out[close] = np.maximum(separation - gaps, 0.0).sum(axis=-1)
+    return out.reshape(points.shape[:-1]).sum(axis=-1)
 
 
 def straight_plan(problem: PlanningProblem, toward: np.ndarray) -> np.ndarray:

@@ -200,3 +200,25 @@ def test_a_rover_stepping_less_than_a_tenth_of_delta_twenty_times_stops_alone():
     for k, rover in enumerate(result["team"]["per_rover"]):
         assert rover["status"] == "stopped: it moved less than 0.03 m (a tenth of delta) in 20 steps in a row"
         assert sum(p["rover"] == k for p in result["plans"]) == 20
+
+
+def test_the_separation_violation_equals_its_brute_force():
+    """Bounding boxes skip only points that cannot be too close: the summed violation equals
+    the distance from every check point to every teammate's polyline, computed one by one."""
+    from planners import PlanningProblem
+    from planners.paths import constraint_violation
+
+    rng = np.random.default_rng(4)
+    domain = np.array([[0.0, 20.0], [0.0, 20.0]])
+    teammates = tuple(np.cumsum(rng.normal(0, 0.4, (32, 2)), axis=0) + rng.uniform(6, 14, 2) for _ in range(3))
+    problem = PlanningProblem(domain, np.array([10.0, 10.0]), 0.0, 200.0, teammate_segments=teammates)
+    alone = PlanningProblem(domain, np.array([10.0, 10.0]), 0.0, 200.0)
+    basis = SplineBasis(3)
+    via = rng.uniform(0.5, 19.5, (200, 3, 2))
+    control = basis.control_points(problem.start, via)
+    with_team, _ = constraint_violation(problem, basis, control)
+    without, _ = constraint_violation(alone, basis, control)
+    first = basis.domain_check_points(control)[:, :12]
+    brute = sum(np.maximum(SEPARATION - distance_to_polyline(first, t), 0.0).sum(axis=-1) for t in teammates)
+    np.testing.assert_allclose(with_team - without, brute, rtol=0, atol=1e-12)
+    assert (brute > 0).sum() > 20 and (brute == 0).sum() > 20
