@@ -93,14 +93,15 @@ def _refuse_other_settings(configs: list[EpisodeConfig], directory: Path) -> Non
 
 def _missions(directory: Path, seeds: int | None) -> dict:
     """``(planner, objective, n) -> runs`` of a missions folder (seeds below ``seeds`` only,
-    when given). Runs of one cell must share every setting but the seed: a folder that mixes
-    two settings of a planner (an older study's results, say) is refused, never pooled."""
+    when given). Runs of one cell must share every setting but the seed, and the version: a
+    folder that mixes two (an older study's results, say) is refused, never pooled."""
     groups, settings = defaultdict(list), {}
     for path, r in scan_results(directory)[0]:
         c = r["config"]
         if seeds is None or c["seed"] < seeds:
             key = (c["planner"], c["objective"], c["horizon"])
-            rest = json.dumps({k: v for k, v in c.items() if k != "seed"}, sort_keys=True)
+            rest = json.dumps({**{k: v for k, v in c.items() if k != "seed"},
+                               "version": (r.get("identity") or {}).get("version")}, sort_keys=True)
             if settings.setdefault(key, (rest, path))[0] != rest:
                 raise ValueError(f"{directory} mixes runs of {key[0]} / {key[1]} / n = {key[2]} made with other "
                                  f"settings ({settings[key][1].name} and {Path(path).name}); use one folder a study")
