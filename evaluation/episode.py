@@ -30,7 +30,7 @@ from planners.paths import polyline_length
 from rover_env.explore_interface import STEP_STATUS
 
 from .components import WORLDS, build_field
-from .config import ConfigError, EpisodeConfig
+from .config import ConfigError, EpisodeConfig, parse_starts
 from .metrics import MapMetrics, tracking_error
 
 MAX_STEPS = 100_000
@@ -47,8 +47,9 @@ WORLD_METHODS = ("reset", "step", "action_spec", "last_step_path", "mission_time
 def make_world(config: EpisodeConfig, field, seed: int):
     """The config's :class:`rover_env.World`, seeded by ``seed``; ConfigError naming what a
     plug-in's world lacks of the contract."""
+    start = config.start if config.starts is None else tuple(parse_starts(config.starts)[0].tolist())
     world = WORLDS.get(config.world).build(
-        config.world_params, field=field, seed=seed, budget=config.budget, start=config.start,
+        config.world_params, field=field, seed=seed, budget=config.budget, start=start,
         num_initial=config.num_initial, sensor_noise_std=config.sensor_noise_std,
         min_step_length=config.min_segment_length, terrain=config.terrain)
     missing = [name for name in WORLD_METHODS  # on the class: a property may need a reset first

@@ -222,3 +222,8 @@ def test_the_separation_violation_equals_its_brute_force():
     brute = sum(np.maximum(SEPARATION - distance_to_polyline(first, t), 0.0).sum(axis=-1) for t in teammates)
     np.testing.assert_allclose(with_team - without, brute, rtol=0, atol=1e-12)
     assert (brute > 0).sum() > 20 and (brute == 0).sum() > 20
+
+
+def test_one_rover_starts_where_starts_says():
+    result = run_episode(EpisodeConfig(objective="mi", starts="4.5,6", budget=3.0))
+    assert result["executed_path"][0] == [4.5, 6.0]
