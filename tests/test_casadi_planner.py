@@ -207,10 +207,11 @@ def test_the_symbolic_objective_equals_the_numpy_score_at_every_horizon(planner,
         np.testing.assert_allclose(symbolic, scorer.score(plans).values, rtol=0, atol=1e-9, err_msg=objective)
 
 
-@pytest.mark.parametrize("horizon", (2, 5, 8))
+@pytest.mark.parametrize("horizon", range(2, 9))
 def test_every_planner_plans_feasibly_at_every_horizon(horizon):
     scorer = scorer_for("aefe", horizon=horizon)
-    for planner in (DEPlanner(), CasadiPlanner(starts=2), CasadiPlanner(starts=2, seed_with_de=True)):
+    for planner in (DEPlanner(), CasadiPlanner(starts=2), CasadiPlanner(starts=2, seed_with_de=True),
+                    CasadiPlanner(starts=2, seed_with_de=True, solver="ipopt")):
         result = planner.plan(scorer, np.random.default_rng(0))
         assert result.via_points.shape == (horizon, 2)
         control = scorer.basis.control_points(scorer.problem.start, result.via_points)
