@@ -297,25 +297,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     horizons = sub.add_parser("horizons", help="the horizon study: DE, casadi and de+casadi at n = 2, 3, 5, 8 "
                               "via-points, at default settings and at equal planning time; writes horizons.md")
-    horizons.add_argument("--seeds", type=int, default=20, help="missions a setting (default %(default)s)")
     horizons.add_argument("--replay-seeds", type=int, default=5, help="DE missions replayed per cycle a setting "
                           "(default %(default)s)")
-    horizons.add_argument("--budget", type=float, default=EpisodeConfig().budget, help="travel budget B, m "
-                          "(default %(default)s)")
-    horizons.add_argument("--workers", type=int, default=2, help="worker processes (default %(default)s)")
-    horizons.add_argument("--out", type=_out_dir, default=Path("results/horizons"), help="output directory "
-                          "(default %(default)s)")
-    horizons.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_study_arguments(horizons, Path("results/horizons"), "travel budget B, m")
 
     fleet = sub.add_parser("fleet", help="the team study: aEFE with 1, 2 and 4 rovers sharing one belief and budget, "
                            "teammates' fantasies on and off; writes fleet.md")
-    fleet.add_argument("--seeds", type=int, default=20, help="missions a setting (default %(default)s)")
-    fleet.add_argument("--budget", type=float, default=EpisodeConfig().budget, help="the team's travel budget B, m "
-                       "(default %(default)s)")
-    fleet.add_argument("--workers", type=int, default=2, help="worker processes (default %(default)s)")
-    fleet.add_argument("--out", type=_out_dir, default=Path("results/fleet"), help="output directory "
-                       "(default %(default)s)")
-    fleet.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_study_arguments(fleet, Path("results/fleet"), "the team's travel budget B, m")
 
     calibrate = sub.add_parser("calibrate", help="measure what a second of planning buys on this machine "
                                "(for --planning-time) and keep it in the rates file")
@@ -426,13 +414,28 @@ def _cmd_sweep(args) -> int:
     return 1 if summary.failed else 0
 
 
-def _cmd_horizons(args) -> int:
-    from .horizons import horizon_report, run_study
+def _add_study_arguments(parser, out: Path, budget_help: str) -> None:
+    """A study command's --seeds, --budget, --workers, --out and --no-progress."""
+    parser.add_argument("--seeds", type=int, default=20, help="missions a setting (default %(default)s)")
+    parser.add_argument("--budget", type=float, default=EpisodeConfig().budget, help=f"{budget_help} "
+                        "(default %(default)s)")
+    parser.add_argument("--workers", type=int, default=2, help="worker processes (default %(default)s)")
+    parser.add_argument("--out", type=_out_dir, default=out, help="output directory (default %(default)s)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    for name in ("seeds", "replay_seeds", "workers"):
+
+def _check_study_arguments(args, counts=("seeds", "workers")) -> None:
+    """ConfigError (one line) on a count below 1 or a bad budget."""
+    for name in counts:
         if getattr(args, name) < 1:
             raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     EpisodeConfig(budget=args.budget).validate()
+
+
+def _cmd_horizons(args) -> int:
+    from .horizons import horizon_report, run_study
+
+    _check_study_arguments(args, ("seeds", "replay_seeds", "workers"))
     try:
         failed = run_study(args.out, args.seeds, args.replay_seeds, args.workers, args.budget, not args.no_progress)
         print(horizon_report(args.out, args.seeds), end="")
@@ -445,12 +448,12 @@ def _cmd_horizons(args) -> int:
 def _cmd_fleet(args) -> int:
     from .fleet_study import fleet_report, run_study
 
-    for name in ("seeds", "workers"):
-        if getattr(args, name) < 1:
-            raise ConfigError(f"--{name} must be >= 1, got {getattr(args, name)}")
-    EpisodeConfig(budget=args.budget).validate()
-    failed = run_study(args.out, args.seeds, args.workers, args.budget, not args.no_progress)
-    print(fleet_report(args.out, args.seeds), end="")
+    _check_study_arguments(args)
+    try:
+        failed = run_study(args.out, args.seeds, args.workers, args.budget, not args.no_progress)
+        print(fleet_report(args.out, args.seeds), end="")
+    except ValueError as err:  # a folder holding another study's missions
+        raise ConfigError(str(err)) from None
     print(f"fleet -> {args.out / 'fleet.md'}, {args.out / 'fleet.png'}")
     return 1 if failed else 0
 

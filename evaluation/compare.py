@@ -128,12 +128,12 @@ def replay_all(configs: list[EpisodeConfig], out_dir: Path, starts: int = 8, rep
     out = ensure_writable_dir(Path(out_dir))
     every = []
     for config in configs:
-        run_hash = EpisodeConfig.hash_of({**config.identity(), "starts": starts,
-                                          "challengers": challenger_settings(config, starts)})
+        challengers = challenger_settings(config, starts)
+        run_hash = EpisodeConfig.hash_of({**config.identity(), "starts": starts, "challengers": challengers})
         path = out / f"replay_{config.objective}_seed{config.seed:03d}_{run_hash[:HASH_CHARS]}.json"
         data = read_json_object(path)
         if replay_problem(data, config, run_hash) is not None:
-            data = {"config": config.to_dict(), "starts": starts, "challengers": challenger_settings(config, starts),
+            data = {"config": config.to_dict(), "starts": starts, "challengers": challengers,
                     "run_hash": run_hash, "cycles": replay_cycles(config, starts=starts)}
             write_json_atomic(path, data)
         every += data["cycles"]

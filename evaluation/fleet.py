@@ -83,7 +83,7 @@ class FleetEpisode:
             observer.on_belief(belief, 0.0)
         recorder.history["mission_time"].append(0.0)
 
-        plans, executed = [], []
+        plans, executed, in_flight = [], [], {}  # in_flight: rover -> its committed plan's record
         paths = [[starts[k].tolist()] for k in range(rovers)]
         status_of = ["driving"] * rovers
         idle = [0] * rovers  # steps in a row shorter than a tenth of delta, per rover (StopRules' rule)
@@ -118,15 +118,16 @@ class FleetEpisode:
                     for observer in observers:
                         observer.on_plan(scorer, plan)
                     world.commit(k, plan.first_segment)
-                    plans.append({"rover": k, "time": world.mission_time(), "plan": plan})
+                    in_flight[k] = {"rover": k, "time": world.mission_time(), "plan": plan}
+                    plans.append(in_flight[k])
                 ready = []
                 if status != "completed" or all(world.committed(k) is None for k in range(rovers)):
                     break
                 arrival = world.advance()
                 k = arrival.rover
-                record = next(p for p in reversed(plans) if p["rover"] == k and "step" not in p)
+                record = in_flight.pop(k)
                 record["step"] = plan_record(record["plan"], arrival.path, {
-                    "step_distance": np.array([arrival.distance]), "step_status": np.array([_status_code(arrival.status)])})
+                    "step_distance": np.array([arrival.distance]), "step_status": np.array([STEP_STATUS[arrival.status]])})
                 record["arrival"] = arrival.time
                 paths[k].append(arrival.position.tolist())
                 executed.append(arrival.position.tolist())
@@ -171,10 +172,6 @@ class FleetEpisode:
             executed_path=executed, plans=steps, plan_times_s=[p["plan"].time_s for p in plans if "step" in p],
             final_gp=belief.summary(),
             physics=None, video=None, wall_time_s=time.perf_counter() - t_start, team=team)
-
-
-def _status_code(name: str) -> int:
-    return STEP_STATUS[name]
 
 
 def _clear_alone(scorer: TrajectoryScorer, plan) -> bool:

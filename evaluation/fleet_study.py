@@ -15,7 +15,6 @@ rest, facing its last direction of travel), so the two compare alike.
 from __future__ import annotations
 
 import math
-from collections import defaultdict
 from pathlib import Path
 
 import matplotlib
@@ -28,7 +27,7 @@ from rover_env.fleet import drive_time  # noqa: E402
 
 from .experiment import experiment_configs, read_experiment  # noqa: E402
 from .plots import mean_sem, mean_sem_cell  # noqa: E402
-from .results_io import scan_results, write_text_atomic  # noqa: E402
+from .results_io import refuse_other_settings, study_cells, write_text_atomic  # noqa: E402
 
 EXPERIMENTS = {"fantasies-on": "fleet", "fantasies-off": "fleet_no_fantasies"}
 TIMES = (120.0, 240.0, 360.0)  # s: the report's columns
@@ -44,6 +43,8 @@ def run_study(out: Path, seeds: int = 20, workers: int = 2, budget: float = 200.
     from .sweep import run_sweep
 
     failed = 0
+    for mode in EXPERIMENTS:
+        refuse_other_settings(mission_configs(mode, seeds, budget), out / mode / "missions", _cell)
     for mode in EXPERIMENTS:
         summary = run_sweep(mission_configs(mode, seeds, budget), out / mode / "missions", workers=workers,
                             show_progress=show_progress)
@@ -82,17 +83,18 @@ def _on_grid(runs: list[dict], metric: str, grid: np.ndarray, axis: str) -> np.n
     return np.array(rows)
 
 
+def _cell(config: dict) -> tuple:
+    """A mission's cell of the study: the team's size and whether it plans with fantasies."""
+    return config.get("rovers", 1), config.get("team_fantasies", "on")
+
+
 def _groups(out: Path, seeds: int | None) -> dict:
-    """``label -> runs``: ``K = 1``, ``K = 2``, ... and ``K = 2, no fantasies``, ..."""
-    groups = defaultdict(list)
+    """``label -> runs``: ``K = 1``, ``K = 2``, ... and ``K = 2, no fantasies``, ...; a folder
+    mixing runs of one cell made with other settings is refused (ValueError)."""
+    groups = {}
     for mode in EXPERIMENTS:
-        for _, r in scan_results(out / mode / "missions")[0]:
-            c = r["config"]
-            if seeds is not None and c["seed"] >= seeds:
-                continue
-            k = c.get("rovers", 1)
-            label = f"K = {k}" + (", no fantasies" if c.get("team_fantasies", "on") == "off" else "")
-            groups[label].append(r)
+        for (k, fantasies), runs in study_cells(out / mode / "missions", _cell, seeds).items():
+            groups[f"K = {k}" + (", no fantasies" if fantasies == "off" else "")] = runs
     return dict(sorted(groups.items(), key=lambda kv: (int(kv[0].split()[2].rstrip(",")), "no" in kv[0])))
 
 

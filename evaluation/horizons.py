@@ -15,8 +15,6 @@ Both resume. :func:`horizon_report` then writes ``OUT/horizons.md`` and ``OUT/ho
 
 from __future__ import annotations
 
-import json
-from collections import defaultdict
 from pathlib import Path
 
 import matplotlib
@@ -29,7 +27,7 @@ from .compare import CHALLENGERS, replay_all  # noqa: E402
 from .config import EpisodeConfig  # noqa: E402
 from .experiment import experiment_configs, read_experiment  # noqa: E402
 from .plots import curves_on_grid, mean_sem, mean_sem_cell  # noqa: E402
-from .results_io import read_json_object, scan_results, write_text_atomic  # noqa: E402
+from .results_io import read_json_object, refuse_other_settings, study_cells, write_text_atomic  # noqa: E402
 
 EXPERIMENTS = {"default": "horizons", "equal-time": "horizons_equal_time"}  # the shipped missions
 _DEFAULT = read_experiment(EXPERIMENTS["default"])
@@ -60,7 +58,7 @@ def run_study(out: Path, seeds: int = 20, replay_seeds: int = 5, workers: int = 
 
     failed = 0
     for mode in MODES:
-        _refuse_other_settings(mission_configs(mode, seeds, budget), out / mode / "missions")
+        refuse_other_settings(mission_configs(mode, seeds, budget), out / mode / "missions", _cell)
     for mode, planning_time in MODES.items():
         summary = run_sweep(mission_configs(mode, seeds, budget), out / mode / "missions", workers=workers,
                             show_progress=show_progress)
@@ -73,40 +71,9 @@ def run_study(out: Path, seeds: int = 20, replay_seeds: int = 5, workers: int = 
     return failed
 
 
-def _refuse_other_settings(configs: list[EpisodeConfig], directory: Path) -> None:
-    """ValueError if ``directory`` holds a mission of one of ``configs``' cells (planner,
-    objective, n, seed) made with other settings: the study would sit beside it, and its
-    report could not tell them apart."""
-    if not Path(directory).is_dir():
-        return
-    wanted = {}
-    for config in configs:
-        c = config.resolved()
-        wanted[(c.planner, c.objective, c.horizon, c.seed)] = c.run_hash()
-    for path, r in scan_results(directory)[0]:
-        c = r["config"]
-        key = (c["planner"], c["objective"], c["horizon"], c["seed"])
-        if key in wanted and r["run_hash"] != wanted[key]:
-            raise ValueError(f"{directory} holds {Path(path).name}, a mission of {key[0]} / {key[1]} / n = {key[2]} / "
-                             f"seed {key[3]} made with other settings; move it away or use another --out")
-
-
-def _missions(directory: Path, seeds: int | None) -> dict:
-    """``(planner, objective, n) -> runs`` of a missions folder (seeds below ``seeds`` only,
-    when given). Runs of one cell must share every setting but the seed, and the version: a
-    folder that mixes two (an older study's results, say) is refused, never pooled."""
-    groups, settings = defaultdict(list), {}
-    for path, r in scan_results(directory)[0]:
-        c = r["config"]
-        if seeds is None or c["seed"] < seeds:
-            key = (c["planner"], c["objective"], c["horizon"])
-            rest = json.dumps({**{k: v for k, v in c.items() if k != "seed"},
-                               "version": (r.get("identity") or {}).get("version")}, sort_keys=True)
-            if settings.setdefault(key, (rest, path))[0] != rest:
-                raise ValueError(f"{directory} mixes runs of {key[0]} / {key[1]} / n = {key[2]} made with other "
-                                 f"settings ({settings[key][1].name} and {Path(path).name}); use one folder a study")
-            groups[key].append(r)
-    return groups
+def _cell(config: dict) -> tuple:
+    """A mission's cell of the study: planner, objective and via-points."""
+    return config["planner"], config["objective"], config["horizon"]
 
 
 def horizon_report(out: Path, seeds: int | None = None) -> str:
@@ -131,7 +98,7 @@ def horizon_report(out: Path, seeds: int | None = None) -> str:
                 quart = " / ".join(f"{v:.2f}" for v in q) if q else "n/a"
                 lines.append(f"| {n} | {name} | {quart} | {e['wins_over_de']:.0%} | {e['feasible']:.0%} "
                              f"| {e['time_median_s'] * 1e3:.0f} ms |")
-        groups = _missions(out / mode / "missions", seeds)
+        groups = study_cells(out / mode / "missions", _cell, seeds)
         lines += ["", "Per mission (kinematic, mean ± SEM over seeds):", "",
                   "| objective | n | planner | runs | final RMSE | final regret | RMSE at 100 m | planning time [s] |",
                   "|---|---|---|---|---|---|---|---|"]

@@ -203,3 +203,39 @@ def _alive(holder: dict) -> bool:
     except PermissionError:
         return True
     return True
+
+
+def refuse_other_settings(configs: list, directory: Path, cell) -> None:
+    """ValueError if ``directory`` holds a run of one of ``configs``' cells (``cell(config
+    dict)``, a tuple) and seeds made with other settings or another version: a study writing
+    beside it could not tell the two apart."""
+    if not Path(directory).is_dir():
+        return
+    wanted = {}
+    for config in configs:
+        resolved = config.resolved()
+        wanted[(*cell(resolved.to_dict()), resolved.seed)] = resolved.run_hash()
+    for path, r in scan_results(directory)[0]:
+        key = (*cell(r["config"]), r["config"]["seed"])
+        if key in wanted and r["run_hash"] != wanted[key]:
+            raise ValueError(f"{directory} holds {Path(path).name}, a run of {' / '.join(map(str, key[:-1]))} / seed "
+                             f"{key[-1]} made with other settings; move it away or use another --out")
+
+
+def study_cells(directory: Path, cell, seeds: int | None = None) -> dict:
+    """``cell -> runs`` of a study's folder (seeds below ``seeds`` only, when given). Runs of one
+    cell must share every setting but the seed, and the version: a folder that mixes two (an
+    older study's results, say) is refused with a ValueError, never pooled."""
+    groups, settings = {}, {}
+    for path, r in scan_results(directory)[0]:
+        c = r["config"]
+        if seeds is not None and c["seed"] >= seeds:
+            continue
+        key = cell(c)
+        rest = json.dumps({**{k: v for k, v in c.items() if k != "seed"},
+                           "version": (r.get("identity") or {}).get("version")}, sort_keys=True)
+        if settings.setdefault(key, (rest, path))[0] != rest:
+            raise ValueError(f"{directory} mixes runs of {' / '.join(map(str, key))} made with other settings "
+                             f"({settings[key][1].name} and {Path(path).name}); use one folder a study")
+        groups.setdefault(key, []).append(r)
+    return groups

@@ -155,15 +155,19 @@ class CasadiTrajectory:
         g_nlp = ca.vertcat(fixed_lengths[0] - limits_nlp[1], ca.sum1(fixed_lengths) - limits_nlp[0], ca.vec(checks_nlp))
         self._nlp = {"x": x, "p": p_nlp, "f": -ca.sum1(nlp_scores / floor), "g": g_nlp}
         self._max_iter = max_iter
-        # The Newton solver's model: -J (smooth floor, fixed split points), its gradient and
-        # its exact Hessian, as one expanded function of (x, split points, p); sharing the
-        # forward sweep makes it cheaper than three functions.
-        nlp_f = ca.Function("nlp_f", [x, p_nlp], [self._nlp["f"]]).expand()
+        self._batched_models: dict = {}
+
+    @cached_property
+    def model_function(self) -> ca.Function:
+        """The Newton solver's model, built on first use: -J (smooth floor, fixed split points),
+        its gradient and its exact Hessian, as one expanded function of (x, split points, p);
+        sharing the forward sweep makes it cheaper than three functions."""
+        n = self.basis.horizon
+        nlp_f = ca.Function("nlp_f", [self._nlp["x"], self._nlp["p"]], [self._nlp["f"]]).expand()
         xs, splits_s, ps = ca.SX.sym("x", 2 * n), ca.SX.sym("splits", 2 * n), ca.SX.sym("p", self.num_params)
         value = nlp_f(xs, ca.vertcat(ps, splits_s))
         hessian, gradient = ca.hessian(value, xs)
-        self.model_function = ca.Function("model", [xs, splits_s, ps], [value, gradient, hessian])
-        self._batched_models: dict = {}
+        return ca.Function("model", [xs, splits_s, ps], [value, gradient, hessian])
 
     def batched_model(self, starts: int) -> ca.Function:
         """:attr:`model_function` over ``starts`` columns of ``x`` and split points, one ``p``."""
@@ -355,7 +359,7 @@ class CasadiPlanner:
         t0 = time.perf_counter()
         problem, basis = scorer.problem, scorer.basis
         n = problem.horizon
-        candidates, nfev, failures = [], 0, {}
+        candidates, nfev = [], 0
         de_result = None
         if self.seed_with_de:
             de_result = self.de.plan(scorer, rng)

@@ -19,6 +19,7 @@ speed model of the MuJoCo Husky under the heading-and-speed controller
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
@@ -94,7 +95,15 @@ class FleetWorld(Protocol):
     * ``advance() -> Arrival``: the next rover to stop; ``mission_time()`` s; ``close()``.
     """
 
+    positions: np.ndarray
+    headings: np.ndarray
+    distances: np.ndarray
+
     def reset(self) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def budget_left(self, rover: int) -> float: ...
+
+    def committed(self, rover: int) -> np.ndarray | None: ...
 
     def commit(self, rover: int, waypoints: np.ndarray) -> None: ...
 
@@ -139,7 +148,8 @@ class KinematicFleet:
         self.headings = np.zeros(k)
         self.distances = np.zeros(k)
         self._clock = 0.0
-        self._driving: dict[int, tuple] = {}  # rover -> (arrival time, Arrival fields, path)
+        self._driving: dict[int, Arrival] = {}  # rover -> where and when its drive ends
+        self._headings_after: dict[int, float] = {}  # rover -> its heading once there
         initial = sobol_points(self.domain, self.num_initial, self._rng)
         return initial, self._read(initial)
 
@@ -152,7 +162,7 @@ class KinematicFleet:
     def committed(self, rover: int) -> np.ndarray | None:
         """``(M, 2)`` the segment rover ``rover`` is driving, m, or None when it is stopped."""
         drive = self._driving.get(rover)
-        return None if drive is None else drive[2]
+        return None if drive is None else drive.path
 
     def commit(self, rover: int, waypoints: np.ndarray) -> None:
         if rover in self._driving:
@@ -162,19 +172,20 @@ class KinematicFleet:
         status = "budget" if moved >= self.budget_left(rover) and not np.allclose(end, waypoints[-1]) else "reached"
         arrive = self._clock + drive_time(path, self.headings[rover])
         self.distances[rover] += moved
+        self._headings_after[rover] = self.headings[rover] if heading is None else heading
         value = float(self._read(end[None])[0])  # drawn now: the order of the draws is the commits'
-        self._driving[rover] = (arrive, end, path, moved, status, value,
-                                heading if heading is not None else self.headings[rover])
+        self._driving[rover] = Arrival(rover=rover, position=end, value=value, path=path, distance=moved,
+                                       status=status, time=arrive, retired=False)
 
     def advance(self) -> Arrival:
         if not self._driving:
             raise ValueError("no rover is driving")
-        rover = min(self._driving, key=lambda k: (self._driving[k][0], k))
-        arrive, end, path, moved, status, value, heading = self._driving.pop(rover)
-        self._clock = arrive
-        self.positions[rover], self.headings[rover] = end, heading
-        return Arrival(rover=rover, position=end.copy(), value=value, path=path, distance=moved, status=status,
-                       time=arrive, retired=self.budget_left(rover) < self.min_step_length)
+        rover = min(self._driving, key=lambda k: (self._driving[k].time, k))
+        arrival = self._driving.pop(rover)
+        self._clock = arrival.time
+        self.positions[rover], self.headings[rover] = arrival.position, self._headings_after.pop(rover)
+        return dataclasses.replace(arrival, position=arrival.position.copy(),
+                                   retired=self.budget_left(rover) < self.min_step_length)
 
     def mission_time(self) -> float:
         return self._clock

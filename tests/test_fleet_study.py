@@ -3,6 +3,7 @@ the files' own; a lone rover's steps are timed by the team's speed model."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -47,3 +48,13 @@ def test_a_small_study_reports_what_its_files_hold(tmp_path, monkeypatch, capsys
     assert [line.split(" |")[0] for line in text.splitlines() if line.startswith("| K = ")] == [
         "| K = 1", "| K = 2", "| K = 2, no fantasies", "| K = 4", "| K = 4, no fantasies"]
     assert (tmp_path / "fleet" / "fleet.png").stat().st_size > 10_000
+
+    # another study's run of one cell beside these: refused before running, and never pooled
+    other = dict(runs[0], config={**runs[0]["config"], "max_segment_length": 4.0})
+    (tmp_path / "fleet" / "fantasies-off" / "missions" / "aefe_other.json").write_text(json.dumps(other))
+    with pytest.raises(ValueError, match="mixes runs of 4 / off made with other settings"):
+        study.fleet_report(tmp_path / "fleet")
+    monkeypatch.setattr(study, "mission_configs", lambda mode, seeds, budget=200.0: [
+        dataclasses.replace(c, max_segment_length=4.0) for c in real(mode, seeds, 6.0)])
+    with pytest.raises(ValueError, match="made with other settings; move it away or use another --out"):
+        study.run_study(tmp_path / "fleet", seeds=2, workers=1, show_progress=False, report=lambda line: None)

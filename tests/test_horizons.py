@@ -65,7 +65,7 @@ def test_a_small_study_reports_what_its_files_hold(tmp_path, monkeypatch):
     other = dict(runs[0], config={**runs[0]["config"], "planner_params": {**runs[0]["config"]["planner_params"],
                                                                           "solver": "ipopt"}})
     (tmp_path / "study" / "default" / "missions" / "efe_casadi_other.json").write_text(json.dumps(other))
-    with pytest.raises(ValueError, match="mixes runs of casadi / efe / n = 2 made with other settings"):
+    with pytest.raises(ValueError, match="mixes runs of casadi / efe / 2 made with other settings"):
         horizons.horizon_report(tmp_path / "study")
 
 

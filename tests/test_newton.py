@@ -85,12 +85,8 @@ def test_it_finds_scipys_box_constrained_minimum_of_rosenbrock(upper):
 def test_iterates_stay_feasible_and_each_accepted_step_lowers_the_merit():
     """A disc of radius 0.8 about the origin, enforced by rejection only: every accepted point
     is inside it, the merit never rises, and the start outside it never moves."""
-    inside = []
-
     def merit(x):
-        feasible = np.sum(x**2, axis=1) <= 0.8**2
-        inside.append((x, feasible))
-        return rosenbrock(x)[0], feasible
+        return rosenbrock(x)[0], np.sum(x**2, axis=1) <= 0.8**2
 
     x0 = np.array([[-0.5, 0.3], [0.1, -0.6], [1.5, 1.5]])
     values = []
