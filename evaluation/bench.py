@@ -15,6 +15,7 @@
   simulated seconds per wall-clock second;
 * ``mujoco_episode``: one 200 m aEFE episode in MuJoCo, no video: mission seconds per
   wall-clock second, planning included;
+* ``team_mujoco_episode``: the same for a team of 4 rovers sharing the 200 m budget;
 * ``demo``: ``rover-ipp demo`` (a 200 m aEFE episode in MuJoCo filmed with the belief panel,
   figures, results) in a temporary folder, wall-clock seconds (skippable);
 * ``rendering``: offscreen EGL frames at 640 x 480 from each camera, frames per second.
@@ -207,6 +208,21 @@ def bench_mujoco_episode(repeats: int = 3) -> dict:
             "planning_share_median": float(np.median(planning)), "seeds": list(range(repeats))}
 
 
+def bench_team_mujoco_episode(repeats: int = 3, rovers: int = 4) -> dict:
+    """A 200 m aEFE mission of ``rovers`` rovers in MuJoCo (team budget), no video: mission
+    seconds per wall-clock second, planning included."""
+    factors, walls, planning, contacts = [], [], [], []
+    for seed in range(repeats):
+        result = run_episode(EpisodeConfig(objective="aefe", world="mujoco", rovers=rovers, seed=seed))
+        factors.append(result["physics"]["simulated_seconds"] / result["wall_time_s"])
+        walls.append(result["wall_time_s"])
+        planning.append(sum(result["plan_times_s"]) / result["wall_time_s"])
+        contacts.append(result["physics"]["rover_contacts"])
+    return {"rovers": rovers, "realtime_factor_median": float(np.median(factors)),
+            "wall_median_s": float(np.median(walls)), "planning_share_median": float(np.median(planning)),
+            "rover_contacts": contacts, "seeds": list(range(repeats))}
+
+
 def bench_demo() -> dict:
     import subprocess
     import sys
@@ -287,6 +303,7 @@ BENCHMARKS = {
     "kinematic_episode": bench_kinematic_episode,
     "explore_physics": bench_explore_physics,
     "mujoco_episode": bench_mujoco_episode,
+    "team_mujoco_episode": bench_team_mujoco_episode,
     "rendering": bench_rendering,
     "demo": bench_demo,
     "sweep": bench_sweep,

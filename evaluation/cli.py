@@ -78,9 +78,10 @@ def _video_size(text: str):
     return (width, height)
 
 
-def _add_video(p: argparse.ArgumentParser, camera: str) -> None:
+def _add_video(p: argparse.ArgumentParser) -> None:
     d = VideoOptions(Path("x.mp4"))
-    p.add_argument("--camera", default=camera, help=f"video camera: {', '.join(VIDEO_CAMERAS)} (default %(default)s)")
+    p.add_argument("--camera", default=None, help=f"video camera: {', '.join(VIDEO_CAMERAS)} (default chase for one "
+                                                  "rover, top_down for a team; a team's chase camera follows rover 1)")
     p.add_argument("--timelapse", type=int, default=d.timelapse,
                    help="one video frame per this many 25 Hz control periods, played at 25 frames/s "
                         "(default %(default)s: the clip runs that many times faster)")
@@ -90,9 +91,10 @@ def _add_video(p: argparse.ArgumentParser, camera: str) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def _video_options(args, path: Path, still: Path | None = None) -> VideoOptions:
+def _video_options(args, config: EpisodeConfig, path: Path, still: Path | None = None) -> VideoOptions:
     width, height = args.video_size
-    return VideoOptions(path, args.camera, args.timelapse, width, height, still).validate()
+    camera = args.camera or ("top_down" if config.rovers > 1 else "chase")
+    return VideoOptions(path, camera, args.timelapse, width, height, still).validate()
 
 
 PARAM_FLAGS = {"objective_params": "--objective-param", "planner_params": "--planner-param",
@@ -250,7 +252,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--figure", action="store_true", help="also write the single-run figure")
     run.add_argument("--video", type=Path, default=None, help="film the episode to this .mp4 (mujoco world)")
     _add_settings(run)
-    _add_video(run, camera="chase")
+    _add_video(run)
 
     sweep = sub.add_parser("sweep", help="every objective x planner x world x seed, on local processes "
                            "or a Dask cluster, resumable")
@@ -316,7 +318,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="one aEFE episode in MuJoCo: video, figures and results JSON")
     demo.add_argument("--out", type=_out_dir, default=Path("results/demo"), help="output directory (default %(default)s)")
     _add_settings(demo, defaults={"objectives": ["aefe"], "worlds": ["mujoco"]})
-    _add_video(demo, camera="chase")
+    _add_video(demo)
     return parser
 
 
@@ -360,7 +362,7 @@ def _cmd_run(args) -> int:
                           "run takes one (use sweep for more, or give --seed, --objective, ...)")
     config = configs[0]
     args.out = _out(args, experiment_out, "results/run")
-    video = _video_options(args, args.video or Path("unused.mp4"))  # checked even without --video
+    video = _video_options(args, config, args.video or Path("unused.mp4"))  # checked even without --video
     if args.video is None:
         video = None
     if video is not None and not getattr(WORLDS.get(config.world).factory, "filmable", False):
@@ -610,7 +612,7 @@ def _cmd_demo(args) -> int:
     if not getattr(WORLDS.get(config.world).factory, "filmable", False):
         raise ConfigError(f"demo films its episode: it needs --world mujoco, not {config.world!r}")
     name = config.result_name()
-    video = _video_options(args, args.out / f"{name}.mp4", still=args.out / f"{name}_frame.png")
+    video = _video_options(args, config, args.out / f"{name}.mp4", still=args.out / f"{name}_frame.png")
     out = ensure_writable_dir(args.out)
     with directory_lock(out):
         result = _film_and_run(config, video, not args.no_progress)

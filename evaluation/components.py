@@ -6,8 +6,9 @@
   :class:`rover_env.World`. Optional attributes: ``has_terrain`` (it takes ``--terrain``),
   ``filmable`` (it has an ``environment`` to film), ``domain_problem(domain) -> str | None``
   (why it cannot hold a field's domain) and ``fleet(field, seed, starts=..., budget=...,
-  sharing=..., num_initial=..., sensor_noise_std=..., min_step_length=...)``, a factory of
-  its :class:`rover_env.fleet.FleetWorld` for teams of rovers.
+  sharing=..., num_initial=..., sensor_noise_std=..., min_step_length=...)`` (and ``terrain=...``
+  for a world with terrain), a factory of its :class:`rover_env.fleet.FleetWorld` for teams of
+  rovers.
 * A **field** factory is called ``factory(**params)`` and returns a :class:`rover_env.Field`
   (standardised here as the built-in fields are).
 * A **method** is what a figure's row is: the objective's name, or, for a planner that scores
@@ -21,6 +22,7 @@ from planners.registry import ComponentError, Registry
 from rover_env import FieldError, ExploreWorld, KinematicExploreEnv, as_scalar_field, load_field
 from rover_env.fields import default_field
 from rover_env.fleet import KinematicFleet
+from rover_env.fleet_explore import MujocoFleet
 from rover_env.terrain import domain_fit_problem
 
 WORLD_CONTEXT = ("field", "seed", "budget", "start", "num_initial", "sensor_noise_std", "min_step_length",
@@ -56,10 +58,23 @@ def kinematic_fleet(field, seed, *, starts, budget, sharing, num_initial, sensor
                           sensor_noise_std=sensor_noise_std, min_step_length=min_step_length, seed=seed)
 
 
+def mujoco_fleet(field, seed, *, starts, budget, sharing, num_initial, sensor_noise_std, min_step_length,
+                 terrain="procedural"):
+    """A team of Huskies in MuJoCo (the ``fleet_explore`` task), on ``terrain``."""
+    import rover_env
+
+    environment = rover_env.load("fleet_explore", task_kwargs={
+        "field": field, "terrain": terrain, "random": seed, "rovers": len(starts), "starts": starts,
+        "budget": budget, "sharing": sharing, "num_initial": num_initial, "sensor_noise_std": sensor_noise_std,
+        "min_step_length": min_step_length})
+    return MujocoFleet(environment)
+
+
 kinematic_world.has_terrain, kinematic_world.filmable = False, False
 kinematic_world.fleet = kinematic_fleet
 mujoco_world.has_terrain, mujoco_world.filmable = True, True
 mujoco_world.domain_problem = domain_fit_problem
+mujoco_world.fleet = mujoco_fleet
 
 FIELDS.register("default", label="default", factory=default_field)
 

@@ -21,7 +21,7 @@ from planners.gp import GP_FITS, GP_MEANS
 from planners.paths import SEARCH_BOXES
 from planners.registry import ComponentError, Param, Parameter
 from rover_env import FieldError
-from rover_env.fleet import BUDGET_SHARING, MAX_ROVERS, SEPARATION, default_starts
+from rover_env.fleet import BUDGET_SHARING, MAX_ROVERS, SEPARATION, default_starts, starts_problem
 from rover_env.terrain import TERRAIN_KINDS, TerrainError, check_terrain_spec
 
 from .components import FIELDS, WORLDS, build_field, is_field_file, method_names
@@ -243,17 +243,9 @@ class EpisodeConfig:
         starts = parse_starts(self.starts) if self.starts is not None else default_starts(domain, self.rovers)
         if self.rovers == 1 and self.starts is None and self.start is not None:
             starts = np.asarray(self.start, dtype=float)[None]
-        domain = np.asarray(domain, dtype=float)
-        for k, point in enumerate(starts):
-            if np.any(point < domain[:, 0]) or np.any(point > domain[:, 1]):
-                raise ConfigError(f"--starts: rover {k + 1}'s start {point.tolist()} is outside the field's domain "
-                                  f"{domain.tolist()} m")
-        for a in range(len(starts)):
-            for b in range(a + 1, len(starts)):
-                gap = float(np.linalg.norm(starts[a] - starts[b]))
-                if gap < SEPARATION:
-                    raise ConfigError(f"--starts: rovers {a + 1} and {b + 1} start {gap:.2f} m apart; they must "
-                                      f"be at least {SEPARATION} m apart")
+        problem = starts_problem(starts, domain)
+        if problem is not None:
+            raise ConfigError(f"--starts: {problem}")
         return starts
 
     def validate_with_field(self) -> "EpisodeConfig":

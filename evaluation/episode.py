@@ -184,7 +184,11 @@ class EpisodeObserver:
     ``reading`` None) and after each reading (``reading = (where (2,), value)``).
     ``on_plan(scorer, plan)``: after each planning cycle, before the plan is driven.
     ``on_step(traveled, budget)``: after each step. ``close()``: at the end, also on errors.
+    ``on_rover(rover)``: in a team's mission (:mod:`evaluation.fleet`), before the plan or the
+    reading of rover ``rover``, which the next call is about.
     """
+
+    def on_rover(self, rover: int) -> None: ...
 
     def on_belief(self, belief: Belief, traveled: float, driven=None, reading=None) -> None: ...
 
@@ -196,18 +200,21 @@ class EpisodeObserver:
 
 
 class MetricsRecorder(EpisodeObserver):
-    """The map errors (RMSE, simple regret) after every belief, against the path length."""
+    """The map errors (RMSE, simple regret) after every belief, against the path length and
+    the mission time (``clock()``, seconds: the world's :meth:`~rover_env.World.mission_time`)."""
 
-    def __init__(self, metrics: MapMetrics):
-        self.metrics = metrics
-        self.history = {"path_length": [], "rmse": [], "simple_regret": [], "num_observations": []}
+    def __init__(self, metrics: MapMetrics, clock):
+        self.metrics, self.clock = metrics, clock
+        self.history = {"path_length": [], "rmse": [], "simple_regret": [], "num_observations": [],
+                        "mission_time": []}
         self.mean = None  # the last belief's mean on the metric grid
 
     def on_belief(self, belief, traveled, driven=None, reading=None):
         self.mean = self.metrics.posterior_mean(belief.posterior)
         rmse, regret = self.metrics.scores(self.mean)
         for key, value in (("path_length", traveled), ("rmse", rmse), ("simple_regret", regret),
-                           ("num_observations", belief.posterior.num_observations)):
+                           ("num_observations", belief.posterior.num_observations),
+                           ("mission_time", float(self.clock()))):
             self.history[key].append(value)
 
 
@@ -227,12 +234,15 @@ class Callbacks(EpisodeObserver):
 
 
 class VideoRecorder(EpisodeObserver):
-    """Films the episode (:class:`evaluation.video.EpisodeVideo`) with the belief panel beside
-    it; the panel's mean is the metrics recorder's."""
+    """Films the episode, or a team's mission (:class:`evaluation.video.EpisodeVideo`), with
+    the belief panel beside it; the panel's mean is the metrics recorder's."""
 
     def __init__(self, world, options, recorder: MetricsRecorder, budget: float):
         self.world, self.options, self.recorder, self.budget = world, options, recorder, budget
-        self.film = None
+        self.film, self.rover = None, 0
+
+    def on_rover(self, rover):
+        self.rover = rover
 
     def on_belief(self, belief, traveled, driven=None, reading=None):
         image = self.recorder.metrics.as_image(self.recorder.mean)
@@ -244,14 +254,35 @@ class VideoRecorder(EpisodeObserver):
                                      self.recorder.metrics.ys, (float(truth.min()), float(truth.max())),
                                      self.budget, image, np.array([[s["x"], s["y"]] for s in belief.samples]))
         else:
-            self.film.show_belief(image, belief.posterior.train_points, driven, traveled, reading=reading)
+            self.film.show_belief(image, belief.posterior.train_points, driven, traveled, reading=reading,
+                                  rover=self.rover)
 
     def on_plan(self, scorer, plan):  # a planner that scores nothing shows the segment it drives
-        self.film.show_plan(plan.first_segment if scorer.objective is None else planned_path(scorer, plan))
+        self.film.show_plan(plan.first_segment if scorer.objective is None else planned_path(scorer, plan),
+                            rover=self.rover)
+
+    def record(self) -> dict | None:
+        """What was filmed, as the results' ``video``, or None."""
+        if self.film is None:
+            return None
+        options = self.options
+        return {"path": str(options.path), "frames": self.film.frames, "camera": options.camera,
+                "timelapse": options.timelapse, "still": None if options.still is None else str(options.still)}
 
     def close(self):
         if self.film is not None:
             self.film.close()
+
+
+def filming(config: EpisodeConfig, video) -> None:
+    """ConfigError unless ``video`` (VideoOptions or None) is valid and ``config``'s world can
+    be filmed."""
+    if video is None:
+        return
+    video.validate()
+    if not getattr(WORLDS.get(config.world).factory, "filmable", False):
+        raise ConfigError(f"a video needs the mujoco world (one that can be filmed), not "
+                          f"{config.world!r} (add --world mujoco)")
 
 
 @dataclass
@@ -259,7 +290,7 @@ class EpisodeResult:
     """One episode's results: exactly what its JSON file holds (:meth:`to_json`).
 
     ``samples``: every reading (position m, value, path length m, whether a seed reading);
-    ``metrics``: RMSE and regret after each belief against path length; ``plans``: each cycle's
+    ``metrics``: RMSE and regret after each belief against path length and mission time; ``plans``: each cycle's
     plan, what was driven and the refit it triggered; ``final_gp``: the last belief and fits;
     ``physics``: the world's :meth:`~rover_env.World.physics_summary`; ``video``: what was
     filmed, or None.
@@ -302,9 +333,7 @@ def run_episode(config: EpisodeConfig, progress=None, on_cycle=None, video=None)
     if config.rovers > 1:
         from .fleet import FleetEpisode
 
-        if video is not None:
-            raise ConfigError("a team's mission cannot be filmed yet; leave --video out with --rovers 2 or more")
-        return FleetEpisode(config, observers=[Callbacks(progress, on_cycle)]).run().to_json()
+        return FleetEpisode(config, video=video, observers=[Callbacks(progress, on_cycle)]).run().to_json()
     return Episode(config, video=video, observers=[Callbacks(progress, on_cycle)]).run().to_json()
 
 
@@ -314,11 +343,7 @@ class Episode:
 
     def __init__(self, config: EpisodeConfig, video=None, observers=()):
         self.config = config.validate()
-        if video is not None:
-            video.validate()
-            if not getattr(WORLDS.get(self.config.world).factory, "filmable", False):
-                raise ConfigError(f"a video needs the mujoco world (one that can be filmed), not "
-                                  f"{self.config.world!r} (add --world mujoco)")
+        filming(self.config, video)
         self.video, self.extra_observers = video, list(observers)
 
     def run(self) -> EpisodeResult:
@@ -342,7 +367,7 @@ class Episode:
                               "without plan(scorer, rng) (see planners.Planner)")
         basis = SplineBasis(config.horizon)
         waypoints = int(world.action_spec().shape[0])
-        recorder = MetricsRecorder(MapMetrics(field, config.metric_resolution))
+        recorder = MetricsRecorder(MapMetrics(field, config.metric_resolution), world.mission_time)
         observers = [recorder, *self.extra_observers]
         if self.video is not None:
             observers.append(VideoRecorder(world, self.video, recorder, config.budget))
@@ -394,16 +419,12 @@ class Episode:
                 observer.close()
 
         traveled = float(obs["traveled_distance"][0])
-        film = next((o.film for o in observers if isinstance(o, VideoRecorder)), None)
+        film = next((o.record() for o in observers if isinstance(o, VideoRecorder)), None)
         return EpisodeResult(
             run_hash=EpisodeConfig.hash_of(identity), identity=identity, config=config.to_dict(),
             status=status, path_length=traveled, samples=belief.samples, metrics=recorder.history,
             executed_path=executed, plans=plans, plan_times_s=plan_times, final_gp=belief.summary(),
-            physics=world.physics_summary(traveled),
-            video=None if film is None else {
-                "path": str(self.video.path), "frames": film.frames, "camera": self.video.camera,
-                "timelapse": self.video.timelapse, "still": None if self.video.still is None else str(self.video.still)},
-            wall_time_s=time.perf_counter() - t_start,
+            physics=world.physics_summary(traveled), video=film, wall_time_s=time.perf_counter() - t_start,
         )
 
 

@@ -7,14 +7,13 @@ team budget, fantasies on) and ``fleet_no_fantasies`` (2 and 4 rovers, off) into
 ``OUT/fleet.md`` and ``OUT/fleet.png``: the map error and the regret against mission time and
 against the team's distance, mean and SEM over seeds.
 
-A lone rover's mission has no clock of its own in the kinematic world; :func:`mission_times`
-times its steps with the same speed model as a team's (:func:`rover_env.fleet.drive_time`, from
-rest, facing its last direction of travel), so the two compare alike.
+Every mission records its clock beside its metrics: MuJoCo's physics time, or, in the
+kinematic world, a lone rover's or a team's steps timed by the same speed model
+(:func:`rover_env.kinematic.drive_time`), so the two compare alike.
 """
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import matplotlib
@@ -22,8 +21,6 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-
-from rover_env.fleet import drive_time  # noqa: E402
 
 from .experiment import experiment_configs, read_experiment  # noqa: E402
 from .plots import mean_sem, mean_sem_cell  # noqa: E402
@@ -55,21 +52,9 @@ def run_study(out: Path, seeds: int = 20, workers: int = 2, budget: float = 200.
 
 
 def mission_times(result: dict) -> np.ndarray:
-    """Mission time (s) at each entry of ``result['metrics']``: a team's own clock, or a lone
-    kinematic rover's steps timed by :func:`~rover_env.fleet.drive_time` (its heading the
-    direction of its last motion, +x at the start)."""
-    if "mission_time" in result["metrics"]:
-        return np.asarray(result["metrics"]["mission_time"], dtype=float)
-    heading, clock, times = 0.0, 0.0, [0.0]
-    for plan in result["plans"]:
-        path = np.asarray(plan["driven_path"], dtype=float)
-        clock += drive_time(path, heading)
-        edges = np.diff(path, axis=0)
-        moving = edges[np.linalg.norm(edges, axis=1) > 0]
-        if len(moving):
-            heading = math.atan2(moving[-1][1], moving[-1][0])
-        times.append(clock)
-    return np.asarray(times)
+    """Mission time (s) at each entry of ``result['metrics']``: the world's clock (MuJoCo's
+    physics, or the kinematic world's speed model, alone or in a team)."""
+    return np.asarray(result["metrics"]["mission_time"], dtype=float)
 
 
 def _on_grid(runs: list[dict], metric: str, grid: np.ndarray, axis: str) -> np.ndarray:

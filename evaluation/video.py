@@ -3,7 +3,9 @@
 Each frame is the 3-D view (:class:`rover_env.rendering.ExploreVideo`: the chase or top-down
 camera, the trail, the readings, the planned path in orange) and, to its right, a belief panel:
 the GP posterior mean over the domain, the readings, the planned path through the via-points
-(the fantasy path), the driven trail, the rover, and a bar of the budget spent. The panel is
+(the fantasy path), the driven trail, the rover, and a bar of the budget spent. A team's video
+draws every rover, its trail and its fantasy path in the rover's colour, in both views, over
+the one shared belief; its default camera is the top-down one, which sees the whole team. The panel is
 drawn by matplotlib once per reading; between readings only the rover and the newest trail are
 stamped onto it, so a frame costs little more than the 3-D render.
 """
@@ -19,6 +21,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from rover_env.fleet import ROVER_COLOURS  # noqa: E402
 from rover_env.rendering import CAMERAS, VIDEO_FPS, ExploreVideo  # noqa: E402
 
 VIDEO_CAMERAS = (*CAMERAS, "both")
@@ -71,10 +74,12 @@ class BeliefPanel:
 
     Args:
         grid_x, grid_y: ``(R,)`` axes of the mean grid, metres; value_range: colour limits.
+        rovers: how many rovers' trails, plans and markers; one rover's are white, orange and
+            red, a team's in each rover's colour (:data:`rover_env.fleet.ROVER_COLOURS`).
     """
 
     def __init__(self, grid_x: np.ndarray, grid_y: np.ndarray, value_range: tuple[float, float],
-                 size: int, budget: float):
+                 size: int, budget: float, rovers: int = 1):
         self.size, self.budget = size, budget
         dpi = 100
         self.figure = plt.figure(figsize=(size / dpi, size / dpi), dpi=dpi)
@@ -83,8 +88,15 @@ class BeliefPanel:
         self.image = self.axes.imshow(np.zeros((len(grid_y), len(grid_x))), origin="lower",
                                       extent=extent, cmap="viridis", vmin=value_range[0],
                                       vmax=value_range[1], interpolation="bilinear")
-        (self.trail_line,) = self.axes.plot([], [], color="white", lw=1.0, alpha=0.9)
-        (self.plan_line,) = self.axes.plot([], [], color="#ff7300", lw=2.0)
+        if rovers == 1:
+            trail_colours, plan_colours, self.marker_colours = ["white"], ["#ff7300"], [(230, 20, 20)]
+        else:
+            plan_colours = [ROVER_COLOURS[k] for k in range(rovers)]
+            trail_colours = [tuple(0.5 + 0.5 * c for c in colour) for colour in plan_colours]
+            self.marker_colours = [tuple(int(round(255 * c)) for c in colour) for colour in plan_colours]
+        self.trail_colours = [tuple(int(round(255 * c)) for c in matplotlib.colors.to_rgb(t)) for t in trail_colours]
+        self.trail_lines = [self.axes.plot([], [], color=c, lw=1.0, alpha=0.9)[0] for c in trail_colours]
+        self.plan_lines = [self.axes.plot([], [], color=c, lw=2.0)[0] for c in plan_colours]
         self.samples = self.axes.scatter([], [], s=9, c="black", edgecolors="white", linewidths=0.5)
         self.axes.set_xlim(extent[:2])
         self.axes.set_ylim(extent[2:])
@@ -97,35 +109,41 @@ class BeliefPanel:
         self.bar_axes.set_xticks([]), self.bar_axes.set_yticks([])
         self.bar = self.bar_axes.barh([0.5], [0.0], height=1.0, color="#ff7300")[0]
         self._base = np.zeros((size, size, 3), dtype=np.uint8)
-        self._recent: list[np.ndarray] = []
+        self._recent: list[list[np.ndarray]] = [[] for _ in range(rovers)]
 
-    def update(self, mean: np.ndarray, samples: np.ndarray, plan: np.ndarray, trail: np.ndarray,
-               traveled: float) -> None:
-        """Redraw with ``mean (R, R)``, ``samples (N, 2)``, ``plan (K, 2)``, ``trail (T, 2)``."""
+    def update(self, mean: np.ndarray, samples: np.ndarray, plans: list, trails: list, traveled: float) -> None:
+        """Redraw with ``mean (R, R)``, ``samples (N, 2)`` and, a rover each, ``plans`` and
+        ``trails`` (``(K, 2)`` and ``(T, 2)`` arrays, m)."""
         self.image.set_data(mean)
         self.samples.set_offsets(samples.reshape(-1, 2))
-        self.plan_line.set_data(plan[:, 0], plan[:, 1]) if len(plan) else self.plan_line.set_data([], [])
-        if len(trail):
-            self.trail_line.set_data(trail[:, 0], trail[:, 1])
+        for line, plan in zip(self.plan_lines, plans):
+            line.set_data(plan[:, 0], plan[:, 1]) if len(plan) else line.set_data([], [])
+        for line, trail in zip(self.trail_lines, trails):
+            if len(trail):
+                line.set_data(trail[:, 0], trail[:, 1])
         self.bar.set_width(min(traveled / self.budget, 1.0))
-        self.title.set_text(f"GP mean: {len(samples)} readings, {traveled:.1f} / {self.budget:.0f} m")
+        team = "" if len(plans) == 1 else f"{len(plans)} rovers, "
+        self.title.set_text(f"GP mean: {team}{len(samples)} readings, {traveled:.1f} / {self.budget:.0f} m")
         self.figure.canvas.draw()
         rgba = np.asarray(self.figure.canvas.buffer_rgba())
         self._base = np.ascontiguousarray(rgba[: self.size, : self.size, :3])
-        self._recent = [trail[-1]] if len(trail) else []  # the stamped trail goes on from here
+        self._recent = [[trail[-1]] if len(trail) else [] for trail in trails]  # the stamped trails go on from here
 
     def pixels(self, points: np.ndarray) -> np.ndarray:
         """``(M, 2)`` integer (row, column) of world ``points (M, 2)`` in the panel."""
         display = self.axes.transData.transform(np.asarray(points, dtype=float).reshape(-1, 2))
         return np.stack([np.floor(self.size - display[:, 1]), np.floor(display[:, 0])], axis=1).astype(int)
 
-    def frame(self, position: np.ndarray) -> np.ndarray:
-        """The panel with the trail since the last :meth:`update` and the rover at ``position``."""
-        self._recent.append(np.asarray(position, dtype=float).copy())
+    def frame(self, positions: np.ndarray) -> np.ndarray:
+        """The panel with each rover's trail since the last :meth:`update` and each rover at
+        ``positions (K, 2)``."""
         image = self._base.copy()
-        if len(self._recent) > 1:
-            _stamp(image, self.pixels(_dense(np.array(self._recent))), 0, (255, 255, 255))
-        _stamp(image, self.pixels(position[None]), 3, (230, 20, 20))
+        for recent, position, colour in zip(self._recent, positions, self.trail_colours):
+            recent.append(np.asarray(position, dtype=float).copy())
+            if len(recent) > 1:
+                _stamp(image, self.pixels(_dense(np.array(recent))), 0, colour)
+        for position, colour in zip(positions, self.marker_colours):
+            _stamp(image, self.pixels(np.asarray(position)[None]), 3, colour)
         return image
 
     def close(self) -> None:
@@ -152,20 +170,23 @@ def _stamp(image: np.ndarray, pixels: np.ndarray, radius: int, color) -> None:
 
 
 class EpisodeVideo:
-    """Films one MuJoCo ``explore`` episode with the live belief (see the module docstring).
+    """Films one MuJoCo ``explore`` episode, or a ``fleet_explore`` team's mission, with the
+    live belief (see the module docstring).
 
     Built after the first fit (``mean (R, R)`` on the ``grid_y x grid_x`` grid, the seed
     readings ``samples (N0, 2)``); then the episode calls :meth:`show_plan` after each planning
-    cycle and :meth:`show_belief` after each reading, and each redraws the belief panel.
+    cycle and :meth:`show_belief` after each reading, each naming its rover (0 alone), and each
+    redraws the belief panel.
     """
 
     def __init__(self, env, options: VideoOptions, grid_x, grid_y, value_range, budget: float,
                  mean: np.ndarray, samples: np.ndarray):
         self.options = options
-        self.panel = BeliefPanel(grid_x, grid_y, value_range, options.height, budget)
+        starts = env.physics.positions()
+        self.panel = BeliefPanel(grid_x, grid_y, value_range, options.height, budget, rovers=len(starts))
         self._mean, self._samples = mean, np.asarray(samples, dtype=float)
-        self._plan = np.empty((0, 2))
-        self._trail: list[np.ndarray] = [env.physics.position()]
+        self._plans = [np.empty((0, 2)) for _ in starts]
+        self._trails: list[list[np.ndarray]] = [[start] for start in starts]
         self._traveled = 0.0
         self.video = None
         try:
@@ -178,24 +199,25 @@ class EpisodeVideo:
             raise
 
     def _side_panel(self, physics) -> np.ndarray:
-        return self.panel.frame(physics.position())
+        return self.panel.frame(physics.positions())
 
     def _redraw(self) -> None:
-        self.panel.update(self._mean, self._samples, self._plan, np.array(self._trail), self._traveled)
+        self.panel.update(self._mean, self._samples, self._plans, [np.array(t) for t in self._trails], self._traveled)
 
-    def show_plan(self, plan_path: np.ndarray) -> None:
-        """The path the planner now intends, ``(K, 2)`` metres (pose through every via-point)."""
-        self._plan = np.asarray(plan_path, dtype=float)
-        self.video.set_plan(self._plan)
+    def show_plan(self, plan_path: np.ndarray, rover: int = 0) -> None:
+        """The path rover ``rover`` now intends, ``(K, 2)`` metres (pose through every
+        via-point: its fantasy path)."""
+        self._plans[rover] = np.asarray(plan_path, dtype=float)
+        self.video.set_plan(self._plans[rover], rover)
         self._redraw()
 
     def show_belief(self, mean: np.ndarray, samples: np.ndarray, driven: np.ndarray,
-                    traveled: float, reading=None) -> None:
+                    traveled: float, reading=None, rover: int = 0) -> None:
         """Redraw the panel with the posterior ``mean (R, R)`` and the readings ``samples (N, 2)``;
-        ``driven (K, 2)`` is the path of the last step; ``reading`` ``(position (2,), value)``
-        adds its marker and a frame."""
+        ``driven (K, 2)`` is the path of rover ``rover``'s last step and ``traveled`` the
+        (team's) distance; ``reading`` ``(position (2,), value)`` adds its marker and a frame."""
         self._mean, self._samples, self._traveled = mean, np.asarray(samples, dtype=float), traveled
-        self._trail.extend(np.asarray(driven, dtype=float)[1:])
+        self._trails[rover].extend(np.asarray(driven, dtype=float)[1:])
         self._redraw()
         if reading is not None:
             self.video.add_sample(*reading)

@@ -59,8 +59,11 @@ class PlanningProblem:
             holds every feasible plan) or ``"domain"`` (the whole domain, the paper's literal
             ``[0, 20]^2``); see :meth:`search_bounds`.
         segment_samples: waypoints of a first segment, as the world's action takes them.
-        teammate_segments: ``(M, 2)`` polylines, m, the segments teammates are driving; the first
-            segment keeps at least ``separation`` m from each (a fleet's rover; empty alone).
+        teammate_segments: ``(M, 2)`` polylines, m: the segments teammates are driving, and a
+            stopped teammate's position as ``(1, 2)``. The first segment keeps at least
+            ``separation`` m from each, or, from one the rover is already closer to than
+            that, no closer than it is (so it can always stay or move away); a fleet's rover
+            only, empty alone.
     """
 
     domain: np.ndarray
@@ -80,8 +83,26 @@ class PlanningProblem:
         """The teammates' segments the first segment could come within ``separation`` of: it
         stays within ``min(L_max, B - l)`` of the start, so a segment farther than that plus the
         separation cannot be too close."""
+        return tuple(s for s, _ in self._teammates_in_reach)
+
+    @property
+    def teammate_clearances(self) -> tuple:
+        """The metres the first segment keeps from each of :attr:`teammates_in_reach`:
+        ``min(separation, the start's distance from it)``."""
+        return tuple(c for _, c in self._teammates_in_reach)
+
+    @cached_property
+    def _teammates_in_reach(self) -> tuple:
         reach = min(self.max_segment_length, self.remaining) + self.separation
-        return tuple(s for s in self.teammate_segments if distance_to_polyline(self.start, s) < reach)
+        near = []
+        for segment in self.teammate_segments:
+            segment = np.asarray(segment, dtype=float).reshape(-1, 2)
+            if len(segment) == 1:
+                segment = np.repeat(segment, 2, axis=0)  # a stopped rover: a polyline of one point
+            gap = float(distance_to_polyline(self.start, segment))
+            if gap < reach:
+                near.append((segment, min(self.separation, gap)))
+        return tuple(near)
 
     @property
     def remaining(self) -> float:
@@ -307,23 +328,23 @@ def constraint_violation(problem: PlanningProblem, basis: SplineBasis,
     near = problem.teammates_in_reach
     if near:
         first = points[..., : points.shape[-2] // problem.horizon, :]  # the first segment's checks
-        violation = violation + _separation_violation(first, near, problem.separation)
+        violation = violation + _separation_violation(first, near, problem.teammate_clearances)
     return violation, lengths
 
 
-def _separation_violation(points: np.ndarray, segments: tuple, separation: float) -> np.ndarray:
-    """``(...,)`` the metres by which ``points (..., S, 2)`` come closer than ``separation`` to
-    the polylines ``segments``, summed over points and polylines. Only the points within
-    ``separation`` of a polyline's bounding box can come that close; the others are skipped."""
+def _separation_violation(points: np.ndarray, segments: tuple, clearances: tuple) -> np.ndarray:
+    """``(...,)`` the metres by which ``points (..., S, 2)`` come closer than ``clearances[j]``
+    to the polyline ``segments[j]``, summed over points and polylines. Only the points within
+    a clearance of a polyline's bounding box can come that close; the others are skipped."""
     flat = points.reshape(-1, 2)
     close = np.zeros(len(flat), dtype=bool)
-    for segment in segments:
-        lo, hi = segment.min(axis=0) - separation, segment.max(axis=0) + separation
+    for segment, clearance in zip(segments, clearances):
+        lo, hi = segment.min(axis=0) - clearance, segment.max(axis=0) + clearance
         close |= np.all((flat >= lo) & (flat <= hi), axis=1)
     out = np.zeros(len(flat))
     if close.any():
         gaps = _distances_to_polylines(flat[close], segments)
-        out[close] = np.maximum(separation - gaps, 0.0).sum(axis=-1)
+        out[close] = np.maximum(np.asarray(clearances) - gaps, 0.0).sum(axis=-1)
     return out.reshape(points.shape[:-1]).sum(axis=-1)
 
 

@@ -27,13 +27,14 @@ from .explore_interface import SEGMENT_SAMPLES, World, explore_action_spec, expl
 from .fields import Field, FieldError, ScalarField, as_scalar_field, default_field, gaussian_bumps_field, grid_field, load_field
 from .kinematic import KinematicExploreEnv, sobol_points
 from .rover import SUITE, Drive, Explore, ExploreWorld, ModelError, Physics, load
+from .fleet_explore import FleetExplore, FleetPhysics, MujocoFleet
 from . import rendering as _rendering
 
 if _gl_error is not None:
     _rendering.GL_STARTUP_ERROR.append(_gl_error)
 
 __all__ = [
-    "Drive", "Explore", "ExploreWorld", "Field", "FieldError", "as_scalar_field", "KinematicExploreEnv", "ModelError", "Physics", "SUITE", "load", "SEGMENT_SAMPLES", "ScalarField", "default_field",
+    "Drive", "Explore", "ExploreWorld", "FleetExplore", "FleetPhysics", "MujocoFleet", "Field", "FieldError", "as_scalar_field", "KinematicExploreEnv", "ModelError", "Physics", "SUITE", "load", "SEGMENT_SAMPLES", "ScalarField", "default_field",
     "explore_action_spec", "explore_observation_spec", "gaussian_bumps_field", "grid_field",
     "load_field", "sobol_points", "World",
 ]

@@ -14,7 +14,7 @@ budget left.
 
 The kinematic fleet moves each rover exactly along its waypoints and times the drive with a
 speed model of the MuJoCo Husky under the heading-and-speed controller
-(:func:`drive_time`).
+(:func:`rover_env.kinematic.drive_time`, the lone kinematic rover's clock too).
 """
 
 from __future__ import annotations
@@ -26,35 +26,14 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from .kinematic import SENSOR_NOISE_STD, sobol_points, walk_polyline
+from .kinematic import BRAKE, SENSOR_NOISE_STD, STRAIGHT_SPEED, TURN_RATE, drive_time, sobol_points, walk_polyline  # noqa: F401
 
 MAX_ROVERS = 8
+# Each rover's colour in the scene, the videos and the figures: matplotlib's tab10, RGB in [0, 1].
+ROVER_COLOURS = ((0.122, 0.467, 0.706), (1.0, 0.498, 0.055), (0.173, 0.627, 0.173), (0.839, 0.153, 0.157),
+                 (0.580, 0.404, 0.741), (0.549, 0.337, 0.294), (0.890, 0.467, 0.761), (0.498, 0.498, 0.498))
 SEPARATION = 1.5  # m: a planned segment's distance from every teammate's committed segment, at least
 BUDGET_SHARING = ("team", "per-rover")
-# The speed model, from the MuJoCo rover's measured behaviour (README, "The closed loop in MuJoCo"):
-STRAIGHT_SPEED = 0.45  # m/s: the controller's speed law on a straight line (look-ahead 0.6 m)
-TURN_RATE = 0.47  # rad/s: turning in place with full opposite rim speeds
-BRAKE = 0.8  # m/s^2: the controller's acceleration and braking limit
-
-
-def drive_time(path: np.ndarray, heading: float) -> float:
-    """Seconds the MuJoCo rover takes to drive ``path (M, 2)`` m from rest, facing ``heading``
-    rad: it turns in place toward the path's first direction at :data:`TURN_RATE`, then drives
-    its length at :data:`STRAIGHT_SPEED`, speeding up and braking at :data:`BRAKE` (a
-    trapezoid, or a triangle on a short segment). Turns along the path cost no extra time."""
-    edges = np.diff(np.asarray(path, dtype=float), axis=0)
-    lengths = np.linalg.norm(edges, axis=1)
-    length = float(lengths.sum())
-    if length <= 0.0:
-        return 0.0
-    first = edges[int(np.argmax(lengths > 0))]
-    turn = abs(math.remainder(math.atan2(first[1], first[0]) - heading, math.tau))
-    ramp = STRAIGHT_SPEED**2 / BRAKE  # the distance spent speeding up and braking
-    drive = (length / STRAIGHT_SPEED + STRAIGHT_SPEED / BRAKE if length >= ramp
-             else 2.0 * math.sqrt(length / BRAKE))
-    return turn / TURN_RATE + drive
-
-
 def default_starts(domain: np.ndarray, rovers: int, radius: float = 3.0) -> np.ndarray:
     """``(K, 2)`` start positions, m: the domain's centre for one rover; else ``K`` points evenly
     on a circle of ``radius`` about it, the first toward +x (8 rovers are 2.3 m apart)."""
@@ -63,6 +42,21 @@ def default_starts(domain: np.ndarray, rovers: int, radius: float = 3.0) -> np.n
         return centre[None]
     angles = np.arange(rovers) * math.tau / rovers
     return centre + radius * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+
+
+def starts_problem(starts: np.ndarray, domain: np.ndarray) -> str | None:
+    """Why ``starts (K, 2)`` m cannot start a team in ``domain`` (a start outside it, two
+    closer than :data:`SEPARATION`), as one line; None when they can."""
+    starts, domain = np.asarray(starts, dtype=float).reshape(-1, 2), np.asarray(domain, dtype=float)
+    for k, point in enumerate(starts):
+        if np.any(point < domain[:, 0]) or np.any(point > domain[:, 1]):
+            return f"rover {k + 1}'s start {point.tolist()} is outside the field's domain {domain.tolist()} m"
+    for a in range(len(starts)):
+        for b in range(a + 1, len(starts)):
+            gap = float(np.linalg.norm(starts[a] - starts[b]))
+            if gap < SEPARATION:
+                return f"rovers {a + 1} and {b + 1} start {gap:.2f} m apart; they must be at least {SEPARATION} m apart"
+    return None
 
 
 @dataclass(frozen=True)
@@ -92,7 +86,10 @@ class FleetWorld(Protocol):
       or committed), ``budget_left(k)`` (m rover ``k`` may still drive);
     * ``commit(k, waypoints (W, 2))``: rover ``k`` drives this segment from now (it must be
       stopped); ``committed(k)``: the segment it is driving, or None;
-    * ``advance() -> Arrival``: the next rover to stop; ``mission_time()`` s; ``close()``.
+    * ``advance() -> Arrival``: the next rover to stop (``value`` NaN and ``status``
+      ``"flipped"`` when it rolled over and read nothing); ``mission_time()`` s;
+    * ``physics_summary()``: a JSON-ready dict of what the physics did (with
+      ``rover_contacts``, the contacts between rovers), or None; ``close()``.
     """
 
     positions: np.ndarray
@@ -110,6 +107,8 @@ class FleetWorld(Protocol):
     def advance(self) -> Arrival: ...
 
     def mission_time(self) -> float: ...
+
+    def physics_summary(self) -> dict | None: ...
 
     def close(self) -> None: ...
 
@@ -189,6 +188,9 @@ class KinematicFleet:
 
     def mission_time(self) -> float:
         return self._clock
+
+    def physics_summary(self) -> None:
+        return None  # no bodies, no physics
 
     def close(self) -> None:
         pass

@@ -3,6 +3,8 @@
 A ``dm_env.Environment`` with the ``explore`` interface of :mod:`rover_env.explore_interface`,
 the same one the MuJoCo ``explore`` task provides, so one episode loop drives either world.
 The budget is hard: a segment longer than the remaining budget is cut where the budget ends.
+Its clock is a speed model of the MuJoCo Husky under the heading-and-speed controller
+(:func:`drive_time`), as for a team of kinematic rovers (:mod:`rover_env.fleet`).
 """
 
 from __future__ import annotations
@@ -19,6 +21,28 @@ from .explore_interface import (STEP_STATUS, explore_action_spec, explore_observ
 from .fields import ScalarField
 
 SENSOR_NOISE_STD = 0.3
+# The speed model, from the MuJoCo rover's measured behaviour (README, "The closed loop in MuJoCo"):
+STRAIGHT_SPEED = 0.45  # m/s: the controller's speed law on a straight line (look-ahead 0.6 m)
+TURN_RATE = 0.47  # rad/s: turning in place with full opposite rim speeds
+BRAKE = 0.8  # m/s^2: the controller's acceleration and braking limit
+
+
+def drive_time(path: np.ndarray, heading: float) -> float:
+    """Seconds the MuJoCo rover takes to drive ``path (M, 2)`` m from rest, facing ``heading``
+    rad: it turns in place toward the path's first direction at :data:`TURN_RATE`, then drives
+    its length at :data:`STRAIGHT_SPEED`, speeding up and braking at :data:`BRAKE` (a
+    trapezoid, or a triangle on a short segment). Turns along the path cost no extra time."""
+    edges = np.diff(np.asarray(path, dtype=float), axis=0)
+    lengths = np.linalg.norm(edges, axis=1)
+    length = float(lengths.sum())
+    if length <= 0.0:
+        return 0.0
+    first = edges[int(np.argmax(lengths > 0))]
+    turn = abs(math.remainder(math.atan2(first[1], first[0]) - heading, math.tau))
+    ramp = STRAIGHT_SPEED**2 / BRAKE  # the distance spent speeding up and braking
+    drive = (length / STRAIGHT_SPEED + STRAIGHT_SPEED / BRAKE if length >= ramp
+             else 2.0 * math.sqrt(length / BRAKE))
+    return turn / TURN_RATE + drive
 
 
 def sobol_points(domain: np.ndarray, num: int, rng: np.random.Generator) -> np.ndarray:
@@ -95,6 +119,7 @@ class KinematicExploreEnv(dm_env.Environment):
         self._position = self.start.copy()
         self._heading = 0.0
         self._traveled = 0.0
+        self._clock = 0.0
         self._initial_positions = sobol_points(self.domain, self.num_initial, self._rng)
         self._initial_values = self._read(self._initial_positions)
         self._needs_reset = False
@@ -110,6 +135,7 @@ class KinematicExploreEnv(dm_env.Environment):
         end, moved, heading, self._step_path = walk_polyline(self._position, waypoints, remaining)
         cut = moved >= remaining and not np.allclose(end, waypoints[-1])
         self._status = STEP_STATUS["budget"] if cut else STEP_STATUS["reached"]
+        self._clock += drive_time(self._step_path, self._heading)
         self._position = end
         self._heading = self._heading if heading is None else heading
         self._traveled = min(self._traveled + moved, self.budget)
@@ -133,8 +159,9 @@ class KinematicExploreEnv(dm_env.Environment):
         return self._step_path.copy()
 
     def mission_time(self) -> float:
-        """The kinematic world has no clock: 0."""
-        return 0.0
+        """Seconds since the reset, each step timed by :func:`drive_time` (from rest, facing
+        the direction of the last motion)."""
+        return self._clock
 
     def physics_summary(self, traveled: float) -> None:
         return None

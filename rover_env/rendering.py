@@ -2,8 +2,8 @@
 
 Frames come from the ``top_down`` camera (the whole domain) or the rover's ``chase`` camera.
 The traveled trail, the planned path and the measurement points are drawn into the scene as
-extra geoms: the trail as white lines just above the ground, the plan as orange ones,
-the readings as spheres coloured by value.
+extra geoms: the trail as white lines just above the ground, the plan as orange ones (a
+team's in each rover's colour), the readings as spheres coloured by value.
 
 ``MUJOCO_GL=egl`` is chosen on import of :mod:`rover_env` when no display is set. If no GL
 backend can start, :class:`RenderError` says so in one line.
@@ -16,6 +16,8 @@ from pathlib import Path
 
 import mujoco as mj
 import numpy as np
+
+from .fleet import ROVER_COLOURS
 
 CAMERAS = ("top_down", "chase")
 TRAIL_RGBA = np.array([1.0, 1.0, 1.0, 0.9], dtype=np.float32)
@@ -47,35 +49,57 @@ def _value_rgba(value: float, lo: float, hi: float) -> np.ndarray:
 
 
 class SceneDecorations:
-    """The trail, the plan and the readings to draw: a ``scene_callback`` for ``Physics.render``.
+    """The trails, the plans and the readings to draw: a ``scene_callback`` for ``Physics.render``.
 
     Args:
         ground: callable ``(points (..., 2)) -> heights`` for placing marks on the terrain.
         value_range: readings mapped to colour from ``lo`` to ``hi``.
+        rovers: how many rovers' trails and plans; one rover's are white and orange, a team's
+            in each rover's colour (:data:`rover_env.fleet.ROVER_COLOURS`), the trail paler.
     """
 
-    def __init__(self, ground, value_range=(-1.0, 3.0), max_trail: int = 1000):
+    def __init__(self, ground, value_range=(-1.0, 3.0), max_trail: int = 1000, rovers: int = 1):
         self.ground = ground
         self.value_range = value_range
         self.max_trail = max_trail
-        self.trail: list[np.ndarray] = []
-        self.plan = np.empty((0, 2))
+        self.trails: list[list[np.ndarray]] = [[] for _ in range(rovers)]
+        self.plans = [np.empty((0, 2)) for _ in range(rovers)]
         self.samples: list[tuple[np.ndarray, float]] = []
+        if rovers == 1:
+            self.trail_rgba, self.plan_rgba = [TRAIL_RGBA], [PLAN_RGBA]
+        else:
+            colours = [np.array([*ROVER_COLOURS[k], 0.95], dtype=np.float32) for k in range(rovers)]
+            self.plan_rgba = colours
+            self.trail_rgba = [np.concatenate([0.5 + 0.5 * c[:3], [0.9]]).astype(np.float32) for c in colours]
 
-    def add_trail_point(self, position: np.ndarray, min_spacing: float = 0.25) -> None:
-        if not self.trail or np.linalg.norm(position - self.trail[-1]) >= min_spacing:
-            self.trail.append(np.asarray(position, dtype=float).copy())
+    @property
+    def trail(self) -> list:
+        """The (first) rover's trail points."""
+        return self.trails[0]
+
+    @trail.setter
+    def trail(self, points) -> None:
+        self.trails[0] = list(points)
+
+    @property
+    def plan(self) -> np.ndarray:
+        return self.plans[0]
+
+    def add_trail_point(self, position: np.ndarray, min_spacing: float = 0.25, rover: int = 0) -> None:
+        trail = self.trails[rover]
+        if not trail or np.linalg.norm(position - trail[-1]) >= min_spacing:
+            trail.append(np.asarray(position, dtype=float).copy())
 
     def add_sample(self, position: np.ndarray, value: float) -> None:
         self.samples.append((np.asarray(position, dtype=float).copy(), float(value)))
 
-    def set_plan(self, points: np.ndarray) -> None:
-        """The planned path to draw, ``(K, 2)`` metres (empty to draw none)."""
-        self.plan = np.asarray(points, dtype=float).reshape(-1, 2).copy()
+    def set_plan(self, points: np.ndarray, rover: int = 0) -> None:
+        """Rover ``rover``'s planned path to draw, ``(K, 2)`` metres (empty to draw none)."""
+        self.plans[rover] = np.asarray(points, dtype=float).reshape(-1, 2).copy()
 
     def __call__(self, physics, scene: mj.MjvScene) -> None:
-        # The scene holds a fixed number of geoms: the readings first, then the plan, then as
-        # much of the trail as still fits (thinned evenly, its newest point kept).
+        # The scene holds a fixed number of geoms: the readings first, then the plans, then as
+        # much of each trail as still fits, shared alike (thinned evenly, the newest point kept).
         for position, value in self.samples:
             geom = _new_geom(scene)
             if geom is None:
@@ -84,14 +108,16 @@ class SceneDecorations:
             mj.mjv_initGeom(geom, mj.mjtGeom.mjGEOM_SPHERE, np.array([0.14, 0.0, 0.0]),
                             np.array([position[0], position[1], z]), np.eye(3).ravel(),
                             _value_rgba(value, *self.value_range))
-        if not self._polyline(scene, self.plan, PLAN_RGBA, 4.0, 0.06):
-            return
-        trail = np.array(self.trail[-self.max_trail:])
-        room = scene.maxgeom - scene.ngeom
-        if len(trail) - 1 > room > 0:
-            keep = np.unique(np.linspace(len(trail) - 1, 0, room + 1).round().astype(int))
-            trail = trail[keep]
-        self._polyline(scene, trail, TRAIL_RGBA, 3.0, 0.04)
+        for plan, rgba in zip(self.plans, self.plan_rgba):
+            if not self._polyline(scene, plan, rgba, 4.0, 0.06):
+                return
+        for k, (trail, rgba) in enumerate(zip(self.trails, self.trail_rgba)):
+            trail = np.array(trail[-self.max_trail:])
+            room = (scene.maxgeom - scene.ngeom) // (len(self.trails) - k)
+            if len(trail) - 1 > room > 0:
+                keep = np.unique(np.linspace(len(trail) - 1, 0, room + 1).round().astype(int))
+                trail = trail[keep]
+            self._polyline(scene, trail, rgba, 3.0, 0.04)
 
     def _polyline(self, scene, points: np.ndarray, rgba, width: float, lift: float) -> bool:
         """Lines ``width`` pixels wide along ``points (K, 2)``, ``lift`` m above the ground (lines
@@ -120,8 +146,11 @@ def _new_geom(scene: mj.MjvScene):
 
 def render_frame(physics, camera: str = "top_down", width: int = 640, height: int = 480,
                  decorations: SceneDecorations | None = None) -> np.ndarray:
-    """``(height, width, 3)`` uint8 RGB from ``camera``; RenderError when GL cannot start."""
-    if camera not in CAMERAS:
+    """``(height, width, 3)`` uint8 RGB from ``camera`` (``chase``: the physics' chase camera,
+    a team's first rover's); RenderError when GL cannot start."""
+    if camera == "chase":
+        camera = physics.CHASE_CAMERA
+    elif camera not in CAMERAS:
         raise ValueError(f"camera must be one of {', '.join(CAMERAS)}, got {camera!r}")
     ensure_gl_context(physics)
 
@@ -173,13 +202,13 @@ class VideoWriter:
 
 
 class ExploreVideo:
-    """Records an ``explore`` environment's drive to mp4, time-lapsed.
+    """Records an ``explore`` or ``fleet_explore`` environment's drive to mp4, time-lapsed.
 
     A frame is written when recording starts, every ``every``-th control period (25 Hz) while
     the rover drives and brakes, and after each reading (:meth:`add_sample`). At
     :data:`VIDEO_FPS` = 25 frames/s the clip runs about ``every`` times faster than the
     mission. Frames come from ``camera`` (``top_down``, ``chase`` or ``both`` side by side),
-    with the trail, the plan (:meth:`set_plan`) and the readings drawn in; ``side_panel``, if
+    with every rover's trail, its plan (:meth:`set_plan`) and the readings drawn in; ``side_panel``, if
     given, is a callable ``side_panel(physics) -> (height, W, 3) uint8`` image placed to the
     right of every frame. Call :meth:`close` at the end.
     """
@@ -196,7 +225,8 @@ class ExploreVideo:
         self.side_panel = side_panel
         physics = env.physics
         ensure_gl_context(physics)
-        self.decorations = SceneDecorations(lambda p: height_at(physics.terrain_heights(), p))
+        self.decorations = SceneDecorations(lambda p: height_at(physics.terrain_heights(), p),
+                                            rovers=len(physics.positions()))
         frame_width = (2 * width if camera == "both" else width) + (panel_width if side_panel else 0)
         self.writer = VideoWriter(path, frame_width, height, VIDEO_FPS)
         self._ticks = 0
@@ -211,13 +241,14 @@ class ExploreVideo:
         return np.concatenate(frames, axis=1)
 
     def _tick(self, physics) -> None:
-        self.decorations.add_trail_point(physics.position())
+        for k, position in enumerate(physics.positions()):
+            self.decorations.add_trail_point(position, rover=k)
         self._ticks += 1
         if self._ticks % self.every == 0:
             self.writer.append(self._render(physics))
 
-    def set_plan(self, points: np.ndarray) -> None:
-        self.decorations.set_plan(points)
+    def set_plan(self, points: np.ndarray, rover: int = 0) -> None:
+        self.decorations.set_plan(points, rover)
 
     def add_sample(self, position: np.ndarray, value: float) -> None:
         self.decorations.add_sample(position, value)

@@ -84,12 +84,55 @@ def _first_line(err: Exception) -> str:
     return text.splitlines()[0] if text else type(err).__name__
 
 
-class Physics(mujoco.Physics):
+class TerrainPhysics(mujoco.Physics):
+    """The Mars world's heightfield and albedo, shared by the one-rover and the team physics."""
+
+    def set_terrain(self, heights: np.ndarray) -> None:
+        """Write ``heights: (128, 128)`` metres into the heightfield (rows along +y), and upload
+        it to the render context if one exists (never creating one)."""
+        heights = np.asarray(heights, dtype=float)
+        if heights.shape != (terrain_lib.GRID, terrain_lib.GRID):
+            raise ValueError(f"terrain must be {terrain_lib.GRID} x {terrain_lib.GRID} heights, got {heights.shape}")
+        if heights.min() < 0.0 or heights.max() > terrain_lib.ELEVATION_RANGE:
+            raise ValueError(f"terrain heights must lie in [0, {terrain_lib.ELEVATION_RANGE}] m")
+        hfield = self.model.name2id("terrain", "hfield")
+        start = self.model.hfield_adr[hfield]
+        self.model.hfield_data[start:start + heights.size] = (heights / terrain_lib.ELEVATION_RANGE).ravel()
+        if self._contexts is not None:  # reading physics.contexts would create one
+            with self.contexts.gl.make_current() as ctx:
+                ctx.call(mujoco.wrapper.mjbindings.mjlib.mjr_uploadHField, self.model.ptr,
+                         self.contexts.mujoco.ptr, hfield)
+
+    def set_albedo(self, rgb: np.ndarray) -> None:
+        """Replace the terrain texture's pixels with ``rgb: (H, W, 3)`` uint8 (its size)."""
+        tex = self.model.name2id("regolith", "texture")
+        h, w = self.model.tex_height[tex], self.model.tex_width[tex]
+        channels = self.model.tex_nchannel[tex]
+        if rgb.shape != (h, w, 3) or channels != 3:
+            raise ValueError(f"albedo must be ({h}, {w}, 3) uint8 for a {channels}-channel texture")
+        start = self.model.tex_adr[tex]
+        self.model.tex_data[start:start + rgb.size] = rgb.ravel()
+
+    def terrain_heights(self) -> np.ndarray:
+        """``(128, 128)`` current heightfield in metres."""
+        hfield = self.model.name2id("terrain", "hfield")
+        start = self.model.hfield_adr[hfield]
+        n = terrain_lib.GRID
+        return self.model.hfield_data[start:start + n * n].reshape(n, n) * terrain_lib.ELEVATION_RANGE
+
+
+class Physics(TerrainPhysics):
     """The rover's physics with named accessors. Positions in metres, world frame."""
+
+    CHASE_CAMERA = "chase"  # the chase camera a video's ``chase`` view uses
 
     def position(self) -> np.ndarray:
         """``(2,)`` chassis position x, y."""
         return self.data.qpos[0:2].copy()
+
+    def positions(self) -> np.ndarray:
+        """``(1, 2)``: :meth:`position` as a team of one (:class:`~rover_env.fleet_explore.FleetPhysics`'s accessor)."""
+        return self.data.qpos[0:2][None].copy()
 
     def height(self) -> float:
         return float(self.data.qpos[2])
@@ -149,40 +192,6 @@ class Physics(mujoco.Physics):
         turned = np.abs(qpos[WHEEL_QPOS[0]:WHEEL_QPOS[-1] + 1] - wheels).sum()
         userdata[1] += WHEEL_RADIUS * float(turned) / 4.0
 
-    # terrain ----------------------------------------------------------------------------------
-    def set_terrain(self, heights: np.ndarray) -> None:
-        """Write ``heights: (128, 128)`` metres into the heightfield (rows along +y), and upload
-        it to the render context if one exists (never creating one)."""
-        heights = np.asarray(heights, dtype=float)
-        if heights.shape != (terrain_lib.GRID, terrain_lib.GRID):
-            raise ValueError(f"terrain must be {terrain_lib.GRID} x {terrain_lib.GRID} heights, got {heights.shape}")
-        if heights.min() < 0.0 or heights.max() > terrain_lib.ELEVATION_RANGE:
-            raise ValueError(f"terrain heights must lie in [0, {terrain_lib.ELEVATION_RANGE}] m")
-        hfield = self.model.name2id("terrain", "hfield")
-        start = self.model.hfield_adr[hfield]
-        self.model.hfield_data[start:start + heights.size] = (heights / terrain_lib.ELEVATION_RANGE).ravel()
-        if self._contexts is not None:  # reading physics.contexts would create one
-            with self.contexts.gl.make_current() as ctx:
-                ctx.call(mujoco.wrapper.mjbindings.mjlib.mjr_uploadHField, self.model.ptr,
-                         self.contexts.mujoco.ptr, hfield)
-
-    def set_albedo(self, rgb: np.ndarray) -> None:
-        """Replace the terrain texture's pixels with ``rgb: (H, W, 3)`` uint8 (its size)."""
-        tex = self.model.name2id("regolith", "texture")
-        h, w = self.model.tex_height[tex], self.model.tex_width[tex]
-        channels = self.model.tex_nchannel[tex]
-        if rgb.shape != (h, w, 3) or channels != 3:
-            raise ValueError(f"albedo must be ({h}, {w}, 3) uint8 for a {channels}-channel texture")
-        start = self.model.tex_adr[tex]
-        self.model.tex_data[start:start + rgb.size] = rgb.ravel()
-
-    def terrain_heights(self) -> np.ndarray:
-        """``(128, 128)`` current heightfield in metres."""
-        hfield = self.model.name2id("terrain", "hfield")
-        start = self.model.hfield_adr[hfield]
-        n = terrain_lib.GRID
-        return self.model.hfield_data[start:start + n * n].reshape(n, n) * terrain_lib.ELEVATION_RANGE
-
     def place_rover(self, position, yaw: float) -> None:
         """Put the rover at rest on the ground at ``position (2,)``, facing ``yaw``."""
         ground = float(terrain_lib.height_at(self.terrain_heights(), np.asarray(position)))
@@ -196,6 +205,15 @@ class Physics(mujoco.Physics):
         self.set_rim_speeds(0.0, 0.0)
         self.step(int(round(seconds / self.timestep())))
         self.data.userdata[:] = 0.0
+
+
+def is_stuck(position: np.ndarray, yaw: float, wheel_speeds: np.ndarray, then) -> bool:
+    """Wheels turning (``wheel_speeds (4,)`` m/s), yet since ``then = (time, position, yaw)``,
+    STUCK_WINDOW ago, the chassis neither moved 5 cm nor turned 0.1 rad."""
+    _, before, yaw_before = then
+    moved = np.linalg.norm(position - before)
+    turned = abs(math.atan2(math.sin(yaw - yaw_before), math.cos(yaw - yaw_before)))
+    return moved < STUCK_PROGRESS and turned < 0.1 and np.abs(wheel_speeds).max() > 0.1
 
 
 def _terrain_for(spec, random: np.random.RandomState) -> np.ndarray:
@@ -358,12 +376,7 @@ class Explore(base.Task):
 
     @staticmethod
     def _stuck(physics: Physics, then) -> bool:
-        """Wheels turning, yet in the last STUCK_WINDOW the chassis neither moved 5 cm nor
-        turned 0.1 rad."""
-        _, position, yaw = then
-        moved = np.linalg.norm(physics.position() - position)
-        turned = abs(math.atan2(math.sin(physics.yaw() - yaw), math.cos(physics.yaw() - yaw)))
-        return moved < STUCK_PROGRESS and turned < 0.1 and np.abs(physics.wheel_speeds()).max() > 0.1
+        return is_stuck(physics.position(), physics.yaw(), physics.wheel_speeds(), then)
 
     def _brake(self, physics: Physics, max_seconds: float = 5.0) -> None:
         physics.set_rim_speeds(0.0, 0.0)
@@ -475,7 +488,8 @@ class ExploreWorld:
 
 
 def load(task_name: str, task_kwargs: dict | None = None, environment_kwargs: dict | None = None):
-    """Build the rover task ``task_name`` (``drive`` or ``explore``) as a dm-control Environment."""
+    """Build the rover task ``task_name`` (``drive``, ``explore`` or ``fleet_explore``, the team
+    task of :mod:`rover_env.fleet_explore`) as a dm-control Environment."""
     if task_name not in SUITE:
         raise ValueError(f"unknown rover task {task_name!r}; allowed: {', '.join(SUITE)}")
     return SUITE[task_name](environment_kwargs=environment_kwargs, **(task_kwargs or {}))

@@ -14,6 +14,19 @@ def without_timings(data):
     return data
 
 
+def recorded_part(data, recorded):
+    """``data`` restricted to the keys (recursively) that ``recorded`` has."""
+    if isinstance(recorded, dict):
+        assert isinstance(data, dict)
+        missing = set(recorded) - set(data)
+        assert not missing, f"keys no longer written: {sorted(missing)}"
+        return {k: recorded_part(data[k], v) for k, v in recorded.items()}
+    if isinstance(recorded, list) and isinstance(data, list):
+        assert len(data) == len(recorded)
+        return [recorded_part(d, r) for d, r in zip(data, recorded)]
+    return data
+
+
 class ReachesEndOfEpisode:
     """Mixin for ``dm_env.test_utils.EnvironmentTestMixin`` tests: the action sequence must
     reach LAST, and the step after it must be FIRST (so the contract is really exercised)."""

@@ -71,7 +71,9 @@ def test_the_clock_runs_forward_and_every_step_takes_the_speed_models_time(missi
                 assert step["arrival"] - step["time"] >= step["step_distance"] / STRAIGHT_SPEED - 1e-9
 
 
-def test_a_committed_segment_keeps_clear_of_every_teammate_in_flight(missions):
+def test_a_committed_segment_keeps_clear_of_every_teammate_driving_or_stopped(missions):
+    """From every teammate's committed segment and every stopped teammate, at least the
+    separation, or no closer than the rover already was."""
     basis = SplineBasis(3)
     checked = 0
     for config, result in missions:
@@ -85,11 +87,18 @@ def test_a_committed_segment_keeps_clear_of_every_teammate_in_flight(missions):
         for p in ordered:
             control = basis.control_points(origin[id(p)], np.array(p["via_points"]))
             first = basis.domain_check_points(control)[:12]
-            for q in plans:
-                if q["rover"] != p["rover"] and q["time"] <= p["time"] < q["arrival"]:
-                    assert distance_to_polyline(first, np.array(q["driven_path"])).min() >= SEPARATION - 1e-6
-                    checked += 1
-    assert checked > 20
+            for j in set(range(config.rovers)) - {p["rover"]}:
+                driving = [q for q in plans if q["rover"] == j and q["time"] <= p["time"] < q["arrival"]]
+                if driving:
+                    teammate = np.array(driving[0]["driven_path"])
+                else:  # stopped: where its last step before p ended, or its start
+                    done = [q for q in plans if q["rover"] == j and q["arrival"] <= p["time"]]
+                    teammate = np.array([max(done, key=lambda q: q["arrival"])["driven_path"][-1] if done
+                                         else starts[j]])
+                clearance = min(SEPARATION, float(distance_to_polyline(origin[id(p)], teammate)))
+                assert distance_to_polyline(first, teammate).min() >= clearance - 1e-6
+                checked += 1
+    assert checked > 40
 
 
 def test_teammates_readings_to_come_are_mean_valued_fantasies_in_the_planning_belief():
@@ -100,7 +109,7 @@ def test_teammates_readings_to_come_are_mean_valued_fantasies_in_the_planning_be
     for fantasies in seen:
         config = EpisodeConfig(objective="mi", rovers=3, budget=10.0, team_fantasies=fantasies, seed=3)
         run_episode(config, on_cycle=lambda scorer, plan, f=fantasies: seen[f].append(
-            (scorer.posterior, np.array([s[-1] for s in scorer.problem.teammate_segments]))))
+            (scorer.posterior, np.array([s[-1] for s in scorer.problem.teammate_segments if len(s) > 1]))))
     for mode, cycles in seen.items():
         real = 3  # the seed readings, then one a finished step
         assert any(len(ends) for _, ends in cycles)
@@ -169,7 +178,7 @@ def test_a_lone_rover_is_recorded_and_hashed_as_before_teams():
     (["--rovers", "3", "--starts", "5,5;9,9"], "--starts gives 2 positions for 3 rovers; give one a rover"),
     (["--rovers", "2", "--starts", "5;9"], "--starts must be 'X,Y;X,Y;...' in metres"),
     (["--budget-sharing", "per-rover"], "--budget-sharing is a team setting; it needs --rovers 2 or more"),
-    (["--rovers", "2", "--world", "mujoco"], "the mujoco world has no team of rovers yet"),
+    (["--rovers", "2", "--world", "mujoco", "--starts", "19,19;30,2"], "--starts: rover 2's start [30.0, 2.0] is outside"),
     (["--rovers", "2", "--objective", "coverage"], "planner coverage follows its own route and plans alone"),
 ])
 def test_bad_team_input_is_one_line_exit_2(tmp_path, capsys, args, message):
@@ -219,9 +228,19 @@ def test_the_separation_violation_equals_its_brute_force():
     with_team, _ = constraint_violation(problem, basis, control)
     without, _ = constraint_violation(alone, basis, control)
     first = basis.domain_check_points(control)[:, :12]
-    brute = sum(np.maximum(SEPARATION - distance_to_polyline(first, t), 0.0).sum(axis=-1) for t in teammates)
+    clearances = [min(SEPARATION, float(distance_to_polyline(problem.start, t))) for t in teammates]
+    assert min(clearances) < SEPARATION  # one teammate passes closer to the start: it keeps that
+    brute = sum(np.maximum(c - distance_to_polyline(first, t), 0.0).sum(axis=-1) for t, c in zip(teammates, clearances))
     np.testing.assert_allclose(with_team - without, brute, rtol=0, atol=1e-12)
     assert (brute > 0).sum() > 20 and (brute == 0).sum() > 20
+    # A stopped teammate 0.8 m away: plans keep 0.8 m from it, not the separation.
+    parked = np.array([[10.8, 10.0]])
+    near = PlanningProblem(domain, np.array([10.0, 10.0]), 0.0, 200.0, teammate_segments=(parked,))
+    assert near.teammate_clearances == (pytest.approx(0.8, abs=1e-12),)
+    with_parked, _ = constraint_violation(near, basis, control)
+    brute = np.maximum(0.8 - np.linalg.norm(first - parked[0], axis=-1), 0.0).sum(axis=-1)
+    np.testing.assert_allclose(with_parked - without, brute, rtol=0, atol=1e-12)
+    assert (brute > 0).sum() > 5
 
 
 def test_one_rover_starts_where_starts_says():

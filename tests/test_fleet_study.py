@@ -1,5 +1,5 @@
 """The team study, small: its runs are the shipped experiments' and its report's numbers are
-the files' own; a lone rover's steps are timed by the team's speed model."""
+the files' own; a lone kinematic rover's steps are timed by the team's speed model."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ import pytest
 import evaluation.fleet_study as study
 from evaluation.config import EpisodeConfig
 from evaluation.episode import run_episode
+from rover_env import KinematicExploreEnv, SEGMENT_SAMPLES, default_field
 from rover_env.fleet import drive_time
 
 
@@ -23,16 +24,22 @@ def test_the_studys_missions_are_the_shipped_experiments():
     assert {c.budget for c in on + off} == {200.0} and {c.objective for c in on + off} == {"aefe"}
 
 
-def test_a_lone_rovers_mission_is_timed_step_by_step_by_the_speed_model():
-    result = run_episode(EpisodeConfig(objective="mi", budget=6.0))
-    times = study.mission_times(result)
-    assert len(times) == len(result["metrics"]["rmse"]) and times[0] == 0.0
-    heading, clock = 0.0, 0.0
-    for plan, t in zip(result["plans"], times[1:]):
-        path = np.array(plan["driven_path"])
+def test_a_lone_kinematic_rovers_clock_times_each_step_by_the_speed_model():
+    """From rest, facing the direction of its last motion: the team's speed model, step by
+    step over the exact paths; the episode records that clock beside its metrics."""
+    env = KinematicExploreEnv(default_field(), budget=12.0, seed=0)
+    env.reset()
+    rng, heading, clock = np.random.default_rng(1), 0.0, 0.0
+    for _ in range(5):
+        start = env.last_step_path[-1]
+        env.step(np.linspace(start, np.clip(start + rng.uniform(-3, 3, 2), 0, 20), SEGMENT_SAMPLES))
+        path = env.last_step_path
         clock += drive_time(path, heading)
         heading = math.atan2(*(path[-1] - path[-2])[::-1])
-        assert t == pytest.approx(clock, rel=1e-12)
+        assert env.mission_time() == pytest.approx(clock, rel=1e-12)
+    result = run_episode(EpisodeConfig(objective="mi", budget=6.0))
+    times = study.mission_times(result)
+    assert len(times) == len(result["metrics"]["rmse"]) and times[0] == 0.0 and np.all(np.diff(times) > 0)
 
 
 def test_a_small_study_reports_what_its_files_hold(tmp_path, monkeypatch, capsys):

@@ -132,6 +132,8 @@ def test_same_seed_same_mujoco_results_bit_for_bit(runs):
 def test_mission_time_is_a_whole_number_of_control_periods(runs):
     seconds = runs["de"]["physics"]["simulated_seconds"]
     assert abs(seconds / CONTROL_PERIOD - round(seconds / CONTROL_PERIOD)) < 1e-6
+    times = np.array(runs["de"]["metrics"]["mission_time"])  # the physics' clock at each belief
+    assert times[0] == 0.0 and times[-1] == seconds and np.all(np.diff(times) > 0)
 
 
 # --------------------------------------------------------------------------------------------

@@ -164,6 +164,9 @@ def test_a_world_or_planner_that_breaks_its_contract_is_named_in_one_line():
             run_episode(EpisodeConfig(world="forgetful", budget=4.0))
         with pytest.raises(ConfigError, match=r"planner planless: its factory returned a object without plan"):
             run_episode(EpisodeConfig(planner="planless", budget=4.0))
+        with pytest.raises(ConfigError, match=r"the forgetful world has no team of rovers yet; use --world "
+                                              r"kinematic or mujoco with --rovers 2 or more"):
+            EpisodeConfig(world="forgetful", rovers=2).validate()  # it has no fleet factory
     finally:
         WORLDS._components.pop("forgetful")
         PLANNERS._components.pop("planless")

@@ -18,23 +18,10 @@ import pytest
 
 from evaluation.episode import run_episode
 
-from helpers import todays_config, todays_config_dict, without_timings
+from helpers import recorded_part, todays_config, todays_config_dict, without_timings
 
 REFERENCE = Path(__file__).parent / "data" / "reference"
 FILES = sorted(REFERENCE.glob("*.json"))
-
-
-def recorded_part(data, recorded):
-    """``data`` restricted to the keys (recursively) that ``recorded`` has."""
-    if isinstance(recorded, dict):
-        assert isinstance(data, dict)
-        missing = set(recorded) - set(data)
-        assert not missing, f"keys no longer written: {sorted(missing)}"
-        return {k: recorded_part(data[k], v) for k, v in recorded.items()}
-    if isinstance(recorded, list) and isinstance(data, list):
-        assert len(data) == len(recorded)
-        return [recorded_part(d, r) for d, r in zip(data, recorded)]
-    return data
 
 
 def test_the_reference_files_are_there():
