@@ -36,6 +36,7 @@ horizons: $(STAMP)
 
 fleet: $(STAMP)
 	$(BIN)/rover-ipp fleet --seeds 20 --workers 2 --out results/fleet
+	$(BIN)/rover-ipp fleet --world mujoco --seeds 20 --workers 2 --out results/fleet-mujoco
 
 sensitivity: $(STAMP)
 	$(BIN)/rover-ipp sensitivity --seeds 20 --workers 2 --out results/sensitivity

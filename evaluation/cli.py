@@ -305,7 +305,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     fleet = sub.add_parser("fleet", help="the team study: aEFE with 1, 2 and 4 rovers sharing one belief and budget, "
                            "teammates' fantasies on and off; writes fleet.md")
-    _add_study_arguments(fleet, Path("results/fleet"), "the team's travel budget B, m")
+    _add_study_arguments(fleet, None, "the team's travel budget B, m")
+    fleet.add_argument("--world", default="kinematic", help="the world the missions run in: kinematic or mujoco, or a "
+                       "plug-in's with a fleet (default %(default)s; --out defaults to results/fleet, or "
+                       "results/fleet-WORLD for another world)")
 
     calibrate = sub.add_parser("calibrate", help="measure what a second of planning buys on this machine "
                                "(for --planning-time) and keep it in the rates file")
@@ -422,7 +425,8 @@ def _add_study_arguments(parser, out: Path, budget_help: str) -> None:
     parser.add_argument("--budget", type=float, default=EpisodeConfig().budget, help=f"{budget_help} "
                         "(default %(default)s)")
     parser.add_argument("--workers", type=int, default=2, help="worker processes (default %(default)s)")
-    parser.add_argument("--out", type=_out_dir, default=out, help="output directory (default %(default)s)")
+    parser.add_argument("--out", type=_out_dir, default=out, help="output directory" + (
+        " (default %(default)s)" if out is not None else ""))
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -451,8 +455,13 @@ def _cmd_fleet(args) -> int:
     from .fleet_study import fleet_report, run_study
 
     _check_study_arguments(args)
+    fleets = [w for w in WORLDS.names() if getattr(WORLDS.get(w).factory, "fleet", None)]
+    if args.world not in fleets:
+        raise ConfigError(f"--world: {args.world!r} is not a world with a team of rovers; allowed: {', '.join(fleets)}")
+    if args.out is None:
+        args.out = _out_dir("results/fleet" if args.world == "kinematic" else f"results/fleet-{args.world}")
     try:
-        failed = run_study(args.out, args.seeds, args.workers, args.budget, not args.no_progress)
+        failed = run_study(args.out, args.seeds, args.workers, args.budget, not args.no_progress, world=args.world)
         print(fleet_report(args.out, args.seeds), end="")
     except ValueError as err:  # a folder holding another study's missions
         raise ConfigError(str(err)) from None

@@ -30,20 +30,23 @@ EXPERIMENTS = {"fantasies-on": "fleet", "fantasies-off": "fleet_no_fantasies"}
 TIMES = (120.0, 240.0, 360.0)  # s: the report's columns
 
 
-def mission_configs(mode: str, seeds: int, budget: float = 200.0):
-    return experiment_configs({**read_experiment(EXPERIMENTS[mode]), "seeds": seeds, "budget": budget})
+def mission_configs(mode: str, seeds: int, budget: float = 200.0, world: str = "kinematic"):
+    """The missions of ``mode`` (``fantasies-on`` or ``-off``): the shipped experiment's, with
+    ``seeds`` seeds, a ``budget`` m team budget, in ``world``."""
+    return experiment_configs({**read_experiment(EXPERIMENTS[mode]), "seeds": seeds, "budget": budget,
+                               "worlds": [world]})
 
 
 def run_study(out: Path, seeds: int = 20, workers: int = 2, budget: float = 200.0, show_progress: bool = True,
-              report=print) -> int:
-    """Every mission of the study into ``out`` (resuming); returns the failures."""
+              report=print, world: str = "kinematic") -> int:
+    """Every mission of the study in ``world`` into ``out`` (resuming); returns the failures."""
     from .sweep import run_sweep
 
     failed = 0
     for mode in EXPERIMENTS:
-        refuse_other_settings(mission_configs(mode, seeds, budget), out / mode / "missions", _cell)
+        refuse_other_settings(mission_configs(mode, seeds, budget, world), out / mode / "missions", _cell)
     for mode in EXPERIMENTS:
-        summary = run_sweep(mission_configs(mode, seeds, budget), out / mode / "missions", workers=workers,
+        summary = run_sweep(mission_configs(mode, seeds, budget, world), out / mode / "missions", workers=workers,
                             show_progress=show_progress)
         failed += len(summary.failed)
         report(f"fleet {mode}: {len(summary.ran)} ran, {len(summary.skipped)} already finished, "
@@ -86,12 +89,15 @@ def _groups(out: Path, seeds: int | None) -> dict:
 def fleet_report(out: Path, seeds: int | None = None) -> str:
     """``fleet.md`` (returned) and ``fleet.png`` from a study folder."""
     groups = _groups(out, seeds)
-    lines = ["# Teams of rovers: one belief, one 200 m budget", "",
-             "aEFE, kinematic world, mean ± SEM over seeds; time by the MuJoCo rover's speed model.", "",
+    worlds = sorted({r["config"]["world"] for runs in groups.values() for r in runs})
+    budgets = sorted({r["config"]["budget"] for runs in groups.values() for r in runs})
+    clock = ("time by the MuJoCo rover's speed model" if worlds == ["kinematic"] else "time by the physics")
+    lines = [f"# Teams of rovers: one belief, one {' / '.join(f'{b:g}' for b in budgets)} m budget", "",
+             f"aEFE, {', '.join(worlds)} world, mean ± SEM over seeds; {clock}.", "",
              "| team | runs | RMSE at " + " / ".join(f"{t:.0f}" for t in TIMES) + " s | regret at "
              + " / ".join(f"{t:.0f}" for t in TIMES) + " s | final RMSE | final regret | mission time [s] | "
-             "team distance [m] | readings | waits |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "team distance [m] | readings | waits | contacts |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     grid_t = np.array(TIMES)
     for label, runs in groups.items():
         rmse_t = [mean_sem_cell(*map(float, mean_sem(col))) for col in _on_grid(runs, "rmse", grid_t, "time").T]
@@ -100,11 +106,21 @@ def fleet_report(out: Path, seeds: int | None = None) -> str:
             ([r["metrics"]["rmse"][-1] for r in runs], "{:.3f}"), ([r["metrics"]["simple_regret"][-1] for r in runs], "{:.3f}"),
             ([mission_times(r)[-1] for r in runs], "{:.0f}"), ([r["path_length"] for r in runs], "{:.1f}"),
             ([len(r["samples"]) for r in runs], "{:.0f}"), ([(r.get("team") or {}).get("waits", 0) for r in runs], "{:.1f}"))]
+        cells.append(_contacts_cell(runs))
         lines.append(f"| {label} | {len(runs)} | {' / '.join(rmse_t)} | {' / '.join(regret_t)} | " + " | ".join(cells) + " |")
     text = "\n".join(lines) + "\n"
     write_text_atomic(out / "fleet.md", text)
     _figure(groups, out / "fleet.png")
     return text
+
+
+def _contacts_cell(runs: list[dict]) -> str:
+    """Contacts between rovers over the runs, ``total (in N runs)``; ``-`` where the world has
+    no bodies (the kinematic world) or a lone rover has none to touch."""
+    counts = [(r.get("physics") or {}).get("rover_contacts") for r in runs]
+    if any(c is None for c in counts):
+        return "-"
+    return f"{sum(counts)} (in {sum(c > 0 for c in counts)} runs)"
 
 
 def _figure(groups: dict, path: Path) -> Path:

@@ -44,7 +44,7 @@ def test_a_lone_kinematic_rovers_clock_times_each_step_by_the_speed_model():
 
 def test_a_small_study_reports_what_its_files_hold(tmp_path, monkeypatch, capsys):
     real = study.mission_configs
-    monkeypatch.setattr(study, "mission_configs", lambda mode, seeds, budget=200.0: real(mode, seeds, 6.0))
+    monkeypatch.setattr(study, "mission_configs", lambda mode, seeds, budget=200.0, world="kinematic": real(mode, seeds, 6.0, world))
     assert study.run_study(tmp_path / "fleet", seeds=2, workers=2, show_progress=False, report=lambda line: None) == 0
     text = study.fleet_report(tmp_path / "fleet")
     runs = [json.loads(p.read_text()) for p in (tmp_path / "fleet" / "fantasies-off" / "missions").glob("*4rovers*.json")]
@@ -61,7 +61,34 @@ def test_a_small_study_reports_what_its_files_hold(tmp_path, monkeypatch, capsys
     (tmp_path / "fleet" / "fantasies-off" / "missions" / "aefe_other.json").write_text(json.dumps(other))
     with pytest.raises(ValueError, match="mixes runs of 4 / off made with other settings"):
         study.fleet_report(tmp_path / "fleet")
-    monkeypatch.setattr(study, "mission_configs", lambda mode, seeds, budget=200.0: [
-        dataclasses.replace(c, max_segment_length=4.0) for c in real(mode, seeds, 6.0)])
+    monkeypatch.setattr(study, "mission_configs", lambda mode, seeds, budget=200.0, world="kinematic": [
+        dataclasses.replace(c, max_segment_length=4.0) for c in real(mode, seeds, 6.0, world)])
     with pytest.raises(ValueError, match="made with other settings; move it away or use another --out"):
         study.run_study(tmp_path / "fleet", seeds=2, workers=1, show_progress=False, report=lambda line: None)
+
+
+@pytest.mark.slow
+def test_the_study_in_mujoco_reports_the_physics_clock_and_the_contacts(tmp_path, capsys):
+    from evaluation.cli import main
+
+    assert main(["fleet", "--world", "mujoco", "--seeds", "1", "--budget", "4", "--no-progress",
+                 "--out", str(tmp_path / "fm")]) == 0
+    text = (tmp_path / "fm" / "fleet.md").read_text()
+    assert "aEFE, mujoco world" in text and "time by the physics" in text
+    rows = {line.split(" |")[0]: line for line in text.splitlines() if line.startswith("| K = ")}
+    assert rows["| K = 1"].endswith("| - |")  # a lone rover touches no one
+    runs = [json.loads(p.read_text()) for p in (tmp_path / "fm").glob("*/missions/*.json")]
+    assert len(runs) == 5 and {r["config"]["world"] for r in runs} == {"mujoco"}
+    for r in runs:
+        assert study.mission_times(r)[-1] == r["physics"]["simulated_seconds"]
+    teams = [r for r in runs if r.get("team") and r["config"]["rovers"] == 4 and r["config"]["team_fantasies"] == "on"]
+    assert rows["| K = 4"].endswith(f"| {teams[0]['physics']['rover_contacts']} (in "
+                                    f"{int(teams[0]['physics']['rover_contacts'] > 0)} runs) |")
+
+
+def test_the_study_refuses_a_world_without_a_team_in_one_line(capsys):
+    from evaluation.cli import main
+
+    assert main(["fleet", "--world", "nowhere", "--seeds", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "rover-ipp: error: --world: 'nowhere' is not a world with a team of rovers; allowed: kinematic, mujoco"
