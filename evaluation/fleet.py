@@ -192,7 +192,8 @@ class FleetEpisode:
             status=status, path_length=team_distance, samples=belief.samples, metrics=recorder.history,
             executed_path=executed, plans=steps, plan_times_s=[p["plan"].time_s for p in plans if "step" in p],
             final_gp=belief.summary(),
-            physics=physics, video=next((o.record() for o in observers if isinstance(o, VideoRecorder)), None), wall_time_s=time.perf_counter() - t_start, team=team)
+            physics=physics, video=next((o.record() for o in observers if isinstance(o, VideoRecorder)), None),
+            wall_time_s=time.perf_counter() - t_start, team=team)
 
 
 def _clear_alone(scorer: TrajectoryScorer, plan) -> bool:

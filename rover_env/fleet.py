@@ -26,7 +26,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from .kinematic import BRAKE, SENSOR_NOISE_STD, STRAIGHT_SPEED, TURN_RATE, drive_time, sobol_points, walk_polyline  # noqa: F401
+from .kinematic import SENSOR_NOISE_STD, drive_time, sobol_points, walk_polyline
 
 MAX_ROVERS = 8
 # Each rover's colour in the scene, the videos and the figures: matplotlib's tab10, RGB in [0, 1].

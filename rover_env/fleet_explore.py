@@ -3,8 +3,8 @@ the hidden field, the sensor model and the travel budget, each driven by its own
 heading-and-speed controller (:mod:`rover_env.controller`).
 
 The scene is composed with PyMJCF from the lone rover's two files: ``mars_world.xml`` without
-its ``husky.xml`` include, and ``K`` copies of ``husky.xml`` attached at the starts, each on
-its own free joint. Rover ``k``'s names carry the prefix ``rover{k}/`` (``rover0/chassis``,
+its ``husky.xml`` include, and ``K`` copies of ``husky.xml`` attached, each on its own free
+joint (the task places them at their starts). Rover ``k``'s names carry the prefix ``rover{k}/`` (``rover0/chassis``,
 ``rover0/left``, ``rover0/chase``); ``userdata[3k]`` and ``userdata[3k + 1]`` hold its chassis
 distance and its rims' distance while it drives (from a commit until it stops), integrated as
 the lone rover's are, and ``userdata[3k + 2]`` how far it moved while parked (creeping on a
@@ -17,8 +17,8 @@ in its rows and runs the world until at least one rover has stopped again; the r
 driving ignore their rows, and a ready rover whose waypoints all lie within the controller's
 goal tolerance of where it is (clipped to the domain) holds (waits) until a later step, as
 does one with less than ``min_step_length`` of budget to commit (until a teammate's claim
-falls, or it retires). A rover that stops takes one
-reading at its stopped pose, unless it flipped. Observations, all float64, one row a rover:
+falls, or it retires). A rover that stops takes one reading at its stopped pose, unless it
+flipped. Observations, all float64, one row a rover:
 
 * ``position (K, 2)`` m, ``heading (K,)`` rad, ``traveled_distance (K,)`` m,
   ``remaining_budget (K,)`` m (what a ready rover may commit; for a driving one, what is left
@@ -40,7 +40,8 @@ commits a segment of length ``L`` is allotted ``min(1.1 L + 0.3 m, what it may c
 team's budget less every teammate's claim (``team``), or its own share ``B / K`` less its
 distance (``per-rover``). A driving rover's claim is where its allotment ends; its controller
 brakes so it never travels past it, and once it stops, its claim falls to the distance it
-really drove. So the team's distance never exceeds ``B``.
+really drove. So the team's distance never exceeds ``B`` (unless a collision carries a rover
+past its claim: the planners' separation keeps the rovers apart).
 
 :class:`MujocoFleet` is this task as a :class:`rover_env.fleet.FleetWorld`, for the team's loop.
 """

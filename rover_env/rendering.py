@@ -149,7 +149,7 @@ def render_frame(physics, camera: str = "top_down", width: int = 640, height: in
     """``(height, width, 3)`` uint8 RGB from ``camera`` (``chase``: the physics' chase camera,
     a team's first rover's); RenderError when GL cannot start."""
     if camera == "chase":
-        camera = physics.CHASE_CAMERA
+        camera = getattr(physics, "CHASE_CAMERA", "chase")
     elif camera not in CAMERAS:
         raise ValueError(f"camera must be one of {', '.join(CAMERAS)}, got {camera!r}")
     ensure_gl_context(physics)
@@ -208,9 +208,9 @@ class ExploreVideo:
     the rover drives and brakes, and after each reading (:meth:`add_sample`). At
     :data:`VIDEO_FPS` = 25 frames/s the clip runs about ``every`` times faster than the
     mission. Frames come from ``camera`` (``top_down``, ``chase`` or ``both`` side by side),
-    with every rover's trail, its plan (:meth:`set_plan`) and the readings drawn in; ``side_panel``, if
-    given, is a callable ``side_panel(physics) -> (height, W, 3) uint8`` image placed to the
-    right of every frame. Call :meth:`close` at the end.
+    with every rover's trail, its plan (:meth:`set_plan`) and the readings drawn in;
+    ``side_panel``, if given, is a callable ``side_panel(physics) -> (height, W, 3) uint8``
+    image placed to the right of every frame. Call :meth:`close` at the end.
     """
 
     def __init__(self, env, path: Path, camera: str = "chase", width: int = 640, height: int = 480,

@@ -15,7 +15,8 @@ from evaluation.episode import run_episode
 from planners import SplineBasis
 from planners.paths import distance_to_polyline
 from rover_env import default_field
-from rover_env.fleet import BRAKE, SEPARATION, STRAIGHT_SPEED, TURN_RATE, KinematicFleet, default_starts, drive_time
+from rover_env.fleet import SEPARATION, KinematicFleet, default_starts
+from rover_env.kinematic import BRAKE, STRAIGHT_SPEED, TURN_RATE, drive_time
 
 from helpers import without_timings
 

@@ -103,17 +103,19 @@ def finished_files(out):
 
 
 def mixed_configs():
-    """Kinematic and MuJoCo runs, long enough that a kill lands mid-run, and a team's mission."""
+    """Kinematic and MuJoCo runs, long enough that a kill lands mid-run, and a team's mission in
+    each world."""
     return ([EpisodeConfig(objective=o, seed=s, budget=60.0) for o in ("aefe", "ei") for s in (0, 1)]
             + [EpisodeConfig(objective="aefe", world="mujoco", seed=s, budget=10.0) for s in (0, 1)]
-            + [EpisodeConfig(objective="mi", rovers=3, seed=0, budget=20.0)])
+            + [EpisodeConfig(objective="mi", rovers=3, seed=0, budget=20.0),
+               EpisodeConfig(objective="mi", world="mujoco", rovers=2, seed=0, budget=6.0)])
 
 
 @pytest.fixture(scope="module")
 def local_sweep(tmp_path_factory):
     out = tmp_path_factory.mktemp("local")
     summary = run_sweep(mixed_configs(), out, workers=2, show_progress=False)
-    assert not summary.failed and len(summary.ran) == 7
+    assert not summary.failed and len(summary.ran) == 8
     return {p.name: without_timings(json.loads(p.read_text())) for p in finished_files(out)}
 
 
@@ -171,11 +173,11 @@ def test_a_sweep_refuses_the_same_run_twice(tmp_path):
 @pytest.mark.slow
 def test_dask_local_cluster_gives_the_local_executors_results(tmp_path, local_sweep):
     summary = run_sweep(mixed_configs(), tmp_path, workers=2, show_progress=False, executor="dask")
-    assert not summary.failed and len(summary.ran) == 7
+    assert not summary.failed and len(summary.ran) == 8
     dask_results = {p.name: without_timings(json.loads(p.read_text())) for p in finished_files(tmp_path)}
     assert dask_results == local_sweep
     again = run_sweep(mixed_configs(), tmp_path, workers=2, show_progress=False, executor="dask")
-    assert again.ran == [] and len(again.skipped) == 7  # resumes: nothing to do
+    assert again.ran == [] and len(again.skipped) == 8  # resumes: nothing to do
 
 
 @pytest.mark.slow
@@ -205,7 +207,7 @@ def test_an_existing_dask_cluster_reruns_the_runs_of_a_killed_worker(tmp_path, l
         killer.join()
         assert killed, "a worker should have been busy when the first result arrived"
         assert set(client.run(os.getpid).values()) != set(before.values())  # one was restarted
-    assert not summary.failed and len(summary.ran) == 7
+    assert not summary.failed and len(summary.ran) == 8
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(local_sweep)  # exactly once each
     assert {p.name: without_timings(json.loads(p.read_text())) for p in finished_files(tmp_path)} == local_sweep
 
