@@ -6,9 +6,9 @@
   :class:`rover_env.World`. Optional attributes: ``has_terrain`` (it takes ``--terrain``),
   ``filmable`` (it has an ``environment`` to film), ``domain_problem(domain) -> str | None``
   (why it cannot hold a field's domain) and ``fleet(field, seed, starts=..., budget=...,
-  sharing=..., num_initial=..., sensor_noise_std=..., min_step_length=...)`` (and ``terrain=...``
-  for a world with terrain), a factory of its :class:`rover_env.fleet.FleetWorld` for teams of
-  rovers.
+  sharing=..., num_initial=..., sensor_noise_std=..., min_step_length=..., **params)`` (and
+  ``terrain=...`` for a world with terrain; ``params`` the world's own, as its factory takes
+  them), a factory of its :class:`rover_env.fleet.FleetWorld` for teams of rovers.
 * A **field** factory is called ``factory(**params)`` and returns a :class:`rover_env.Field`
   (standardised here as the built-in fields are).
 * A **method** is what a figure's row is: the objective's name, or, for a planner that scores

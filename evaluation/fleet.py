@@ -57,12 +57,12 @@ class FleetEpisode:
         field = build_field(config.field, config.field_params)
         world_seed, planner_rng = episode_seeds(config.seed)
         starts = config.team_starts(field.domain)
-        factory = WORLDS.get(config.world).factory
-        terrain = {"terrain": config.terrain} if getattr(factory, "has_terrain", False) else {}
-        world = factory.fleet(
+        component = WORLDS.get(config.world)
+        terrain = {"terrain": config.terrain} if getattr(component.factory, "has_terrain", False) else {}
+        world = component.factory.fleet(
             field, world_seed, starts=starts, budget=config.budget, sharing=config.budget_sharing,
             num_initial=config.num_initial, sensor_noise_std=config.sensor_noise_std,
-            min_step_length=config.min_segment_length, **terrain)
+            min_step_length=config.min_segment_length, **terrain, **component.resolve(config.world_params))
         try:
             return self._run(world, field, starts, planner_rng, identity, t_start)
         finally:

@@ -65,6 +65,24 @@ def test_run_takes_a_plugin_objective_planner_world_and_field_with_parameters(tm
     assert result["path_length"] <= 15.0
 
 
+def test_a_plugin_worlds_fleet_takes_a_team_and_the_worlds_parameters(tmp_path):
+    """``--world windy --rovers 2`` runs the plug-in's fleet with its parameter: the same seed's
+    seed readings stray from the field three times as far as the kinematic fleet's."""
+    from rover_env.fields import default_field
+
+    residuals = {}
+    for world, params in (("windy", ["--world-param", "noise_scale=3"]), ("kinematic", [])):
+        done = rover_ipp("run", "--objective", "mi", "--world", world, *params, "--rovers", "2", "--budget", "6",
+                         "--no-progress", "--out", tmp_path / world)
+        assert done.returncode == 0, done.stderr
+        result = the_result(tmp_path / world)
+        assert result["team"]["rovers"] == 2 and result["path_length"] <= 6.0
+        seeds = [s for s in result["samples"] if s["initial"]]
+        points = np.array([[s["x"], s["y"]] for s in seeds])
+        residuals[world] = np.array([s["value"] for s in seeds]) - default_field()(points)
+    np.testing.assert_allclose(residuals["windy"], 3.0 * residuals["kinematic"], rtol=1e-9, atol=1e-12)
+
+
 def test_sweep_plot_and_compare_planners_take_a_plugin_method_and_plot_labels_it(tmp_path):
     sweep = rover_ipp("sweep", "--objectives", "greedy,mi", "--seeds", "2", "--budget", "8", "--workers", "2",
                       "--no-progress", "--out", tmp_path / "sweep")

@@ -1,5 +1,5 @@
 """A third-party plug-in for rover-ipp, as a user would write one: an objective, a planner, a
-world and a field, found by rover-ipp through entry points (``entry_points.txt`` beside this
+world (with a fleet, for teams) and a field, found by rover-ipp through entry points (``entry_points.txt`` beside this
 package). Nothing here is imported by rover-ipp itself."""
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ import numpy as np
 
 from planners import Param, PlanResult
 from rover_env import KinematicExploreEnv
+from rover_env.fleet import KinematicFleet
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,16 @@ def windy_world(field, seed, *, budget, start, num_initial, sensor_noise_std, mi
     return KinematicExploreEnv(field, budget=budget, start=start, num_initial=num_initial,
                                sensor_noise_std=sensor_noise_std * noise_scale,
                                min_step_length=min_step_length, seed=seed)
+
+
+def windy_fleet(field, seed, *, starts, budget, sharing, num_initial, sensor_noise_std, min_step_length,
+                noise_scale: float = 2.0):
+    """A team in the windy world: the kinematic fleet with ``noise_scale`` times the sensor noise."""
+    return KinematicFleet(field, starts, budget=budget, sharing=sharing, num_initial=num_initial,
+                          sensor_noise_std=sensor_noise_std * noise_scale, min_step_length=min_step_length, seed=seed)
+
+
+windy_world.fleet = windy_fleet
 
 
 class Ridge:
