@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from evaluation.cli import main
-from evaluation.config import ConfigError, EpisodeConfig
+from evaluation.config import EpisodeConfig
 from evaluation.episode import run_episode
 from planners import SplineBasis
 from planners.paths import distance_to_polyline

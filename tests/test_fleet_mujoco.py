@@ -8,7 +8,6 @@ import json
 import math
 import unittest
 
-import dm_env
 import imageio_ffmpeg
 import numpy as np
 import pytest
