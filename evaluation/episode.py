@@ -351,11 +351,14 @@ class Episode:
         identity = config.identity()
         field = build_field(config.field, config.field_params)
         world_seed, planner_rng = episode_seeds(config.seed)
-        world = make_world(config, field, world_seed)
+        world = self._make_world(field, world_seed)
         try:
             return self._run(world, field, planner_rng, identity, t_start)
         finally:
             world.close()
+
+    def _make_world(self, field, seed: int):
+        return make_world(self.config, field, seed)
 
     def _run(self, world, field, planner_rng, identity, t_start) -> EpisodeResult:
         config = self.config

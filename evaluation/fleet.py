@@ -33,43 +33,36 @@ from planners import ObjectiveState, PlanningProblem, SplineBasis, TrajectorySco
 from rover_env.explore_interface import SEGMENT_SAMPLES, STEP_STATUS
 from rover_env.fleet import SEPARATION
 
-from .components import WORLDS, build_field
+from .components import WORLDS
 from .config import EpisodeConfig
-from .episode import (IDLE_FRACTION, MAX_HELD_STEPS, MAX_IDLE_STEPS, MAX_STEPS, Belief, EpisodeResult, MetricsRecorder,
-                      VideoRecorder, episode_seeds, filming, plan_record)
+from .episode import (IDLE_FRACTION, MAX_HELD_STEPS, MAX_IDLE_STEPS, MAX_STEPS, Belief, Episode, EpisodeResult,
+                      MetricsRecorder, VideoRecorder, plan_record)
 from .metrics import MapMetrics
 
 
-class FleetEpisode:
-    """One team mission of ``config`` (``rovers >= 2``); :meth:`run` returns its
+class FleetEpisode(Episode):
+    """One team mission of ``config`` (``rovers >= 2``): :class:`~evaluation.episode.Episode`
+    with the team's world and loop; :meth:`run` returns its
     :class:`~evaluation.episode.EpisodeResult`, with ``team`` filled in."""
 
     def __init__(self, config: EpisodeConfig, video=None, observers=()):
-        self.config = config.validate()
+        super().__init__(config, video, observers)
         if self.config.rovers < 2:
             raise ValueError("a fleet episode needs rovers >= 2; one rover runs evaluation.episode.Episode")
-        filming(self.config, video)
-        self.video, self.extra_observers = video, list(observers)
 
-    def run(self) -> EpisodeResult:
-        config, t_start = self.config, time.perf_counter()
-        identity = config.identity()
-        field = build_field(config.field, config.field_params)
-        world_seed, planner_rng = episode_seeds(config.seed)
-        starts = config.team_starts(field.domain)
+    def _make_world(self, field, seed: int):
+        """The config's :class:`rover_env.fleet.FleetWorld`: its world's ``fleet`` factory."""
+        config = self.config
         component = WORLDS.get(config.world)
         terrain = {"terrain": config.terrain} if getattr(component.factory, "has_terrain", False) else {}
-        world = component.factory.fleet(
-            field, world_seed, starts=starts, budget=config.budget, sharing=config.budget_sharing,
-            num_initial=config.num_initial, sensor_noise_std=config.sensor_noise_std,
+        return component.factory.fleet(
+            field, seed, starts=config.team_starts(field.domain), budget=config.budget,
+            sharing=config.budget_sharing, num_initial=config.num_initial, sensor_noise_std=config.sensor_noise_std,
             min_step_length=config.min_segment_length, **terrain, **component.resolve(config.world_params))
-        try:
-            return self._run(world, field, starts, planner_rng, identity, t_start)
-        finally:
-            world.close()
 
-    def _run(self, world, field, starts, planner_rng, identity, t_start) -> EpisodeResult:
+    def _run(self, world, field, planner_rng, identity, t_start) -> EpisodeResult:
         config, rovers = self.config, self.config.rovers
+        starts = config.team_starts(field.domain)
         domain = np.asarray(field.domain, dtype=float)
         objective = make_objective(config.objective, config.objective_params)
         planner = make_planner(config.planner, config.planner_params)

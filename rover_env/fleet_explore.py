@@ -74,7 +74,6 @@ ALLOTMENT_FACTOR, ALLOTMENT_RESERVE = 1.1, 0.3  # a committed segment's allotmen
 CONTACT_RANGE = 1.4  # m: chassis centres farther apart than this cannot touch (a Husky spans 1.14 m)
 CONTACT_GAP = 0.5  # s: touches of two rovers closer in time than this are one contact
 BRAKE_LIMIT = 5.0  # s a rover brakes at most before it counts as stopped
-STATUS_NAMES = {code: name for name, code in STEP_STATUS.items()}
 
 
 
@@ -232,13 +231,13 @@ class FleetPhysics(TerrainPhysics):
             super().step()
             moved = qpos[index.xy]
             step = np.hypot(moved[:, 0] - xy[:, 0], moved[:, 1] - xy[:, 1])
-            distance[driving] += step[driving]
-            parked[~driving] += step[~driving]
+            distance += step * driving  # adding 0.0 leaves a value as it was, bit for bit
+            parked += step * ~driving
             xy = moved
             if watch:
                 self._log_contacts()
         rolled = WHEEL_RADIUS * np.abs(qpos[index.wheels] - wheels).sum(axis=1) / 4.0
-        userdata[1::3][driving] += rolled[driving]
+        userdata[1::3] += rolled * driving
 
     @staticmethod
     def _rovers_within(reach: float, xy: np.ndarray) -> bool:
