@@ -6,8 +6,9 @@ non-default settings.
 What moved is the config's layout, not the runs: DE's ``de_maxiter`` / ``de_popsize`` are now
 the planner's parameters (``planner_params``), every component's parameters are recorded in
 full, and Coverage is the ``coverage`` planner (``objective`` null) rather than an objective.
-So ``config``, ``identity`` and ``run_hash`` are compared through that mapping; every value the
-other keys recorded must be equal (results now hold more: the mission clock in ``metrics``).
+So ``config``, ``identity`` and ``run_hash`` are compared through that mapping; every other key
+must be equal, once the one key results gained since is taken out (the mission clock in
+``metrics``).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import pytest
 
 from evaluation.episode import run_episode
 
-from helpers import MOVED_TO_PLANNER_PARAMS as MOVED, recorded_part, todays_config, todays_config_dict, without_timings
+from helpers import MOVED_TO_PLANNER_PARAMS as MOVED, todays_config, todays_config_dict, without_timings
 
 RECORDED = Path(__file__).parent / "data" / "before_plugins"
 FILES = sorted(RECORDED.glob("*.json"))
@@ -42,6 +43,7 @@ def test_todays_code_reproduces_the_results_recorded_before_the_plugin_api(path)
     assert {k: result["config"][k] for k in old_config} == old_config
     if config.planner == "de":
         assert result["config"]["planner_params"] == {MOVED[k]: recorded["config"][k] for k in MOVED}
-    for key in recorded:  # every value recorded then (today's results hold more: the mission clock)
+    assert result["metrics"].pop("mission_time")  # the one key results gained since (0.3.0's clock)
+    for key in recorded:
         if key not in ("config", "identity", "run_hash"):
-            assert recorded_part(result[key], recorded[key]) == recorded[key], f"{key} differs"
+            assert result[key] == recorded[key], f"{key} differs"

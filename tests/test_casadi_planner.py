@@ -211,7 +211,7 @@ def test_the_symbolic_objective_equals_the_numpy_score_at_every_horizon(planner,
 def test_every_planner_plans_feasibly_at_every_horizon(horizon):
     scorer = scorer_for("aefe", horizon=horizon)
     for planner in (DEPlanner(), CasadiPlanner(starts=2), CasadiPlanner(starts=2, seed_with_de=True),
-                    CasadiPlanner(starts=2, seed_with_de=True, solver="ipopt")):
+                    CasadiPlanner(starts=2, solver="ipopt"), CasadiPlanner(starts=2, seed_with_de=True, solver="ipopt")):
         result = planner.plan(scorer, np.random.default_rng(0))
         assert result.via_points.shape == (horizon, 2)
         control = scorer.basis.control_points(scorer.problem.start, result.via_points)

@@ -60,7 +60,7 @@ def test_each_reading_is_where_the_rover_that_took_it_stopped(missions):
             assert rover["executed_path"][1:] == stops and rover["samples"] == len(stops)
 
 
-def test_the_clock_runs_forward_and_every_step_takes_the_speed_models_time(missions):
+def test_the_clock_runs_forward_and_no_step_is_faster_than_the_speed_model(missions):
     for config, result in missions:
         times = result["metrics"]["mission_time"]
         assert times[0] == 0.0 and np.all(np.diff(times) >= 0) and times[-1] == result["team"]["mission_time"]
@@ -70,6 +70,24 @@ def test_the_clock_runs_forward_and_every_step_takes_the_speed_models_time(missi
                 assert after["time"] >= before["arrival"] - 1e-12  # a rover drives one segment at a time
             for step in steps:
                 assert step["arrival"] - step["time"] >= step["step_distance"] / STRAIGHT_SPEED - 1e-9
+
+
+def test_each_drive_takes_the_speed_models_time_from_the_heading_it_left_with():
+    """Two rovers' drives of known shape: each arrives at its commit time plus the closed form
+    (turn, then a trapezoid), the second drive of rover 0 turning from its first's last edge."""
+    fleet = KinematicFleet(default_field(), np.array([[5.0, 5.0], [15.0, 15.0]]), budget=50.0)
+    fleet.reset()
+    fleet.commit(0, np.array([[5.0, 8.0], [9.0, 8.0]]))  # up 3 m (a quarter turn), then 4 m east
+    fleet.commit(1, np.array([[14.9, 15.0]]))  # 0.1 m west: a half turn, a triangle
+    ramps = STRAIGHT_SPEED / BRAKE  # s: speeding up and braking cost this much beyond the cruise
+    first, second = fleet.advance(), fleet.advance()
+    assert (first.rover, second.rover) == (1, 0)
+    assert first.time == pytest.approx(math.pi / TURN_RATE + 2 * math.sqrt(0.1 / BRAKE), rel=1e-12)
+    assert second.time == pytest.approx(math.pi / 2 / TURN_RATE + 7.0 / STRAIGHT_SPEED + ramps, rel=1e-12)
+    fleet.commit(0, np.array([[9.0, 4.0]]))  # from facing east, a quarter turn south, 4 m
+    third = fleet.advance()
+    assert third.time == pytest.approx(second.time + math.pi / 2 / TURN_RATE + 4.0 / STRAIGHT_SPEED + ramps,
+                                       rel=1e-12)
 
 
 def test_a_committed_segment_keeps_clear_of_every_teammate_driving_or_stopped(missions):
@@ -106,17 +124,19 @@ def test_teammates_readings_to_come_are_mean_valued_fantasies_in_the_planning_be
     """With fantasies on, a rover's planning belief holds, after the real readings, one point
     at the end of each teammate's committed segment, valued at the belief's own mean there:
     conditioning on its mean leaves the mean there unchanged. Off: the real readings only."""
-    seen = {"on": [], "off": []}
+    seen, samples = {"on": [], "off": []}, {}
     for fantasies in seen:
         config = EpisodeConfig(objective="mi", rovers=3, budget=10.0, team_fantasies=fantasies, seed=3)
-        run_episode(config, on_cycle=lambda scorer, plan, f=fantasies: seen[f].append(
-            (scorer.posterior, np.array([s[-1] for s in scorer.problem.teammate_segments if len(s) > 1]))))
+        samples[fantasies] = run_episode(config, on_cycle=lambda scorer, plan, f=fantasies: seen[f].append(
+            (scorer.posterior, np.array([s[-1] for s in scorer.problem.teammate_segments if len(s) > 1]))))["samples"]
     for mode, cycles in seen.items():
-        real = 3  # the seed readings, then one a finished step
+        readings = np.array([[s["x"], s["y"]] for s in samples[mode]])  # in the order they arrived
         assert any(len(ends) for _, ends in cycles)
         for posterior, ends in cycles:
             m = len(ends) if mode == "on" else 0
-            assert posterior.num_observations - m >= real
+            real = posterior.num_observations - m
+            # the real readings so far, in order, and then (on) the fantasies, nothing else
+            np.testing.assert_allclose(posterior.train_points[:real], readings[:real], rtol=0, atol=1e-12)
             if m:
                 np.testing.assert_allclose(posterior.train_points[-m:], ends, rtol=0, atol=1e-12)
                 mean, _ = posterior.predict(ends)

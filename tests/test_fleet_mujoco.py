@@ -8,7 +8,6 @@ import json
 import math
 import unittest
 
-import imageio_ffmpeg
 import numpy as np
 import pytest
 from dm_env import test_utils
@@ -26,6 +25,7 @@ from rover_env.fields import default_field
 from tests.helpers import ReachesEndOfEpisode
 from tests.test_mujoco_world import HUSKY_MASS, segment
 from tests.test_rendering import CHASSIS_TOP, top_down_pixel
+from tests.test_video import decode
 
 STARTS = np.array([[7.0, 10.0], [10.0, 10.0], [13.0, 13.0]])
 CHASSIS_HALF_LENGTH = 0.4937  # m (husky.xml): the box is the rover's outermost part along x
@@ -257,13 +257,6 @@ def test_a_rover_driven_into_a_teammate_touches_it_at_two_half_lengths_and_it_is
 
 # ------------------------------------------------------------------------------------------
 # 5. a filmed team mission, as the README runs it
-def decode(path):
-    reader = imageio_ffmpeg.read_frames(str(path))
-    meta = next(reader)
-    width, height = meta["size"]
-    return (width, height), [np.frombuffer(f, dtype=np.uint8).reshape(height, width, 3) for f in reader]
-
-
 @pytest.mark.slow
 def test_a_filmed_team_mission_from_the_command_line(tmp_path, monkeypatch, capsys):
     from evaluation.cli import main
