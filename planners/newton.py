@@ -13,7 +13,7 @@ Each iteration, per start:
   step along its negative curvature (the "saddle-free" Newton step);
 * variables at a bound of the box whose gradient pushes outward are held there;
 * the step minimises the model within a ball of the trust radius (the Levenberg shift found by
-  bisection on the secular equation in the eigenbasis);
+  Newton's method on the secular equation in the eigenbasis);
 * the trial point is accepted only if ``merit`` calls it feasible and it lowers ``merit`` by
   at least ``ACCEPT`` of the predicted decrease; otherwise the radius shrinks and the start
   tries again, up to ``trials`` times, with the same model. Accepted steps that reach the
@@ -36,6 +36,7 @@ ACCEPT = 0.05  # the least actual / predicted decrease that accepts a step
 GROW = 0.75  # a step at the radius with at least this ratio doubles the radius
 SHRINK = 0.25  # a rejected step's radius, as a fraction of its length
 EIGENVALUE_FLOOR = 1e-8  # relative to each model's largest |eigenvalue|
+ABSOLUTE_FLOOR = 1e-12  # and at least this: a flat model (a linear objective) steps to its radius
 SHIFT_ITERATIONS = 12  # Newton steps on the secular equation
 
 
@@ -64,8 +65,8 @@ class ConvexModel:
         h = h + np.where(free, 0.0, 1.0)[:, :, None] * np.eye(h.shape[-1])  # a unit, unused row
         eigenvalues, self.vectors = np.linalg.eigh(h)
         magnitude = np.abs(eigenvalues)
-        self.magnitude = np.maximum(magnitude, EIGENVALUE_FLOOR * np.maximum(
-            magnitude.max(axis=1, keepdims=True), 1e-300))
+        self.magnitude = np.maximum(magnitude, np.maximum(
+            EIGENVALUE_FLOOR * magnitude.max(axis=1, keepdims=True), ABSOLUTE_FLOOR))
         self.g_eigen = np.einsum("kji,kj->ki", self.vectors, g)
         self.free = free
 
@@ -129,7 +130,8 @@ def minimise(model: Callable, merit: Callable, x0: np.ndarray, lower: np.ndarray
             if not pending.any():
                 break
             step, predicted = quadratic.step(radii)
-            trial = np.clip(x + np.where(pending[:, None], step, 0.0), lower, upper)
+            usable = pending & np.isfinite(step).all(axis=1)  # a degenerate model's step is rejected
+            trial = np.clip(x + np.where(usable[:, None], step, 0.0), lower, upper)
             step = trial - x
             trial_value, trial_feasible = merit(trial)
             gain = value - trial_value

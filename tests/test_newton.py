@@ -109,3 +109,20 @@ def test_each_start_takes_the_same_steps_alone_as_in_a_batch():
         alone = minimise(rosenbrock, always_feasible, x0[k:k + 1], lower, upper, max_iter=6)
         np.testing.assert_allclose(alone.x[0], together.x[k], rtol=1e-13, atol=1e-15)
         assert alone.accepted[0] == together.accepted[k]
+
+
+def test_a_flat_model_steps_down_the_gradient_to_its_radius_and_reaches_the_box():
+    """A linear objective has a zero Hessian: each step goes 2 m (the first radius) straight
+    down the gradient, then the radius doubles, until the box holds the start at its corner."""
+    slope = np.array([3.0, 4.0])  # |slope| = 5: a 2 m step is -(1.2, 1.6)
+
+    def linear(x):
+        return x @ slope, np.tile(slope, (len(x), 1)), np.zeros((len(x), 2, 2))
+
+    lower, upper = np.zeros(2), np.full(2, 10.0)
+    one = minimise(linear, lambda x: (x @ slope, np.ones(len(x), dtype=bool)), np.array([[6.0, 8.0]]), lower,
+                   upper, max_iter=1, trials=1)
+    np.testing.assert_allclose(one.x, [[6.0 - 1.2, 8.0 - 1.6]], rtol=0, atol=1e-9)
+    done = minimise(linear, lambda x: (x @ slope, np.ones(len(x), dtype=bool)), np.array([[6.0, 8.0]]), lower,
+                    upper, max_iter=12)
+    np.testing.assert_allclose(done.x, [[0.0, 0.0]], rtol=0, atol=1e-9)
