@@ -127,13 +127,10 @@ class CasadiTrajectory:
         var_f = var * y_std**2
         scores = objective.symbolic_score(mean_f, var_f, [obj[i] for i in range(k)])
 
-        remaining, l_max, delta = limits[0], limits[1], limits[2]
+        delta = limits[2]  # limits: B - l, L_max, delta
         exact = ca.sum1(scores / ca.fmax(lengths, delta))
         smooth_floor = 0.5 * (lengths + delta + ca.sqrt((lengths - delta) ** 2 + SMOOTH_FLOOR_EPS**2))
         smooth = ca.sum1(scores / smooth_floor)
-        # g: dl_1 - L_max <= 0, sum dl - (B - l) <= 0, and the domain-check points' x then y
-        # coordinates between the domain's bounds (two-sided rows, bounds set per cycle).
-        g = ca.vertcat(lengths[0] - l_max, ca.sum1(lengths) - remaining, ca.vec(checks))
         self.num_checks = checks.shape[0]
         self.objective_function = ca.Function("J", [x, p], [exact, smooth])
         self.gradient_function = ca.Function("dJ", [x, p], [ca.gradient(exact, x)])
@@ -152,6 +149,8 @@ class CasadiTrajectory:
         floor = 0.5 * (fixed_lengths + delta_nlp + ca.sqrt((fixed_lengths - delta_nlp) ** 2 + SMOOTH_FLOOR_EPS**2))
         rest = ca.Function("rest", [x, p], [checks, limits])(x, p_nlp[:self.num_params])
         checks_nlp, limits_nlp = rest[0], rest[1]
+        # g: dl_1 - L_max <= 0, sum dl - (B - l) <= 0, and the domain-check points' x then y
+        # coordinates between the domain's bounds (two-sided rows, bounds set per cycle).
         g_nlp = ca.vertcat(fixed_lengths[0] - limits_nlp[1], ca.sum1(fixed_lengths) - limits_nlp[0], ca.vec(checks_nlp))
         self._nlp = {"x": x, "p": p_nlp, "f": -ca.sum1(nlp_scores / floor), "g": g_nlp}
         self._max_iter = max_iter
@@ -419,7 +418,7 @@ class CasadiPlanner:
         for start in starts:
             try:
                 control = basis.control_points(problem.start, start)
-                splits = basis.slowest_points(basis.speed_polynomials(basis.velocity_coefficients(control)))
+                splits = basis.split_points(control)
                 sol = model.solver(x0=start.reshape(-1), p=np.concatenate([params, splits.reshape(-1)]),
                                    lbx=lo, ubx=hi, lbg=glo, ubg=ghi)
                 status = model.solver.stats()["return_status"]
@@ -444,7 +443,7 @@ class CasadiPlanner:
 
         def derivatives(x):
             control = basis.control_points(problem.start, x.reshape(count, n, 2))
-            splits = basis.slowest_points(basis.speed_polynomials(basis.velocity_coefficients(control)))
+            splits = basis.split_points(control)
             value, gradient, hessian = batched(x.T, splits.reshape(count, 2 * n).T, p)
             hessian = np.asarray(hessian).reshape(2 * n, count, 2 * n).transpose(1, 0, 2)  # [H_1 | H_2 | ...]
             return np.asarray(value).reshape(-1), np.asarray(gradient).T, hessian

@@ -79,30 +79,23 @@ class PlanningProblem:
     separation: float = 1.5
 
     @cached_property
-    def teammates_in_reach(self) -> tuple:
-        """The teammates' segments the first segment could come within ``separation`` of: it
-        stays within ``min(L_max, B - l)`` of the start, so a segment farther than that plus the
-        separation cannot be too close."""
-        return tuple(s for s, _ in self._teammates_in_reach)
-
-    @property
-    def teammate_clearances(self) -> tuple:
-        """The metres the first segment keeps from each of :attr:`teammates_in_reach`:
-        ``min(separation, the start's distance from it)``."""
-        return tuple(c for _, c in self._teammates_in_reach)
-
-    @cached_property
-    def _teammates_in_reach(self) -> tuple:
+    def teammates_in_reach(self) -> tuple[tuple, np.ndarray]:
+        """``(segments, clearances (J,))``: the teammates' segments the first segment could come
+        within ``separation`` of (it stays within ``min(L_max, B - l)`` of the start, so one
+        farther than that plus the separation cannot be too close; a stopped rover's point as
+        a polyline of two equal points), and the metres it keeps from each: ``min(separation,
+        the start's distance from it)``."""
         reach = min(self.max_segment_length, self.remaining) + self.separation
-        near = []
+        segments, clearances = [], []
         for segment in self.teammate_segments:
             segment = np.asarray(segment, dtype=float).reshape(-1, 2)
             if len(segment) == 1:
-                segment = np.repeat(segment, 2, axis=0)  # a stopped rover: a polyline of one point
-            gap = float(distance_to_polyline(self.start, segment))
+                segment = np.repeat(segment, 2, axis=0)
+            gap = float(_distances_to_polylines(self.start[None], (segment,))[0, 0])
             if gap < reach:
-                near.append((segment, min(self.separation, gap)))
-        return tuple(near)
+                segments.append(segment)
+                clearances.append(min(self.separation, gap))
+        return tuple(segments), np.array(clearances)
 
     @property
     def remaining(self) -> float:
@@ -261,6 +254,11 @@ class SplineBasis:
             s = np.clip(s - slope / (np.abs(curvature) + 1e-300), 0.0, 1.0)
         return np.sort(s, axis=1)
 
+    def split_points(self, control: np.ndarray) -> np.ndarray:
+        """``(S, 2)``: :meth:`slowest_points` of every segment of ``control (..., n + 1, 2)``
+        (segments flattened), where the arc-length quadrature splits them."""
+        return self.slowest_points(self.speed_polynomials(self.velocity_coefficients(control)))
+
     def quadrature_rule(self, speed_polynomials: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(nodes (S, 4, K), side_lengths (S, 4))``: every segment's graded rule.
 
@@ -325,14 +323,14 @@ def constraint_violation(problem: PlanningProblem, basis: SplineBasis,
         + np.maximum(lengths.sum(axis=-1) - problem.remaining, 0.0)
         + outside.sum(axis=(-1, -2))
     )
-    near = problem.teammates_in_reach
+    near, clearances = problem.teammates_in_reach
     if near:
         first = points[..., : points.shape[-2] // problem.horizon, :]  # the first segment's checks
-        violation = violation + _separation_violation(first, near, problem.teammate_clearances)
+        violation = violation + _separation_violation(first, near, clearances)
     return violation, lengths
 
 
-def _separation_violation(points: np.ndarray, segments: tuple, clearances: tuple) -> np.ndarray:
+def _separation_violation(points: np.ndarray, segments: tuple, clearances: np.ndarray) -> np.ndarray:
     """``(...,)`` the metres by which ``points (..., S, 2)`` come closer than ``clearances[j]``
     to the polyline ``segments[j]``, summed over points and polylines. Only the points within
     a clearance of a polyline's bounding box can come that close; the others are skipped."""
@@ -344,7 +342,7 @@ def _separation_violation(points: np.ndarray, segments: tuple, clearances: tuple
     out = np.zeros(len(flat))
     if close.any():
         gaps = _distances_to_polylines(flat[close], segments)
-        out[close] = np.maximum(np.asarray(clearances) - gaps, 0.0).sum(axis=-1)
+        out[close] = np.maximum(clearances - gaps, 0.0).sum(axis=-1)
     return out.reshape(points.shape[:-1]).sum(axis=-1)
 
 

@@ -257,7 +257,7 @@ def test_the_separation_violation_equals_its_brute_force():
     # A stopped teammate 0.8 m away: plans keep 0.8 m from it, not the separation.
     parked = np.array([[10.8, 10.0]])
     near = PlanningProblem(domain, np.array([10.0, 10.0]), 0.0, 200.0, teammate_segments=(parked,))
-    assert near.teammate_clearances == (pytest.approx(0.8, abs=1e-12),)
+    np.testing.assert_allclose(near.teammates_in_reach[1], [0.8], rtol=0, atol=1e-12)
     with_parked, _ = constraint_violation(near, basis, control)
     brute = np.maximum(0.8 - np.linalg.norm(first - parked[0], axis=-1), 0.0).sum(axis=-1)
     np.testing.assert_allclose(with_parked - without, brute, rtol=0, atol=1e-12)
