@@ -275,7 +275,8 @@ def shrink_to_feasible(scorer: TrajectoryScorer, starts: np.ndarray,
     The spline is affine in its control points, so scaling every via-point toward the start by
     ``t`` scales the path about the start: each segment's length by ``t``, and (the domain
     being convex and holding the start) a path that leaves the domain comes back into it as
-    ``t`` shrinks. A start no factor makes feasible is returned as it was.
+    ``t`` shrinks. A teammate's keep-out region is not convex, so there some start may have no
+    such factor: a start no factor makes feasible is returned as it was.
     """
     starts = np.asarray(starts, dtype=float)
     feasible = scorer.score(starts).feasible
@@ -285,10 +286,8 @@ def shrink_to_feasible(scorer: TrajectoryScorer, starts: np.ndarray,
     bad = np.flatnonzero(~feasible)
     shrunk = origin + factors[None, :, None, None] * (starts[bad][:, None] - origin)  # (B, F, n, 2)
     ok = scorer.score(shrunk.reshape(-1, *starts.shape[1:])).feasible.reshape(len(bad), len(factors))
-    restored = starts.copy()
-    for row, index in enumerate(bad):
-        if ok[row].any():
-            restored[index] = shrunk[row, int(np.argmax(ok[row]))]
+    restored, fixed = starts.copy(), ok.any(axis=1)
+    restored[bad[fixed]] = shrunk[fixed, ok[fixed].argmax(axis=1)]
     return restored, len(starts) + shrunk.shape[0] * shrunk.shape[1]
 
 
