@@ -364,7 +364,9 @@ def _submit_and_collect(client, todo: list[EpisodeConfig], collector: _Collector
     try:
         for config in todo:
             futures[client.submit(task, config.to_dict(), key=_task_key(config))] = config
-        for future in as_completed(list(futures)):
+        # On this client's loop: as_completed would take the process's default client's, and a
+        # caller may hold another client (a future's event bound to two loops fails its result).
+        for future in as_completed(list(futures), loop=client.loop):
             config = futures[future]
             try:
                 result = future.result()
