@@ -1,5 +1,6 @@
 """Shared test helpers."""
 
+import math
 import os
 
 import dm_env
@@ -25,6 +26,158 @@ def recorded_part(data, recorded):
         assert len(data) == len(recorded)
         return [recorded_part(d, r) for d, r in zip(data, recorded)]
     return data
+
+
+EXACT_REPRODUCTION_VARIABLE = "ROVER_IPP_EXACT_REPRODUCTION"
+"""Set to ``1`` and :func:`assert_reproduces` compares floats bit for bit: the machine that
+recorded the result files (``tests/data``) reproduces them exactly and checks so; CI does not."""
+
+POSITION_TOLERANCE_M = 1e-9
+"""Absolute tolerance of a rerun's positions, distances and readings, and of any float not below
+a key of :data:`RELATIVE_TOLERANCES`, when the rover drives the kinematic world on DE plans.
+These come from the same arithmetic on every machine of this kind but for its BLAS and libm
+kernels: on an AMD EPYC (family 25), against the recording machine, the readings differ by at
+most 8.9e-16 and the positions not at all. So 1e-9 is last bits with a margin of a million,
+while any other decision (another plan winning, another corner) moves readings by centimetres
+to metres."""
+
+CASADI_POSITION_TOLERANCE_M = 1e-8
+""":data:`POSITION_TOLERANCE_M` for missions planned by a CasADi planner (``casadi``,
+``de+casadi``). Their plans are IPOPT iterates (4 iterations a start, not converged optima),
+whose linear solves (on BLAS) pass their last bits on from step to step. Measured on the EPYC:
+up to 1.5e-9 m in the plans' via points, 1.2e-9 m in the reading positions and 6.2e-10 in the
+readings (reference ``ei_casadi_kinematic_seed003``). 1e-8 m keeps a margin of 6 over that and
+is still far below any different decision."""
+
+MUJOCO_POSITION_TOLERANCE_M = 1e-5
+""":data:`POSITION_TOLERANCE_M` for missions driven in the MuJoCo world, where the physics' own
+last bits grow in the closed loop. On the EPYC the settled start pose differs by 2e-14 m, the
+first reading's position after a drive by 3e-11 m, and after the first GP refit (L-BFGS, whose
+stopping point moves with its inputs) the plans and readings by 1e-8, which the controller
+drives on. Measured over whole missions (both ``aefe_de_mujoco_seed000``): reading positions
+3.2e-7 m, readings 2.1e-7, tracking errors and step lengths 2.4e-7 m. 10 micrometres keeps a
+margin of 30 over that; a MuJoCo mission that decides otherwise
+(``12_coverage_de_mujoco-flat_seed003``'s mirror-image route) is metres off."""
+
+RELATIVE_TOLERANCE = 1e-6
+"""Relative tolerance of the metrics (RMSE, regret, distance driven at each reading) and of the
+MuJoCo drive's summary (slip, distance from the rim): quantities of no fixed scale computed from
+a whole belief or a whole drive. Their worst relative deviations on the EPYC: RMSE 3.4e-7 (EI
+on CasADi, reference ``ei_casadi_kinematic_seed003``), rim distance 1.1e-7 (MuJoCo)."""
+
+FIT_RELATIVE_TOLERANCE = 1e-5
+"""Relative tolerance of what a GP fit found and what is scored with it: hyperparameters,
+losses and means (``final_gp``, each plan's ``refit``) and each plan's objective ``score``.
+L-BFGS stops where its gradient test passes, which moves with the last bits of its inputs:
+refits' constant means differ by 1.4e-7, the fixed MAP fit's noise variance by 2.8e-7 (VAR
+seed 1), and a plan scored with such a belief by up to 9.3e-7 of its score (EFE seed 4, plan
+19: 1.8e-7 of 0.19), too close to 1e-6 to call that a tolerance. A plan's decision is its via
+points, compared to the positions' tolerance; the score is its diagnostic."""
+
+RELATIVE_TOLERANCES = {"metrics": RELATIVE_TOLERANCE, "physics": RELATIVE_TOLERANCE,
+                       "final_gp": FIT_RELATIVE_TOLERANCE, "refit": FIT_RELATIVE_TOLERANCE,
+                       "score": FIT_RELATIVE_TOLERANCE}
+"""Keys whose floats, at any depth below them, are compared to a relative tolerance (and also
+allowed the mission's absolute one, for values near zero: an EI score of 1e-6 deviates by 4e-5
+of itself on CasADi, an absolute 2.5e-11); every other float to the absolute tolerance."""
+
+
+def position_tolerance(config) -> float:
+    """The absolute tolerance (metres, and reading units) of ``config``'s mission when rerun:
+    :data:`POSITION_TOLERANCE_M`, or the looser one its world or planner was measured to need."""
+    if config.world == "mujoco":
+        return MUJOCO_POSITION_TOLERANCE_M
+    if "casadi" in config.planner:
+        return CASADI_POSITION_TOLERANCE_M
+    return POSITION_TOLERANCE_M
+
+
+def exact_reproduction_required() -> bool:
+    """Whether :data:`EXACT_REPRODUCTION_VARIABLE` asks for bit-for-bit comparisons."""
+    return os.environ.get(EXACT_REPRODUCTION_VARIABLE, "") == "1"
+
+
+def reproduction_differences(result, recorded, *, absolute: float = POSITION_TOLERANCE_M,
+                             relative_tolerances=RELATIVE_TOLERANCES, exact: bool | None = None,
+                             new_keys_allowed: bool = True, path: str = "") -> list[str]:
+    """Where ``result`` does not reproduce ``recorded`` (both parsed JSON, timings removed), in
+    the recorded file's order, one line each, e.g. ``"plans[12].via_points[3][0]: 6.53 vs
+    recorded 13.47 (off by 6.94, tolerance absolute 1e-09)"``.
+
+    Only the keys ``recorded`` holds are compared (as :func:`recorded_part` does), unless
+    ``new_keys_allowed`` is false: then a dict holding a key the recorded one lacks differs too.
+    Strings, bools, None, ints, list lengths and dict keys must be equal. A float must be within
+    ``absolute`` of the recorded one, or, below a key of ``relative_tolerances``, within that
+    key's fraction of it (or ``absolute``, whichever is larger). With ``exact`` (by default, when
+    :func:`exact_reproduction_required`) floats must be equal bit for bit.
+    """
+    exact = exact_reproduction_required() if exact is None else exact
+    differences: list[str] = []
+
+    def compare(mine, theirs, where: str, relative: float | None):
+        named = where or "the result"
+        if isinstance(theirs, dict):
+            if not isinstance(mine, dict):
+                differences.append(f"{named}: {_short(mine)} vs recorded {_short(theirs)}")
+                return
+            if missing := [k for k in theirs if k not in mine]:
+                differences.append(f"{named}: keys no longer written: {missing}")
+            if not new_keys_allowed and (new := [k for k in mine if k not in theirs]):
+                differences.append(f"{named}: keys not recorded: {new}")
+            for key in theirs:
+                if key in mine:
+                    compare(mine[key], theirs[key], f"{where}.{key}" if where else key,
+                            relative_tolerances.get(key, relative))
+        elif isinstance(theirs, list):
+            if not isinstance(mine, list):
+                differences.append(f"{named}: {_short(mine)} vs recorded {_short(theirs)}")
+                return
+            if len(mine) != len(theirs):
+                differences.append(f"{named}: {len(mine)} entries vs recorded {len(theirs)}")
+            for index, (m, t) in enumerate(zip(mine, theirs)):
+                compare(m, t, f"{where}[{index}]", relative)
+        elif isinstance(theirs, float) and isinstance(mine, (int, float)) and not isinstance(mine, bool):
+            if why := _float_difference(float(mine), theirs, absolute, relative, exact):
+                differences.append(f"{named}: {mine!r} vs recorded {theirs!r} ({why})")
+        elif type(mine) is not type(theirs) or mine != theirs:
+            differences.append(f"{named}: {_short(mine)} vs recorded {_short(theirs)}")
+
+    compare(result, recorded, path, None)
+    return differences
+
+
+def assert_reproduces(result, recorded, **settings) -> None:
+    """Fail, naming the first differing path, unless ``result`` reproduces ``recorded`` (as
+    :func:`reproduction_differences` compares them, with the same keyword ``settings``)."""
+    differences = reproduction_differences(result, recorded, **settings)
+    if differences:
+        more = "" if len(differences) == 1 else (f"\n({len(differences)} differences in all; the next ones:\n  "
+                                                 + "\n  ".join(differences[1:6]) + ")")
+        raise AssertionError(f"the result does not reproduce the recorded one: {differences[0]}{more}")
+
+
+def _float_difference(value: float, recorded: float, absolute: float, relative: float | None, exact: bool) -> str:
+    """Why ``value`` does not reproduce ``recorded``, or ``""`` if it does."""
+    if value == recorded or (math.isnan(value) and math.isnan(recorded)):
+        return ""
+    deviation = abs(value - recorded)
+    if exact:
+        return f"off by {deviation:.3g}: not bit for bit, as an exact comparison asks"
+    allowed = absolute if relative is None else max(absolute, relative * max(abs(value), abs(recorded)))
+    if deviation <= allowed:  # never for a NaN or infinite deviation
+        return ""
+    tolerance = (f"absolute {absolute:g}" if relative is None
+                 else f"relative {relative:g}, at least absolute {absolute:g}")
+    return f"off by {deviation:.3g}, tolerance {tolerance}"
+
+
+def _short(value) -> str:
+    """``value`` for a message: scalars in full, containers by their kind and size."""
+    if isinstance(value, dict):
+        return f"a dict of {len(value)} keys"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    return repr(value)
 
 
 class ReachesEndOfEpisode:
