@@ -3,9 +3,10 @@
 Rows run along x at ``y = y_min + margin + k * spacing`` (``k = 0, 1, ...`` while inside
 ``y_max - margin``), alternating direction, between ``x_min + margin`` and ``x_max - margin``
 (2 m margin, 1.5 m row spacing: 11 rows of 16 m on the default domain). The rover first drives
-from its start to the row corner nearest to it, then follows the rows; after the last row it
-turns back along the rows, as often as the budget lasts (a domain narrower than two margins
-gets one row along its middle). Each step advances ``min(L_max, B - l)`` metres along the route
+from its start to the row corner nearest to it (corners within 1 cm of the nearest are tied; a
+tie goes to the lower left, then the upper left, lower right, upper right), then follows the
+rows; after the last row it turns back along the rows, as often as the budget lasts (a domain
+narrower than two margins gets one row along its middle). Each step advances ``min(L_max, B - l)`` metres along the route
 and measures where it stops, so Coverage samples every 5 m of route (the same per-step cap as
 every other method); it uses no objective and no optimiser.
 """
@@ -21,6 +22,13 @@ from .paths import densify_polyline, resample_polyline
 from .registry import Param
 from .result import PLANNERS, PlanResult
 from .trajectory import TrajectoryScorer
+
+
+CORNER_TIE_M = 0.01  # first corners this close to the nearest one are tied (1 cm: far above any last bit)
+# The mirror images of the rows, in the order that breaks a tie: (sx, sy) flips x and y; the
+# rows as built start at the lower-left corner (x_min + margin, y_min + margin), so a tie goes to
+# the lower left, then the upper left, the lower right and the upper right.
+MIRROR_ORDER = ((1, 1), (1, -1), (-1, 1), (-1, -1))
 
 
 def lawnmower_waypoints(domain: np.ndarray, margin: float = 2.0, spacing: float = 1.5) -> np.ndarray:
@@ -56,12 +64,17 @@ class CoveragePlanner:
         self._route, self._cursor = None, 0.0
 
     def _build_route(self, domain: np.ndarray, start: np.ndarray) -> np.ndarray:
+        """The route from ``start``: the mirror image of the rows whose first corner is nearest,
+        corners within :data:`CORNER_TIE_M` of the nearest counting as tied (from the centre of
+        a square domain all four are equally near, and a MuJoCo rover settles a few ulps off
+        it); a tie goes to the first in :data:`MIRROR_ORDER`."""
         rows = lawnmower_waypoints(domain, self.margin, self.spacing)
         (x0, x1), (y0, y1) = np.asarray(domain, dtype=float)
-        # The four mirror images of the route; start at the one whose first corner is nearest.
         variants = [rows * [sx, sy] + [x0 + x1 if sx < 0 else 0.0, y0 + y1 if sy < 0 else 0.0]
-                    for sx in (1, -1) for sy in (1, -1)]
-        rows = min(variants, key=lambda r: float(np.linalg.norm(r[0] - start)))
+                    for sx, sy in MIRROR_ORDER]
+        distances = [float(np.linalg.norm(r[0] - start)) for r in variants]
+        nearest = min(distances)
+        rows = next(r for r, d in zip(variants, distances) if d <= nearest + CORNER_TIE_M)
         self._rows = rows
         return np.vstack([start, rows])
 

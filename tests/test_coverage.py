@@ -1,6 +1,7 @@
 """The lawnmower Coverage baseline."""
 
 import numpy as np
+import pytest
 
 from evaluation.config import EpisodeConfig
 from evaluation.episode import run_episode
@@ -45,3 +46,51 @@ def test_coverage_keeps_going_past_the_route_and_on_a_small_domain(tmp_path):
     tiny = run_episode(EpisodeConfig(objective="coverage", seed=0, budget=20.0, field=str(small)))
     assert tiny["status"] == "completed"
     assert all(0 <= s["x"] <= 3 and 0 <= s["y"] <= 3 for s in tiny["samples"])
+
+
+# --------------------------------------------------------------------------------------------
+# a tie between first corners is decided by a rule, not by the last bits of the start
+PERTURBATIONS = [(dx, dy) for dx in (-1e-12, 1e-12) for dy in (-1e-12, 1e-12)]
+
+
+def first_corner(start) -> np.ndarray:
+    from planners.coverage import CoveragePlanner
+
+    return CoveragePlanner()._build_route(DOMAIN, np.asarray(start, dtype=float))[1]
+
+
+def test_corners_tied_within_a_centimetre_go_to_the_lower_left_first():
+    for dx, dy in [(0.0, 0.0), *PERTURBATIONS, (0.003, 0.003), (-0.003, 0.004)]:
+        np.testing.assert_array_equal(first_corner([10.0 + dx, 10.0 + dy]), [2.0, 2.0])
+    # 2 cm nearer the upper right (beyond the tie): the nearest corner, as before the rule
+    np.testing.assert_array_equal(first_corner([10.01, 10.01]), [18.0, 18.0])
+    # tied between the upper corners only, nearer than the lower ones: the upper left, by the order
+    np.testing.assert_array_equal(first_corner([10.0, 12.0]), [2.0, 18.0])
+    # the upper-left rows are the lower-left rows mirrored in y, boustrophedon kept
+    from planners.coverage import CoveragePlanner
+
+    planner = CoveragePlanner()
+    rows = planner._build_route(DOMAIN, np.array([10.0, 12.0]))[1:]
+    expected = lawnmower_waypoints(DOMAIN) * [1, -1] + [0, 20]
+    np.testing.assert_allclose(rows, expected)
+
+
+def test_a_start_perturbed_by_1e_12_m_takes_the_same_route_in_the_kinematic_world():
+    routes = []
+    for dx, dy in PERTURBATIONS:
+        result = run_episode(EpisodeConfig(objective="coverage", seed=3, budget=12.0, start=(10.0 + dx, 10.0 + dy)))
+        routes.append(np.array([[s["x"], s["y"]] for s in result["samples"] if not s["initial"]]))
+    for route in routes:
+        np.testing.assert_allclose(route, routes[0], atol=1e-9)
+    assert np.all(routes[0][0] < 10.0)  # towards the lower left: the tie's first corner
+
+
+@pytest.mark.slow
+def test_a_start_perturbed_by_1e_12_m_takes_the_same_route_in_mujoco():
+    first_stops = []
+    for dx, dy in PERTURBATIONS:
+        result = run_episode(EpisodeConfig(objective="coverage", world="mujoco", terrain="flat", seed=3, budget=6.0,
+                                           start=(10.0 + dx, 10.0 + dy)))
+        first_stops.append(next(np.array([s["x"], s["y"]]) for s in result["samples"] if not s["initial"]))
+    for stop in first_stops:  # each settles a few ulps off the centre, and still heads lower left
+        assert np.linalg.norm(stop - [6.5, 6.5]) < 0.3, stop
