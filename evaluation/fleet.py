@@ -147,6 +147,7 @@ class FleetEpisode(Episode):
                         observer.on_belief(belief, team_distance, arrival.path, (arrival.position, arrival.value))
                 for observer in observers:
                     observer.on_step(team_distance, config.budget)
+                # Nothing builds a step of exactly delta/10.
                 idle[k] = idle[k] + 1 if arrival.distance < idle_step else 0
                 held[k] = held[k] + 1 if arrival.status in ("stuck", "timeout") else 0
                 if arrival.status == "flipped":

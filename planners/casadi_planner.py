@@ -37,10 +37,9 @@ from typing import Annotated
 
 import casadi as ca
 import numpy as np
-from scipy.stats import qmc
 
 from .calibration import plans_in
-from .de import DEPlanner, generations_in
+from .de import MAX_POPSIZE, DEPlanner, generations_in
 from .newton import minimise
 from .objectives import ObjectiveState, has_symbolic_form
 from .paths import NEWTON_STEPS, SplineBasis, straight_plan
@@ -56,6 +55,12 @@ NLP_CHECK_STRIDE = 4  # the NLP checks the domain at s = 1/3, 2/3, 1 of each seg
 # evaluation follows the parameter layout, and this one keeps the built-ins' plans bit for bit.
 OBJECTIVE_SLOTS = 3
 SOLVERS = ("newton", "ipopt")
+# de+casadi: a refinement must beat DE's plan by more than this, relative to DE's score (at
+# least 1), or DE's plan is kept. DE scores its plan in a batched call of its population's size
+# and the refinement scores an unrefined copy in another of a different size: equal in exact
+# arithmetic, they differ in BLAS's last bits, which must not pick the recorded plan or message.
+# A tie goes to DE's plan.
+DE_KEPT_TOLERANCE = 1e-9
 
 
 def objective_parameters(objective, state) -> np.ndarray:
@@ -369,6 +374,8 @@ class CasadiPlanner:
         lo, hi = bounds[..., 0].reshape(-1), bounds[..., 1].reshape(-1)
         missing = self.starts - len(candidates)
         if missing > 0:
+            from scipy.stats import qmc
+
             sobol = qmc.Sobol(2 * n, scramble=True, rng=rng).random_base2(max(math.ceil(math.log2(missing)), 0))[:missing]
             candidates += list((lo + sobol * (hi - lo)).reshape(-1, n, 2))
         starts = np.array(candidates[: self.starts])
@@ -387,9 +394,11 @@ class CasadiPlanner:
         if failures:
             message += "; " + ", ".join(f"{k} x{v}" for k, v in sorted(failures.items()))
         if scores.feasible.any():
+            # Exact ties are a start and its unrefined copy (the same plan); distinct plans' J differ far beyond rounding.
             best = int(np.argmax(np.where(scores.feasible, scores.values, -np.inf)))
             via_points, score, feasible = pool[best], float(scores.values[best]), True
-            if de_result is not None and de_result.feasible and de_result.score >= score:
+            if (de_result is not None and de_result.feasible
+                    and score <= de_result.score + DE_KEPT_TOLERANCE * max(1.0, abs(de_result.score))):
                 via_points, score = de_result.via_points, de_result.score
                 message += "; DE's plan kept"
         elif de_result is not None and de_result.feasible:
@@ -462,7 +471,10 @@ class CasadiPlanner:
         note = f"{moved} of {count} starts improved ({result.iterations} Hessians)"
         return list(result.x.reshape(count, n, 2)), {}, evaluations, note
 
-STARTS = Annotated[int, Param("starts a cycle", ge=1)]
+# Memory grows as starts x readings, about 30 KB each (measured: 15 GB for 1000 starts at 500
+# readings, n = 8), so at most 256 starts (4 GB there; 8 is the default).
+MAX_STARTS = 256
+STARTS = Annotated[int, Param("starts a cycle", ge=1, le=MAX_STARTS)]
 MAX_ITER = Annotated[int, Param("iterations a start (Newton: Hessians; IPOPT: its iterations)", ge=1)]
 SOLVER = Annotated[str, Param("the refinement: batched trust-region Newton, or IPOPT a start at a time",
                               choices=SOLVERS)]
@@ -489,7 +501,8 @@ casadi_planner.planning_params = _casadi_planning_params
 @PLANNERS.register("de+casadi", label="DE+CasADi")
 def de_casadi_planner(starts: STARTS = 8, max_iter: MAX_ITER = 2, solver: SOLVER = "newton",
                       de_maxiter: Annotated[int, Param("generations of the seeding DE", ge=1)] = 12,
-                      de_popsize: Annotated[int, Param("population per dimension of the seeding DE", ge=1)] = 5,
+                      de_popsize: Annotated[int, Param("population per dimension of the seeding DE", ge=1,
+                                                       le=MAX_POPSIZE)] = 5,
                       ) -> CasadiPlanner:
     """DE's plan and population refined with exact derivatives, topped up with Sobol starts."""
     return CasadiPlanner(starts=starts, seed_with_de=True, de_planner=DEPlanner(de_maxiter, de_popsize),

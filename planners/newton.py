@@ -136,6 +136,7 @@ def minimise(model: Callable, merit: Callable, x0: np.ndarray, lower: np.ndarray
             trial_value, trial_feasible = merit(trial)
             gain = value - trial_value
             ratio = gain / np.where(predicted > 0, predicted, np.inf)
+            # A rounding-level gain comes with a step under ~2 µm: accepting it or not leaves the plan unchanged.
             ok = pending & np.asarray(trial_feasible, dtype=bool) & (gain > 0) & (ratio >= ACCEPT)
             step_length = np.linalg.norm(step, axis=1)
             grow = ok & (ratio >= GROW) & (step_length >= 0.9 * radii)

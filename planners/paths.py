@@ -38,6 +38,7 @@ GRADING_LEVELS = 2  # graded panels per side beyond the outermost; the innermost
 MAX_PANEL = 0.5  # no panel wider than half its side
 SLOWEST_POINT_GRID = 33
 NEWTON_STEPS = 1
+# Plans built on a limit miss it by ~1e-14 m, far inside 1e-9.
 FEASIBILITY_TOLERANCE = 1e-9  # metres: rounding, not slack
 DOMAIN_CHECKS_PER_SEGMENT = 12
 SEARCH_BOXES = ("feasible", "domain")
@@ -422,6 +423,7 @@ def densify_polyline(points: np.ndarray, num: int) -> np.ndarray:
     edges = np.linalg.norm(np.diff(points, axis=0), axis=1)
     extra = np.zeros(len(edges), dtype=int)
     for _ in range(num - len(points)):  # greedy: split the edge with the longest pieces
+        # Ties move only which straight edge gets a sample; the polyline is unchanged.
         extra[np.argmax(edges / (extra + 1))] += 1
     out = [points[:1]]
     for a, b, k in zip(points[:-1], points[1:], extra):

@@ -4,7 +4,8 @@ It tracks a commanded segment given as waypoints (a sampled plan curve):
 
 * look-ahead: the target is the point ``LOOKAHEAD`` metres further along the polyline than the
   rover's projection onto it (the projection only moves forward);
-* heading: yaw rate ``omega = HEADING_GAIN * e`` with ``e`` the wrapped angle to the target;
+* heading: yaw rate ``omega = HEADING_GAIN * e`` with ``e`` the wrapped angle to the target
+  (within ``BEHIND_TIE_RAD`` of straight behind, ``e = +pi``: a tie turns left);
 * speed: ``v = min(V_MAX, GOAL_GAIN * d_goal) * max(cos e, 0)``: it slows near the goal and
   turns in place when facing away; and ``v <= omega * d_target / (2 |sin e|)``, the speed at
   which the proportional turn rate follows the pure-pursuit arc through the target (curvature
@@ -40,6 +41,10 @@ BUDGET_MARGIN = 0.03  # m
 # about 0.47 rad/s on Mars gravity, not the 3.5 rad/s of its 0.5708 m track; the controller
 # uses the track that matches, 2 * 1.0 / 0.47 ~ 4 m.
 EFFECTIVE_TRACK = 4.0  # m
+# A target straight behind gives a heading error of +-pi whose sign is the last bit of the pose
+# (or of the target); within this of straight behind the rover turns left (counter-clockwise,
+# error +pi), so no rounding picks the direction of a turn in place.
+BEHIND_TIE_RAD = 1e-6  # rad
 
 
 @dataclass(frozen=True)
@@ -76,6 +81,7 @@ class HeadingSpeedController:
         distance[s < self.progress - 1e-9] = np.inf  # never backwards
         if not np.isfinite(distance).any():
             return self.progress
+        # Legs that retrace each other (coverage's rows, along x) tie exactly; argmin keeps the earlier leg.
         return float(s[np.argmin(distance)])
 
     def point_at(self, s: float) -> np.ndarray:
@@ -94,6 +100,8 @@ class HeadingSpeedController:
             target = goal
         bearing = math.atan2(target[1] - position[1], target[0] - position[0])
         error = math.atan2(math.sin(bearing - yaw), math.cos(bearing - yaw))
+        if abs(error) > math.pi - BEHIND_TIE_RAD:  # straight behind: a tie, and a tie turns left
+            error = math.pi
         remaining_path = max(self.length - self.progress, to_goal)
         budget_speed = math.sqrt(2.0 * A_BRAKE * max(budget_left - BUDGET_MARGIN, 0.0))
         speed = min(V_MAX, GOAL_GAIN * remaining_path) * max(math.cos(error), 0.0)

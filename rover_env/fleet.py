@@ -34,6 +34,13 @@ ROVER_COLOURS = ((0.122, 0.467, 0.706), (1.0, 0.498, 0.055), (0.173, 0.627, 0.17
                  (0.580, 0.404, 0.741), (0.549, 0.337, 0.294), (0.890, 0.467, 0.761), (0.498, 0.498, 0.498))
 SEPARATION = 1.5  # m: a planned segment's distance from every teammate's committed segment, at least
 BUDGET_SHARING = ("team", "per-rover")
+# Arrivals within this of the earliest are simultaneous, and the lowest rover index arrives
+# first: two rovers committed at one clock with mirror-image segments of one length arrive at
+# times equal in exact arithmetic but computed from different coordinates, and their last bits
+# must not pick whose reading enters the shared belief first.
+ARRIVAL_TIE_S = 1e-9  # s
+
+
 def default_starts(domain: np.ndarray, rovers: int, radius: float = 3.0) -> np.ndarray:
     """``(K, 2)`` start positions, m: the domain's centre for one rover; else ``K`` points evenly
     on a circle of ``radius`` about it, the first toward +x (8 rovers are 2.3 m apart)."""
@@ -177,13 +184,17 @@ class KinematicFleet:
                                        status=status, time=arrive, retired=False)
 
     def advance(self) -> Arrival:
+        """The next rover to stop; arrivals within :data:`ARRIVAL_TIE_S` of the earliest are
+        simultaneous, and the lowest rover index among them stops first."""
         if not self._driving:
             raise ValueError("no rover is driving")
-        rover = min(self._driving, key=lambda k: (self._driving[k].time, k))
+        earliest = min(drive.time for drive in self._driving.values())
+        rover = min(k for k, drive in self._driving.items() if drive.time <= earliest + ARRIVAL_TIE_S)
         arrival = self._driving.pop(rover)
-        self._clock = arrival.time
+        self._clock = max(self._clock, arrival.time)  # after a tie, the other rover's ulp-earlier time: no step back
         self.positions[rover], self.headings[rover] = arrival.position, self._headings_after.pop(rover)
-        return dataclasses.replace(arrival, position=arrival.position.copy(),
+        # The cut leaves ~0 m, far below delta; coverage landing on delta is computed identically on every CPU.
+        return dataclasses.replace(arrival, position=arrival.position.copy(), time=self._clock,
                                    retired=self.budget_left(rover) < self.min_step_length)
 
     def mission_time(self) -> float:

@@ -14,7 +14,6 @@ from collections import OrderedDict
 
 import dm_env
 import numpy as np
-from scipy.stats import qmc
 
 from .explore_interface import (STEP_STATUS, explore_action_spec, explore_observation_spec,
                                 validate_action)
@@ -25,19 +24,25 @@ SENSOR_NOISE_STD = 0.3
 STRAIGHT_SPEED = 0.45  # m/s: the controller's speed law on a straight line (look-ahead 0.6 m)
 TURN_RATE = 0.47  # rad/s: turning in place with full opposite rim speeds
 BRAKE = 0.8  # m/s^2: the controller's acceleration and braking limit
+# Edges under 1 nm are skipped, as the controller's reset drops them (HeadingSpeedController.reset
+# keeps only edges longer than 1e-9 m): coverage's route pieces can start with an edge ~1e-15 m
+# long whose direction is rounding noise, and it must not set the turn in place (up to 6.7 s).
+ZERO_EDGE_M = 1e-9  # m
 
 
 def drive_time(path: np.ndarray, heading: float) -> float:
     """Seconds the MuJoCo rover takes to drive ``path (M, 2)`` m from rest, facing ``heading``
     rad: it turns in place toward the path's first direction at :data:`TURN_RATE`, then drives
     its length at :data:`STRAIGHT_SPEED`, speeding up and braking at :data:`BRAKE` (a
-    trapezoid, or a triangle on a short segment). Turns along the path cost no extra time."""
+    trapezoid, or a triangle on a short segment). Turns along the path cost no extra time.
+    Edges of at most :data:`ZERO_EDGE_M` are skipped."""
     edges = np.diff(np.asarray(path, dtype=float), axis=0)
     lengths = np.linalg.norm(edges, axis=1)
-    length = float(lengths.sum())
-    if length <= 0.0:
+    kept = lengths > ZERO_EDGE_M
+    length = float(np.where(kept, lengths, 0.0).sum())  # zeroed in place: the sum's order is kept
+    if not kept.any():
         return 0.0
-    first = edges[int(np.argmax(lengths > 0))]
+    first = edges[int(np.argmax(kept))]
     turn = abs(math.remainder(math.atan2(first[1], first[0]) - heading, math.tau))
     ramp = STRAIGHT_SPEED**2 / BRAKE  # the distance spent speeding up and braking
     drive = (length / STRAIGHT_SPEED + STRAIGHT_SPEED / BRAKE if length >= ramp
@@ -47,6 +52,8 @@ def drive_time(path: np.ndarray, heading: float) -> float:
 
 def sobol_points(domain: np.ndarray, num: int, rng: np.random.Generator) -> np.ndarray:
     """``(num, 2)`` scrambled-Sobol points in ``domain``, metres (the first of a 2^m draw)."""
+    from scipy.stats import qmc  # SciPy's stats load slowly: only when seed readings are drawn
+
     sampler = qmc.Sobol(d=2, scramble=True, rng=rng)
     unit = sampler.random_base2(max(math.ceil(math.log2(max(num, 1))), 0))[:num]
     return qmc.scale(unit, domain[:, 0], domain[:, 1])
@@ -56,7 +63,8 @@ def walk_polyline(start: np.ndarray, waypoints: np.ndarray, max_distance: float)
     """Move from ``start`` through ``waypoints: (K, 2)``, stopping after ``max_distance`` m.
 
     Returns ``(end (2,), distance moved, heading of the last motion or None, path (M, 2))``,
-    ``path`` the polyline walked: the start, the waypoints passed, the end.
+    ``path`` the polyline walked: the start, the waypoints passed, the end. Edges of at most
+    :data:`ZERO_EDGE_M` are skipped (no motion, no heading).
     """
     points = np.vstack([start, waypoints])
     edges = np.diff(points, axis=0)
@@ -64,7 +72,7 @@ def walk_polyline(start: np.ndarray, waypoints: np.ndarray, max_distance: float)
     position, moved, heading = points[0].copy(), 0.0, None
     path = [position]
     for edge, length, target in zip(edges, lengths, points[1:]):
-        if length <= 0.0:
+        if length <= ZERO_EDGE_M:
             continue
         heading = math.atan2(edge[1], edge[0])
         if moved + length >= max_distance:
@@ -141,6 +149,7 @@ class KinematicExploreEnv(dm_env.Environment):
         self._traveled = min(self._traveled + moved, self.budget)
         value = float(self._read(end[None])[0])
         observation = self._observation(value, end, True, moved)
+        # The cut leaves ~0 m, far below delta; coverage landing on delta is computed identically on every CPU.
         if self.budget - self._traveled < self.min_step_length:
             self._needs_reset = True
             return dm_env.termination(value, observation)

@@ -1,6 +1,7 @@
 """The CasADi/IPOPT planner: the same objective as the numpy scorer, feasible plans, never
 worse than DE when seeded from it, and solver failures that never escape."""
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -90,6 +91,30 @@ def test_de_plus_casadi_never_scores_below_de_on_the_same_state(seed):
     de = DEPlanner().plan(scorer, np.random.default_rng(seed))
     refined = CasadiPlanner(starts=4, seed_with_de=True).plan(scorer, np.random.default_rng(seed))
     assert refined.score >= de.score - 1e-12
+
+
+class _DEScoredARoundingLower(DEPlanner):
+    """DE whose own batched call scored its plan a rounding error below what the refinement's
+    call of another size gives its unrefined copy (1e-12 relative: beyond either call's last
+    bits, so the refinement's copy always looks better by rounding alone)."""
+
+    def plan(self, scorer, rng):
+        result = super().plan(scorer, rng)
+        return dataclasses.replace(result, score=result.score - 1e-12 * max(1.0, abs(result.score)))
+
+
+def test_de_plus_casadi_keeps_des_plan_unless_the_refinement_beats_it_by_more_than_rounding():
+    # Issue 25: with no refinement (0 Newton steps, DE's plan the only start) the pool holds DE's
+    # plan and its copy, which once won by the last bits, with another recorded score and message.
+    scorer = scorer_for("aefe")
+    de = _DEScoredARoundingLower().plan(scorer, np.random.default_rng(0))
+    kept = CasadiPlanner(starts=1, seed_with_de=True, de_planner=_DEScoredARoundingLower(), max_iter=0).plan(
+        scorer, np.random.default_rng(0))
+    assert kept.message.endswith("; DE's plan kept") and kept.score == de.score
+    np.testing.assert_array_equal(kept.via_points, de.via_points)
+    refined = CasadiPlanner(starts=1, seed_with_de=True, de_planner=_DEScoredARoundingLower()).plan(
+        scorer, np.random.default_rng(0))
+    assert "DE's plan kept" not in refined.message and refined.score > de.score + 1e-9 * abs(de.score)
 
 
 def test_the_nlp_is_built_once_per_padded_size(planner):

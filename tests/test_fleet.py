@@ -153,6 +153,16 @@ def test_drive_time_is_the_speed_models_closed_form():
     assert drive_time(short[:1], 0.0) == 0.0
 
 
+def test_an_edge_under_a_nanometre_sets_no_turn_in_drive_time():
+    # A route piece can start with an edge ~1e-15 m long, its direction rounding noise (issue
+    # 25): here it points backwards, which once added a half turn (6.7 s) to the clock.
+    tail = np.array([[3.0, 2.0], [6.0, 2.0]])
+    noisy = np.vstack([[3.0 + 1e-15, 2.0], tail])
+    assert np.linalg.norm(noisy[1] - noisy[0]) > 0.0
+    assert drive_time(noisy, 0.0) == drive_time(tail, 0.0) == 3.0 / STRAIGHT_SPEED + STRAIGHT_SPEED / BRAKE
+    assert drive_time(np.array([[1.0, 1.0], [1.0 + 1e-15, 1.0]]), math.pi) == 0.0
+
+
 def test_the_fleet_world_cuts_a_segment_where_the_team_budget_ends():
     fleet = KinematicFleet(default_field(), np.array([[5.0, 5.0], [15.0, 15.0]]), budget=6.0)
     fleet.reset()
@@ -165,6 +175,25 @@ def test_the_fleet_world_cuts_a_segment_where_the_team_budget_ends():
     np.testing.assert_allclose(first.position, [15.0, 13.0])
     with pytest.raises(ValueError, match="no rover is driving"):
         fleet.advance()
+
+
+def test_rovers_arriving_within_a_nanosecond_arrive_lowest_index_first():
+    # Mirror-image segments about x = 10, committed at one clock: equal in exact arithmetic,
+    # rover 1's 1 ulp shorter diagonal makes its arrival 1 ulp earlier, which once let it
+    # read first (issue 25).
+    fleet = KinematicFleet(default_field(), np.array([[8.0, 10.0], [12.0, 10.0]]), budget=100.0)
+    fleet.reset()
+    fleet.commit(0, np.array([[8.0, 12.0], [6.0, 14.0]]))
+    fleet.commit(1, np.array([[12.0, 12.0], [14.0, np.nextafter(14.0, 0.0)]]))
+    times = [drive_time(fleet.committed(k), 0.0) for k in (0, 1)]
+    assert times[1] == np.nextafter(times[0], 0.0)
+    first, second = fleet.advance(), fleet.advance()
+    assert (first.rover, second.rover) == (0, 1)
+    assert first.time == times[0] and second.time == fleet.mission_time() == times[0]  # the clock never runs back
+    # a real gap still orders by time: rover 1's mirror-image segment, 1 um shorter, ends first
+    fleet.commit(0, np.array([[8.0, 8.0]]))
+    fleet.commit(1, np.array([[12.0, 8.0 + 1e-6]]))
+    assert fleet.advance().rover == 1
 
 
 def test_default_starts_are_apart_and_inside():

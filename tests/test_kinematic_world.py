@@ -66,6 +66,16 @@ def test_walk_polyline_skips_zero_length_edges_and_reports_no_heading_without_mo
     assert moved == pytest.approx(1.0) and heading == pytest.approx(math.pi)
 
 
+def test_walk_polyline_skips_edges_under_a_nanometre_and_takes_no_heading_from_them():
+    # ~1e-15 m edges pointing backwards, their direction rounding noise (issue 25): the heading
+    # of the last motion, the next step's turn, is the real edge's.
+    start = np.array([3.0 + 1e-15, 2.0])
+    end, moved, heading, path = walk_polyline(start, np.array([[3.0, 2.0], [6.0, 2.0], [6.0 - 1e-15, 2.0]]), 10.0)
+    assert heading == 0.0 and moved == 3.0
+    np.testing.assert_array_equal(path, [start, [6.0, 2.0]])
+    np.testing.assert_array_equal(end, [6.0, 2.0])
+
+
 def test_walk_polyline_stops_exactly_at_the_budget_on_random_polylines():
     rng = np.random.default_rng(0)
     for _ in range(50):

@@ -14,7 +14,7 @@ import pytest
 
 import rover_env
 from rover_env import terrain as T
-from rover_env.controller import EFFECTIVE_TRACK, GOAL_TOLERANCE, V_MAX
+from rover_env.controller import EFFECTIVE_TRACK, GOAL_TOLERANCE, V_MAX, HeadingSpeedController
 from rover_env.explore_interface import SEGMENT_SAMPLES, STEP_STATUS
 from rover_env.fields import grid_field
 from rover_env.rover import CONTROL_PERIOD, WHEEL_RADIUS, ModelError, read_model
@@ -307,6 +307,19 @@ def test_opposite_wheel_speeds_turn_in_place():
     assert turned[1] - turned[0] > 0.5
     # the controller's skid-steer model: full opposite rims turn at 2 V_MAX / EFFECTIVE_TRACK
     assert np.mean(rates[50:]) == pytest.approx(2.0 * V_MAX / EFFECTIVE_TRACK, rel=0.15)
+
+
+def test_a_target_straight_behind_turns_the_rover_left_whatever_the_last_bit():
+    # Facing +x with the segment straight behind, 1e-15 m either side of its line: the heading
+    # error is +-pi by the sign of that last bit, which once picked the turn (issue 25).
+    commands = []
+    for y in (2.0 + 1e-15, 2.0 - 1e-15):
+        controller = HeadingSpeedController()
+        position = np.array([3.0, y])
+        controller.reset(position, np.array([[2.0, 2.0], [1.0, 2.0]]))
+        commands.append(controller.command(position, 0.0, budget_left=10.0))
+    assert commands[0] == commands[1]
+    assert commands[0].left < 0.0 < commands[0].right and not commands[0].reached  # left: counter-clockwise
 
 
 RAMP_START = 14.0  # the steepest ramp fits the 2 m elevation range from x = 14 m (9 m x tan 12)
