@@ -4,13 +4,28 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test sweep worlds planners horizons fleet sensitivity bench clean
+.PHONY: demo test sweep worlds planners horizons fleet sensitivity bench docs lock clean
 
-$(STAMP): pyproject.toml
+# The set-up installs the exact versions of requirements.lock (the dependencies and the test
+# extra), then rover-ipp itself without resolving anything more; redone when the lock or
+# pyproject.toml changes.
+$(STAMP): requirements.lock pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[test]'
+	$(BIN)/pip install --quiet -r requirements.lock
+	$(BIN)/pip install --quiet --no-deps -e .
 	touch $(STAMP)
+
+# Refresh requirements.lock from pyproject.toml's ranges and its test extra, for $(PYTHON), with
+# pip-tools in a throwaway venv (pins already in the lock are kept where the ranges allow them;
+# `make lock LOCK_FLAGS=--upgrade` takes the newest releases instead).
+LOCK_FLAGS ?=
+lock:
+	tools=$$(mktemp -d) && trap 'rm -rf "$$tools"' EXIT && \
+	$(PYTHON) -m venv "$$tools" && \
+	"$$tools/bin/pip" install --quiet pip-tools && \
+	CUSTOM_COMPILE_COMMAND="make lock" "$$tools/bin/pip-compile" --quiet --extra test --strip-extras \
+		--no-emit-index-url --no-emit-find-links $(LOCK_FLAGS) --output-file requirements.lock pyproject.toml
 
 demo: $(STAMP)
 	$(BIN)/rover-ipp demo --out results/demo
@@ -44,6 +59,10 @@ sensitivity: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/rover-ipp bench --out results/bench.json
+
+# The settings reference, from the settings' one declaration (tests/test_docs.py fails when stale).
+docs: $(STAMP)
+	$(BIN)/python -c "from evaluation.cli import settings_reference; open('docs/settings.md', 'w').write(settings_reference())"
 
 clean:
 	rm -rf $(VENV) build *.egg-info results

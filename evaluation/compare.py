@@ -22,6 +22,7 @@ from planners import PLANNERS, make_planner
 
 from .config import HASH_CHARS, EpisodeConfig
 from .episode import run_episode
+from .provenance import provenance, warn_if_provenance_differs
 from .results_io import ensure_writable_dir, read_json_object, write_json_atomic, write_text_atomic
 
 CHALLENGERS = ("casadi", "de+casadi")
@@ -121,12 +122,16 @@ def summary_table(summary: dict) -> str:
     return "\n".join(rows) + "\n"
 
 
-def replay_all(configs: list[EpisodeConfig], out_dir: Path, starts: int = 8, report=None) -> dict:
+def replay_all(configs: list[EpisodeConfig], out_dir: Path, starts: int = 8, report=None,
+               warn_as: str | None = "rover-ipp compare-planners") -> dict:
     """Replay every config into ``out_dir`` (one file a replay, named and resumed by a run hash
     of the config, ``starts`` and the challengers' settings; a broken one is redone) and write ``summary.json`` and
-    ``summary.md`` of all their cycles; returns the summary. ``report(line)`` is told of each."""
+    ``summary.md`` of all their cycles; returns the summary. ``report(line)`` is told of each.
+    Each replay records its :func:`~evaluation.provenance.provenance`; if the pooled replays'
+    differ, one warning line on stderr says so, as ``WARN_AS: warning: ...`` (None: no
+    warning, for a caller that warns over more than these)."""
     out = ensure_writable_dir(Path(out_dir))
-    every = []
+    every, replays = [], []
     for config in configs:
         challengers = challenger_settings(config, starts)
         run_hash = EpisodeConfig.hash_of({**config.identity(), "starts": starts, "challengers": challengers})
@@ -134,11 +139,15 @@ def replay_all(configs: list[EpisodeConfig], out_dir: Path, starts: int = 8, rep
         data = read_json_object(path)
         if replay_problem(data, config, run_hash) is not None:
             data = {"config": config.to_dict(), "starts": starts, "challengers": challengers,
-                    "run_hash": run_hash, "cycles": replay_cycles(config, starts=starts)}
+                    "run_hash": run_hash, "cycles": replay_cycles(config, starts=starts),
+                    "provenance": provenance()}
             write_json_atomic(path, data)
         every += data["cycles"]
+        replays.append(data)
         if report is not None:
             report(f"{path.name}: {len(data['cycles'])} cycles")
+    if warn_as is not None:
+        warn_if_provenance_differs(replays, warn_as)
     summary = summarise(every)
     write_json_atomic(out / "summary.json", summary)
     write_text_atomic(out / "summary.md", summary_table(summary))

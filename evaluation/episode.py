@@ -32,6 +32,7 @@ from rover_env.explore_interface import STEP_STATUS
 from .components import WORLDS, build_field
 from .config import ConfigError, EpisodeConfig, parse_starts
 from .metrics import MapMetrics, tracking_error
+from .provenance import provenance
 
 MAX_STEPS = 100_000
 MAX_IDLE_STEPS = 20  # steps in a row that move the rover less than IDLE_FRACTION of delta
@@ -157,6 +158,7 @@ class StopRules:
 
     def after_step(self, plans: list[dict], traveled: float) -> str | None:
         last = plans[-1]
+        # Nothing builds a step of exactly delta/10.
         self.idle = self.idle + 1 if last["step_distance"] < self.idle_step else 0
         self.held = self.held + 1 if last["step_status"] in ("stuck", "timeout") else 0
         left = self.budget - traveled
@@ -293,7 +295,9 @@ class EpisodeResult:
     ``metrics``: RMSE and regret after each belief against path length and mission time; ``plans``: each cycle's
     plan, what was driven and the refit it triggered; ``final_gp``: the last belief and fits;
     ``physics``: the world's :meth:`~rover_env.World.physics_summary`; ``video``: what was
-    filmed, or None.
+    filmed, or None; ``provenance``: the software and machine that made it
+    (:func:`evaluation.provenance.provenance`; not part of ``identity``, so results stay
+    comparable across machines).
     """
 
     run_hash: str
@@ -311,6 +315,7 @@ class EpisodeResult:
     video: dict | None
     wall_time_s: float
     team: dict | None = None  # a team's mission (evaluation.fleet): per-rover paths, distances, status
+    provenance: dict = dataclasses.field(default_factory=provenance)
 
     def to_json(self) -> dict:
         data = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}

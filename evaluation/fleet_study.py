@@ -24,6 +24,7 @@ import numpy as np  # noqa: E402
 
 from .experiment import experiment_configs, read_experiment  # noqa: E402
 from .plots import mean_sem, mean_sem_cell  # noqa: E402
+from .provenance import warn_if_provenance_differs  # noqa: E402
 from .results_io import refuse_other_settings, study_cells, write_text_atomic  # noqa: E402
 
 EXPERIMENTS = {"fantasies-on": "fleet", "fantasies-off": "fleet_no_fantasies"}
@@ -87,8 +88,11 @@ def _groups(out: Path, seeds: int | None) -> dict:
 
 
 def fleet_report(out: Path, seeds: int | None = None) -> str:
-    """``fleet.md`` (returned) and ``fleet.png`` from a study folder."""
+    """``fleet.md`` (returned) and ``fleet.png`` from a study folder. One line on stderr warns
+    if the missions it pools were made with differing software or machines
+    (:func:`~evaluation.provenance.provenance_warning`)."""
     groups = _groups(out, seeds)
+    warn_if_provenance_differs([r for runs in groups.values() for r in runs], "rover-ipp fleet")
     worlds = sorted({r["config"]["world"] for runs in groups.values() for r in runs})
     budgets = sorted({r["config"]["budget"] for runs in groups.values() for r in runs})
     clock = ("time by the MuJoCo rover's speed model" if worlds == ["kinematic"] else "time by the physics")

@@ -27,6 +27,7 @@ from .compare import CHALLENGERS, replay_all  # noqa: E402
 from .config import EpisodeConfig  # noqa: E402
 from .experiment import experiment_configs, read_experiment  # noqa: E402
 from .plots import curves_on_grid, mean_sem, mean_sem_cell  # noqa: E402
+from .provenance import warn_if_provenance_differs  # noqa: E402
 from .results_io import read_json_object, refuse_other_settings, study_cells, write_text_atomic  # noqa: E402
 
 EXPERIMENTS = {"default": "horizons", "equal-time": "horizons_equal_time"}  # the shipped missions
@@ -66,7 +67,8 @@ def run_study(out: Path, seeds: int = 20, replay_seeds: int = 5, workers: int = 
         report(f"horizons {mode} missions: {len(summary.ran)} ran, {len(summary.skipped)} already finished, "
                f"{len(summary.failed)} failed")
         for n in HORIZONS:
-            replay_all(replay_configs(n, replay_seeds, planning_time, budget), out / mode / f"cycles-n{n}")
+            replay_all(replay_configs(n, replay_seeds, planning_time, budget), out / mode / f"cycles-n{n}",
+                       warn_as=None)  # the report warns, over the missions and the replays together
             report(f"horizons {mode} cycles at n = {n}: done")
     return failed
 
@@ -78,8 +80,11 @@ def _cell(config: dict) -> tuple:
 
 def horizon_report(out: Path, seeds: int | None = None) -> str:
     """``horizons.md`` (returned) and ``horizons.png`` from a study folder; the missions of
-    seeds below ``seeds`` only, when given (so both modes compare the same seeds)."""
+    seeds below ``seeds`` only, when given (so both modes compare the same seeds). One line on
+    stderr warns if the missions and replays it pools were made with differing software or
+    machines (:func:`~evaluation.provenance.provenance_warning`)."""
     lines = ["# DE against CasADi across planning horizons", ""]
+    pooled = []  # every mission and replay read, for the provenance warning
     ratios = {}  # (mode, planner, n) -> median J / J(DE) per cycle
     finals = {}  # (mode, planner, objective, n) -> (rmse mean, sem)
     for mode, planning_time in MODES.items():
@@ -90,6 +95,8 @@ def horizon_report(out: Path, seeds: int | None = None) -> str:
             summary = read_json_object(out / mode / f"cycles-n{n}" / "summary.json")
             if summary is None:
                 continue
+            replays = (read_json_object(p) for p in sorted((out / mode / f"cycles-n{n}").glob("replay_*.json")))
+            pooled += [r for r in replays if r is not None]
             lines.append(f"| {n} | de | 1 | - | {summary['de']['feasible']:.0%} | {summary['de']['time_median_s'] * 1e3:.0f} ms |")
             for name in CHALLENGERS:
                 e = summary[name]
@@ -99,6 +106,7 @@ def horizon_report(out: Path, seeds: int | None = None) -> str:
                 lines.append(f"| {n} | {name} | {quart} | {e['wins_over_de']:.0%} | {e['feasible']:.0%} "
                              f"| {e['time_median_s'] * 1e3:.0f} ms |")
         groups = study_cells(out / mode / "missions", _cell, seeds)
+        pooled += [r for runs in groups.values() for r in runs]
         lines += ["", "Per mission (kinematic, mean ± SEM over seeds):", "",
                   "| objective | n | planner | runs | final RMSE | final regret | RMSE at 100 m | planning time [s] |",
                   "|---|---|---|---|---|---|---|---|"]
@@ -117,6 +125,7 @@ def horizon_report(out: Path, seeds: int | None = None) -> str:
                     lines.append(f"| {objective} | {n} | {planner} | {len(runs)} | {mean_sem_cell(*cells[0])} | "
                                  f"{mean_sem_cell(*cells[1])} | {mean_sem_cell(*cells[2])} | {mean_sem_cell(*cells[3], '{:.1f}')} |")
         lines.append("")
+    warn_if_provenance_differs(pooled, "rover-ipp horizons")
     text = "\n".join(lines) + "\n"
     write_text_atomic(out / "horizons.md", text)
     _figure(ratios, finals, out / "horizons.png")

@@ -20,6 +20,7 @@ from planners import OBJECTIVES
 
 from .config import COMPONENT_PARAMS, TEAM_DEFAULTS, EpisodeConfig
 from .plots import curves_on_grid, mean_sem, mean_sem_cell
+from .provenance import warn_if_provenance_differs
 
 ASSET_FIELDS = Path(__file__).resolve().parents[1] / "assets" / "fields"
 METHODS = ("aefe", "efe", "ei", "mi")
@@ -118,8 +119,11 @@ def _ms(pair) -> str:
     return mean_sem_cell(*pair)
 
 
-def sensitivity_table(variants: dict[str, list[dict]]) -> str:
-    """Markdown: one section a variant (folder name: results), then the claims across them."""
+def sensitivity_table(variants: dict[str, list[dict]], warn_as: str = "rover-ipp plot") -> str:
+    """Markdown: one section a variant (folder name: results), then the claims across them. One
+    line on stderr, ``WARN_AS: warning: ...``, warns if the runs it pools were made with
+    differing software or machines (:func:`~evaluation.provenance.provenance_warning`)."""
+    warn_if_provenance_differs([r for runs in variants.values() for r in runs], warn_as)
     summaries = {name: variant_summary(runs) for name, runs in variants.items()}
     lines = ["# Sensitivity of the paper's comparison", "",
              "Mean ± SEM over seeds; regret is simple regret; the Pareto set is over the final RMSE "

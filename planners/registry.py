@@ -22,6 +22,7 @@ rover-ipp was imported, or installed beside it, is found.
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import math
 import typing
@@ -141,13 +142,17 @@ def parameters_of(factory, context: tuple[str, ...] = ()) -> tuple[Parameter, ..
 
 @dataclass(frozen=True)
 class Component:
-    """A registered factory with its name, its label for figures and its parameters."""
+    """A registered factory with its name, its label for figures and its parameters; a plug-in's
+    (registered through an entry point) also with its ``distribution``, ``(name, version)`` of
+    the package that ships it, which enters the run identity of the runs that use it (so a
+    changed plug-in is never taken for the one that made a result)."""
 
     kind: str
     name: str
     factory: typing.Callable
     label: str
     context: tuple[str, ...] = ()
+    distribution: tuple[str, str] | None = None  # a plug-in's (name, version); None: built in
 
     @property
     def parameters(self) -> tuple[Parameter, ...]:
@@ -184,13 +189,16 @@ class Registry:
         group: the entry-point group of plug-ins, e.g. ``rover_ipp.objectives``.
         context: keyword arguments the caller passes every factory itself (a world's budget,
             say): not parameters.
+        builtins: the modules whose import registers the built-in components; imported, in
+            this order, when the registry is first read (so importing the registry is cheap).
     """
 
-    def __init__(self, kind: str, group: str, context: tuple[str, ...] = ()):
+    def __init__(self, kind: str, group: str, context: tuple[str, ...] = (), builtins: tuple[str, ...] = ()):
         self.kind, self.group, self.context = kind, group, context
         self._components: dict[str, Component] = {}
         self._loaded_entry_points: set[str] = set()
         self._scanned = False  # the installed packages' entry points read once, again on a miss
+        self._builtins = builtins  # modules whose import registers the built-ins, imported on first use
 
     def register(self, name: str, *, label: str | None = None, factory=None):
         """Register ``factory`` under ``name``; as a decorator when ``factory`` is left out.
@@ -207,7 +215,15 @@ class Registry:
 
         return add if factory is None else add(factory)
 
+    def _load_builtins(self) -> None:
+        import importlib
+
+        while self._builtins:
+            module, *self._builtins = self._builtins
+            importlib.import_module(module)
+
     def _discover(self, again: bool = False) -> None:
+        self._load_builtins()
         if self._scanned and not again:
             return
         self._scanned = True
@@ -222,6 +238,13 @@ class Registry:
                                      f"{type(err).__name__}: {err}") from None
             if ep.name not in self._components:  # its module may have registered it on import
                 self.register(ep.name, factory=factory)
+            if self._components[ep.name].factory is factory:  # the plug-in's (a built-in of that name stays)
+                self._components[ep.name] = dataclasses.replace(self._components[ep.name],
+                                                                distribution=entry_point_distribution(ep))
+
+    def loaded(self) -> list[Component]:
+        """The components registered so far, without reading the built-ins or the entry points."""
+        return list(self._components.values())
 
     def names(self) -> list[str]:
         """Every registered name: the built-ins first, then plug-ins, in registration order."""
@@ -230,6 +253,7 @@ class Registry:
 
     def get(self, name: str) -> Component:
         """The component called ``name``, or ComponentError naming the allowed ones."""
+        self._load_builtins()
         if name not in self._components:
             self._discover(again=True)  # a plug-in installed since the last scan
         if name not in self._components:
@@ -237,6 +261,7 @@ class Registry:
         return self._components[name]
 
     def __contains__(self, name) -> bool:
+        self._load_builtins()
         if isinstance(name, str) and name not in self._components:
             self._discover(again=True)
         return isinstance(name, str) and name in self._components
@@ -251,6 +276,22 @@ class Registry:
             return self.get(name).label
         except ComponentError:
             return name
+
+
+def entry_point_distribution(ep) -> tuple[str, str]:
+    """``(name, version)`` of the distribution that ships entry point ``ep``: its ``dist``, else
+    the installed distribution of its module's top-level package; ``"unknown"`` for what cannot
+    be found."""
+    dist = getattr(ep, "dist", None)
+    if dist is not None and dist.metadata["Name"]:
+        return dist.metadata["Name"], dist.version
+    owners = metadata.packages_distributions().get(ep.module.split(".")[0], [])
+    for name in owners:
+        try:
+            return name, metadata.version(name)
+        except metadata.PackageNotFoundError:
+            continue
+    return "unknown", "unknown"
 
 
 def parse_params(text: str, component: Component) -> dict:
