@@ -16,11 +16,10 @@ import numpy as np
 
 from planners import OBJECTIVES, PLANNERS, needs_objective, needs_symbolic
 from planners.calibration import PlanningRates, planning_rates
-from planners.casadi_planner import symbolic_objective_problem
 from planners.gp import GP_FITS, GP_MEANS
 from planners.paths import SEARCH_BOXES
 from planners.registry import ComponentError, Param, Parameter
-from rover_env import FieldError
+from rover_env.fields import FieldError
 from rover_env.fleet import BUDGET_SHARING, MAX_ROVERS, SEPARATION, default_starts, starts_problem
 from rover_env.terrain import TERRAIN_KINDS, TerrainError, check_terrain_spec
 
@@ -29,6 +28,11 @@ from .components import FIELDS, WORLDS, build_field, is_field_file, method_names
 HASH_CHARS = 10  # of the run hash in result file names: 40 bits
 MAX_HORIZON = 8  # via-points: DE's 390 evaluations spread over 2n dimensions
 MAX_NUM_INITIAL = 500  # seed readings: the GP's cost grows as N^3
+# The map metrics' grid of R x R points holds about 7 float64 arrays of R^2 and the grid-to-readings
+# kernel matrix, R^2 x (2 to 3) x N float64 while it grows: 1 GB at R = 1000 and N = 33 (measured),
+# about 2.5 GB at N = 100, four times that at R = 2000. 1000 (2 cm on the 20 m field) keeps a run,
+# and each worker of a sweep, within a few GB.
+MAX_METRIC_RESOLUTION = 1000
 BUDGET_DIAGONALS = 50  # a budget of more domain diagonals than this is warned about
 TEAM_FANTASIES = ("on", "off")
 TEAM_DEFAULTS = {"rovers": 1, "starts": None, "budget_sharing": "team", "team_fantasies": "on"}
@@ -39,6 +43,13 @@ COMPONENT_PARAMS = {"objective_params": ("objective", OBJECTIVES), "planner_para
 
 class ConfigError(ValueError):
     """A setting outside what is allowed; the message is one line saying both."""
+
+
+def check_at_most(flag: str, value: int, limit: int, why: str) -> None:
+    """ConfigError (one line) if the count ``value`` given as ``flag`` is above ``limit`` (its
+    lower bound, 1, is checked beside it); ``why``: what the bound protects."""
+    if value > limit:
+        raise ConfigError(f"{flag} must be from 1 to {limit} ({why}), got {value}")
 
 
 def setting(default, help: str, flag: str | None = "", **allowed):
@@ -87,7 +98,9 @@ class EpisodeConfig:
                               "[0, 20]^2)", choices=SEARCH_BOXES)
     y_best: str = setting("reading", "y_best of EFE, aEFE and EI: reading (the best noisy reading) or mean "
                           "(the GP mean's maximum at the readings)", choices=Y_BESTS)
-    metric_resolution: int = setting(100, "grid points a side of the map metrics", flag=None, ge=2)
+    metric_resolution: int = setting(100, "grid points a side of the map metrics, R (an R x R grid: memory grows as "
+                                     "R^2 x the readings, about 2.5 GB at R = 1000 and 100 readings)", flag=None,
+                                     ge=2, le=MAX_METRIC_RESOLUTION)
     planning_time: float | None = setting(None, "seconds of planning a cycle, for every planner alike, counted as "
                                           "work (DE's generations, CasADi's starts) at this machine's measured rates; "
                                           "unset: each planner's own settings", gt=0)
@@ -171,6 +184,12 @@ class EpisodeConfig:
         if not (isinstance(self.planning_time, (int, float)) and not isinstance(self.planning_time, bool)
                 and math.isfinite(self.planning_time) and self.planning_time > 0):
             raise ConfigError(f"planning_time must be a finite number > 0, got {self.planning_time!r}")
+        if self.planning_rates:
+            from planners.calibration import rates_problem
+
+            problem = rates_problem(self.planning_rates)
+            if problem is not None:
+                raise ConfigError(f"planning_rates (a recorded run's rates): {problem}")
         rates = PlanningRates(**self.planning_rates) if self.planning_rates else planning_rates(self.horizon)
         # The rule reads the planner's other parameters at their given or default values, never
         # its own earlier output (a resolved config resolves to itself).
@@ -183,6 +202,11 @@ class EpisodeConfig:
         clash = sorted(k for k in work if k in self.planner_params and self.planner_params[k] != work[k])
         if clash:
             raise ConfigError(f"--planning-time sets {', '.join(clash)} of planner {planner}; give one or the other")
+        try:  # the work must be within the planner's bounds too (CasADi's starts: memory)
+            PLANNERS.get(planner).resolve({**params, **work})
+        except ComponentError as err:
+            raise ConfigError(f"--planning-time {self.planning_time:g} s buys more work than planner {planner} "
+                              f"allows at this machine's rates: {err}") from None
         return {"planner_params": {**params, **work}, "planning_rates": dataclasses.asdict(rates)}
 
     def validate(self) -> "EpisodeConfig":
@@ -201,6 +225,8 @@ class EpisodeConfig:
             raise ConfigError(f"terrain is a setting of the {' and '.join(grounded)} world; the {config.world} world "
                               f"has no ground to set (use --world {grounded[0]} or leave --terrain out)")
         if needs_symbolic(PLANNERS.get(config.planner).factory):
+            from planners.casadi_planner import symbolic_objective_problem
+
             problem = symbolic_objective_problem(OBJECTIVES.get(config.objective).factory)
             if problem is not None:
                 raise ConfigError(f"planner {config.planner}: {problem}")
@@ -286,13 +312,34 @@ class EpisodeConfig:
 
     def identity(self) -> dict:
         """Everything that determines this run's results: every setting, the field and terrain
-        files by the sha256 of their contents (not their paths), and the package version."""
-        data = self.resolved().to_dict()
+        files by the sha256 of their contents (not their paths), the package version, and for a
+        run that uses plug-in components, each one's distribution and version
+        (:meth:`plugin_versions`; absent for built-in runs, whose hashes stay as they were)."""
+        config = self.resolved()
+        data = config.to_dict()
         if is_field_file(data["field"]):
             data["field"] = {"sha256": file_sha256(data["field"], "field", FieldError)}
         if data["terrain"] not in TERRAIN_KINDS:
             data["terrain"] = {"sha256": file_sha256(data["terrain"], "terrain", ConfigError)}
-        return {"config": data, "version": package_version()}
+        identity = {"config": data, "version": package_version()}
+        plugins = config.plugin_versions()
+        if plugins:
+            identity["plugins"] = plugins
+        return identity
+
+    def plugin_versions(self) -> dict[str, str]:
+        """``"KIND NAME" -> "DISTRIBUTION VERSION"`` for each plug-in component (one registered
+        through an entry point) this config uses, e.g. ``{"objective greedy": "rover-ipp-example
+        0.1"}``: a changed plug-in changes the run hash, so a sweep redoes its runs."""
+        out = {}
+        for kind, registry in COMPONENT_PARAMS.values():
+            name = getattr(self, kind)
+            if name is None or (kind == "field" and is_field_file(name)):
+                continue
+            distribution = registry.get(name).distribution
+            if distribution is not None:
+                out[f"{kind} {name}"] = " ".join(distribution)
+        return out
 
     def run_hash(self) -> str:
         """sha256 of the canonical JSON of :meth:`identity`, hex."""

@@ -5,7 +5,7 @@ both become the same dict and :func:`experiment_configs` expands it. Keys:
 
 * ``objectives``: ``"all"`` or a list of methods (objectives, or planners that score none such
   as ``coverage``); ``planners``, ``worlds``: lists; ``seeds``: a count S (seeds 0..S-1) or a
-  list of seeds;
+  list of seeds, at most :data:`MAX_SEEDS` (100 000);
 * any episode setting of :class:`~evaluation.config.EpisodeConfig` by its name (``budget``,
   ``gp_mean``, ...); a list is a grid over its values (``start`` is a grid when it is a list
   of pairs);
@@ -14,7 +14,7 @@ both become the same dict and :func:`experiment_configs` expands it. Keys:
 * ``out``: the default output directory.
 
 Every combination is one run (a planner that scores no objective runs once per world, seed
-and settings, whatever the objectives). ``terrain`` applies to the worlds that have a ground.
+and settings, whatever the objectives), at most :data:`MAX_RUNS` (a million) in all. ``terrain`` applies to the worlds that have a ground.
 The experiments shipped with rover-ipp (:data:`SHIPPED`) are found by name
 (``--config comparison``).
 """
@@ -34,6 +34,8 @@ from .config import COMPONENT_PARAMS, ConfigError, EpisodeConfig
 EXPERIMENTS_DIR = Path(__file__).resolve().parent / "experiments"
 SHIPPED = {p.stem: p for p in sorted(EXPERIMENTS_DIR.glob("*.toml"))}
 LIST_KEYS = ("objectives", "planners", "worlds", "seeds")
+MAX_SEEDS = 100_000  # a count S of seeds (0..S-1): each run's config is built, validated and held in memory
+MAX_RUNS = 1_000_000  # runs an experiment may describe: each a config of a few KB in memory, checked in ~30 ms
 
 
 def setting_names() -> list[str]:
@@ -80,12 +82,19 @@ def _names(value, allowed: list[str], what: str) -> list[str]:
 
 
 def _seeds(value) -> list[int]:
+    too_many = f"seeds must be a count from 1 to {MAX_SEEDS} or a list of at most {MAX_SEEDS} seeds >= 0 " \
+               "(each run's config is held in memory), got "
     if isinstance(value, int) and not isinstance(value, bool):
         if value < 1:
             raise ConfigError(f"seeds must be a count >= 1 or a list of seeds >= 0, got {value}")
+        if value > MAX_SEEDS:
+            raise ConfigError(f"{too_many}{value}")
         return list(range(value))
     if isinstance(value, list) and value and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in value):
-        return list(dict.fromkeys(value))
+        seeds = list(dict.fromkeys(value))
+        if len(seeds) > MAX_SEEDS:
+            raise ConfigError(f"{too_many}a list of {len(seeds)}")
+        return seeds
     raise ConfigError(f"seeds must be a count >= 1 or a list of seeds >= 0, got {value!r}")
 
 
@@ -94,11 +103,23 @@ def _grid(values: dict, pairs: tuple[str, ...] = ()) -> list[dict]:
     lists is)."""
     axes = []
     for key, value in values.items():
-        is_grid = isinstance(value, list) and (key not in pairs or (value and all(isinstance(v, list) for v in value)))
+        is_grid = _is_grid(key, value, pairs)
         if is_grid and not value:
             raise ConfigError(f"{key}: an empty list of values")
         axes.append([(key, v) for v in value] if is_grid else [(key, value)])
     return [dict(combo) for combo in itertools.product(*axes)]
+
+
+def _is_grid(key: str, value, pairs: tuple[str, ...] = ()) -> bool:
+    return isinstance(value, list) and (key not in pairs or (value and all(isinstance(v, list) for v in value)))
+
+
+def _grid_size(values, pairs: tuple[str, ...] = ()) -> int:
+    """How many combinations :func:`_grid` makes of ``values``, without making them."""
+    size = 1
+    for key, value in (values.items() if isinstance(values, dict) else ()):
+        size *= max(len(value), 1) if _is_grid(key, value, pairs) else 1
+    return size
 
 
 def experiment_configs(experiment: dict, where: str = "experiment") -> list[EpisodeConfig]:
@@ -125,6 +146,13 @@ def _expand(experiment: dict) -> list[EpisodeConfig]:
         for name in params[key]:
             if name not in registry.names():
                 raise ConfigError(f"{key}: unknown {kind} {name!r}; allowed: {', '.join(registry.names())}")
+    runs = len(methods) * len(planners) * len(worlds) * len(seeds) * _grid_size(settings, ("start",))
+    for tables in params.values():
+        runs *= max([_grid_size(table) for table in tables.values()], default=1)
+    if runs > MAX_RUNS:
+        raise ConfigError(f"the experiment describes up to {runs} runs (methods x planners x worlds x seeds x the "
+                          f"settings' grids); at most {MAX_RUNS} allowed, each run's config is held in memory: "
+                          "give fewer seeds or shorter lists")
     configs = {}
     for method, planner, world in itertools.product(methods, planners, worlds):
         if method in PLANNERS.names() and method not in OBJECTIVES.names():

@@ -12,17 +12,13 @@ stamped onto it, so a frame costs little more than the 3-D render.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from rover_env.fleet import ROVER_COLOURS  # noqa: E402
-from rover_env.rendering import CAMERAS, VIDEO_FPS, ExploreVideo  # noqa: E402
+from rover_env.cameras import CAMERAS, VIDEO_FPS, WORLD_XML, offscreen_size
 
 VIDEO_CAMERAS = (*CAMERAS, "both")
 
@@ -37,7 +33,9 @@ class VideoOptions:
         timelapse: one frame per ``timelapse`` control periods (25 Hz), played at 25 frames/s,
             so the clip runs about ``timelapse`` times faster than the mission (a reading adds
             one frame).
-        width, height: pixels of each camera view; the belief panel is ``height`` square.
+        width, height: pixels of each camera view, multiples of 16 from 64 to the offscreen
+            framebuffer's size (``<visual><global offwidth offheight>`` of
+            ``assets/mars_world.xml``: 1280 x 960); the belief panel is ``height`` square.
         still: if set, the last frame is also saved here as PNG.
     """
 
@@ -55,10 +53,12 @@ class VideoOptions:
             raise ConfigError(f"unknown camera {self.camera!r}; allowed: {', '.join(VIDEO_CAMERAS)}")
         if not isinstance(self.timelapse, int) or self.timelapse < 1:
             raise ConfigError(f"timelapse must be an integer >= 1 (control periods per frame), got {self.timelapse}")
-        for name in ("width", "height"):
+        limits = offscreen_size()
+        for name, limit in zip(("width", "height"), limits):
             value = getattr(self, name)
-            if not isinstance(value, int) or not 64 <= value <= 1280 or value % 16:
-                raise ConfigError(f"video {name} must be a multiple of 16 in [64, 1280] pixels, got {value}")
+            if not isinstance(value, int) or isinstance(value, bool) or not 64 <= value <= limit or value % 16:
+                raise ConfigError(f"video {name} must be a multiple of 16 from 64 to {limit} pixels (the offscreen "
+                                  f"framebuffer of {WORLD_XML.name} is {limits[0]} x {limits[1]}), got {value}")
         if Path(self.path).suffix != ".mp4":
             raise ConfigError(f"video path must end in .mp4, got {self.path}")
         for path in (self.path, self.still):
@@ -80,6 +80,13 @@ class BeliefPanel:
 
     def __init__(self, grid_x: np.ndarray, grid_y: np.ndarray, value_range: tuple[float, float],
                  size: int, budget: float, rovers: int = 1):
+        import matplotlib  # the panel's drawing loads matplotlib (Agg), not the video options
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        from rover_env.fleet import ROVER_COLOURS
+
         self.size, self.budget = size, budget
         dpi = 100
         self.figure = plt.figure(figsize=(size / dpi, size / dpi), dpi=dpi)
@@ -147,6 +154,8 @@ class BeliefPanel:
         return image
 
     def close(self) -> None:
+        import matplotlib.pyplot as plt
+
         plt.close(self.figure)
 
 
@@ -189,8 +198,11 @@ class EpisodeVideo:
         self._trails: list[list[np.ndarray]] = [[start] for start in starts]
         self._traveled = 0.0
         self.video = None
+        self._handling = sys.exc_info()[1]  # an exception being handled as filming began: not a failure of it
         try:
             self._redraw()
+            from rover_env.rendering import ExploreVideo
+
             self.video = ExploreVideo(env, options.path, options.camera, options.width,
                                       options.height, every=options.timelapse,
                                       side_panel=self._side_panel, panel_width=options.height)
@@ -227,7 +239,14 @@ class EpisodeVideo:
         return self.video.frames if self.video is not None else 0
 
     def close(self) -> None:
-        """Finish the mp4 (and write the still PNG, if asked for)."""
+        """Finish the mp4 (and write the still PNG, if asked for). A close while an exception
+        raised after filming began is on its way out (the episode failed: a planner's error, a
+        render that failed, Ctrl-C; the episode closes its observers in a ``finally``) is a
+        :meth:`discard`: a failed episode leaves no video and no still."""
+        failing = sys.exc_info()[1]
+        if failing is not None and failing is not self._handling:
+            self.discard()
+            return
         try:
             if self.video is not None:
                 self.video.close()
@@ -235,6 +254,15 @@ class EpisodeVideo:
                     from .results_io import write_png_atomic
 
                     write_png_atomic(self.options.still, self.video.last_frame)
+        finally:
+            self.panel.close()
+
+    def discard(self) -> None:
+        """Stop filming and remove the partial mp4 (files already at the video's and the still's
+        paths are left as they were)."""
+        try:
+            if self.video is not None:
+                self.video.discard()
         finally:
             self.panel.close()
 

@@ -14,6 +14,13 @@ batched Newton refinement, and its scoring) in those plans; ``plans_per_ipopt_st
 for one IPOPT solve (``solver=ipopt``). Rates without the IPOPT figure (measured before it was
 added) are measured anew. A mission's beliefs grow past and stay below that N, so equal time
 is equal on average, not in every cycle.
+
+The cache file (:func:`cache_path`; the directory ``$ROVER_IPP_CACHE``, else
+``~/.cache/rover-ipp``) is a JSON object of horizon -> rates. A damaged one (not JSON, not an
+object, or an entry with a key missing or unknown, or a rate that is not a finite number > 0)
+is set aside whole as ``planning_rates.json.damaged`` (``.damaged.1``, ... if that is taken),
+so nothing in it is lost, with one warning line on stderr naming the file and what is wrong;
+its sound entries are kept in a fresh file and the damaged ones measured anew when asked for.
 """
 
 from __future__ import annotations
@@ -21,6 +28,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -28,6 +36,7 @@ import numpy as np
 
 CALIBRATION_N = 60
 CACHE_ENV = "ROVER_IPP_CACHE"  # a directory for the rates file (default ~/.cache/rover-ipp)
+RATE_NAMES = ("plans_per_second", "plans_per_start", "plans_per_ipopt_start")
 
 
 @dataclass(frozen=True)
@@ -81,27 +90,100 @@ def measure_rates(horizon: int, repeats: int = 5) -> PlanningRates:
     return PlanningRates(plans_per_second, per_start["newton"], per_start["ipopt"])
 
 
+def rates_problem(entry) -> str | None:
+    """What is wrong with ``entry`` as :class:`PlanningRates` (a cache entry, or the
+    ``planning_rates`` a run recorded), or None if nothing is: it must be an object of
+    :data:`RATE_NAMES`, each a finite number > 0 (``plans_per_ipopt_start`` may be missing
+    or null: rates measured before it was added, which are measured anew)."""
+    if not isinstance(entry, dict):
+        return f"must be an object of {', '.join(RATE_NAMES)}, got {json.dumps(entry)[:60]}"
+    unknown = [k for k in entry if k not in RATE_NAMES]
+    if unknown:
+        return f"unknown key {unknown[0]!r}; allowed: {', '.join(RATE_NAMES)}"
+    for name in RATE_NAMES:
+        value = entry.get(name)
+        if value is None and name == "plans_per_ipopt_start":
+            continue
+        if name not in entry:
+            return f"{name} is missing"
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            return f"{name} must be a finite number > 0, got {value!r}"
+    return None
+
+
+def _read_cache(path: Path) -> tuple[dict, str | None]:
+    """The cache file's sound entries, and what is wrong with it (None if nothing)."""
+    try:
+        data = path.read_bytes()
+    except OSError:  # none yet, or unreadable: measured (and written, if it can be) anew
+        return {}, None
+    try:
+        cached = json.loads(data.decode("utf-8"))
+    except ValueError as err:  # UnicodeDecodeError is one too
+        return {}, f"not valid JSON ({err})"
+    if not isinstance(cached, dict):
+        kind = {list: "an array", str: "a string", bool: "true or false", type(None): "null"}.get(type(cached), "a number")
+        return {}, f"must be a JSON object of horizon -> rates, got {kind}"
+    sound, problem = {}, None
+    for key, entry in cached.items():
+        why = (None if key.isascii() and key.isdigit() and int(key) >= 1 else "is not a horizon (an integer >= 1)") \
+            or rates_problem(entry)
+        if why is None:
+            sound[key] = entry
+        elif problem is None:
+            problem = f"entry {key!r}: {why}"
+    return sound, problem
+
+
+def _set_aside(path: Path) -> Path | None:
+    """Rename the damaged cache ``path`` to the first free ``<name>.damaged[.k]``; None if it
+    cannot be renamed."""
+    for k in range(1000):
+        aside = path.with_name(f"{path.name}.damaged" + (f".{k}" if k else ""))
+        if not aside.exists():
+            try:
+                os.rename(path, aside)
+            except OSError:
+                return None
+            return aside
+    return None
+
+
 def planning_rates(horizon: int, remeasure: bool = False) -> PlanningRates:
     """This machine's rates at ``horizon``: from the cache file, else measured and cached (so
-    every run of a sweep, and its resume, converts time to work alike)."""
+    every run of a sweep, and its resume, converts time to work alike). A damaged cache is set
+    aside with one warning line on stderr (see the module docstring)."""
     path = cache_path()
-    try:
-        cached = json.loads(path.read_text())
-    except (OSError, ValueError):
-        cached = {}
+    cached, problem = _read_cache(path)
+    writable = True
+    if problem is not None:
+        aside = _set_aside(path)
+        writable = aside is not None  # never written over: what it holds is kept
+        kept = f"set aside as {aside.name}" if writable else "it could not be set aside, so it is left as it is"
+        print(f"rover-ipp: warning: planning-rates cache {path}: {problem}; {kept}, and the rates it lacks "
+              "are measured anew", file=sys.stderr)
     key = str(horizon)
     entry = cached.get(key)
-    complete = isinstance(entry, dict) and entry.get("plans_per_ipopt_start") is not None
+    complete = entry is not None and entry.get("plans_per_ipopt_start") is not None
     if remeasure or not complete:
         cached[key] = asdict(measure_rates(horizon))
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f".tmp{os.getpid()}")
-            tmp.write_text(json.dumps(cached, indent=1))
-            os.replace(tmp, path)
-        except OSError:
-            pass  # no cache: measured again next time
+    if writable and (remeasure or not complete or problem is not None):
+        _write_cache(path, cached)
     return PlanningRates(**cached[key])
+
+
+def _write_cache(path: Path, cached: dict) -> None:
+    """Write ``cached`` to ``path`` atomically; nothing if it cannot be (measured again next time)."""
+    tmp = path.with_name(f"{path.name}.tmp{os.getpid()}")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(json.dumps(cached, indent=1))
+        os.replace(tmp, path)
+    except OSError:
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
 
 
 def plans_in(seconds: float, rates: PlanningRates) -> int:

@@ -7,7 +7,6 @@ import time
 from typing import Annotated
 
 import numpy as np
-import scipy.optimize
 
 from .calibration import plans_in
 from .paths import straight_plan
@@ -27,6 +26,11 @@ def generations_in(plans: int, popsize: int, horizon: int) -> int:
     return max(1, plans // (popsize * 2 * horizon) - 1)
 
 
+# A generation's popsize x 2n plans are scored in one batch: about 110 KB a plan at 500 readings
+# (measured: 0.3 GB at popsize 100, n = 8), so 1000 keeps a batch near 2 GB.
+MAX_POPSIZE = 1000
+
+
 @PLANNERS.register("de", label="DE")
 class DEPlanner:
     """Differential evolution (maxiter 12, popsize 5, no polish) over ``[V_1..V_n]``.
@@ -44,7 +48,7 @@ class DEPlanner:
     """
 
     def __init__(self, maxiter: Annotated[int, Param("DE generations", ge=1)] = 12,
-                 popsize: Annotated[int, Param("DE's population size per dimension", ge=1)] = 5):
+                 popsize: Annotated[int, Param("DE's population size per dimension", ge=1, le=MAX_POPSIZE)] = 5):
         self.maxiter = maxiter
         self.popsize = popsize
         self.last_population: np.ndarray | None = None
@@ -65,17 +69,21 @@ class DEPlanner:
             nonlocal nfev
             nfev += flat.shape[1]
             scores = scorer.score(flat.T.reshape(-1, n, 2))
+            # Members are random continuous points; a flip needs two costs within an ulp.
             return np.where(scores.feasible, -scores.values, INFEASIBLE_COST + scores.violation)
 
         bounds = problem.search_bounds().reshape(-1, 2)
         fixed = bounds[:, 1] - bounds[:, 0] <= 1e-12
         bounds[fixed, 1] = bounds[fixed, 0] + 1e-12  # scipy needs lo < hi
+        import scipy.optimize  # loaded on first use: the CLI parses arguments without it
+
         result = scipy.optimize.differential_evolution(
             cost, bounds, maxiter=self.maxiter, popsize=self.popsize, polish=False,
             vectorized=True, updating="deferred", rng=rng, tol=0.0, atol=0.0,
         )
         self.last_population = result.population.reshape(-1, n, 2)
         via_points = result.x.reshape(n, 2)
+        # Feasible costs are -J, far below INFEASIBLE_COST, and infeasible ones exceed it by their violation: no near tie.
         score, feasible, message = -float(result.fun), bool(result.fun < INFEASIBLE_COST), "de"
         if not feasible:
             via_points = straight_plan(problem, via_points[0])

@@ -17,19 +17,16 @@ from pathlib import Path
 import mujoco as mj
 import numpy as np
 
+from ._gl import GL_STARTUP_ERROR
+from .cameras import CAMERAS, VIDEO_FPS
 from .fleet import ROVER_COLOURS
 
-CAMERAS = ("top_down", "chase")
 TRAIL_RGBA = np.array([1.0, 1.0, 1.0, 0.9], dtype=np.float32)
 PLAN_RGBA = np.array([1.0, 0.45, 0.0, 0.9], dtype=np.float32)
-VIDEO_FPS = 25.0  # = 1 / CONTROL_PERIOD: a frame every control period plays in real time
 
 
 class RenderError(RuntimeError):
     """No OpenGL backend could start; the message says what to install or set."""
-
-
-GL_STARTUP_ERROR: list = []  # set by rover_env's import when the chosen GL backend failed
 
 
 def no_backend_message(err: Exception) -> str:
@@ -174,25 +171,64 @@ def ensure_gl_context(physics) -> None:
 
 
 class VideoWriter:
-    """mp4 (H.264, yuv420p) through imageio-ffmpeg; ``append(frame)``, then ``close()``."""
+    """mp4 (H.264, yuv420p) through imageio-ffmpeg; ``append(frame)``, then ``close()``.
+
+    The frames go to a hidden partial file beside ``path`` (``.<stem>.partial<pid>.mp4``),
+    which a :meth:`close` that finishes renames to ``path``. :meth:`discard`, a close with no
+    frames, and a close after a failed :meth:`append` or one that fails itself remove it
+    instead: a film that fails leaves no empty or broken file, and a file already at ``path``
+    is replaced only by a finished one."""
 
     def __init__(self, path: Path, width: int, height: int, fps: float = 30.0):
         import imageio_ffmpeg
 
         self.path = Path(path)
+        self.partial = self.path.with_name(f".{self.path.stem}.partial{os.getpid()}{self.path.suffix}")
         self.frames = 0
         self.last_frame: np.ndarray | None = None
-        self._writer = imageio_ffmpeg.write_frames(str(self.path), (width, height), fps=fps,
+        self.failed = False
+        self._writer = imageio_ffmpeg.write_frames(str(self.partial), (width, height), fps=fps,
                                                    macro_block_size=16, quality=7)
-        self._writer.send(None)
+        try:
+            self._writer.send(None)
+        except BaseException:
+            self.discard()
+            raise
 
     def append(self, frame: np.ndarray) -> None:
-        self.last_frame = np.ascontiguousarray(frame, dtype=np.uint8)
-        self._writer.send(self.last_frame)
+        try:
+            self.last_frame = np.ascontiguousarray(frame, dtype=np.uint8)
+            self._writer.send(self.last_frame)
+        except BaseException:
+            self.failed = True
+            raise
         self.frames += 1
 
     def close(self) -> None:
-        self._writer.close()
+        """Finish the file at ``path``; or, with no frames or after a failed append, remove it."""
+        if self._writer is None:
+            return
+        if self.failed or self.frames == 0:
+            self.discard()
+            return
+        writer, self._writer = self._writer, None
+        try:
+            writer.close()
+            os.replace(self.partial, self.path)
+        except BaseException:
+            self.partial.unlink(missing_ok=True)
+            raise
+
+    def discard(self) -> None:
+        """Stop writing and remove what was written (``path`` is left as it was)."""
+        writer, self._writer = self._writer, None
+        try:
+            if writer is not None:
+                writer.close()
+        except Exception:  # ffmpeg's complaint about a file that is being thrown away
+            pass
+        finally:
+            self.partial.unlink(missing_ok=True)
 
     def __enter__(self):
         return self
@@ -227,11 +263,29 @@ class ExploreVideo:
         ensure_gl_context(physics)
         self.decorations = SceneDecorations(lambda p: height_at(physics.terrain_heights(), p),
                                             rovers=len(physics.positions()))
+        view = physics.model.vis.global_
+        if width > view.offwidth or height > view.offheight:
+            raise ValueError(f"a {width} x {height} camera view does not fit the model's {view.offwidth} x "
+                             f"{view.offheight} offscreen framebuffer (<visual><global offwidth offheight>)")
         frame_width = (2 * width if camera == "both" else width) + (panel_width if side_panel else 0)
-        self.writer = VideoWriter(path, frame_width, height, VIDEO_FPS)
         self._ticks = 0
-        env.task.tick_callbacks.append(self._tick)
-        self.writer.append(self._render(physics))
+        self.writer = VideoWriter(path, frame_width, height, VIDEO_FPS)
+        try:
+            env.task.tick_callbacks.append(self._tick)
+            self._film(physics)
+        except BaseException:
+            self.discard()
+            raise
+
+    def _film(self, physics) -> None:
+        """Render a frame and append it; a failure marks the film failed (:meth:`close` then
+        removes it)."""
+        try:
+            frame = self._render(physics)
+        except BaseException:
+            self.writer.failed = True
+            raise
+        self.writer.append(frame)
 
     def _render(self, physics) -> np.ndarray:
         cameras = CAMERAS if self.camera == "both" else (self.camera,)
@@ -245,14 +299,14 @@ class ExploreVideo:
             self.decorations.add_trail_point(position, rover=k)
         self._ticks += 1
         if self._ticks % self.every == 0:
-            self.writer.append(self._render(physics))
+            self._film(physics)
 
     def set_plan(self, points: np.ndarray, rover: int = 0) -> None:
         self.decorations.set_plan(points, rover)
 
     def add_sample(self, position: np.ndarray, value: float) -> None:
         self.decorations.add_sample(position, value)
-        self.writer.append(self._render(self.env.physics))
+        self._film(self.env.physics)
 
     @property
     def frames(self) -> int:
@@ -269,6 +323,14 @@ class ExploreVideo:
         return self._ticks
 
     def close(self) -> None:
+        """Detach from the environment and finish the mp4 (removed instead if filming failed)."""
         if self._tick in self.env.task.tick_callbacks:
             self.env.task.tick_callbacks.remove(self._tick)
         self.writer.close()
+
+    def discard(self) -> None:
+        """Detach from the environment and remove the partial mp4 (a file already at the path
+        is left as it was)."""
+        if self._tick in self.env.task.tick_callbacks:
+            self.env.task.tick_callbacks.remove(self._tick)
+        self.writer.discard()
