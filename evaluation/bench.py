@@ -18,7 +18,9 @@
 * ``team_mujoco_episode``: the same for a team of 4 rovers sharing the 200 m budget;
 * ``demo``: ``rover-ipp demo`` (a 200 m aEFE episode in MuJoCo filmed with the belief panel,
   figures, results) in a temporary folder, wall-clock seconds (skippable);
-* ``rendering``: offscreen EGL frames at 640 x 480 from each camera, frames per second.
+* ``rendering``: offscreen EGL frames at 640 x 480 from each camera, frames per second;
+* ``cli_startup``: ``rover-ipp --help`` and two bad inputs answered, seconds from the start of
+  the process (and as a multiple of a bare Python start).
 """
 
 from __future__ import annotations
@@ -292,7 +294,28 @@ def bench_rendering(frames: int = 20, width: int = 640, height: int = 480) -> di
     return out
 
 
+CLI_LINES = {"help": ["--help"], "bad_budget": ["run", "--budget", "-5"],
+             "unknown_objective": ["sweep", "--objectives", "nope"]}
+
+
+def bench_cli_startup(repeats: int = 7) -> dict:
+    """Wall-clock seconds from starting ``python -m evaluation.cli`` to its answer, for
+    ``--help`` and two bad inputs (one line, exit 2), beside a bare ``python -c pass``."""
+    import subprocess
+    import sys
+
+    def answer(args):
+        return lambda: subprocess.run([sys.executable, *args], capture_output=True, check=False)
+
+    out = {"python_alone_s": _median_time(answer(["-c", "pass"]), repeats)}
+    for name, line in CLI_LINES.items():
+        seconds = _median_time(answer(["-m", "evaluation.cli", *line]), repeats)
+        out[name] = {"median_s": seconds, "to_python_alone": seconds / out["python_alone_s"]}
+    return out
+
+
 BENCHMARKS = {
+    "cli_startup": bench_cli_startup,
     "de_plan_cycle": bench_de_plan_cycle,
     "casadi_plan_cycle": bench_casadi_plan_cycle,
     "horizon_cycles": bench_horizon_cycles,

@@ -2,12 +2,27 @@
 calibrate, bench, components, demo.
 
 Bad input ends with one line on stderr saying what is wrong and what is allowed, and exit
-status 2, before anything is written.
+status 2, before anything is written. A plug-in component that fails ends the command with one
+line naming it, and exit status 1 (``--debug``, anywhere on the line, adds the traceback).
+Ctrl-C ends it with one line and exit status 130, from the first instruction on (the package's
+``__init__`` takes it until :func:`main` runs). This module imports only the standard library
+when it loads, and each command loads what it needs, so ``rover-ipp --help`` answers at once.
 """
 
 from __future__ import annotations
 
 import os
+import signal
+import sys
+
+
+from . import STARTED_AS_PROGRAM, interrupted_message
+
+
+def _command_of(argv: list[str]) -> str | None:
+    """The command word of a command line (its first argument that is not an option)."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
 
 # One BLAS thread: faster for the small matrices of planning, and bit-identical results
 # whether a run happens here or in a sweep worker. Set before numpy loads.
@@ -16,22 +31,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
-
-from planners import OBJECTIVES, PLANNERS, ComponentError, parse_params  # noqa: E402
-from rover_env import FieldError, ModelError  # noqa: E402
-from rover_env.rendering import RenderError  # noqa: E402
-
-from .components import FIELDS, WORLDS, is_field_file, method_names  # noqa: E402
-from .config import COMPONENT_PARAMS, ConfigError, EpisodeConfig  # noqa: E402
-from .experiment import SHIPPED, experiment_configs, read_experiment  # noqa: E402
-from .sensitivity import VARIANTS  # noqa: E402
-from .sweep import EXECUTORS, SweepError  # noqa: E402
-from .video import VIDEO_CAMERAS, VideoOptions  # noqa: E402
-from .results_io import (LockedError, OutputError, directory_lock, ensure_writable_dir,  # noqa: E402
-                         scan_results,
-                         write_json_atomic, write_text_atomic)
 
 
 class UsageError(Exception):
@@ -79,6 +79,10 @@ def _video_size(text: str):
 
 
 def _add_video(p: argparse.ArgumentParser) -> None:
+    from rover_env.cameras import offscreen_size
+
+    from .video import VIDEO_CAMERAS, VideoOptions
+
     d = VideoOptions(Path("x.mp4"))
     p.add_argument("--camera", default=None, help=f"video camera: {', '.join(VIDEO_CAMERAS)} (default chase for one "
                                                   "rover, top_down for a team; a team's chase camera follows rover 1)")
@@ -86,12 +90,15 @@ def _add_video(p: argparse.ArgumentParser) -> None:
                    help="one video frame per this many 25 Hz control periods, played at 25 frames/s "
                         "(default %(default)s: the clip runs that many times faster)")
     p.add_argument("--video-size", type=_video_size, default=(d.width, d.height),
-                   help=f"pixels of the camera view, WIDTHxHEIGHT (default {d.width}x{d.height}); "
+                   help=f"pixels of the camera view, WIDTHxHEIGHT, multiples of 16 from 64 to "
+                        f"{'x'.join(map(str, offscreen_size()))} (default {d.width}x{d.height}); "
                         "the belief panel beside it is HEIGHT square")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def _video_options(args, config: EpisodeConfig, path: Path, still: Path | None = None) -> VideoOptions:
+def _video_options(args, config, path: Path, still: Path | None = None):
+    from .video import VideoOptions
+
     width, height = args.video_size
     camera = args.camera or ("top_down" if config.rovers > 1 else "chase")
     return VideoOptions(path, camera, args.timelapse, width, height, still).validate()
@@ -115,6 +122,12 @@ def _add_settings(p: argparse.ArgumentParser, sweep: bool = False, defaults: dic
     seeds as comma lists and a count (``--objectives``, ``--seeds``), else one of each
     (``--objective``, ``--seed``). ``defaults``: the command's own experiment defaults (e.g.
     ``{"worlds": ["mujoco"]}``); ``planners``: whether the planner can be chosen."""
+    from planners import PLANNERS
+
+    from .components import WORLDS, method_names
+    from .config import COMPONENT_PARAMS, EpisodeConfig
+    from .experiment import SHIPPED
+
     d, defaults = EpisodeConfig(), dict(defaults or {})
     p.set_defaults(settings_sweep=sweep, settings_defaults=defaults)
 
@@ -164,6 +177,12 @@ def _add_settings(p: argparse.ArgumentParser, sweep: bool = False, defaults: dic
 def _experiment(args) -> tuple[dict, str]:
     """The experiment the command line describes: the command's defaults, then the
     ``--config`` file's values, then every flag given; and where it came from (for messages)."""
+    from planners import OBJECTIVES, PLANNERS, ComponentError, parse_params
+
+    from .components import FIELDS, WORLDS, is_field_file, method_names
+    from .config import COMPONENT_PARAMS, ConfigError, EpisodeConfig
+    from .experiment import read_experiment
+
     sweep = args.settings_sweep
     experiment = {**({"objectives": "all", "seeds": 20} if sweep else {}), **args.settings_defaults}
     experiment.update(read_experiment(args.config) if args.config else {})
@@ -221,9 +240,11 @@ def _experiment(args) -> tuple[dict, str]:
     return experiment, where
 
 
-def _configs(args) -> tuple[list[EpisodeConfig], str | None]:
+def _configs(args) -> tuple[list, str | None]:
     """The validated runs the command line asks for (each warning printed once), and the
     experiment file's output directory (None if it names none)."""
+    from .experiment import experiment_configs
+
     experiment, where = _experiment(args)
     configs = experiment_configs(experiment, where)
     for config in configs:
@@ -242,11 +263,43 @@ def _out(args, experiment_out: str | None, default: str) -> Path:
     return args.out if args.out is not None else Path(experiment_out or default)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="rover-ipp", description="Informative path planning by Expected Free Energy.")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+COMMAND_HELP = {
+    "run": "one episode, one results JSON",
+    "sweep": "every objective x planner x world x seed, on local processes or a Dask cluster, resumable",
+    "sensitivity": "aEFE, EFE, EI and MI x seeds under the paper's settings and under each open choice "
+                   "changed, one sweep a variant in OUT/<variant>",
+    "plot": "comparison figure, final table and a single-run figure; sensitivity.md for a directory of "
+            "sensitivity variants",
+    "bench": "speed figures as JSON (medians)",
+    "compare-planners": "DE, casadi and de+casadi on the identical beliefs of DE episodes' planning cycles",
+    "horizons": "the horizon study: DE, casadi and de+casadi at n = 2, 3, 5, 8 via-points, at default "
+                "settings and at equal planning time; writes horizons.md",
+    "fleet": "the team study: aEFE with 1, 2 and 4 rovers sharing one belief and budget, teammates' "
+             "fantasies on and off; writes fleet.md",
+    "calibrate": "measure what a second of planning buys on this machine (for --planning-time) and keep it "
+                 "in the rates file",
+    "components": "every registered objective, planner, world and field (plug-ins included) with its "
+                  "parameters and their defaults",
+    "demo": "one aEFE episode in MuJoCo: video, figures and results JSON",
+}
 
-    run = sub.add_parser("run", help="one episode, one results JSON")
+
+def build_parser(commands=None) -> argparse.ArgumentParser:
+    """The command-line parser. Every command is listed; the arguments are declared of the
+    ``commands`` named (each command's declarations load the modules they need), of every
+    command when it is None."""
+    parser = _Parser(prog="rover-ipp", description="Informative path planning by Expected Free Energy.",
+                     epilog="--debug, anywhere on the line: the traceback of a failing component too. "
+                            "rover-ipp COMMAND --help: the command's settings.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for name, text in COMMAND_HELP.items():
+        p = sub.add_parser(name, help=text, description=text)
+        if commands is None or name in commands:
+            _DECLARE[name](p)
+    return parser
+
+
+def _declare_run(run) -> None:
     run.add_argument("--out", type=_out_dir, default=None, help="output directory (default: the experiment "
                      "file's out, else results/run)")
     run.add_argument("--figure", action="store_true", help="also write the single-run figure")
@@ -254,8 +307,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_settings(run)
     _add_video(run)
 
-    sweep = sub.add_parser("sweep", help="every objective x planner x world x seed, on local processes "
-                           "or a Dask cluster, resumable")
+
+def _declare_sweep(sweep) -> None:
+    from .sweep import EXECUTORS
+
     sweep.add_argument("--workers", type=int, default=2, help="worker processes, local pool or local "
                        "Dask cluster (default %(default)s)")
     sweep.add_argument("--executor", default="local", help=f"{' or '.join(EXECUTORS)} (default %(default)s)")
@@ -266,8 +321,11 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_settings(sweep, sweep=True)
 
-    sens = sub.add_parser("sensitivity", help="aEFE, EFE, EI and MI x seeds under the paper's settings and "
-                          "under each open choice changed, one sweep a variant in OUT/<variant>")
+
+def _declare_sensitivity(sens) -> None:
+    from .config import EpisodeConfig
+    from .sensitivity import VARIANTS
+
     sens.add_argument("--variants", default="all", help="'all' or a comma list of "
                       f"{', '.join(VARIANTS)} (default %(default)s)")
     sens.add_argument("--seeds", type=int, default=20, help="seeds 0..S-1 (default %(default)s)")
@@ -277,56 +335,63 @@ def build_parser() -> argparse.ArgumentParser:
     sens.add_argument("--out", type=_out_dir, default=Path("results/sensitivity"), help="output directory (default %(default)s)")
     sens.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    plot = sub.add_parser("plot", help="comparison figure, final table and a single-run figure; "
-                          "sensitivity.md for a directory of sensitivity variants")
+
+def _declare_plot(plot) -> None:
     plot.add_argument("directory", type=Path, help="a directory of results JSON files, or of variant "
                       "directories written by rover-ipp sensitivity")
     plot.add_argument("--run", default=None, help="run name for the single-run figure "
                       "(default: the first aefe run)")
 
-    bench = sub.add_parser("bench", help="speed figures as JSON (medians)")
+
+def _declare_bench(bench) -> None:
     bench.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     bench.add_argument("--only", default=None, help="comma list of benchmarks to run (default: all)")
     bench.add_argument("--skip-slow", action="store_true", help="leave out the demo and the 7 x 20 sweep (minutes each)")
 
-    compare = sub.add_parser("compare-planners", help="DE, casadi and de+casadi on the identical "
-                             "beliefs of DE episodes' planning cycles")
+
+def _declare_compare(compare) -> None:
     compare.add_argument("--casadi-starts", type=int, default=8, help="the challengers' CasADi starts a cycle "
                          "(default %(default)s)")
     compare.add_argument("--out", type=_out_dir, default=Path("results/compare"), help="output directory (default %(default)s)")
     _add_settings(compare, sweep=True, defaults={"objectives": ["aefe", "efe"], "seeds": 5, "planners": ["de"]},
                   planners=False)
 
-    horizons = sub.add_parser("horizons", help="the horizon study: DE, casadi and de+casadi at n = 2, 3, 5, 8 "
-                              "via-points, at default settings and at equal planning time; writes horizons.md")
+
+def _declare_horizons(horizons) -> None:
     horizons.add_argument("--replay-seeds", type=int, default=5, help="DE missions replayed per cycle a setting "
                           "(default %(default)s)")
     _add_study_arguments(horizons, Path("results/horizons"), "travel budget B, m")
 
-    fleet = sub.add_parser("fleet", help="the team study: aEFE with 1, 2 and 4 rovers sharing one belief and budget, "
-                           "teammates' fantasies on and off; writes fleet.md")
+
+def _declare_fleet(fleet) -> None:
     _add_study_arguments(fleet, None, "the team's travel budget B, m")
     fleet.add_argument("--world", default="kinematic", help="the world the missions run in: kinematic or mujoco, or a "
                        "plug-in's with a fleet (default %(default)s; --out defaults to results/fleet, or "
                        "results/fleet-WORLD for another world)")
 
-    calibrate = sub.add_parser("calibrate", help="measure what a second of planning buys on this machine "
-                               "(for --planning-time) and keep it in the rates file")
+
+def _declare_calibrate(calibrate) -> None:
     calibrate.add_argument("--horizons", default="2,3,5,8", help="comma list of via-point counts (default %(default)s)")
 
-    components = sub.add_parser("components", help="every registered objective, planner, world and field "
-                                "(plug-ins included) with its parameters and their defaults")
+
+def _declare_components(components) -> None:
     components.add_argument("--kind", default=None, help="only this kind: objective, planner, world or field")
 
-    demo = sub.add_parser("demo", help="one aEFE episode in MuJoCo: video, figures and results JSON")
+
+def _declare_demo(demo) -> None:
     demo.add_argument("--out", type=_out_dir, default=Path("results/demo"), help="output directory (default %(default)s)")
     _add_settings(demo, defaults={"objectives": ["aefe"], "worlds": ["mujoco"]})
     _add_video(demo)
-    return parser
+
+
+_DECLARE = {"run": _declare_run, "sweep": _declare_sweep, "sensitivity": _declare_sensitivity, "plot": _declare_plot,
+            "bench": _declare_bench, "compare-planners": _declare_compare, "horizons": _declare_horizons,
+            "fleet": _declare_fleet, "calibrate": _declare_calibrate, "components": _declare_components,
+            "demo": _declare_demo}
 
 
 # --------------------------------------------------------------------------------------------
-def _mission_progress(config: EpisodeConfig, enabled: bool):
+def _mission_progress(config, enabled: bool):
     """A tqdm bar of the budget spent, and the episode's ``progress`` callback that moves it."""
     from tqdm import tqdm
 
@@ -339,7 +404,8 @@ def _mission_progress(config: EpisodeConfig, enabled: bool):
     return bar, progress
 
 
-def _film_and_run(config: EpisodeConfig, video: VideoOptions | None, show_progress: bool) -> dict:
+def _film_and_run(config, video, show_progress: bool) -> dict:
+    from .results_io import ensure_writable_dir
     from .episode import run_episode
 
     if video is not None:
@@ -357,7 +423,9 @@ def _summary_line(result: dict) -> str:
 
 
 def _cmd_run(args) -> int:
-    from .plots import run_figure
+    from .components import WORLDS
+    from .config import ConfigError
+    from .results_io import directory_lock, ensure_writable_dir, write_json_atomic
 
     configs, experiment_out = _configs(args)
     if len(configs) != 1:
@@ -381,11 +449,14 @@ def _cmd_run(args) -> int:
         if video is not None:
             print(f"video -> {video.path} ({result['video']['frames']} frames)")
         if args.figure:
+            from .plots import run_figure
+
             print(f"figure -> {run_figure(result, out / f'{name}.png')}")
     return 0
 
 
 def _comma_list(text: str, allowed, what: str) -> list[str]:
+    from .config import ConfigError
     names = list(allowed) if text == "all" else [v.strip() for v in text.split(",") if v.strip()]
     for name in names or [text]:
         if name not in allowed:
@@ -394,12 +465,22 @@ def _comma_list(text: str, allowed, what: str) -> list[str]:
 
 
 def _cmd_sweep(args) -> int:
+    from .config import ConfigError
+    from .sweep import EXECUTORS
     from .sweep import run_sweep
 
     if args.seeds is not None and args.seeds < 1:
         raise ConfigError(f"--seeds must be >= 1, got {args.seeds}")
     if args.workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+    from .config import check_at_most
+    from .sweep import MAX_WORKERS
+
+    check_at_most("--workers", args.workers, MAX_WORKERS, "each a process of a few hundred MB")
+    if args.seeds is not None:
+        from .experiment import MAX_SEEDS
+
+        check_at_most("--seeds", args.seeds, MAX_SEEDS, "each run's config is held in memory")
     if args.executor not in EXECUTORS:
         raise ConfigError(f"unknown executor {args.executor!r}; allowed: {', '.join(EXECUTORS)}")
     if args.scheduler is not None and args.executor != "dask":
@@ -421,6 +502,7 @@ def _cmd_sweep(args) -> int:
 
 def _add_study_arguments(parser, out: Path, budget_help: str) -> None:
     """A study command's --seeds, --budget, --workers, --out and --no-progress."""
+    from .config import EpisodeConfig
     parser.add_argument("--seeds", type=int, default=20, help="missions a setting (default %(default)s)")
     parser.add_argument("--budget", type=float, default=EpisodeConfig().budget, help=f"{budget_help} "
                         "(default %(default)s)")
@@ -432,13 +514,22 @@ def _add_study_arguments(parser, out: Path, budget_help: str) -> None:
 
 def _check_study_arguments(args, counts=("seeds", "workers")) -> None:
     """ConfigError (one line) on a count below 1 or a bad budget."""
+    from .config import ConfigError, EpisodeConfig
+    from .config import check_at_most
+    from .experiment import MAX_SEEDS
+    from .sweep import MAX_WORKERS
+
     for name in counts:
         if getattr(args, name) < 1:
             raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+        limit, why = (MAX_WORKERS, "each a process of a few hundred MB") if name == "workers" else \
+            (MAX_SEEDS, "each mission's config is held in memory")
+        check_at_most(f"--{name.replace('_', '-')}", getattr(args, name), limit, why)
     EpisodeConfig(budget=args.budget).validate()
 
 
 def _cmd_horizons(args) -> int:
+    from .config import ConfigError
     from .horizons import horizon_report, run_study
 
     _check_study_arguments(args, ("seeds", "replay_seeds", "workers"))
@@ -452,6 +543,8 @@ def _cmd_horizons(args) -> int:
 
 
 def _cmd_fleet(args) -> int:
+    from .components import WORLDS
+    from .config import ConfigError
     from .fleet_study import fleet_report, run_study
 
     _check_study_arguments(args)
@@ -470,6 +563,7 @@ def _cmd_fleet(args) -> int:
 
 
 def _cmd_calibrate(args) -> int:
+    from .config import ConfigError, EpisodeConfig
     from planners.calibration import cache_path, planning_rates
 
     try:
@@ -487,6 +581,10 @@ def _cmd_calibrate(args) -> int:
 
 
 def _cmd_components(args) -> int:
+    from planners import OBJECTIVES, PLANNERS
+
+    from .components import FIELDS, WORLDS
+    from .config import ConfigError
     registries = {"objective": OBJECTIVES, "planner": PLANNERS, "world": WORLDS, "field": FIELDS}
     kinds = [args.kind] if args.kind else list(registries)
     for kind in kinds:
@@ -504,7 +602,8 @@ def _cmd_components(args) -> int:
 
 
 def _cmd_sensitivity(args) -> int:
-    from .sensitivity import variant_configs
+    from .config import ConfigError
+    from .sensitivity import VARIANTS, variant_configs
     from .sweep import run_sweep
 
     names = _comma_list(args.variants, VARIANTS, "variant")
@@ -512,6 +611,12 @@ def _cmd_sensitivity(args) -> int:
         raise ConfigError(f"--seeds must be >= 1, got {args.seeds}")
     if args.workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+    from .config import check_at_most
+    from .experiment import MAX_SEEDS
+    from .sweep import MAX_WORKERS
+
+    check_at_most("--seeds", args.seeds, MAX_SEEDS, "each run's config is held in memory")
+    check_at_most("--workers", args.workers, MAX_WORKERS, "each a process of a few hundred MB")
     plan = {name: variant_configs({**VARIANTS[name], "budget": args.budget}, args.seeds) for name in names}
     failed = 0
     for name, configs in plan.items():
@@ -525,6 +630,8 @@ def _cmd_sensitivity(args) -> int:
 
 
 def _plot_sensitivity(directory: Path, variants: dict[Path, list[dict]]) -> int:
+    from .results_io import ensure_writable_dir, write_text_atomic
+    from .sensitivity import VARIANTS
     from .sensitivity import sensitivity_figure, sensitivity_table
 
     order = list(VARIANTS)
@@ -540,7 +647,9 @@ def _plot_sensitivity(directory: Path, variants: dict[Path, list[dict]]) -> int:
 
 
 def _cmd_plot(args) -> int:
+    from .config import EpisodeConfig
     from .plots import along_table, comparison_figure, final_table, run_figure, world_table
+    from .results_io import ensure_writable_dir, scan_results, write_text_atomic
 
     if not args.directory.is_dir():
         raise UsageError(f"rover-ipp plot: {args.directory} is not a directory of results")
@@ -562,6 +671,9 @@ def _cmd_plot(args) -> int:
         if not matching:
             raise UsageError(f"rover-ipp plot: no run named {args.run!r} in {args.directory}")
         args.run = matching[0]
+    from .provenance import warn_if_provenance_differs
+
+    warn_if_provenance_differs(results, "rover-ipp plot")  # one line if they were made differently
     ensure_writable_dir(args.directory)
     figure = comparison_figure(results, args.directory / "comparison.png")
     table = final_table(results) + "\n" + along_table(results)
@@ -578,6 +690,7 @@ def _cmd_plot(args) -> int:
 
 
 def _cmd_bench(args) -> int:
+    from .results_io import ensure_writable_dir, write_json_atomic
     from .bench import BENCHMARKS, SLOW_BENCHMARKS, run_benchmarks
 
     names = None if args.only is None else _comma_list(args.only, BENCHMARKS, "benchmark")
@@ -592,12 +705,19 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_compare(args) -> int:
+    from planners import OBJECTIVES
     from planners.casadi_planner import symbolic_objective_problem
 
     from .compare import replay_all, summary_table
+    from .config import ConfigError
 
     if args.casadi_starts < 1:
         raise ConfigError(f"--casadi-starts must be >= 1, got {args.casadi_starts}")
+    from planners.casadi_planner import MAX_STARTS
+
+    from .config import check_at_most
+
+    check_at_most("--casadi-starts", args.casadi_starts, MAX_STARTS, "memory grows as starts x readings")
     configs, _ = _configs(args)
     for config in configs:
         if config.objective is None:
@@ -612,7 +732,10 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_demo(args) -> int:
+    from .components import WORLDS
+    from .config import ConfigError
     from .plots import run_figure
+    from .results_io import directory_lock, ensure_writable_dir, write_json_atomic
 
     configs, _ = _configs(args)
     if len(configs) != 1:
@@ -635,25 +758,110 @@ def _cmd_demo(args) -> int:
     return 0
 
 
-COMMANDS = {"run": _cmd_run, "sweep": _cmd_sweep, "components": _cmd_components, "calibrate": _cmd_calibrate, "horizons": _cmd_horizons, "fleet": _cmd_fleet, "sensitivity": _cmd_sensitivity, "plot": _cmd_plot, "bench": _cmd_bench,
-            "compare-planners": _cmd_compare, "demo": _cmd_demo}
+def settings_reference() -> str:
+    """``docs/settings.md``: every episode setting's flag, default, allowed values and meaning,
+    from their one declaration (:meth:`EpisodeConfig.settings`); ``make docs`` writes it and a
+    test fails when the file is stale."""
+    from .config import EpisodeConfig
+
+    rows = ["# Episode settings", "",
+            "Generated from `EpisodeConfig`'s declarations by `make docs` (a test fails when this file is "
+            "stale). `run`, `sweep`, `compare-planners` and `demo` take each as a flag, an experiment file as "
+            "a key; every result records them in `config`. `rover-ipp COMMAND --help` says the same.", "",
+            "| flag | experiment key | default | allowed | meaning |", "|---|---|---|---|---|"]
+    for parameter, flag in EpisodeConfig.settings():
+        allowed = parameter.allowed() + (" or unset" if parameter.optional else "")
+        rows.append(f"| {flag or '(experiment file only)'} | `{parameter.name}` | `{parameter.default!r}` | "
+                    f"{allowed} | {parameter.spec.help.replace('|', '/')} |")
+    rows += ["", "Besides these: `--objective(s)`, `--planner(s)`, `--world`, `--seed(s)`, `--start X,Y`, "
+             "`--config FILE`, and the components' parameters `--objective-param`, `--planner-param`, "
+             "`--world-param`, `--field-param NAME=VALUE,...` (`rover-ipp components` lists them).", ""]
+    return "\n".join(rows)
+
+
+COMMANDS = {"run": _cmd_run, "sweep": _cmd_sweep, "components": _cmd_components, "calibrate": _cmd_calibrate,
+            "horizons": _cmd_horizons, "fleet": _cmd_fleet, "sensitivity": _cmd_sensitivity, "plot": _cmd_plot,
+            "bench": _cmd_bench, "compare-planners": _cmd_compare, "demo": _cmd_demo}
+
+# The errors that mean bad input (one line, exit 2), by module: a module not loaded yet cannot
+# have raised its error, so none is imported just to be caught.
+USER_ERRORS = {"evaluation.config": ("ConfigError",), "planners.registry": ("ComponentError",),
+               "rover_env.fields": ("FieldError",), "evaluation.results_io": ("OutputError", "LockedError"),
+               "evaluation.sweep": ("SweepError",), "rover_env.rendering": ("RenderError",),
+               "rover_env.rover": ("ModelError",)}
+OUR_PACKAGES = ("planners", "rover_env", "evaluation")
+REGISTRIES = {"planners.objectives": "OBJECTIVES", "planners.result": "PLANNERS",
+              "evaluation.components": ("WORLDS", "FIELDS")}
+
+
+def _user_errors() -> tuple[type, ...]:
+    loaded = [(sys.modules[m], names) for m, names in USER_ERRORS.items() if m in sys.modules]
+    return (UsageError, *(getattr(module, name) for module, names in loaded for name in names))
+
+
+def failed_plugin(err: BaseException):
+    """The plug-in component (a registered component whose factory lives outside rover-ipp's
+    packages) in whose code ``err`` was raised, innermost first; None if no plug-in's code is
+    on the traceback."""
+    plugins = {}
+    for module_name, names in REGISTRIES.items():
+        module = sys.modules.get(module_name)
+        for name in (names,) if isinstance(names, str) else names:
+            for component in (getattr(module, name).loaded() if module else ()):
+                package = component.factory.__module__.split(".")[0]
+                if package not in OUR_PACKAGES:
+                    plugins.setdefault(package, []).append(component)
+    frames, tb = [], err.__traceback__
+    while tb is not None:
+        frames.append(tb.tb_frame.f_globals.get("__name__", ""))
+        tb = tb.tb_next
+    for frame_module in reversed(frames):
+        candidates = plugins.get(frame_module.split(".")[0], [])
+        exact = [c for c in candidates if c.factory.__module__ == frame_module]
+        if exact or candidates:
+            return (exact or candidates)[0]
+    return None
 
 
 def main(argv=None) -> int:
-    args = None
+    """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
+    import threading
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    argv = _joined_values([a for a in argv if a != "--debug"])
+    command = _command_of(argv)
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler) if in_main_thread else None
     try:
-        args = build_parser().parse_args(_joined_values(sys.argv[1:] if argv is None else list(argv)))
+        args = build_parser([command]).parse_args(argv)
         return COMMANDS[args.command](args)
-    except (UsageError, ConfigError, ComponentError, FieldError, OutputError, LockedError, SweepError,
-            RenderError, ModelError) as err:
-        print(f"rover-ipp: error: {err}" if not str(err).startswith("rover-ipp") else str(err), file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
-        if args is not None and args.command in ("run", "demo"):
-            print(f"rover-ipp: interrupted; the {args.command} wrote no results", file=sys.stderr)
-        else:
-            print("rover-ipp: interrupted; finished results are kept, rerun to resume", file=sys.stderr)
+        print(interrupted_message(command), file=sys.stderr)
+        if STARTED_AS_PROGRAM:  # the last word: no library's exit handler may add a traceback after it
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(130)
         return 130
+    except Exception as err:
+        if isinstance(err, _user_errors()):
+            print(f"rover-ipp: error: {err}" if not str(err).startswith("rover-ipp") else str(err), file=sys.stderr)
+            return 2
+        plugin = failed_plugin(err)
+        if plugin is None:
+            raise  # rover-ipp's own failure: a bug, with its traceback
+        if debug:
+            import traceback
+
+            traceback.print_exc()
+        cause = (str(err).strip().splitlines() or [""])[0]
+        print(f"rover-ipp: error: plug-in {plugin.kind} {plugin.name!r} ({plugin.factory.__module__}) failed: "
+              f"{type(err).__name__}{': ' + cause if cause else ''}"
+              f"{'' if debug else ' (rerun with --debug for the traceback)'}", file=sys.stderr)
+        return 1
+    finally:
+        if in_main_thread:
+            signal.signal(signal.SIGINT, previous)
 
 
 if __name__ == "__main__":

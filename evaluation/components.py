@@ -19,10 +19,7 @@ from __future__ import annotations
 
 from planners import OBJECTIVES, PLANNERS, needs_objective
 from planners.registry import ComponentError, Registry
-from rover_env import FieldError, ExploreWorld, KinematicExploreEnv, as_scalar_field, load_field
-from rover_env.fields import default_field
-from rover_env.fleet import KinematicFleet
-from rover_env.fleet_explore import MujocoFleet
+from rover_env.fields import FieldError, as_scalar_field, default_field, load_field
 from rover_env.terrain import domain_fit_problem
 
 WORLD_CONTEXT = ("field", "seed", "budget", "start", "num_initial", "sensor_noise_std", "min_step_length",
@@ -35,7 +32,9 @@ FIELD_FILE_SUFFIXES = (".json", ".npy")
 @WORLDS.register("kinematic", label="kinematic")
 def kinematic_world(field, seed, *, budget, start, num_initial, sensor_noise_std, min_step_length,
                     terrain="procedural"):
-    """The rover moves exactly along the waypoints: no physics, no clock."""
+    """The rover moves exactly along the waypoints: no physics; the speed model's clock."""
+    from rover_env.kinematic import KinematicExploreEnv
+
     return KinematicExploreEnv(field, budget=budget, start=start, num_initial=num_initial,
                                sensor_noise_std=sensor_noise_std, min_step_length=min_step_length, seed=seed)
 
@@ -44,9 +43,9 @@ def kinematic_world(field, seed, *, budget, start, num_initial, sensor_noise_std
 def mujoco_world(field, seed, *, budget, start, num_initial, sensor_noise_std, min_step_length,
                  terrain="procedural"):
     """The skid-steer rover in MuJoCo, on ``terrain``, driven by the heading-and-speed controller."""
-    import rover_env
+    from rover_env.rover import ExploreWorld, load
 
-    environment = rover_env.load("explore", task_kwargs={
+    environment = load("explore", task_kwargs={
         "field": field, "terrain": terrain, "random": seed, "budget": budget, "start": start,
         "num_initial": num_initial, "sensor_noise_std": sensor_noise_std, "min_step_length": min_step_length})
     return ExploreWorld(environment)
@@ -54,6 +53,8 @@ def mujoco_world(field, seed, *, budget, start, num_initial, sensor_noise_std, m
 
 def kinematic_fleet(field, seed, *, starts, budget, sharing, num_initial, sensor_noise_std, min_step_length):
     """A team in the kinematic world, timed by the MuJoCo rover's speed model."""
+    from rover_env.fleet import KinematicFleet
+
     return KinematicFleet(field, starts, budget=budget, sharing=sharing, num_initial=num_initial,
                           sensor_noise_std=sensor_noise_std, min_step_length=min_step_length, seed=seed)
 
@@ -61,9 +62,10 @@ def kinematic_fleet(field, seed, *, starts, budget, sharing, num_initial, sensor
 def mujoco_fleet(field, seed, *, starts, budget, sharing, num_initial, sensor_noise_std, min_step_length,
                  terrain="procedural"):
     """A team of Huskies in MuJoCo (the ``fleet_explore`` task), on ``terrain``."""
-    import rover_env
+    from rover_env.fleet_explore import MujocoFleet
+    from rover_env.rover import load
 
-    environment = rover_env.load("fleet_explore", task_kwargs={
+    environment = load("fleet_explore", task_kwargs={
         "field": field, "terrain": terrain, "random": seed, "rovers": len(starts), "starts": starts,
         "budget": budget, "sharing": sharing, "num_initial": num_initial, "sensor_noise_std": sensor_noise_std,
         "min_step_length": min_step_length})

@@ -39,14 +39,14 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from tqdm import tqdm
-
 from .config import EpisodeConfig
 from .results_io import (TEMP_MARKER, OutputError, directory_lock, ensure_writable_dir, read_result,
                          write_json_atomic)
+from .workers import report_start_then, worker_init
 
 SINGLE_THREAD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 EXECUTORS = ("local", "dask")
+MAX_WORKERS = 64  # worker processes: each holds numpy, scipy and MuJoCo, 150 to 400 MB, so 64 fit in 24 GB
 MAX_ATTEMPTS = 3  # local executor: runs whose worker died this often are reported failed
 CONNECT_TIMEOUT_S = 10.0
 
@@ -94,6 +94,8 @@ class _Collector:
     def __init__(self, out_dir: Path, total: int, show_progress: bool, hashes: dict):
         self.out_dir, self.hashes = out_dir, hashes
         self.ran, self.failed, self.ended_early = [], {}, {}
+        from tqdm import tqdm
+
         self.bar = tqdm(total=total, desc="sweep", unit="run", disable=not show_progress)
 
     def finished(self, config: EpisodeConfig, result: dict) -> None:
@@ -227,12 +229,12 @@ def _pool_pass(configs: list[EpisodeConfig], workers: int, collector: _Collector
     lost to a dead worker: ``(started, not started)``."""
     started_names = context.SimpleQueue()
     pool = concurrent.futures.ProcessPoolExecutor(min(workers, len(configs)), mp_context=context,
-                                                  initializer=_worker_init, initargs=(started_names, os.getpid()))
+                                                  initializer=worker_init, initargs=(started_names, os.getpid()))
     futures, lost = {}, []
     try:
         for config in configs:
             try:
-                futures[pool.submit(_report_start_then, task, config.to_dict(), config.run_name)] = config
+                futures[pool.submit(report_start_then, task, config.to_dict(), config.run_name)] = config
             except BrokenProcessPool:  # a worker died while runs were still being submitted
                 break
         for future in concurrent.futures.as_completed(futures):
@@ -255,44 +257,6 @@ def _pool_pass(configs: list[EpisodeConfig], workers: int, collector: _Collector
     while not started_names.empty():
         began.add(started_names.get())
     return [c for c in lost if c.run_name in began], [c for c in lost if c.run_name not in began]
-
-
-_STARTED = None  # a worker's queue of the runs it starts (local executor)
-
-
-def _report_start_then(task, config_dict: dict, name: str) -> dict:
-    _STARTED.put(name)
-    return task(config_dict)
-
-
-def _worker_init(started_names, sweep_pid: int) -> None:
-    """Pool worker start-up: report started runs; leave Ctrl-C to the sweep's own process; die
-    with the sweep (:func:`exit_when_orphaned`)."""
-    import signal
-
-    global _STARTED
-    _STARTED = started_names
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    exit_when_orphaned(sweep_pid)
-
-
-ORPHAN_CHECK_S = 0.2
-
-
-def exit_when_orphaned(parent: int) -> None:
-    """Start a daemon thread that ends this process within :data:`ORPHAN_CHECK_S` once process
-    ``parent`` is no longer its parent (a sweep killed by SIGKILL cannot stop its workers
-    itself; they would run on, and keep multiprocessing's resource tracker alive, under PID 1).
-    ``parent`` is passed in, not read here: the sweep may die while the worker still imports."""
-    import threading
-    import time
-
-    def watch():
-        while os.getppid() == parent:
-            time.sleep(ORPHAN_CHECK_S)
-        os._exit(1)
-
-    threading.Thread(target=watch, name="exit-when-orphaned", daemon=True).start()
 
 
 def _terminate(pool: concurrent.futures.ProcessPoolExecutor) -> None:

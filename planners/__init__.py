@@ -2,30 +2,42 @@
 optimisers. Sees observations only; never imports ``rover_env``.
 
 Objectives and planners are registered components (:mod:`planners.registry`): the built-ins
-register themselves on import, plug-ins through entry points.
+register themselves when their registry is first read, plug-ins through entry points.
+Importing the package is cheap: each name below loads its module on first use (PEP 562), so
+parsing a command line never loads CasADi or SciPy's optimisers.
 """
 
-from .casadi_planner import CasadiPlanner, CasadiTrajectory
-from .coverage import CoveragePlanner, lawnmower_waypoints
-from .de import DEPlanner
-from .gp import FitResult, GPHyperparameters, GPPosterior, Standardisation, fit_gp
-from .objectives import OBJECTIVES, Objective, ObjectiveState, has_symbolic_form, make_objective
-from .paths import PlanningProblem, SplineBasis
-from .registry import Component, ComponentError, Param, Parameter, Registry, parse_params
-from .result import PLANNERS, Planner, PlanResult, needs_objective, needs_symbolic
-from .trajectory import PlanScores, TrajectoryScorer
+import importlib
+
+_WHERE = {  # public name -> the module that defines it
+    **dict.fromkeys(("CasadiPlanner", "CasadiTrajectory"), "casadi_planner"),
+    **dict.fromkeys(("CoveragePlanner", "lawnmower_waypoints"), "coverage"),
+    "DEPlanner": "de",
+    **dict.fromkeys(("FitResult", "GPHyperparameters", "GPPosterior", "Standardisation", "fit_gp"), "gp"),
+    **dict.fromkeys(("OBJECTIVES", "Objective", "ObjectiveState", "has_symbolic_form", "make_objective"),
+                    "objectives"),
+    **dict.fromkeys(("PlanningProblem", "SplineBasis"), "paths"),
+    **dict.fromkeys(("Component", "ComponentError", "Param", "Parameter", "Registry", "parse_params"), "registry"),
+    **dict.fromkeys(("PLANNERS", "Planner", "PlanResult", "needs_objective", "needs_symbolic"), "result"),
+    **dict.fromkeys(("PlanScores", "TrajectoryScorer"), "trajectory"),
+}
+__all__ = sorted([*_WHERE, "make_planner"])
 
 
 def make_planner(name: str, params: dict | None = None):
     """The planner called ``name``, with ``params`` over its defaults."""
+    from .result import PLANNERS
+
     return PLANNERS.get(name).build(params)
 
 
-__all__ = [
-    "CasadiPlanner", "CasadiTrajectory", "Component", "ComponentError", "CoveragePlanner", "DEPlanner",
-    "FitResult", "GPHyperparameters", "GPPosterior", "OBJECTIVES", "Objective", "ObjectiveState",
-    "PLANNERS", "Param", "Parameter", "PlanResult", "PlanScores", "Planner", "PlanningProblem",
-    "Registry", "SplineBasis", "Standardisation", "TrajectoryScorer", "fit_gp", "has_symbolic_form",
-    "lawnmower_waypoints", "make_objective", "make_planner", "needs_objective", "needs_symbolic",
-    "parse_params",
-]
+def __getattr__(name: str):
+    if name in _WHERE:
+        value = getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted({*globals(), *__all__})

@@ -38,9 +38,6 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
-import scipy.linalg
-import scipy.optimize
-import scipy.stats
 
 LENGTHSCALE_PRIOR_SCALE = math.sqrt(3.0)
 NOISE_PRIOR_LOC, NOISE_PRIOR_SCALE = -4.0, 1.0
@@ -117,6 +114,8 @@ def _frozen(array: np.ndarray) -> np.ndarray:
 
 def _inverse_cholesky(matrix: np.ndarray) -> np.ndarray:
     """``L^-1`` for ``matrix = L L^T``."""
+    import scipy.linalg  # loaded on first use: parsing a command line needs no LAPACK
+
     chol = np.linalg.cholesky(matrix)
     return scipy.linalg.solve_triangular(chol, np.eye(len(matrix)), lower=True)
 
@@ -321,6 +320,8 @@ def _log_normal_log_density(log_x: np.ndarray, loc: float, scale: float):
 def _gls_constant(chol: np.ndarray, targets: np.ndarray) -> tuple[float, np.ndarray]:
     """The likelihood's best constant ``c = 1' K^-1 z / 1' K^-1 1`` and ``alpha = K^-1 (z - c)``,
     from the lower Cholesky factor of ``K`` (the profile of ``ConstantMean``)."""
+    import scipy.linalg  # loaded on first use: parsing a command line needs no LAPACK
+
     ones_solved = scipy.linalg.cho_solve((chol, True), np.ones(len(targets)))
     targets_solved = scipy.linalg.cho_solve((chol, True), targets)
     constant = float(targets_solved.sum() / ones_solved.sum())
@@ -330,6 +331,8 @@ def _gls_constant(chol: np.ndarray, targets: np.ndarray) -> tuple[float, np.ndar
 def _likelihood_terms(theta, inputs, targets, fixed_noise, mean):
     """``(K_f, noise, chol, alpha, nll)`` at ``theta``, or None where ``K`` is not positive
     definite; ``alpha = K^-1 (z - c)`` with ``c`` profiled (``mean="constant"``) or 0."""
+    import scipy.linalg  # loaded on first use: parsing a command line needs no LAPACK
+
     n, dim = inputs.shape
     kf = se_kernel(inputs, inputs, np.exp(theta[:dim]))
     noise = float(np.exp(theta[dim])) if fixed_noise is None else fixed_noise
@@ -379,6 +382,8 @@ def negative_log_posterior(
     (O(N^3), no per-dimension N x N arrays). The profiled ``c`` adds no term: the loss is
     stationary in ``c`` there.
     """
+    import scipy.linalg  # loaded on first use: parsing a command line needs no LAPACK
+
     dim = inputs.shape[1]
     terms = _likelihood_terms(theta, inputs, targets, fixed_noise, mean)
     if terms is None:
@@ -488,6 +493,8 @@ def fit_gp(
         bounds.append(tuple(np.log(NOISE_BOUNDS)))
 
     def local_search(theta0):
+        import scipy.optimize  # loaded on first use: the CLI parses arguments without it
+
         return scipy.optimize.minimize(
             negative_log_posterior, theta0, args=(inputs, targets, fixed, mean), jac=True,
             method="L-BFGS-B", bounds=bounds, options={"maxiter": maxiter},
@@ -497,6 +504,7 @@ def fit_gp(
     for start in fixed_starts:
         result = local_search(np.clip(start.to_log()[: len(bounds)], *np.array(bounds).T))
         nfev += result.nfev
+        # Starts in one basin end <1e-9 apart; either pick moves theta only within L-BFGS-B's tolerance, as other CPUs do.
         if best is None or result.fun < best.fun:
             best = result
     if starts == "screened":
@@ -504,6 +512,7 @@ def fit_gp(
         for theta0 in _screened_starts(inputs, targets, fixed, mean, bounds):
             result = local_search(theta0)
             nfev += result.nfev
+            # Straddling 1e-9 needs both starts in one basin, where the choice is immaterial.
             if result.fun < best.fun - 1e-9 * max(1.0, abs(best.fun)):
                 best = result
     at_bounds = _hyperparameters_at_bounds(best.x, dim, fixed is None)
@@ -532,12 +541,15 @@ def _screened_starts(inputs, targets, fixed, mean, bounds) -> list[np.ndarray]:
     """Up to :data:`SCREENED_STARTS` low-loss points of a fixed Sobol design (seed 0), each at
     least :data:`SCREENING_SEPARATION` (log units) from the lower-loss ones picked before it, so
     the starts fall in different basins."""
+    import scipy.stats
+
     dim = len(bounds)
     unit = scipy.stats.qmc.Sobol(dim, scramble=True, rng=0).random(SCREENING_POINTS)
     box = np.array([_SCREENING_LENGTHSCALES] * inputs.shape[1] + ([_SCREENING_NOISE] if fixed is None else []))
     thetas = np.clip(box[:, 0] + unit * (box[:, 1] - box[:, 0]), *np.array(bounds).T)
     losses = [_loss_value(theta, inputs, targets, fixed, mean) for theta in thetas]
     picked: list[np.ndarray] = []
+    # Exact ties are equal (clipped) thetas, the same start; distinct points' losses tie only by chance, in an ulp.
     for k in np.argsort(losses, kind="stable"):
         if len(picked) == SCREENED_STARTS or not math.isfinite(losses[k]):
             break

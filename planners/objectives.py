@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from typing import Annotated, Protocol, Sequence, runtime_checkable
 
 import numpy as np
-from scipy.special import ndtr
 
 from .registry import Param, Registry
 
@@ -143,6 +142,8 @@ class ExpectedImprovement:
     """``EI = (mu - y_best) Phi(z) + s phi(z)``, ``z = (mu - y_best) / s``."""
 
     def __call__(self, mean, variance, state: ObjectiveState):
+        from scipy.special import ndtr  # SciPy's special functions load slowly: on first use
+
         std = np.sqrt(np.maximum(variance, 1e-300))
         improvement = mean - state.best_value
         z = improvement / std

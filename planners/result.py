@@ -14,7 +14,8 @@ from .registry import Registry
 if TYPE_CHECKING:
     from .trajectory import TrajectoryScorer
 
-PLANNERS = Registry("planner", "rover_ipp.planners")
+PLANNERS = Registry("planner", "rover_ipp.planners",
+                    builtins=("planners.de", "planners.casadi_planner", "planners.coverage"))
 
 
 @runtime_checkable

@@ -54,6 +54,8 @@ from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
+
+from . import _gl  # noqa: F401  (the GL backend, before dm-control loads)
 from dm_control import mjcf
 from dm_control.rl import control
 from dm_control.suite import base

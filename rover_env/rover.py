@@ -25,6 +25,8 @@ from collections import OrderedDict
 from pathlib import Path
 
 import numpy as np
+
+from . import _gl  # noqa: F401  (the GL backend, before dm-control loads)
 from dm_control import mujoco
 from dm_control.rl import control
 from dm_control.suite import base
@@ -35,11 +37,10 @@ from . import terrain as terrain_lib
 from .controller import HeadingSpeedController
 from .explore_interface import (STEP_STATUS, explore_action_spec, explore_observation_spec,
                                 validate_action)
+from .cameras import ASSETS, WORLD_XML  # noqa: F401  (ASSETS: the team scene's files too)
 from .fields import ScalarField, default_field
 from .kinematic import SENSOR_NOISE_STD, sobol_points
 
-ASSETS = Path(__file__).resolve().parent.parent / "assets"
-WORLD_XML = ASSETS / "mars_world.xml"
 WHEEL_RADIUS = 0.1651  # m
 MAX_RIM_SPEED = 1.0  # m/s
 CONTROL_PERIOD = 0.04  # s: 25 Hz control, 10 physics steps
@@ -366,6 +367,7 @@ class Explore(base.Task):
             if elapsed > allowance:
                 status = STEP_STATUS["timeout"]
                 break
+            # elapsed sums equal timesteps, identically on every CPU; rounding picks 3.00 or 3.04 s the same way everywhere.
             while len(history) > 1 and history[1][0] <= elapsed - STUCK_WINDOW:
                 history.pop(0)
             if history[0][0] <= elapsed - STUCK_WINDOW and self._stuck(physics, history[0]):

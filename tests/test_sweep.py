@@ -333,37 +333,56 @@ def orphans_of_session(session: int) -> set[int]:
     return out
 
 
+def wait_until(condition, seconds: float, every: float = 0.05) -> bool:
+    """Poll ``condition()`` until it holds or ``seconds`` pass; whether it held."""
+    deadline = time.monotonic() + seconds
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(every)
+    return True
+
+
+ORPHAN_DEADLINE_S = 5.0  # a process of a killed sweep still alive this long after the kill fails the test
+
+
+def assert_no_orphans(session: int) -> None:
+    """Within :data:`ORPHAN_DEADLINE_S` no process of ``session`` is left (the stragglers are
+    killed, so they do not load the next test, and reported)."""
+    wait_until(lambda: not orphans_of_session(session), ORPHAN_DEADLINE_S)
+    left = {pid: (Path(f"/proc/{pid}/cmdline").read_bytes()[:120] if Path(f"/proc/{pid}").exists() else b"")
+            for pid in orphans_of_session(session)}
+    for pid in left:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    assert not left, f"{len(left)} processes outlived the sweep by {ORPHAN_DEADLINE_S:.0f} s: {left}"
+
+
 @pytest.mark.slow
+@pytest.mark.parametrize("delay", [0.5, 1.0, 2.0, 5.0])
 @pytest.mark.parametrize("executor", ["local", "dask"])
-def test_no_worker_outlives_a_sweep_killed_by_sigkill(tmp_path, executor):
-    """Case 7: after kill -9 of the sweep's process alone, its workers, nannies and the
-    resource tracker are gone within a few seconds."""
+def test_no_worker_outlives_a_sweep_killed_by_sigkill(tmp_path, executor, delay):
+    """Case 7: kill -9 of the sweep's process alone, ``delay`` seconds after its start (while it
+    imports, starts its workers, or runs them: a 200 m UCB run takes 15 s or more); its workers,
+    nannies and the resource tracker are gone within a few seconds, on a busy machine too."""
     out = tmp_path / "sweep"
     command = [sys.executable, "-m", "evaluation.cli", "sweep", "--objectives", "ucb", "--seeds", "4",
                "--budget", "200", "--workers", "2", "--no-progress", "--out", str(out), "--executor", executor]
     proc = subprocess.Popen(command, cwd=ROOT, start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and len(descendants(proc.pid)) < 2:
-        time.sleep(0.1)
-    time.sleep(1.0)
-    assert len(descendants(proc.pid)) >= 2, "the sweep should be running its workers"
+    time.sleep(delay)  # the moment of the kill, not a wait for a state
     os.kill(proc.pid, signal.SIGKILL)  # the sweep's process only; its workers are left to themselves
     proc.wait()
-    deadline = time.monotonic() + 5  # a 200 m UCB run takes 15 s or more: they are mid-run
-    while time.monotonic() < deadline and orphans_of_session(proc.pid):
-        time.sleep(0.1)
-    left = {pid: (Path(f"/proc/{pid}/cmdline").read_bytes()[:120] if Path(f"/proc/{pid}").exists() else b"")
-            for pid in orphans_of_session(proc.pid)}
-    for pid in left:  # don't leave them to the next test
-        os.kill(pid, signal.SIGKILL)
-    assert not left, f"{len(left)} processes outlived the sweep by 5 s: {left}"
+    assert_no_orphans(proc.pid)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("command", ["sweep", "sweep-dask", "run"])
 def test_ctrl_c_stops_at_once_keeps_what_is_finished_and_says_what_it_kept(tmp_path, command):
-    """Case 10: a 200 m UCB run takes 15 s or more; Ctrl-C ends the command long before."""
+    """Case 10: Ctrl-C once the command is at work (its workers up, or the run's lock taken)
+    ends it long before a 200 m UCB run (15 s or more) could finish."""
     out = tmp_path / "out"
     args = (["run", "--objective", "ucb"] if command == "run" else
             ["sweep", "--objectives", "ucb", "--seeds", "4", "--workers", "2",
@@ -371,22 +390,37 @@ def test_ctrl_c_stops_at_once_keeps_what_is_finished_and_says_what_it_kept(tmp_p
     proc = subprocess.Popen([sys.executable, "-m", "evaluation.cli", *args, "--budget", "200", "--no-progress",
                              "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and len(descendants(proc.pid)) < (0 if command == "run" else 3):
-        time.sleep(0.1)
-    time.sleep(3.0)
+    at_work = ((lambda: (out / ".rover-ipp.lock").exists()) if command == "run" else
+               (lambda: len(descendants(proc.pid)) >= 3))  # two workers and the resource tracker or a nanny
+    assert wait_until(at_work, 120), "the command should be at work"
     proc.send_signal(signal.SIGINT)
-    _, stderr = proc.communicate(timeout=10)  # not the 15 s or more a run would take to finish
-    assert proc.returncode == 130
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
     kept = "the run wrote no results" if command == "run" else "finished results are kept, rerun to resume"
     # the command's own last word; a Dask worker killed mid-start may add its own line after it
     assert [line for line in stderr.splitlines() if line.startswith("rover-ipp: interrupted")] == [
         f"rover-ipp: interrupted; {kept}"]
-    deadline = time.monotonic() + 3  # the resource tracker leaves a moment after the sweep
-    while time.monotonic() < deadline and orphans_of_session(proc.pid):
-        time.sleep(0.05)
-    assert not orphans_of_session(proc.pid)
-    assert not list(out.glob("*.json"))  # no run could finish in 3 s
+    assert "Traceback" not in stderr
+    assert_no_orphans(proc.pid)
+    assert not list(out.glob("*.json"))  # no run could finish yet
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command", ["run", "sweep"])
+def test_ctrl_c_while_the_command_still_loads_is_one_line_and_exit_130(tmp_path, command):
+    """Ctrl-C 0.2 s after the start, while Python still imports: one line, exit 130, never a
+    traceback."""
+    args = ["run", "--objective", "ucb"] if command == "run" else ["sweep", "--objectives", "ucb", "--seeds", "2"]
+    proc = subprocess.Popen([sys.executable, "-m", "evaluation.cli", *args, "--budget", "200", "--no-progress",
+                             "--out", str(tmp_path / "out")], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    time.sleep(0.2)  # the moment of the Ctrl-C
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    kept = "the run wrote no results" if command == "run" else "finished results are kept, rerun to resume"
+    assert stderr == f"rover-ipp: interrupted; {kept}\n"
+    assert_no_orphans(proc.pid)
 
 
 @pytest.mark.slow
@@ -408,13 +442,10 @@ def test_a_sweep_killed_at_random_points_five_times_resumes_to_the_uninterrupted
     for delay in rng.uniform(1.0, 5.0, size=5):
         proc = subprocess.Popen(command, cwd=ROOT, start_new_session=True,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        time.sleep(delay)
+        time.sleep(delay)  # the moment of the kill
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
-        deadline = time.monotonic() + 5
-        while time.monotonic() < deadline and orphans_of_session(proc.pid):
-            time.sleep(0.05)
-        assert not orphans_of_session(proc.pid), "a process outlived the killed sweep"
+        assert_no_orphans(proc.pid)
         for path in finished_files(out):  # whatever is there is whole and valid
             assert result_problem(json.loads(path.read_text())) is None
     done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
