@@ -15,19 +15,6 @@ def without_timings(data):
     return data
 
 
-def recorded_part(data, recorded):
-    """``data`` restricted to the keys (recursively) that ``recorded`` has."""
-    if isinstance(recorded, dict):
-        assert isinstance(data, dict)
-        missing = set(recorded) - set(data)
-        assert not missing, f"keys no longer written: {sorted(missing)}"
-        return {k: recorded_part(data[k], v) for k, v in recorded.items()}
-    if isinstance(recorded, list) and isinstance(data, list):
-        assert len(data) == len(recorded)
-        return [recorded_part(d, r) for d, r in zip(data, recorded)]
-    return data
-
-
 EXACT_REPRODUCTION_VARIABLE = "ROVER_IPP_EXACT_REPRODUCTION"
 """Set to ``1`` and :func:`assert_reproduces` compares floats bit for bit: the machine that
 recorded the result files (``tests/data``) reproduces them exactly and checks so; CI does not."""
@@ -104,7 +91,7 @@ def reproduction_differences(result, recorded, *, absolute: float = POSITION_TOL
     the recorded file's order, one line each, e.g. ``"plans[12].via_points[3][0]: 6.53 vs
     recorded 13.47 (off by 6.94, tolerance absolute 1e-09)"``.
 
-    Only the keys ``recorded`` holds are compared (as :func:`recorded_part` does), unless
+    Only the keys ``recorded`` holds are compared (recursively), unless
     ``new_keys_allowed`` is false: then a dict holding a key the recorded one lacks differs too.
     Strings, bools, None, ints, list lengths and dict keys must be equal. A float must be within
     ``absolute`` of the recorded one, or, below a key of ``relative_tolerances``, within that
