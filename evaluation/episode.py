@@ -314,6 +314,7 @@ class EpisodeResult:
     physics: dict | None
     video: dict | None
     wall_time_s: float
+    fallbacks: int = 0  # cycles whose plan ignored the objective (PlanResult.fallback)
     team: dict | None = None  # a team's mission (evaluation.fleet): per-rover paths, distances, status
     provenance: dict = dataclasses.field(default_factory=provenance)
 
@@ -433,6 +434,7 @@ class Episode:
             status=status, path_length=traveled, samples=belief.samples, metrics=recorder.history,
             executed_path=executed, plans=plans, plan_times_s=plan_times, final_gp=belief.summary(),
             physics=world.physics_summary(traveled), video=film, wall_time_s=time.perf_counter() - t_start,
+            fallbacks=sum(p["fallback"] for p in plans),
         )
 
 
@@ -443,6 +445,7 @@ def plan_record(plan, driven: np.ndarray, obs) -> dict:
             "first_segment": plan.first_segment[::4].tolist() + [plan.first_segment[-1].tolist()],
             "score": _finite_or_none(plan.score),
             "feasible": plan.feasible, "nfev": plan.nfev, "message": plan.message,
+            "fallback": bool(plan.fallback),
             "planned_length": polyline_length(plan.first_segment),
             "driven_path": thinned(driven).tolist(),
             "step_distance": float(obs["step_distance"][0]),

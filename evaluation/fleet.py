@@ -187,7 +187,7 @@ class FleetEpisode(Episode):
             executed_path=executed, plans=steps, plan_times_s=[p["plan"].time_s for p in plans if "step" in p],
             final_gp=belief.summary(),
             physics=physics, video=next((o.record() for o in observers if isinstance(o, VideoRecorder)), None),
-            wall_time_s=time.perf_counter() - t_start, team=team)
+            wall_time_s=time.perf_counter() - t_start, team=team, fallbacks=sum(s["fallback"] for s in steps))
 
 
 def _clear_alone(scorer: TrajectoryScorer, plan) -> bool:

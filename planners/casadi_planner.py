@@ -45,7 +45,7 @@ from .objectives import ObjectiveState, has_symbolic_form
 from .paths import NEWTON_STEPS, SplineBasis, straight_plan
 from .registry import Param
 from .result import PLANNERS, PlanResult
-from .trajectory import TrajectoryScorer
+from .trajectory import TrajectoryScorer, shrink_to_feasible
 
 PAD = 32
 FAR = 1e3  # padded inputs, in lengthscale units: exp(-0.5 * FAR^2) == 0
@@ -272,30 +272,6 @@ class CasadiTrajectory:
         return np.asarray(self.gradient_function(np.asarray(via_points, dtype=float).reshape(-1), params)).reshape(-1, 2)
 
 
-def shrink_to_feasible(scorer: TrajectoryScorer, starts: np.ndarray,
-                       factors: np.ndarray = 0.8 ** np.arange(1, 16)) -> tuple[np.ndarray, int]:
-    """Each infeasible start of ``starts (K, n, 2)`` pulled toward the rover by the largest of
-    ``factors`` that makes it feasible, and the plans scored.
-
-    The spline is affine in its control points, so scaling every via-point toward the start by
-    ``t`` scales the path about the start: each segment's length by ``t``, and (the domain
-    being convex and holding the start) a path that leaves the domain comes back into it as
-    ``t`` shrinks. A teammate's keep-out region is not convex, so there some start may have no
-    such factor: a start no factor makes feasible is returned as it was.
-    """
-    starts = np.asarray(starts, dtype=float)
-    feasible = scorer.score(starts).feasible
-    if feasible.all():
-        return starts, len(starts)
-    origin = scorer.problem.start
-    bad = np.flatnonzero(~feasible)
-    shrunk = origin + factors[None, :, None, None] * (starts[bad][:, None] - origin)  # (B, F, n, 2)
-    ok = scorer.score(shrunk.reshape(-1, *starts.shape[1:])).feasible.reshape(len(bad), len(factors))
-    restored, fixed = starts.copy(), ok.any(axis=1)
-    restored[bad[fixed]] = shrunk[fixed, ok[fixed].argmax(axis=1)]
-    return restored, len(starts) + shrunk.shape[0] * shrunk.shape[1]
-
-
 def _padded(values: np.ndarray) -> np.ndarray:
     return np.concatenate([values, np.zeros(max(OBJECTIVE_SLOTS - len(values), 0))])
 
@@ -393,17 +369,19 @@ class CasadiPlanner:
         message = f"{self.name}: {note}"
         if failures:
             message += "; " + ", ".join(f"{k} x{v}" for k, v in sorted(failures.items()))
+        blind = False
         if scores.feasible.any():
             # Exact ties are a start and its unrefined copy (the same plan); distinct plans' J differ far beyond rounding.
             best = int(np.argmax(np.where(scores.feasible, scores.values, -np.inf)))
             via_points, score, feasible = pool[best], float(scores.values[best]), True
             if (de_result is not None and de_result.feasible
                     and score <= de_result.score + DE_KEPT_TOLERANCE * max(1.0, abs(de_result.score))):
-                via_points, score = de_result.via_points, de_result.score
+                via_points, score, blind = de_result.via_points, de_result.score, de_result.fallback
                 message += "; DE's plan kept"
         elif de_result is not None and de_result.feasible:
-            via_points, score, feasible = de_result.via_points, de_result.score, True
+            via_points, score, feasible, blind = de_result.via_points, de_result.score, True, de_result.fallback
         else:
+            blind = True
             via_points = straight_plan(problem, pool[0][0])
             fallback = scorer.score(via_points[None])
             score, feasible = float(fallback.values[0]), bool(fallback.feasible[0])
@@ -413,7 +391,7 @@ class CasadiPlanner:
                           problem.domain[:, 0], problem.domain[:, 1])
         return PlanResult(via_points=np.asarray(via_points), first_segment=segment, score=score,
                           feasible=feasible, nfev=nfev, time_s=time.perf_counter() - t0,
-                          message=message)
+                          message=message, fallback=blind)
 
     def _ipopt(self, scorer, model, params, starts, lo, hi):
         """One IPOPT solve per start: the solutions (clipped to the box) and failure counts."""

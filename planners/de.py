@@ -9,10 +9,10 @@ from typing import Annotated
 import numpy as np
 
 from .calibration import plans_in
-from .paths import straight_plan
+from .paths import largest_feasible_scale, straight_plan
 from .registry import Param
 from .result import PLANNERS, PlanResult
-from .trajectory import TrajectoryScorer
+from .trajectory import TrajectoryScorer, shrink_to_feasible
 
 # Any infeasible plan costs more than any feasible one: feasible costs are -J, and with the
 # field standardised (unit variance) |J| stays below ~1e3.
@@ -43,8 +43,18 @@ class DEPlanner:
     :class:`~planners.trajectory.TrajectoryScorer`. Infeasible plans are rejected by ranking
     them below every feasible plan (cost ``1e6 + violation``, which still steers the search
     toward feasibility). The search box per via-point is the smallest that contains every
-    feasible plan (:meth:`~planners.paths.PlanningProblem.search_bounds`). If no member is
-    feasible, the plan is the straight line toward the best member's first via-point.
+    feasible plan (:meth:`~planners.paths.PlanningProblem.search_bounds`).
+
+    Late in a long-horizon mission a random population can hold no feasible plan at all (at
+    ``n = 8`` with 27 m left, 8 via-points drawn in a box of +-27 m are far longer than 27 m),
+    and rejection alone may never find one. When DE ends with no feasible member, each member
+    of its last population is pulled toward the rover into the feasible set
+    (:func:`~planners.trajectory.shrink_to_feasible`: the plan's shape kept, its size cut) and
+    DE runs again from there, as many generations (so such a cycle costs up to twice a
+    cycle's plans; ``nfev`` counts them all). Every other cycle is scipy's DE as it was. Only a
+    population that no pull makes feasible (a teammate's keep-out region is not convex) ends
+    in the objective-blind fallback: the straight line toward the best member's first
+    via-point (``PlanResult.fallback``).
     """
 
     def __init__(self, maxiter: Annotated[int, Param("DE generations", ge=1)] = 12,
@@ -52,6 +62,23 @@ class DEPlanner:
         self.maxiter = maxiter
         self.popsize = popsize
         self.last_population: np.ndarray | None = None
+
+    @staticmethod
+    def _pulled_into_feasible_set(scorer: TrajectoryScorer, population: np.ndarray) -> tuple[np.ndarray, int]:
+        """``(M, 2n)`` an infeasible population ``(M, n, 2)`` made a feasible one that keeps
+        each member's shape: each scaled about the rover by its
+        :func:`~planners.paths.largest_feasible_scale` (so it spends as much of the budget as
+        it may), those a teammate still rules out pulled in further
+        (:func:`~planners.trajectory.shrink_to_feasible`), and the last member replaced by
+        the straight plan toward the best member's first via-point, so that DE's result is
+        never worse than the fallback it replaces; and the plans that scored (a teammate's)."""
+        problem, origin = scorer.problem, scorer.problem.start
+        scale = largest_feasible_scale(problem, scorer.basis, population)
+        pulled, evaluations = origin + scale[:, None, None] * (population - origin), 0
+        if problem.teammate_segments:
+            pulled, evaluations = shrink_to_feasible(scorer, pulled)
+        pulled[-1] = straight_plan(problem, population[0, 0])  # scipy's population: best first
+        return pulled.reshape(len(pulled), -1), evaluations
 
     @staticmethod
     def planning_params(seconds: float, horizon: int, rates, params: dict) -> dict:
@@ -77,19 +104,30 @@ class DEPlanner:
         bounds[fixed, 1] = bounds[fixed, 0] + 1e-12  # scipy needs lo < hi
         import scipy.optimize  # loaded on first use: the CLI parses arguments without it
 
-        result = scipy.optimize.differential_evolution(
-            cost, bounds, maxiter=self.maxiter, popsize=self.popsize, polish=False,
-            vectorized=True, updating="deferred", rng=rng, tol=0.0, atol=0.0,
-        )
+        def evolve(init):
+            return scipy.optimize.differential_evolution(
+                cost, bounds, maxiter=self.maxiter, popsize=self.popsize, polish=False, init=init,
+                vectorized=True, updating="deferred", rng=rng, tol=0.0, atol=0.0,
+            )
+
+        result, message = evolve("latinhypercube"), "de"
+        if result.fun >= INFEASIBLE_COST:
+            pulled, evaluations = self._pulled_into_feasible_set(scorer, result.population.reshape(-1, n, 2))
+            nfev += evaluations
+            result = evolve(pulled)
+            message = (f"de; no feasible member after {self.maxiter} generations: the population pulled "
+                       f"toward the rover, {self.maxiter} more")
         self.last_population = result.population.reshape(-1, n, 2)
         via_points = result.x.reshape(n, 2)
         # Feasible costs are -J, far below INFEASIBLE_COST, and infeasible ones exceed it by their violation: no near tie.
-        score, feasible, message = -float(result.fun), bool(result.fun < INFEASIBLE_COST), "de"
+        score, feasible = -float(result.fun), bool(result.fun < INFEASIBLE_COST)
+        blind = False
         if not feasible:
             via_points = straight_plan(problem, via_points[0])
             best = scorer.score(via_points[None])
             score, feasible = float(best.values[0]), bool(best.feasible[0])
             message = "fallback: no feasible DE member; straight line toward its best V_1"
+            blind = True
         control = basis.control_points(problem.start, via_points)
         # Between domain-check points the curve may graze past the edge by millimetres;
         # projecting onto the (convex) domain can only shorten the segment.
@@ -103,4 +141,6 @@ class DEPlanner:
             nfev=nfev,
             time_s=time.perf_counter() - t0,
             message=message,
+            fallback=blind,
         )
+

@@ -22,7 +22,7 @@ Each iteration, per start:
 The constraints other than the box are never linearised: they are enforced by rejection, so
 every accepted iterate is feasible by the caller's own check. A start that begins infeasible
 stays where it is (the caller restores starts first, see
-:func:`planners.casadi_planner.shrink_to_feasible`).
+:func:`planners.trajectory.shrink_to_feasible`).
 """
 
 from __future__ import annotations

@@ -331,6 +331,32 @@ def constraint_violation(problem: PlanningProblem, basis: SplineBasis,
     return violation, lengths
 
 
+def largest_feasible_scale(problem: PlanningProblem, basis: SplineBasis, via_points: np.ndarray) -> np.ndarray:
+    """``(K,)`` for each plan of ``via_points (K, n, 2)``, the largest ``t`` in ``[0, 1]`` for
+    which the plan scaled about the start (``start + t (V - start)``) meets the length and
+    domain constraints: the same plan's shape, as large as the budget, ``L_max`` and the
+    domain allow.
+
+    The spline is linear in its control points, so scaling them about the start scales the
+    whole path: every segment length by ``t`` (the quadrature's nodes sit at the speed's
+    minima, which scaling leaves in place) and every domain-check point's offset from the start
+    by ``t``. So ``t = min(1, L_max / dl_1, (B - l) / sum dl, the domain's own limit per check
+    point)`` in closed form. A teammate's keep-out region is not convex and is not accounted
+    for: check the scaled plans' feasibility where there is one.
+    """
+    via_points = np.asarray(via_points, dtype=float)
+    control = basis.control_points(problem.start, via_points)
+    lengths = basis.segment_lengths(control)
+    offsets = basis.domain_check_points(control) - problem.start  # (K, C, 2)
+    room_up, room_down = problem.domain[:, 1] - problem.start, problem.domain[:, 0] - problem.start
+    with np.errstate(divide="ignore", invalid="ignore"):
+        domain_limit = np.where(offsets > 0, room_up / offsets, np.where(offsets < 0, room_down / offsets, np.inf))
+        limits = np.stack([problem.max_segment_length / lengths[:, 0],
+                           problem.remaining / lengths.sum(axis=-1),
+                           domain_limit.min(axis=(-1, -2))], axis=-1)
+    return np.clip(np.nan_to_num(limits.min(axis=-1), nan=1.0, posinf=1.0), 0.0, 1.0)
+
+
 def _separation_violation(points: np.ndarray, segments: tuple, clearances: np.ndarray) -> np.ndarray:
     """``(...,)`` the metres by which ``points (..., S, 2)`` come closer than ``clearances[j]``
     to the polyline ``segments[j]``, summed over points and polylines. Only the points within

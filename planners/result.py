@@ -60,6 +60,8 @@ class PlanResult:
         nfev: plans scored.
         time_s: wall-clock planning time, seconds.
         message: how the plan was found (e.g. a fallback and why).
+        fallback: whether the plan ignores the objective (the straight line a planner falls
+            back to when it finds no feasible plan); missions count these cycles.
     """
 
     via_points: np.ndarray
@@ -69,3 +71,4 @@ class PlanResult:
     nfev: int
     time_s: float
     message: str
+    fallback: bool = False

@@ -54,3 +54,27 @@ class TrajectoryScorer:
         per_metre = self.point_scores(via_points) / arc_length_floor(
             lengths, self.problem.min_segment_length)
         return PlanScores(per_metre.sum(axis=-1), violation, lengths)
+
+
+def shrink_to_feasible(scorer: TrajectoryScorer, starts: np.ndarray,
+                       factors: np.ndarray = 0.8 ** np.arange(1, 16)) -> tuple[np.ndarray, int]:
+    """Each infeasible start of ``starts (K, n, 2)`` pulled toward the rover by the largest of
+    ``factors`` that makes it feasible, and the plans scored.
+
+    The spline is affine in its control points, so scaling every via-point toward the start by
+    ``t`` scales the path about the start: each segment's length by ``t``, and (the domain
+    being convex and holding the start) a path that leaves the domain comes back into it as
+    ``t`` shrinks. A teammate's keep-out region is not convex, so there some start may have no
+    such factor: a start no factor makes feasible is returned as it was.
+    """
+    starts = np.asarray(starts, dtype=float)
+    feasible = scorer.score(starts).feasible
+    if feasible.all():
+        return starts, len(starts)
+    origin = scorer.problem.start
+    bad = np.flatnonzero(~feasible)
+    shrunk = origin + factors[None, :, None, None] * (starts[bad][:, None] - origin)  # (B, F, n, 2)
+    ok = scorer.score(shrunk.reshape(-1, *starts.shape[1:])).feasible.reshape(len(bad), len(factors))
+    restored, fixed = starts.copy(), ok.any(axis=1)
+    restored[bad[fixed]] = shrunk[fixed, ok[fixed].argmax(axis=1)]
+    return restored, len(starts) + shrunk.shape[0] * shrunk.shape[1]

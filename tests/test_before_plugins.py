@@ -51,7 +51,16 @@ def test_todays_code_reproduces_the_results_recorded_before_the_plugin_api(path)
     assert {k: result["config"][k] for k in old_config} == old_config
     if config.planner == "de":
         assert result["config"]["planner_params"] == {MOVED[k]: recorded["config"][k] for k in MOVED}
-    assert result["metrics"].pop("mission_time")  # the one key results gained since (0.3.0's clock)
+    assert result["metrics"].pop("mission_time")  # the keys results gained since: 0.3.0's clock,
+    assert [plan.pop("fallback") for plan in result["plans"]]  # and each plan's fallback flag
+    blind = [k for k, plan in enumerate(recorded["plans"]) if plan["message"].startswith("fallback")]
+    if blind:  # DE no longer falls back where a population pulled into the feasible set plans on
+        first = blind[0]
+        assert "pulled toward the rover" in result["plans"][first]["message"]
+        assert not any(plan["message"].startswith("fallback") for plan in result["plans"])
+        assert_reproduces(result["plans"][:first], recorded["plans"][:first],
+                          absolute=position_tolerance(config), new_keys_allowed=False)
+        return
     outcome = [key for key in recorded if key not in ("config", "identity", "run_hash")]
     assert_reproduces({key: result[key] for key in outcome if key in result}, {key: recorded[key] for key in outcome},
                       absolute=position_tolerance(config), new_keys_allowed=False)

@@ -245,7 +245,7 @@ def test_every_planner_plans_feasibly_at_every_horizon(horizon):
 
 
 def test_an_infeasible_start_is_pulled_toward_the_rover_by_the_largest_feasible_factor():
-    from planners.casadi_planner import shrink_to_feasible
+    from planners.trajectory import shrink_to_feasible
 
     scorer = scorer_for("aefe")
     origin = scorer.problem.start

@@ -140,10 +140,10 @@ def test_de_plan_is_the_best_feasible_plan_it_evaluated(name):
     if initial_feasible.any():
         assert result.score >= initial_values[initial_feasible].max() - 1e-12
     if feasible_values.size:
-        assert result.message == "de"
+        assert result.message.startswith("de") and not result.fallback
         assert result.score == pytest.approx(feasible_values.max(), abs=1e-12)
     else:  # no feasible member: the documented fallback
-        assert result.message.startswith("fallback")
+        assert result.message.startswith("fallback") and result.fallback
         best_member = scorer.final_population[0]
         np.testing.assert_allclose(result.via_points, straight_plan(scorer.problem, best_member[0]),
                                    atol=1e-12)
@@ -181,6 +181,95 @@ def test_de_keeps_searching_when_its_initial_population_is_all_infeasible(seed):
     assert len(initial.values) == population
     generations = result.nfev // population - 1
     if not initial.feasible.any():
-        assert result.message == "de" or generations == planner.maxiter, (
+        assert result.message.startswith("de") or generations >= planner.maxiter, (
             f"DE stopped after {generations} generation(s) with no feasible member "
             f"({result.message})")
+
+
+def long_horizon_scorer(remaining: float, horizon: int = 8, cls=RecordingScorer):
+    """A cycle late in a mission at ``horizon`` via-points: ``remaining`` metres left, the
+    rover in the middle of the field."""
+    problem = PlanningProblem(DOMAIN, np.array([9.0, 11.0]), BUDGET - remaining, BUDGET, horizon=horizon)
+    state = ObjectiveState(POSTERIOR.best_observed_value, problem.progress)
+    return cls(POSTERIOR, AdaptiveEFE(), state, problem, SplineBasis(horizon))
+
+
+@pytest.mark.parametrize("remaining", [15.0, 5.0, 1.0])
+@pytest.mark.parametrize("seed", range(2))
+def test_a_population_with_no_feasible_member_is_pulled_into_the_feasible_set_not_abandoned(remaining, seed):
+    """At n = 8 with 15 m left or less, no DE member is feasible in 12 generations (8
+    via-points drawn in a +-15 m box are far longer than 15 m). The plan must still be DE's best feasible plan under the objective, not the
+    objective-blind straight line: every member is pulled toward the rover and DE runs on."""
+    scorer = long_horizon_scorer(remaining)
+    result = DEPlanner().plan(scorer, np.random.default_rng(seed))
+    assert "pulled toward the rover" in result.message, result.message
+    assert len(scorer.calls) == 2 * 13  # two runs of 12 generations and an initial population
+    assert result.feasible and not result.fallback
+    feasible_values = np.concatenate([s.values[s.feasible] for _, s in scorer.calls])
+    assert result.score == pytest.approx(feasible_values.max(), abs=1e-12)  # the best plan it found
+    assert result.nfev == sum(len(s.values) for _, s in scorer.calls)
+    restart = scorer.calls[13][1]  # the second run's initial population, as DE scored it
+    assert restart.feasible.all()
+    assert result.score >= restart.values[-1]  # the straight line the fallback would have been
+
+
+@pytest.mark.parametrize("remaining", [15.0, 1.0])
+def test_a_pulled_population_keeps_each_members_shape_at_the_largest_feasible_size(remaining):
+    scorer = long_horizon_scorer(remaining)
+    problem, start = scorer.problem, scorer.problem.start
+    rng = np.random.default_rng(3)
+    bounds = problem.search_bounds()
+    population = rng.uniform(bounds[..., 0], bounds[..., 1], size=(40, 8, 2))
+    assert not scorer.score(population).feasible.any()
+    pulled, evaluations = DEPlanner._pulled_into_feasible_set(scorer, population)
+    pulled = pulled.reshape(40, 8, 2)
+    assert evaluations == 0  # no teammate: the closed form needs no scoring
+    scores = scorer.score(pulled)
+    assert scores.feasible.all()
+    np.testing.assert_allclose(pulled[-1], straight_plan(problem, population[0, 0]), atol=1e-12)
+    offsets, original = pulled[:-1] - start, population[:-1] - start
+    scale = np.sum(offsets * original, axis=(1, 2)) / np.sum(original**2, axis=(1, 2))
+    np.testing.assert_allclose(offsets, scale[:, None, None] * original, atol=1e-12)  # the same shape
+    grown = start + 1.001 * offsets
+    assert not scorer.score(grown).feasible.any()  # and as large as it may be
+
+
+def test_a_cycle_with_a_feasible_member_runs_scipys_de_once():
+    """The pull is only for a population with no feasible member: elsewhere DE is the paper's."""
+    scorer = long_horizon_scorer(150.0, horizon=3)
+    result = DEPlanner().plan(scorer, np.random.default_rng(0))
+    assert result.message == "de"
+    assert result.nfev == 5 * 6 * 13  # popsize x 2n members, 12 generations and the initial population
+
+
+def _remaining_before_each_plan(result: dict) -> list[float]:
+    budget, traveled, remaining = result["config"]["budget"], 0.0, []
+    for plan in result["plans"]:
+        remaining.append(budget - traveled)
+        traveled += plan["step_distance"]
+    return remaining
+
+
+@pytest.mark.slow
+def test_a_long_horizon_mission_plans_by_the_objective_to_its_last_metres():
+    """At n = 8 and B = 40 m, 35 of 41 cycles were objective-blind straight lines (no DE member
+    feasible). Now none is; the results count such cycles (0) and record each plan's flag."""
+    from evaluation.config import EpisodeConfig
+    from evaluation.episode import run_episode
+
+    result = run_episode(EpisodeConfig(horizon=8, budget=40.0))
+    assert result["fallbacks"] == sum(p["fallback"] for p in result["plans"]) == 0
+    assert all(p["feasible"] for p in result["plans"])
+    pulled = [r for p, r in zip(result["plans"], _remaining_before_each_plan(result)) if "pulled" in p["message"]]
+    assert len(pulled) > len(result["plans"]) / 2  # the regime the fallback used to own
+    assert max(pulled) > 10.0
+
+
+def test_aefe_and_efe_plan_differently_where_de_used_to_fall_back():
+    """With B = 10 m at n = 8 every cycle was the fallback, so aEFE and EFE drove the identical
+    mission; planned by the objective, their temperatures tell them apart."""
+    from evaluation.config import EpisodeConfig
+    from evaluation.episode import run_episode
+
+    paths = [run_episode(EpisodeConfig(objective=o, horizon=8, budget=10.0))["executed_path"] for o in ("aefe", "efe")]
+    assert paths[0] != paths[1]

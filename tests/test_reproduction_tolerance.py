@@ -5,9 +5,10 @@ comparison that ``ROVER_IPP_EXACT_REPRODUCTION=1`` asks for), while a copy in wh
 differs (a reading a micrometre away, another status, one reading fewer, a refit more, the
 mirror-image route) does not, and the message names where it differs first.
 
-The mission is ``10_ucb_de_kinematic_seed005`` of ``tests/data/before_plugins``: the cheapest of
-those files to rerun (0.7 s) that holds every float family (positions, readings, plan scores,
-refits, fit diagnostics, metrics). That the same mission run twice gives the same results bit
+The mission is ``03_ucb_de_kinematic_seed001`` of ``tests/data/before_plugins``: a cheap file to
+rerun (1 s) that holds every float family (positions, readings, plan scores, refits, fit
+diagnostics, metrics) and that today's DE still reproduces (``10_ucb_de_kinematic_seed005``, the
+cheapest, ends in two fallbacks that DE now plans past). That the same mission run twice gives the same results bit
 for bit is ``tests/test_episode.py::test_same_seed_same_results_bit_for_bit``.
 """
 
@@ -26,7 +27,7 @@ from evaluation.episode import run_episode
 from helpers import (EXACT_REPRODUCTION_VARIABLE, POSITION_TOLERANCE_M, assert_reproduces, reproduction_differences,
                      todays_config, without_timings)
 
-RECORDED_FILE = Path(__file__).parent / "data" / "before_plugins" / "10_ucb_de_kinematic_seed005.json"
+RECORDED_FILE = Path(__file__).parent / "data" / "before_plugins" / "03_ucb_de_kinematic_seed001.json"
 DOMAIN_SIDE_M = 20.0  # the mission's domain is [0, 20] x [0, 20]
 ULPS = 4  # how far "last bits" moves every float: 4 units in the last place, away from zero
 
@@ -34,9 +35,11 @@ ULPS = 4  # how far "last bits" moves every float: 4 units in the last place, aw
 def outcome(result: dict) -> dict:
     """What a mission decided and measured: ``result`` without its timings, its config and what
     is computed from the config (identity, run hash: compared through a mapping where needed,
-    see ``test_before_plugins``) and the one key results gained since (the mission clock)."""
+    see ``test_before_plugins``) and the keys results gained since (the mission clock, the fallback counts)."""
     kept = {k: v for k, v in without_timings(result).items() if k not in ("config", "identity", "run_hash")}
     kept["metrics"] = {k: v for k, v in kept["metrics"].items() if k != "mission_time"}
+    kept["plans"] = [{k: v for k, v in plan.items() if k != "fallback"} for plan in kept["plans"]]
+    kept.pop("fallbacks", None)
     return kept
 
 
