@@ -25,6 +25,7 @@
 
 from __future__ import annotations
 
+import sys
 import tempfile
 import time
 
@@ -334,6 +335,15 @@ BENCHMARKS = {
 SLOW_BENCHMARKS = ("demo", "sweep")  # minutes each
 
 
-def run_benchmarks(names=None, skip=()) -> dict:
-    """The benchmarks ``names`` (default: all) less ``skip``, as a JSON-ready dict."""
-    return {name: BENCHMARKS[name]() for name in (names or BENCHMARKS) if name not in skip}
+def run_benchmarks(names=None, skip=(), progress: bool = False) -> dict:
+    """The benchmarks ``names`` (default: all) less ``skip``, as a JSON-ready dict; with
+    ``progress``, a bar over them on stderr naming the one running (stdout stays the JSON's)."""
+    from tqdm import tqdm
+
+    todo = [name for name in (names or BENCHMARKS) if name not in skip]
+    results = {}
+    with tqdm(todo, desc="bench", unit="benchmark", disable=not progress, file=sys.stderr) as bar:
+        for name in bar:
+            bar.set_postfix_str(name, refresh=True)
+            results[name] = BENCHMARKS[name]()
+    return results

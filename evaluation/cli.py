@@ -1,8 +1,9 @@
 """The ``rover-ipp`` command line: run, sweep, sensitivity, plot, compare-planners, horizons, fleet,
 calibrate, bench, components, demo.
 
-Bad input ends with one line on stderr saying what is wrong and what is allowed, and exit
-status 2, before anything is written. A plug-in component that fails ends the command with one
+Bad input ends with one line on stderr, ``rover-ipp <command>: error: <message>``, saying what
+is wrong and what is allowed in the names the user typed (flags, or an experiment file's keys),
+and exit status 2, before anything is written. A plug-in component that fails ends the command with one
 line naming it, and exit status 1 (``--debug``, anywhere on the line, adds the traceback).
 Ctrl-C ends it with one line and exit status 130, from the first instruction on (the package's
 ``__init__`` takes it until :func:`main` runs). This module imports only the standard library
@@ -40,7 +41,19 @@ class UsageError(Exception):
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, no usage dump
-        raise UsageError(f"{self.prog}: {message}")
+        raise UsageError(f"{self.prog}: error: {message}")
+
+
+def error_line(command: str | None, message: str) -> str:
+    """The one line of a user error: ``rover-ipp <command>: error: <message>`` (``rover-ipp:
+    error: ...`` before a command is known); a message that already carries a ``rover-ipp``
+    prefix (argparse's, plot's) is given this one instead."""
+    prefix = f"rover-ipp {command}" if command in COMMANDS else "rover-ipp"
+    for old in (f"{prefix}: error: ", f"{prefix}: ", "rover-ipp: error: ", "rover-ipp: "):
+        if message.startswith(old):
+            message = message[len(old):]
+            break
+    return f"{prefix}: error: {message}"
 
 
 def _start(text: str):
@@ -155,7 +168,8 @@ def _add_settings(p: argparse.ArgumentParser, sweep: bool = False, defaults: dic
                        f"(default {default_of('worlds', d.world)})")
         p.add_argument("--seed", type=int, default=None, help=f"episode seed >= 0 (default {default_of('seeds', 0)})")
     p.add_argument("--config", default=None, help="an experiment TOML file, or the name of a shipped one ("
-                   f"{', '.join(SHIPPED)}); flags given beside it override its values")
+                   f"{', '.join(SHIPPED)}); flags given beside it override its values; its relative paths (out, "
+                   "a field or terrain file) are from the file's folder")
     p.add_argument("--start", type=_start, default=None, help="start X,Y in m (default: domain centre)")
     for parameter, flag in EpisodeConfig.settings():
         if flag is None:
@@ -171,27 +185,88 @@ def _add_settings(p: argparse.ArgumentParser, sweep: bool = False, defaults: dic
     for key, flag in PARAM_FLAGS.items():
         kind = COMPONENT_PARAMS[key][0]
         p.add_argument(flag, dest=key, default=None, metavar="NAME=VALUE,...",
-                       help=f"parameters of the {kind}{'s' if sweep else ''} (rover-ipp components lists them)")
+                       help=f"parameters of the {kind}{'s' if sweep else ''} (rover-ipp components lists them)"
+                            + (f"; {kind.upper()}.NAME=VALUE gives one to that {kind} alone" if sweep else ""))
+
+
+def _read_config(spec: str) -> dict:
+    """The ``--config`` experiment, its relative paths (``out``, a field file, a terrain file)
+    taken from the file's folder, not the current directory; a shipped experiment's ``out`` is
+    the current directory's (``results/...``)."""
+    from .components import is_field_file
+    from .experiment import SHIPPED, read_experiment
+
+    data = read_experiment(spec)
+    if spec in SHIPPED:
+        return data
+    folder = Path(spec).parent
+    is_path = {"out": lambda v: True, "field": is_field_file, "terrain": lambda v: v.endswith(".npy")}
+    for key, test in is_path.items():
+        if key in data:
+            near = [str(folder / v) if isinstance(v, str) and test(v) else v
+                    for v in (data[key] if isinstance(data[key], list) else [data[key]])]
+            data[key] = near if isinstance(data[key], list) else near[0]
+    return data
+
+
+def _split_params(text: str) -> tuple[list[str], dict[str, list[str]]]:
+    """The items of a ``--*-param`` value: those for every component (``tau2=5``) and those for
+    one (``aefe.tau2=5``: NAME.PARAM=VALUE; a parameter's name has no dot, a component's may)."""
+    general, named = [], {}
+    for item in filter(None, (t.strip() for t in text.split(","))):
+        key, sep, value = item.partition("=")
+        name, dot, param = key.strip().rpartition(".")
+        if dot and sep and name:
+            named.setdefault(name, []).append(f"{param}={value}")
+        else:
+            general.append(item)
+    return general, named
+
+
+def _check_flag(parameter, flag: str, value) -> None:
+    """``value`` given as ``flag`` checked against the setting ``parameter``: the one-line
+    error names the flag the user typed (``--sensor-noise``), not the setting."""
+    import dataclasses
+
+    from planners import ComponentError
+
+    from .config import ConfigError
+
+    try:
+        dataclasses.replace(parameter, name=flag).check(value)
+    except ComponentError as err:
+        raise ConfigError(str(err)) from None
 
 
 def _experiment(args) -> tuple[dict, str]:
     """The experiment the command line describes: the command's defaults, then the
-    ``--config`` file's values, then every flag given; and where it came from (for messages)."""
-    from planners import OBJECTIVES, PLANNERS, ComponentError, parse_params
+    ``--config`` file's values, then every flag given; and where it came from (for messages).
+
+    What was given (a flag, or a key of the file) is told from what a default fills in: an
+    objective given for a planner that scores none, a ``--*-param`` (or a file's parameter
+    table) for a component that does not run, and a broken plug-in asked for by name are each
+    a one-line ConfigError."""
+    from planners import OBJECTIVES, PLANNERS, ComponentError, needs_objective, parse_params
 
     from .components import FIELDS, WORLDS, is_field_file, method_names
     from .config import COMPONENT_PARAMS, ConfigError, EpisodeConfig
-    from .experiment import read_experiment
 
     sweep = args.settings_sweep
     experiment = {**({"objectives": "all", "seeds": 20} if sweep else {}), **args.settings_defaults}
-    experiment.update(read_experiment(args.config) if args.config else {})
+    if args.config is not None and not args.config.strip():
+        raise ConfigError("--config must be an experiment TOML file or the name of a shipped one, not empty")
+    given: dict[str, str] = {}  # key -> the flag, or the file, that gave it
+    data = _read_config(args.config) if args.config is not None else {}
+    experiment.update(data)
+    given.update({key: args.config for key in data})
     where = f"experiment {args.config}" if args.config else "experiment"
     if sweep:
-        lists = {"objectives": args.objectives, "planners": getattr(args, "planners", None), "worlds": args.worlds}
-        for key, text in lists.items():
+        lists = {"objectives": ("--objectives", args.objectives), "worlds": ("--world", args.worlds),
+                 "planners": ("--planners", getattr(args, "planners", None))}
+        for key, (flag, text) in lists.items():
             if text is not None:
                 experiment[key] = "all" if text == "all" else [v.strip() for v in text.split(",") if v.strip()] or [text]
+                given[key] = flag
         if args.seeds is not None:
             experiment["seeds"] = args.seeds
     else:
@@ -199,16 +274,22 @@ def _experiment(args) -> tuple[dict, str]:
                                           ("planners", getattr(args, "planner", None), PLANNERS.names(), "planner"),
                                           ("worlds", args.world, WORLDS.names(), "world")):
             if value is not None:
+                _check_loaded(key, [value])
                 if value not in allowed:
                     raise ConfigError(f"unknown {what} {value!r}; allowed: {', '.join(allowed)}")
                 experiment[key] = [value]
+                given[key] = f"--{what}"
         if args.seed is not None:
             if args.seed < 0:
-                raise ConfigError(f"seed must be an integer >= 0, got {args.seed}")
+                raise ConfigError(f"--seed must be an integer >= 0, got {args.seed}")
             experiment["seeds"] = [args.seed]
     for parameter, flag in EpisodeConfig.settings():
-        if flag is not None and getattr(args, parameter.name) is not None:
-            experiment[parameter.name] = getattr(args, parameter.name)
+        value = getattr(args, parameter.name) if flag is not None else None
+        if value is not None:
+            if parameter.name != "starts":  # parsed, and refused as --starts, by the config
+                _check_flag(parameter, flag, value)
+            experiment[parameter.name] = value
+            given[parameter.name] = flag
     if args.start is not None:
         experiment["start"] = list(args.start)
     d = EpisodeConfig()
@@ -217,27 +298,90 @@ def _experiment(args) -> tuple[dict, str]:
         value = experiment.get(key, [default])
         return every if value == "all" else value if isinstance(value, list) else [value]
 
+    def said(key: str, names: list[str]) -> str:  # how the user gave ``key``, for messages
+        source = given[key]
+        return f"{source} {','.join(names)}" if source.startswith("--") else f"{key} {names} in {source}"
+
     methods = listed("objectives", d.objective, method_names())
-    applies_to = {  # the components each --*-param flag sets, as the experiment names them
-        "objective_params": [m for m in methods if m in OBJECTIVES.names()],
-        "planner_params": [*listed("planners", d.planner, PLANNERS.names()),
-                           *(m for m in methods if m in PLANNERS.names() and m not in OBJECTIVES.names())],
+    planners = listed("planners", d.planner, PLANNERS.names())
+    for key in ("objectives", "planners", "worlds", "field"):
+        _check_loaded(key, listed(key, getattr(d, key.rstrip("s"), None) or "", []))
+
+    def scores(name) -> bool | None:  # None: not a planner (an objective, or unknown)
+        return needs_objective(PLANNERS.get(name).factory) if isinstance(name, str) and name in PLANNERS.names() else None
+
+    blind = [p for p in dict.fromkeys([*planners, *methods]) if scores(p) is False]
+    scoring = [p for p in planners if scores(p)]
+    objectives = [m for m in methods if isinstance(m, str) and m in OBJECTIVES.names()]
+    blind_planners = [p for p in planners if scores(p) is False]
+    if blind_planners and objectives and "objectives" in given:
+        what = said("objectives", objectives)
+        if scoring:
+            raise ConfigError(f"{blind_planners[0]} scores no objective: {what} would not be used with it; to run "
+                              f"{blind_planners[0]} beside the objectives, list it among the objectives, not the "
+                              "planners")
+        raise ConfigError(f"{blind_planners[0]} scores no objective: {what} would not be used; drop "
+                          f"{'them' if len(objectives) > 1 else 'it'} or pick a planner that scores")
+    applies_to = {  # the components each --*-param flag and each parameter table sets, as they run
+        "objective_params": objectives if scoring else [],
+        "planner_params": [*planners, *(m for m in methods if scores(m) is False and m not in OBJECTIVES.names())],
         "world_params": listed("worlds", d.world, WORLDS.names()),
         "field_params": listed("field", d.field, FIELDS.names()),
     }
     for key, (kind, registry) in COMPONENT_PARAMS.items():
+        names = [n for n in dict.fromkeys(applies_to[key]) if isinstance(n, str)]
+        for name in data.get(key, {}) if isinstance(data.get(key), dict) else ():
+            if name not in names and name in registry.names():
+                runs = f"the {kind}s run are {', '.join(names)}" if names else \
+                    f"no {kind} runs ({', '.join(blind) or 'no planner'} scores none)"
+                raise ConfigError(f"experiment {args.config}: [{key}.{name}] would not be used: {runs}")
         text = getattr(args, key)
         if text is None:
             continue
+        flag = PARAM_FLAGS[key]
+        if not names and key != "objective_params":
+            continue  # no world or field at all: the experiment's own check says so
+        if not names:
+            raise ConfigError(f"{', '.join(blind)} scores no objective: {flag} {text} would not be used; drop it "
+                              "or pick a planner that scores")
+        general, named = _split_params(text)
+        for name, items in named.items():
+            if name not in names:
+                raise ConfigError(f"{flag} {name}.{items[0]}: {kind} {name} is not among the {kind}s run "
+                                  f"({', '.join(names)})")
         tables = experiment.setdefault(key, {})
-        for name in dict.fromkeys(n for n in applies_to[key] if isinstance(n, str)):
+        for name in names:
+            items = general + named.get(name, [])
+            if not items:
+                continue
             if key == "field_params" and is_field_file(name):
                 raise ConfigError(f"--field-param: field {name} is a file, and a field file takes no parameters")
             try:
-                tables.setdefault(name, {}).update(parse_params(text, registry.get(name)))
+                tables.setdefault(name, {}).update(parse_params(",".join(items), registry.get(name)))
             except ComponentError as err:
-                raise ConfigError(f"{PARAM_FLAGS[key]}: {err}") from None
+                hint = f" (give a parameter to one {kind} as NAME.PARAM=VALUE)" if general and len(names) > 1 else ""
+                raise ConfigError(f"{flag}: {err}{hint}") from None
     return experiment, where
+
+
+def _check_loaded(key: str, names: list) -> None:
+    """ComponentError (one line, why) if one of the components ``names`` of the experiment's
+    ``key`` (objectives, planners, worlds, field) is a plug-in that failed to load."""
+    from planners import OBJECTIVES, PLANNERS
+
+    from .components import FIELDS, WORLDS, is_field_file, method_names
+    from planners import ComponentError
+
+    registries = {"objectives": (OBJECTIVES, PLANNERS), "planners": (PLANNERS,), "worlds": (WORLDS,),
+                  "field": (FIELDS,)}[key]
+    known = method_names() if key == "objectives" else registries[0].names()
+    for name in names:
+        if not isinstance(name, str) or name in known or (key == "field" and is_field_file(name)):
+            continue
+        for registry in registries:
+            failure = registry.failure(name)
+            if failure is not None:
+                raise ComponentError(failure)
 
 
 def _configs(args) -> tuple[list, str | None]:
@@ -245,8 +389,27 @@ def _configs(args) -> tuple[list, str | None]:
     experiment file's output directory (None if it names none)."""
     from .experiment import experiment_configs
 
+    if not getattr(args, "no_progress", False):  # a long field build says so first
+        from rover_env.fields import set_build_notices
+
+        set_build_notices(lambda line: print(line, file=sys.stderr, flush=True))
     experiment, where = _experiment(args)
-    configs = experiment_configs(experiment, where)
+    notice = ""  # every run's settings are checked before the first starts: seconds for a large study
+    if getattr(args, "settings_sweep", False) and not getattr(args, "no_progress", False) and sys.stderr.isatty():
+        runs = _about_runs(experiment)
+        if runs >= CHECK_NOTICE_RUNS:  # a status line on the terminal, erased when the check ends
+            notice = f"{args.command}: checking the settings of about {runs} runs..."
+            sys.stderr.write(notice)
+            sys.stderr.flush()
+    try:
+        configs = experiment_configs(experiment, where)
+    finally:
+        if notice:  # a refusal after it is still one line
+            sys.stderr.write("\r" + " " * len(notice) + "\r")
+            sys.stderr.flush()
+    from planners.registry import print_held_warnings
+
+    print_held_warnings()  # before the runs begin, once every input is checked
     for config in configs:
         for warning in config.warnings():
             if warning not in _WARNED:
@@ -256,6 +419,22 @@ def _configs(args) -> tuple[list, str | None]:
 
 
 _WARNED: set[str] = set()  # each warning once per process
+CHECK_NOTICE_RUNS = 100  # a study of this many runs or more says, on a terminal, that it checks them
+
+
+def _about_runs(experiment: dict) -> int:
+    """Methods x planners x worlds x seeds of an experiment, before any is checked (its
+    settings' grids left out): the size a long check announces."""
+    from planners import PLANNERS
+
+    from .components import WORLDS, method_names
+
+    runs = 1
+    for key, names in (("objectives", method_names), ("planners", PLANNERS.names), ("worlds", WORLDS.names)):
+        value = experiment.get(key)
+        runs *= len(names()) if value == "all" else len(value) if isinstance(value, list) else 1
+    seeds = experiment.get("seeds", 1)
+    return runs * (seeds if isinstance(seeds, int) else len(seeds) if isinstance(seeds, list) else 1)
 
 
 def _out(args, experiment_out: str | None, default: str) -> Path:
@@ -337,22 +516,27 @@ def _declare_sensitivity(sens) -> None:
 
 
 def _declare_plot(plot) -> None:
-    plot.add_argument("directory", type=Path, help="a directory of results JSON files, or of variant "
-                      "directories written by rover-ipp sensitivity")
-    plot.add_argument("--run", default=None, help="run name for the single-run figure "
-                      "(default: the first aefe run)")
+    plot.add_argument("directory", type=Path, help="a directory of results JSON files, of variant "
+                      "directories written by rover-ipp sensitivity, or a horizons, fleet or compare-planners "
+                      "output folder (its report is rewritten)")
+    plot.add_argument("--run", default=None, help="the run of the single-run figure: its file name without .json, "
+                      "or a prefix of it (such as the run name) that only one run has (default: the first aefe run)")
+    plot.add_argument("--no-run-figure", action="store_true", help="no single-run figure: only the comparison "
+                      "figure and tables, from the recorded metrics (they need no field file)")
 
 
 def _declare_bench(bench) -> None:
     bench.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     bench.add_argument("--only", default=None, help="comma list of benchmarks to run (default: all)")
     bench.add_argument("--skip-slow", action="store_true", help="leave out the demo and the 7 x 20 sweep (minutes each)")
+    bench.add_argument("--no-progress", action="store_true", help="no progress bar (on stderr; stdout holds the JSON)")
 
 
 def _declare_compare(compare) -> None:
     compare.add_argument("--casadi-starts", type=int, default=8, help="the challengers' CasADi starts a cycle "
                          "(default %(default)s)")
     compare.add_argument("--out", type=_out_dir, default=Path("results/compare"), help="output directory (default %(default)s)")
+    compare.add_argument("--no-progress", action="store_true", help="no progress bar (on stderr)")
     _add_settings(compare, sweep=True, defaults={"objectives": ["aefe", "efe"], "seeds": 5, "planners": ["de"]},
                   planners=False)
 
@@ -404,17 +588,52 @@ def _mission_progress(config, enabled: bool):
     return bar, progress
 
 
-def _film_and_run(config, video, show_progress: bool) -> dict:
+def _unpublished(path: Path | None) -> Path | None:
+    return None if path is None else path.with_name(f".{path.stem}.unpublished{os.getpid()}{path.suffix}")
+
+
+def _film_and_run(config, video, show_progress: bool):
+    """A context manager: runs the episode (filmed if ``video``, a VideoOptions) and yields its
+    result, which the with-block writes. The film and its still are made under hidden names
+    beside their paths and moved there when the block ends; if the episode, its film or the
+    block fails or is interrupted, they are removed: no video is left without its results."""
+    from contextlib import contextmanager
+    from dataclasses import replace
+
     from .results_io import ensure_writable_dir
     from .episode import run_episode
 
-    if video is not None:
-        ensure_writable_dir(Path(video.path).parent)
-    bar, progress = _mission_progress(config, show_progress)
-    try:
-        return run_episode(config, progress=progress, video=video)
-    finally:
-        bar.close()
+    @contextmanager
+    def filmed():
+        staged = None
+        if video is not None:
+            ensure_writable_dir(Path(video.path).parent, flag="--video's folder")
+            staged = replace(video, path=_unpublished(video.path), still=_unpublished(video.still))
+        bar, progress = _mission_progress(config, show_progress)
+        try:
+            try:
+                result = run_episode(config, progress=progress, video=staged)
+            except OSError as err:  # the film's VideoWriteError names the hidden file
+                if staged is None or str(staged.path) not in str(err):
+                    raise
+                raise type(err)(f"{str(err).replace(str(staged.path), str(video.path))}; no results were "
+                                "written") from None
+            finally:
+                bar.close()
+            if staged is not None:  # the results name the files where they will be
+                result["video"].update(path=str(video.path), still=None if video.still is None else str(video.still))
+            yield result
+            if staged is not None:
+                os.replace(staged.path, video.path)
+                if staged.still is not None and staged.still.exists():
+                    os.replace(staged.still, video.still)
+        finally:
+            if staged is not None:
+                for path in (staged.path, staged.still):
+                    if path is not None:
+                        path.unlink(missing_ok=True)
+
+    return filmed()
 
 
 def _summary_line(result: dict) -> str:
@@ -442,9 +661,9 @@ def _cmd_run(args) -> int:
     out = ensure_writable_dir(args.out)
     with directory_lock(out):
         name = config.result_name()
-        result = _film_and_run(config, video, not args.no_progress)
-        path = out / f"{name}.json"
-        write_json_atomic(path, result)
+        with _film_and_run(config, video, not args.no_progress) as result:
+            path = out / f"{name}.json"
+            write_json_atomic(path, result)
         print(f"{config.run_name}: {_summary_line(result)} -> {path}")
         if video is not None:
             print(f"video -> {video.path} ({result['video']['frames']} frames)")
@@ -525,7 +744,16 @@ def _check_study_arguments(args, counts=("seeds", "workers")) -> None:
         limit, why = (MAX_WORKERS, "each a process of a few hundred MB") if name == "workers" else \
             (MAX_SEEDS, "each mission's config is held in memory")
         check_at_most(f"--{name.replace('_', '-')}", getattr(args, name), limit, why)
+    _check_flag(next(p for p, _ in EpisodeConfig.settings() if p.name == "budget"), "--budget", args.budget)
     EpisodeConfig(budget=args.budget).validate()
+
+
+def _study_folder(out: Path) -> None:
+    """A study writes into folders below ``out``: check ``out`` itself first, so a refusal
+    names what the user gave (OutputError)."""
+    from .results_io import ensure_writable_dir
+
+    ensure_writable_dir(out)
 
 
 def _cmd_horizons(args) -> int:
@@ -533,6 +761,7 @@ def _cmd_horizons(args) -> int:
     from .horizons import horizon_report, run_study
 
     _check_study_arguments(args, ("seeds", "replay_seeds", "workers"))
+    _study_folder(args.out)
     try:
         failed = run_study(args.out, args.seeds, args.replay_seeds, args.workers, args.budget, not args.no_progress)
         print(horizon_report(args.out, args.seeds), end="")
@@ -553,6 +782,7 @@ def _cmd_fleet(args) -> int:
         raise ConfigError(f"--world: {args.world!r} is not a world with a team of rovers; allowed: {', '.join(fleets)}")
     if args.out is None:
         args.out = _out_dir("results/fleet" if args.world == "kinematic" else f"results/fleet-{args.world}")
+    _study_folder(args.out)
     try:
         failed = run_study(args.out, args.seeds, args.workers, args.budget, not args.no_progress, world=args.world)
         print(fleet_report(args.out, args.seeds), end="")
@@ -571,7 +801,7 @@ def _cmd_calibrate(args) -> int:
     except ValueError:
         raise ConfigError(f"--horizons must be a comma list of integers, got {args.horizons!r}") from None
     for n in horizons:
-        EpisodeConfig(horizon=n).validate()
+        _check_flag(next(p for p, _ in EpisodeConfig.settings() if p.name == "horizon"), "--horizons", n)
     for n in horizons:
         rates = planning_rates(n, remeasure=True)
         print(f"n = {n}: {rates.plans_per_second:.0f} scored plans a second; a CasADi start costs "
@@ -602,11 +832,12 @@ def _cmd_components(args) -> int:
 
 
 def _cmd_sensitivity(args) -> int:
-    from .config import ConfigError
+    from .config import ConfigError, EpisodeConfig
     from .sensitivity import VARIANTS, variant_configs
     from .sweep import run_sweep
 
     names = _comma_list(args.variants, VARIANTS, "variant")
+    _check_flag(next(p for p, _ in EpisodeConfig.settings() if p.name == "budget"), "--budget", args.budget)
     if args.seeds < 1:
         raise ConfigError(f"--seeds must be >= 1, got {args.seeds}")
     if args.workers < 1:
@@ -618,6 +849,7 @@ def _cmd_sensitivity(args) -> int:
     check_at_most("--seeds", args.seeds, MAX_SEEDS, "each run's config is held in memory")
     check_at_most("--workers", args.workers, MAX_WORKERS, "each a process of a few hundred MB")
     plan = {name: variant_configs({**VARIANTS[name], "budget": args.budget}, args.seeds) for name in names}
+    _study_folder(args.out)
     failed = 0
     for name, configs in plan.items():
         summary = run_sweep(configs, args.out / name, workers=args.workers, show_progress=not args.no_progress)
@@ -630,62 +862,157 @@ def _cmd_sensitivity(args) -> int:
 
 
 def _plot_sensitivity(directory: Path, variants: dict[Path, list[dict]]) -> int:
-    from .results_io import ensure_writable_dir, write_text_atomic
+    from .results_io import ensure_writable_dir, figure_png, write_bytes_atomic, write_text_atomic
     from .sensitivity import VARIANTS
-    from .sensitivity import sensitivity_figure, sensitivity_table
+    from .sensitivity import sensitivity_plot, sensitivity_table
 
     order = list(VARIANTS)
     runs = {d.name: variants[d] for d in sorted(
         variants, key=lambda d: (order.index(d.name) if d.name in order else len(order), d.name))}
     ensure_writable_dir(directory)
     table = sensitivity_table(runs)
+    figure = directory / "sensitivity.png"
+    image = figure_png(sensitivity_plot(runs), dpi=120)  # rendered before anything is written
     write_text_atomic(directory / "sensitivity.md", table)
-    figure = sensitivity_figure(runs, directory / "sensitivity.png")
+    write_bytes_atomic(figure, image)
     print(table, end="")
     print(f"sensitivity -> {directory / 'sensitivity.md'}, {figure}")
     return 0
 
 
-def _cmd_plot(args) -> int:
-    from .config import EpisodeConfig
-    from .plots import along_table, comparison_figure, final_table, run_figure, world_table
-    from .results_io import ensure_writable_dir, scan_results, write_text_atomic
+STUDY_MODES = {"horizons": ("default", "equal-time"), "fleet": ("fantasies-on", "fantasies-off")}
 
-    if not args.directory.is_dir():
-        raise UsageError(f"rover-ipp plot: {args.directory} is not a directory of results")
+
+def _study_kind(directory: Path) -> str | None:
+    """``horizons``, ``fleet`` or ``compare-planners`` for such a command's output folder
+    (``horizons-mode``/``fleet-mode`` for one mode's folder inside a study), else None."""
+    for kind, modes in STUDY_MODES.items():
+        if any((directory / mode / "missions").is_dir() for mode in modes):
+            return kind
+        if directory.name in modes and (directory / "missions").is_dir():
+            return f"{kind}-mode"
+    if next(directory.glob("replay_*.json"), None) is not None:
+        return "compare-planners"
+    return None
+
+
+def _plot_study(directory: Path, kind: str) -> int:
+    """A study command's report rewritten from its folder (its runs are not rerun)."""
+    if kind.endswith("-mode"):
+        raise UsageError(f"rover-ipp plot: error: {directory} is one mode of a {kind[:-5]} study: plot the study's "
+                         f"folder {directory.parent} (its {kind[:-5]} report), or {directory / 'missions'} (these "
+                         "missions alone)")
+    from .compare import compare_report
+    from .fleet_study import fleet_report
+    from .horizons import horizon_report
+
+    report, written = {"horizons": (horizon_report, ("horizons.md", "horizons.png")),
+                       "fleet": (fleet_report, ("fleet.md", "fleet.png")),
+                       "compare-planners": (compare_report, ("summary.md", "summary.json"))}[kind]
+    try:
+        text = report(directory)
+    except ValueError as err:  # a study folder mixing runs made with other settings, or none
+        raise UsageError(f"rover-ipp plot: error: {err}") from None
+    print(text, end="")
+    print(f"{kind} -> " + ", ".join(str(directory / name) for name in written))
+    return 0
+
+
+def _older_ones(valid: list, older: list) -> list:
+    """``valid`` results (path, data) less those of an older rover-ipp, which go to ``older``
+    as (path, why) (:func:`~evaluation.plots.older_version`)."""
+    from .plots import older_version
+
+    kept = []
+    for path, data in valid:
+        why = older_version(data)
+        (older.append((path, why)) if why else kept.append((path, data)))
+    return kept
+
+
+def _cmd_plot(args) -> int:
+    from .results_io import OutputError
+
+    try:
+        return _plot(args)
+    except OutputError as err:  # a full disk, a read-only folder: one line, nothing half-written
+        raise UsageError(f"rover-ipp plot: error: {err}") from None
+
+
+def _plot(args) -> int:
+    """``plot``: every check first (the folder, the --run, the field of the single-run figure),
+    then every figure and table rendered, and only then written, each atomically."""
+    from .plots import (along_table, comparison_plot, field_problem, final_table, run_plot,
+                        world_table)
+    from .results_io import ensure_writable_dir, figure_png, scan_results, write_bytes_atomic, write_text_atomic
+
+    directory = args.directory
+    if not directory.is_dir():
+        raise UsageError(f"rover-ipp plot: error: {directory} is not a directory of results")
+    kind = _study_kind(directory)
+    if kind is not None:
+        return _plot_study(directory, kind)
     scans = {folder: scan_results(folder) for folder in
-             [args.directory, *(d for d in args.directory.iterdir() if d.is_dir())]}
+             [directory, *(d for d in directory.iterdir() if d.is_dir())]}
     for _, invalid in scans.values():
         for path, why in invalid:
             print(f"rover-ipp plot: skipped {path}: {why}", file=sys.stderr)
-    found = scans.pop(args.directory)[0]
-    variants = {d: [data for _, data in valid] for d, (valid, _) in scans.items() if valid}
+    older: list = []
+    found = _older_ones(scans.pop(directory)[0], older)
+    variants = {d: [data for _, data in kept] for d, (valid, _) in scans.items()
+                if (kept := _older_ones(valid, older))}
+    if older:
+        path, why = older[0]
+        print(f"rover-ipp plot: note: skipped {len(older)} result{'s' if len(older) > 1 else ''} of an older "
+              f"rover-ipp ({path.name}: {why}{', ...' if len(older) > 1 else ''}); rerun "
+              f"{'them' if len(older) > 1 else 'it'} with this version to include {'them' if len(older) > 1 else 'it'}",
+              file=sys.stderr)
     if not found and variants:
-        return _plot_sensitivity(args.directory, variants)
+        return _plot_sensitivity(directory, variants)
     if not found:
-        raise UsageError(f"rover-ipp plot: no results JSON files in {args.directory}")
+        raise UsageError(f"rover-ipp plot: error: no results JSON files in {directory}"
+                         + (f" but {len(older)} of an older rover-ipp" if older else ""))
     results = [data for _, data in found]
     names = [path.stem for path, _ in found]
-    if args.run is not None:  # a file stem, or a run name without the hash
-        matching = [n for n, r in zip(names, results) if args.run in (n, EpisodeConfig.from_dict(r["config"]).run_name)]
+    chosen = None
+    if args.run is not None:  # a file stem, or a prefix of one (a run name without the hash)
+        matching = [n for n in names if n == args.run] or [n for n in names if n.startswith(args.run)]
         if not matching:
-            raise UsageError(f"rover-ipp plot: no run named {args.run!r} in {args.directory}")
-        args.run = matching[0]
+            raise UsageError(f"rover-ipp plot: error: no run named {args.run!r} in {directory}")
+        if len(matching) > 1:
+            raise UsageError(f"rover-ipp plot: error: --run {args.run!r} matches {len(matching)} runs in {directory}: "
+                             f"{', '.join(matching)}; give one of these")
+        chosen = matching[0]
+    if not args.no_run_figure:
+        chosen = chosen or next((n for n, r in zip(names, results) if r["config"].get("objective") == "aefe"), names[0])
+        single = results[names.index(chosen)]
+        why = field_problem(single)
+        if why is not None:
+            field = Path(single["config"]["field"])
+            where = "" if field.is_absolute() else f" (read from {Path.cwd()})"
+            raise UsageError(f"rover-ipp plot: error: the field {field}{where} of run {chosen}: {why}; its single-run "
+                             "figure cannot draw the field it ran on, so nothing was written (--no-run-figure writes "
+                             "the comparison figure and tables, from the recorded metrics)")
     from .provenance import warn_if_provenance_differs
 
     warn_if_provenance_differs(results, "rover-ipp plot")  # one line if they were made differently
-    ensure_writable_dir(args.directory)
-    figure = comparison_figure(results, args.directory / "comparison.png")
+    ensure_writable_dir(directory)
     table = final_table(results) + "\n" + along_table(results)
-    write_text_atomic(args.directory / "comparison.md", table)
-    chosen = args.run or next((n for n, r in zip(names, results) if r["config"].get("objective") == "aefe"), names[0])
-    single = run_figure(results[names.index(chosen)], args.directory / f"{chosen}.png")
-    print(table, end="")
-    print(f"figures -> {figure}, {single}; table -> {args.directory / 'comparison.md'}")
     worlds = world_table(results)
+    figure = directory / "comparison.png"
+    outputs = {figure: figure_png(comparison_plot(results), dpi=130)}  # rendered before anything is written
+    if not args.no_run_figure:
+        outputs[directory / f"{chosen}.png"] = figure_png(run_plot(results[names.index(chosen)]), dpi=110)
+    outputs[directory / "comparison.md"] = table
     if worlds:
-        write_text_atomic(args.directory / "worlds.md", worlds)
-        print(f"kinematic vs MuJoCo -> {args.directory / 'worlds.md'}")
+        outputs[directory / "worlds.md"] = worlds
+    for path, content in outputs.items():
+        (write_text_atomic if isinstance(content, str) else write_bytes_atomic)(path, content)
+    print(table, end="")
+    single = f", {directory / f'{chosen}.png'}" if not args.no_run_figure else ""
+    print(f"figures -> {figure}{single}; table -> {directory / 'comparison.md'}")
+    if worlds:
+        print(f"kinematic vs MuJoCo -> {directory / 'worlds.md'}")
     return 0
 
 
@@ -695,8 +1022,8 @@ def _cmd_bench(args) -> int:
 
     names = None if args.only is None else _comma_list(args.only, BENCHMARKS, "benchmark")
     if args.out is not None:
-        ensure_writable_dir(args.out.parent)
-    results = run_benchmarks(names, skip=SLOW_BENCHMARKS if args.skip_slow else ())
+        ensure_writable_dir(args.out.parent, flag="--out's folder")
+    results = run_benchmarks(names, skip=SLOW_BENCHMARKS if args.skip_slow else (), progress=not args.no_progress)
     text = json.dumps(results, indent=2)
     print(text)
     if args.out is not None:
@@ -726,7 +1053,15 @@ def _cmd_compare(args) -> int:
         problem = symbolic_objective_problem(OBJECTIVES.get(config.objective).factory)
         if problem is not None:
             raise ConfigError(f"compare-planners: {problem}")
-    summary = replay_all(configs, args.out, args.casadi_starts, report=print)
+    from tqdm import tqdm
+
+    with tqdm(total=len(configs), desc="compare-planners", unit="replay", disable=args.no_progress,
+              file=sys.stderr) as bar:
+        def report(line: str) -> None:
+            tqdm.write(line, file=sys.stdout)
+            bar.update()
+
+        summary = replay_all(configs, args.out, args.casadi_starts, report=report)
     print(summary_table(summary), end="")
     return 0
 
@@ -747,9 +1082,9 @@ def _cmd_demo(args) -> int:
     video = _video_options(args, config, args.out / f"{name}.mp4", still=args.out / f"{name}_frame.png")
     out = ensure_writable_dir(args.out)
     with directory_lock(out):
-        result = _film_and_run(config, video, not args.no_progress)
-        json_path = out / f"{name}.json"
-        write_json_atomic(json_path, result)
+        with _film_and_run(config, video, not args.no_progress) as result:
+            json_path = out / f"{name}.json"
+            write_json_atomic(json_path, result)
         figure = run_figure(result, out / f"{name}.png")
     print(f"demo: {config.run_name}: {_summary_line(result)}; {result['physics']['simulated_seconds']:.0f} s "
           f"of driving in {result['wall_time_s']:.0f} s")
@@ -775,7 +1110,11 @@ def settings_reference() -> str:
                     f"{allowed} | {parameter.spec.help.replace('|', '/')} |")
     rows += ["", "Besides these: `--objective(s)`, `--planner(s)`, `--world`, `--seed(s)`, `--start X,Y`, "
              "`--config FILE`, and the components' parameters `--objective-param`, `--planner-param`, "
-             "`--world-param`, `--field-param NAME=VALUE,...` (`rover-ipp components` lists them).", ""]
+             "`--world-param`, `--field-param NAME=VALUE,...` (`rover-ipp components` lists them; in a "
+             "sweep, `--objective-param aefe.tau2_max=10` gives a parameter to one component alone). An "
+             "experiment file's relative paths (`out`, a field or terrain file) are from the file's folder (a "
+             "shipped experiment's `out` from the current directory); `--out` on the command line is from the "
+             "current directory.", ""]
     return "\n".join(rows)
 
 
@@ -787,7 +1126,7 @@ COMMANDS = {"run": _cmd_run, "sweep": _cmd_sweep, "components": _cmd_components,
 # have raised its error, so none is imported just to be caught.
 USER_ERRORS = {"evaluation.config": ("ConfigError",), "planners.registry": ("ComponentError",),
                "rover_env.fields": ("FieldError",), "evaluation.results_io": ("OutputError", "LockedError"),
-               "evaluation.sweep": ("SweepError",), "rover_env.rendering": ("RenderError",),
+               "evaluation.sweep": ("SweepError",), "rover_env.rendering": ("RenderError", "VideoWriteError"),
                "rover_env.rover": ("ModelError",)}
 OUR_PACKAGES = ("planners", "rover_env", "evaluation")
 REGISTRIES = {"planners.objectives": "OBJECTIVES", "planners.result": "PLANNERS",
@@ -834,8 +1173,13 @@ def main(argv=None) -> int:
     in_main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGINT, signal.default_int_handler) if in_main_thread else None
     try:
+        from planners.registry import hold_warnings, print_held_warnings
+
+        hold_warnings()  # a broken plug-in's warning, unless the command fails for asking for it
         args = build_parser([command]).parse_args(argv)
-        return COMMANDS[args.command](args)
+        status = COMMANDS[args.command](args)
+        print_held_warnings()
+        return status
     except KeyboardInterrupt:
         print(interrupted_message(command), file=sys.stderr)
         if STARTED_AS_PROGRAM:  # the last word: no library's exit handler may add a traceback after it
@@ -845,8 +1189,10 @@ def main(argv=None) -> int:
         return 130
     except Exception as err:
         if isinstance(err, _user_errors()):
-            print(f"rover-ipp: error: {err}" if not str(err).startswith("rover-ipp") else str(err), file=sys.stderr)
+            print_held_warnings(error=str(err))
+            print(error_line(command, str(err)), file=sys.stderr)
             return 2
+        print_held_warnings()
         plugin = failed_plugin(err)
         if plugin is None:
             raise  # rover-ipp's own failure: a bug, with its traceback
@@ -855,11 +1201,13 @@ def main(argv=None) -> int:
 
             traceback.print_exc()
         cause = (str(err).strip().splitlines() or [""])[0]
-        print(f"rover-ipp: error: plug-in {plugin.kind} {plugin.name!r} ({plugin.factory.__module__}) failed: "
+        print(error_line(command, "") + f"plug-in {plugin.kind} {plugin.name!r} ({plugin.factory.__module__}) failed: "
               f"{type(err).__name__}{': ' + cause if cause else ''}"
               f"{'' if debug else ' (rerun with --debug for the traceback)'}", file=sys.stderr)
         return 1
     finally:
+        if "planners.registry" in sys.modules:  # warnings held past an interruption are not kept for later
+            sys.modules["planners.registry"]._held = None
         if in_main_thread:
             signal.signal(signal.SIGINT, previous)
 

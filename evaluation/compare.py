@@ -54,12 +54,14 @@ def replay_cycles(config: EpisodeConfig, starts: int = 8) -> list[dict]:
         cycle = len(records)
         record = {"cycle": cycle, "num_observations": scorer.posterior.num_observations,
                   "traveled": scorer.problem.traveled,
-                  "de": {"score": plan.score, "feasible": plan.feasible, "time_s": plan.time_s, "nfev": plan.nfev}}
+                  "de": {"score": plan.score, "feasible": plan.feasible, "time_s": plan.time_s, "nfev": plan.nfev,
+                         "fallback": bool(getattr(plan, "fallback", False))}}
         for name, planner in planners.items():
             rng = np.random.default_rng([config.seed, cycle, CHALLENGERS.index(name)])
             result = planner.plan(scorer, rng)
             record[name] = {"score": result.score, "feasible": result.feasible, "time_s": result.time_s,
-                            "nfev": result.nfev, "message": result.message}
+                            "nfev": result.nfev, "message": result.message,
+                            "fallback": bool(getattr(result, "fallback", False))}
         records.append(record)
 
     run_episode(config, on_cycle=on_cycle)
@@ -84,7 +86,9 @@ def replay_problem(data, config: EpisodeConfig, run_hash: str) -> str | None:
 
 
 def summarise(records: list[dict]) -> dict:
-    """J ratios to DE, win rates and planning times over all cycles whose DE score is > 0.
+    """J ratios to DE, win rates and planning times over all cycles whose DE score is > 0, and
+    each planner's ``fallbacks``: the cycles whose plan ignored the objective (None if a replay
+    of an older version did not record it).
 
     (J can be negative, so ratios are taken where DE's J is positive; wins use all cycles.)
     """
@@ -93,7 +97,9 @@ def summarise(records: list[dict]) -> dict:
     for name in ("de", *CHALLENGERS):
         times = np.array([r[name]["time_s"] for r in records])
         entry = {"time_median_s": float(np.median(times)), "time_p90_s": float(np.percentile(times, 90)),
-                 "feasible": float(np.mean([r[name]["feasible"] for r in records]))}
+                 "feasible": float(np.mean([r[name]["feasible"] for r in records])),
+                 "fallbacks": (int(sum(bool(r[name]["fallback"]) for r in records))
+                               if all("fallback" in r[name] for r in records) else None)}
         if name != "de":
             score = np.array([r[name]["score"] for r in records])
             positive = de > 0
@@ -107,19 +113,47 @@ def summarise(records: list[dict]) -> dict:
     return out
 
 
+def fallbacks_in_summary(summary: dict, name: str) -> str:
+    """Planner ``name``'s fallback cycles in a :func:`summarise` summary as a table cell:
+    ``k of N``, or ``n/a (not recorded)`` for a summary or replay of an older version."""
+    count = summary[name].get("fallbacks")
+    return "n/a (not recorded)" if count is None else f"{count} of {summary['cycles']}"
+
+
 def summary_table(summary: dict) -> str:
-    rows = ["| planner | J / J(DE), quartiles | beats DE | ties | feasible | time median | time p90 |",
-            "|---|---|---|---|---|---|---|"]
+    """Markdown: each planner's J ratio to DE, wins, ties, feasibility, times and fallbacks."""
+    rows = ["| planner | J / J(DE), quartiles | beats DE | ties | feasible | time median | time p90 | fallbacks (cycles) |",
+            "|---|---|---|---|---|---|---|---|"]
     for name in ("de", *CHALLENGERS):
         e = summary[name]
+        fallbacks = fallbacks_in_summary(summary, name)
         if name == "de":
-            rows.append(f"| de | 1 | - | - | {e['feasible']:.0%} | {e['time_median_s']*1e3:.0f} ms | {e['time_p90_s']*1e3:.0f} ms |")
+            rows.append(f"| de | 1 | - | - | {e['feasible']:.0%} | {e['time_median_s']*1e3:.0f} ms | {e['time_p90_s']*1e3:.0f} ms "
+                        f"| {fallbacks} |")
             continue
         q = e["ratio_to_de_quartiles"]
         quart = " / ".join(f"{v:.2f}" for v in q) if q else "n/a"
         rows.append(f"| {name} | {quart} | {e['wins_over_de']:.0%} | {e['ties_with_de']:.0%} | {e['feasible']:.0%} "
-                    f"| {e['time_median_s']*1e3:.0f} ms | {e['time_p90_s']*1e3:.0f} ms |")
-    return "\n".join(rows) + "\n"
+                    f"| {e['time_median_s']*1e3:.0f} ms | {e['time_p90_s']*1e3:.0f} ms | {fallbacks} |")
+    return ("\n".join(rows) + "\n\nfallbacks: the cycles whose plan ignored the objective (a straight-line "
+            "fallback), of all cycles replayed.\n")
+
+
+def compare_report(out_dir: Path) -> str:
+    """``summary.json`` and ``summary.md`` rewritten from the replays in ``out_dir`` (a
+    ``compare-planners`` folder; nothing is replayed); returns the table. ValueError (one line)
+    if the folder holds no whole replay."""
+    replays = [data for path in sorted(Path(out_dir).glob("replay_*.json"))
+               if (data := read_json_object(path)) is not None
+               and replay_problem(data, None, data.get("run_hash")) is None]
+    if not replays:
+        raise ValueError(f"{out_dir} holds no whole replay_*.json of rover-ipp compare-planners")
+    warn_if_provenance_differs(replays, "rover-ipp plot")
+    summary = summarise([record for data in replays for record in data["cycles"]])
+    table = summary_table(summary)
+    write_json_atomic(Path(out_dir) / "summary.json", summary)
+    write_text_atomic(Path(out_dir) / "summary.md", table)
+    return table
 
 
 def replay_all(configs: list[EpisodeConfig], out_dir: Path, starts: int = 8, report=None,

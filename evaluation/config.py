@@ -18,10 +18,10 @@ from planners import OBJECTIVES, PLANNERS, needs_objective, needs_symbolic
 from planners.calibration import PlanningRates, planning_rates
 from planners.gp import GP_FITS, GP_MEANS
 from planners.paths import SEARCH_BOXES
-from planners.registry import ComponentError, Param, Parameter
+from planners.registry import PLAIN_TYPES, ComponentError, Param, Parameter
 from rover_env.fields import FieldError
 from rover_env.fleet import BUDGET_SHARING, MAX_ROVERS, SEPARATION, default_starts, starts_problem
-from rover_env.terrain import TERRAIN_KINDS, TerrainError, check_terrain_spec
+from rover_env.terrain import TERRAIN_KINDS, TerrainError, check_terrain_spec, load_terrain_file, start_slope_problem
 
 from .components import FIELDS, WORLDS, build_field, is_field_file, method_names
 
@@ -34,6 +34,11 @@ MAX_NUM_INITIAL = 500  # seed readings: the GP's cost grows as N^3
 # and each worker of a sweep, within a few GB.
 MAX_METRIC_RESOLUTION = 1000
 BUDGET_DIAGONALS = 50  # a budget of more domain diagonals than this is warned about
+# Planning time a cycle, s: more is warned about (a mission plans at least budget / L_max cycles,
+# 40 at the defaults, so 60 s a cycle is most of an hour); more than the maximum is refused (40
+# cycles of an hour: days for one run, and counted as work it outgrows every planner's bounds).
+PLANNING_TIME_WARN_S = 60.0
+MAX_PLANNING_TIME_S = 3600.0
 TEAM_FANTASIES = ("on", "off")
 TEAM_DEFAULTS = {"rovers": 1, "starts": None, "budget_sharing": "team", "team_fantasies": "on"}
 Y_BESTS = ("reading", "mean")  # y_best: the best noisy reading, or the GP mean's best at the readings
@@ -103,13 +108,18 @@ class EpisodeConfig:
                                      ge=2, le=MAX_METRIC_RESOLUTION)
     planning_time: float | None = setting(None, "seconds of planning a cycle, for every planner alike, counted as "
                                           "work (DE's generations, CasADi's starts) at this machine's measured rates; "
-                                          "unset: each planner's own settings", gt=0)
+                                          f"more than {PLANNING_TIME_WARN_S:g} s is warned about (a mission plans at "
+                                          "least budget / max-segment-length cycles), more than "
+                                          f"{MAX_PLANNING_TIME_S:g} s refused; unset: each planner's own settings",
+                                          gt=0, le=MAX_PLANNING_TIME_S)
     planning_rates: dict = dataclasses.field(default_factory=dict)  # filled in with planning_time
     rovers: int = setting(1, "rovers in the team, sharing one belief and one budget (1 to "
                           f"{MAX_ROVERS}; 1: a lone rover, as before)", ge=1, le=MAX_ROVERS)
-    starts: str | None = setting(None, "the rovers' start positions 'X,Y;X,Y;...' in metres, one a rover, inside "
-                                 f"the domain and at least {SEPARATION} m apart; unset: the domain's centre for one "
-                                 "rover, else evenly on a circle of 3 m about it")
+    # Given as text 'X,Y;X,Y;...', held (and recorded, and hashed) as numbers: ((x, y), ...) in metres.
+    starts: tuple[tuple[float, float], ...] | None = setting(
+        None, "the rovers' start positions 'X,Y;X,Y;...' in metres, one a rover, inside the domain and at least "
+        f"{SEPARATION} m apart; unset: the domain's centre for one rover, else evenly on a circle of 3 m about it; "
+        "one position for one rover is the same run as --start X,Y")
     budget_sharing: str = setting("team", "team: the rovers' distances sum to at most the budget; per-rover: each "
                                   "drives at most budget / rovers", choices=BUDGET_SHARING)
     team_fantasies: str = setting("on", "on: a rover plans with the readings its teammates are driving to as "
@@ -118,6 +128,30 @@ class EpisodeConfig:
     planner_params: dict = dataclasses.field(default_factory=dict)
     world_params: dict = dataclasses.field(default_factory=dict)
     field_params: dict = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self):
+        # One identity per run: the team's starts as numbers however they were written
+        # ("4,4;16,16", "4.0,4.0;16.0,16.0", " 4 , 4 ; 16 , 16 " alike), and a lone rover's one
+        # position as ``start``, the run --start X,Y describes. Malformed starts are kept as given,
+        # for validate() to refuse in one line. Likewise a metre setting written as an integer (an
+        # experiment file's budget = 20) is the run --budget 20 describes.
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in _FLOAT_SETTINGS and isinstance(value, int) and not isinstance(value, bool):
+                object.__setattr__(self, f.name, float(value))
+        if isinstance(self.start, (list, tuple)) and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in self.start):
+            object.__setattr__(self, "start", tuple(float(v) for v in self.start))
+        if self.starts is None:
+            return
+        try:
+            starts = tuple((float(x), float(y)) for x, y in parse_starts(self.starts).tolist())
+        except ConfigError:
+            return
+        if self.rovers == 1 and len(starts) == 1 and self.start is None and not isinstance(self.rovers, bool):
+            object.__setattr__(self, "start", starts[0])
+            starts = None
+        object.__setattr__(self, "starts", starts)
 
     def __hash__(self) -> int:  # the params are dicts: hash the canonical JSON
         return hash(json.dumps(self.to_dict(), sort_keys=True))
@@ -134,6 +168,8 @@ class EpisodeConfig:
                 hint, optional = hints[f.name], False
                 if typing.get_origin(hint) in (typing.Union, types.UnionType) and type(None) in typing.get_args(hint):
                     (hint,), optional = [a for a in typing.get_args(hint) if a is not type(None)], True
+                if hint not in PLAIN_TYPES:  # starts: given as text, held as numbers
+                    hint = str
                 out.append((Parameter(f.name, hint, f.default, f.metadata["param"], optional),
                             "--" + f.name.replace("_", "-") if flag == "" else flag))
         return out
@@ -212,6 +248,8 @@ class EpisodeConfig:
     def validate(self) -> "EpisodeConfig":
         """The :meth:`resolved` config, or ConfigError on the first bad setting."""
         for parameter, _ in self.settings():
+            if parameter.name == "starts":  # numbers by now, or refused by _check_team in one line
+                continue
             try:
                 parameter.check(getattr(self, parameter.name))
             except ComponentError as err:
@@ -243,13 +281,15 @@ class EpisodeConfig:
     def _check_team(self) -> None:
         """The team settings that need no field: a start count equal to the rovers, settings
         that mean something only for a team, planners and worlds that can run one."""
+        if self.rovers > 1 and self.start is not None:  # else a team would record a start it never used
+            raise ConfigError("--start is for one rover; give a team's starts with --starts")
         if self.starts is not None:
             starts = parse_starts(self.starts)
             if len(starts) != self.rovers:
                 raise ConfigError(f"--starts gives {len(starts)} position{'s' if len(starts) != 1 else ''} for "
                                   f"{self.rovers} rover{'s' if self.rovers != 1 else ''}; give one a rover")
             if self.rovers == 1 and self.start is not None:
-                raise ConfigError("give the start once: start or --starts, not both")
+                raise ConfigError("give the start once: --start or --starts, not both")
         if self.rovers == 1:
             for name, default in TEAM_DEFAULTS.items():
                 if name != "starts" and getattr(self, name) != default:
@@ -276,7 +316,8 @@ class EpisodeConfig:
 
     def validate_with_field(self) -> "EpisodeConfig":
         """:meth:`validate`, then build the field (FieldError if bad) and the terrain
-        (ConfigError if bad), and check the start is inside the field's domain."""
+        (ConfigError if bad), and check the start is inside the field's domain and, on a terrain
+        file, on ground the rover can stand on (:func:`rover_env.terrain.start_slope_problem`)."""
         self = self.validate()
         field = build_field(self.field, self.field_params)
         try:
@@ -287,8 +328,14 @@ class EpisodeConfig:
             raise ConfigError(
                 f"start {list(self.start)} is outside the field's domain {field.domain.tolist()} m"
             )
-        if self.rovers > 1 or self.starts is not None:
-            self.team_starts(field.domain)
+        starts = (self.team_starts(field.domain) if self.rovers > 1 or self.starts is not None
+                  else np.asarray([field.domain.mean(axis=1) if self.start is None else self.start], dtype=float))
+        if self.terrain not in TERRAIN_KINDS:  # a user's terrain file: the built-in ones are at most 12 degrees
+            heights = load_terrain_file(self.terrain)
+            for k, start in enumerate(starts):
+                problem = start_slope_problem(heights, start, "the start" if len(starts) == 1 else f"rover {k + 1}'s start")
+                if problem is not None:
+                    raise ConfigError(f"terrain {self.terrain}: {problem}")
         sides = np.diff(field.domain, axis=1).ravel()
         if sides.min() < self.min_segment_length:
             raise ConfigError(f"the field's domain {field.domain.tolist()} m has a side shorter than the arc "
@@ -301,14 +348,22 @@ class EpisodeConfig:
 
     def warnings(self) -> list[str]:
         """One-line warnings about settings that are allowed but probably not meant (a budget
-        of more than :data:`BUDGET_DIAGONALS` diagonals of the field's domain)."""
+        of more than :data:`BUDGET_DIAGONALS` diagonals of the field's domain, a planning time of
+        more than :data:`PLANNING_TIME_WARN_S` a cycle)."""
         domain = build_field(self.field, self.field_params).domain
         diagonal = float(np.hypot(*np.diff(domain, axis=1).ravel()))
+        out = []
         if self.budget > BUDGET_DIAGONALS * diagonal:
-            return [f"budget {self.budget:g} m is more than {BUDGET_DIAGONALS} diagonals of the field's domain "
-                    f"({BUDGET_DIAGONALS * diagonal:.0f} m): the GP grows with every reading, so such a "
-                    "run may take hours"]
-        return []
+            out.append(f"budget {self.budget:g} m is more than {BUDGET_DIAGONALS} diagonals of the field's domain "
+                       f"({BUDGET_DIAGONALS * diagonal:.0f} m): the GP grows with every reading, so such a "
+                       "run may take hours")
+        if self.planning_time is not None and self.planning_time > PLANNING_TIME_WARN_S \
+                and needs_objective(PLANNERS.get(self.planner).factory):
+            cycles = max(1, math.ceil(self.budget / self.max_segment_length))
+            out.append(f"planning time {self.planning_time:g} s a cycle is more than {PLANNING_TIME_WARN_S:g} s: "
+                       f"the mission plans at least {cycles} cycles (budget / max-segment-length), so it takes "
+                       f"at least {_duration(cycles * self.planning_time)}")
+        return out
 
     def identity(self) -> dict:
         """Everything that determines this run's results: every setting, the field and terrain
@@ -359,6 +414,8 @@ class EpisodeConfig:
         for name in (*COMPONENT_PARAMS, "planning_rates"):
             data[name] = dict(getattr(self, name))
         data["start"] = None if self.start is None else list(self.start)
+        if isinstance(self.starts, tuple):
+            data["starts"] = [list(pair) for pair in self.starts]
         if self.rovers == 1:  # a lone rover's record (and hash) is what it was before teams
             for name, default in TEAM_DEFAULTS.items():
                 if data[name] == default:
@@ -390,11 +447,26 @@ class EpisodeConfig:
         return f"{head}_{world}_seed{self.seed:03d}"
 
 
-def parse_starts(text: str) -> np.ndarray:
-    """``(K, 2)`` start positions from ``'X,Y;X,Y;...'`` metres; ConfigError if malformed."""
+def _duration(seconds: float) -> str:
+    """``seconds`` in words: ``7 min``, ``2.5 h``."""
+    return f"{seconds / 60:.0f} min" if seconds < 3600 else f"{seconds / 3600:.1f} h"
+
+
+_FLOAT_SETTINGS = {p.name for p, _ in EpisodeConfig.settings() if p.type is float}
+
+
+def parse_starts(text) -> np.ndarray:
+    """``(K, 2)`` start positions, m, from ``'X,Y;X,Y;...'`` (or from pairs of numbers, as
+    recorded); ConfigError if malformed."""
     try:
-        starts = np.array([[float(v) for v in pair.split(",")] for pair in str(text).split(";")], dtype=float)
-    except ValueError:
+        if isinstance(text, str):
+            starts = np.array([[float(v) for v in pair.split(",")] for pair in text.split(";")], dtype=float)
+        elif isinstance(text, (list, tuple)) and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for pair in text for v in pair):
+            starts = np.array(text, dtype=float)
+        else:
+            starts = None
+    except (ValueError, TypeError):
         starts = None
     if starts is None or starts.ndim != 2 or starts.shape[1] != 2 or not np.all(np.isfinite(starts)):
         raise ConfigError(f"--starts must be 'X,Y;X,Y;...' in metres, one pair a rover, got {text!r}")

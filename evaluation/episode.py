@@ -26,6 +26,7 @@ import numpy as np
 
 from planners import (ObjectiveState, PlanningProblem, SplineBasis, TrajectoryScorer, fit_gp,
                       make_objective, make_planner)
+from planners.objectives import OutputCheck
 from planners.paths import polyline_length
 from rover_env.explore_interface import STEP_STATUS
 
@@ -370,6 +371,7 @@ class Episode:
         config = self.config
         domain = np.asarray(field.domain, dtype=float)
         objective = None if config.objective is None else make_objective(config.objective, config.objective_params)
+        output_check = None if objective is None else OutputCheck(config.objective)  # once per episode
         planner = make_planner(config.planner, config.planner_params)
         if not callable(getattr(planner, "plan", None)):
             raise ConfigError(f"planner {config.planner}: its factory returned a {type(planner).__name__} "
@@ -401,7 +403,8 @@ class Episode:
                     waypoints,
                 )
                 state = ObjectiveState(belief.best_value, problem.progress, config.sensor_noise_std)
-                scorer = TrajectoryScorer(belief.posterior, objective, state, problem, basis)
+                scorer = TrajectoryScorer(belief.posterior, objective, state, problem, basis, output_check)
+                scorer.check_output()
                 plan = planner.plan(scorer, planner_rng)
                 for observer in observers:
                     observer.on_plan(scorer, plan)

@@ -30,6 +30,7 @@ import time
 import numpy as np
 
 from planners import ObjectiveState, PlanningProblem, SplineBasis, TrajectoryScorer, make_objective, make_planner
+from planners.objectives import OutputCheck
 from rover_env.explore_interface import SEGMENT_SAMPLES, STEP_STATUS
 from rover_env.fleet import SEPARATION
 
@@ -65,6 +66,7 @@ class FleetEpisode(Episode):
         starts = config.team_starts(field.domain)
         domain = np.asarray(field.domain, dtype=float)
         objective = make_objective(config.objective, config.objective_params)
+        output_check = OutputCheck(config.objective)  # the objective's first output, once per mission
         planner = make_planner(config.planner, config.planner_params)
         basis = SplineBasis(config.horizon)
         share = config.budget if config.budget_sharing == "team" else config.budget / rovers
@@ -113,7 +115,8 @@ class FleetEpisode(Episode):
                     if driving and config.team_fantasies == "on":
                         ends = np.array([segment[-1] for segment in driving])
                         posterior = posterior.condition(ends, posterior.predict(ends)[0])
-                    scorer = TrajectoryScorer(posterior, objective, state, problem, basis)
+                    scorer = TrajectoryScorer(posterior, objective, state, problem, basis, output_check)
+                    scorer.check_output()
                     plan = planner.plan(scorer, planner_rng)
                     if not plan.feasible and teammates and _clear_alone(scorer, plan):
                         waiting.append(k)  # no segment keeps clear of the teammates: wait

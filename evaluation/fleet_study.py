@@ -23,9 +23,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .experiment import experiment_configs, read_experiment  # noqa: E402
-from .plots import mean_sem, mean_sem_cell  # noqa: E402
+from .plots import (FALLBACK_NOTE, fallbacks_cell, mean_sem, mean_sem_cell, reach, reached_cell,  # noqa: E402
+                    readable_symlog)
 from .provenance import warn_if_provenance_differs  # noqa: E402
-from .results_io import refuse_other_settings, study_cells, write_text_atomic  # noqa: E402
+from .results_io import figure_png, refuse_other_settings, study_cells, write_bytes_atomic, write_text_atomic  # noqa: E402
 
 EXPERIMENTS = {"fantasies-on": "fleet", "fantasies-off": "fleet_no_fantasies"}
 TIMES = (120.0, 240.0, 360.0)  # s: the report's columns
@@ -62,13 +63,16 @@ def mission_times(result: dict) -> np.ndarray:
 
 
 def _on_grid(runs: list[dict], metric: str, grid: np.ndarray, axis: str) -> np.ndarray:
-    """``(R, G)``: each run's metric as a step function of ``axis`` (``time`` or ``distance``)
-    on ``grid``, held at its last value beyond the run's end."""
+    """``(R, G)``: each run's metric as a step function of ``axis`` (``time``, s, or
+    ``distance``, m) on ``grid``, NaN beyond the run's end: its last mission time, or its
+    :func:`~evaluation.plots.reach` in distance (a value is never carried past the mission)."""
     rows = []
     for r in runs:
         x = mission_times(r) if axis == "time" else np.asarray(r["metrics"]["path_length"], dtype=float)
+        end = x[-1] if axis == "time" else reach(r)
         y = np.asarray(r["metrics"][metric], dtype=float)
-        rows.append(y[np.clip(np.searchsorted(x, grid, side="right") - 1, 0, len(y) - 1)])
+        rows.append(np.where(grid <= end, y[np.clip(np.searchsorted(x, grid, side="right") - 1, 0, len(y) - 1)],
+                             np.nan))
     return np.array(rows)
 
 
@@ -100,21 +104,24 @@ def fleet_report(out: Path, seeds: int | None = None) -> str:
              f"aEFE, {', '.join(worlds)} world, mean ± SEM over seeds; {clock}.", "",
              "| team | runs | RMSE at " + " / ".join(f"{t:.0f}" for t in TIMES) + " s | regret at "
              + " / ".join(f"{t:.0f}" for t in TIMES) + " s | final RMSE | final regret | mission time [s] | "
-             "team distance [m] | readings | waits | contacts |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "team distance [m] | readings | waits | contacts | fallbacks (cycles) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     grid_t = np.array(TIMES)
     for label, runs in groups.items():
-        rmse_t = [mean_sem_cell(*map(float, mean_sem(col))) for col in _on_grid(runs, "rmse", grid_t, "time").T]
-        regret_t = [mean_sem_cell(*map(float, mean_sem(col))) for col in _on_grid(runs, "simple_regret", grid_t, "time").T]
+        rmse_t = [reached_cell(col) for col in _on_grid(runs, "rmse", grid_t, "time").T]
+        regret_t = [reached_cell(col) for col in _on_grid(runs, "simple_regret", grid_t, "time").T]
         cells = [mean_sem_cell(*map(float, mean_sem(np.array(v, dtype=float))), fmt) for v, fmt in (
             ([r["metrics"]["rmse"][-1] for r in runs], "{:.3f}"), ([r["metrics"]["simple_regret"][-1] for r in runs], "{:.3f}"),
             ([mission_times(r)[-1] for r in runs], "{:.0f}"), ([r["path_length"] for r in runs], "{:.1f}"),
             ([len(r["samples"]) for r in runs], "{:.0f}"), ([(r.get("team") or {}).get("waits", 0) for r in runs], "{:.1f}"))]
-        cells.append(_contacts_cell(runs))
+        cells += [_contacts_cell(runs), fallbacks_cell(runs)]
         lines.append(f"| {label} | {len(runs)} | {' / '.join(rmse_t)} | {' / '.join(regret_t)} | " + " | ".join(cells) + " |")
+    lines += ["", "A value at a mission time is shown only where every pooled mission lasted that long; "
+              "`— (k/n reached)` counts the missions that did. " + FALLBACK_NOTE]
     text = "\n".join(lines) + "\n"
+    image = figure_png(_figure(groups), dpi=110)  # rendered before anything is written
     write_text_atomic(out / "fleet.md", text)
-    _figure(groups, out / "fleet.png")
+    write_bytes_atomic(out / "fleet.png", image)
     return text
 
 
@@ -127,7 +134,8 @@ def _contacts_cell(runs: list[dict]) -> str:
     return f"{sum(counts)} (in {sum(c > 0 for c in counts)} runs)"
 
 
-def _figure(groups: dict, path: Path) -> Path:
+def _figure(groups: dict):
+    """The study's figure: each team's mean curve drawn only as far as all its missions went."""
     fig, axes = plt.subplots(2, 2, figsize=(11, 8))
     longest = max((mission_times(r)[-1] for runs in groups.values() for r in runs), default=1.0)
     budget = max((r["config"]["budget"] for runs in groups.values() for r in runs), default=1.0)
@@ -146,9 +154,7 @@ def _figure(groups: dict, path: Path) -> Path:
             ax.set_title(f"{title} (mean ± SEM)")
             ax.grid(alpha=0.3)
             if col == 1:
-                ax.set_yscale("symlog", linthresh=1e-2)
+                readable_symlog(ax, 1e-2)
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return fig

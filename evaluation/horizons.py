@@ -23,12 +23,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .compare import CHALLENGERS, replay_all  # noqa: E402
+from .compare import CHALLENGERS, fallbacks_in_summary, replay_all  # noqa: E402
 from .config import EpisodeConfig  # noqa: E402
 from .experiment import experiment_configs, read_experiment  # noqa: E402
-from .plots import curves_on_grid, mean_sem, mean_sem_cell  # noqa: E402
+from .plots import (FALLBACK_NOTE, REACHED_NOTE, curves_on_grid, fallbacks_cell, mean_sem, mean_sem_cell,  # noqa: E402
+                    reached_cell)
 from .provenance import warn_if_provenance_differs  # noqa: E402
-from .results_io import read_json_object, refuse_other_settings, study_cells, write_text_atomic  # noqa: E402
+from .results_io import (figure_png, read_json_object, refuse_other_settings, study_cells,  # noqa: E402
+                         write_bytes_atomic, write_text_atomic)
 
 EXPERIMENTS = {"default": "horizons", "equal-time": "horizons_equal_time"}  # the shipped missions
 _DEFAULT = read_experiment(EXPERIMENTS["default"])
@@ -90,26 +92,28 @@ def horizon_report(out: Path, seeds: int | None = None) -> str:
     for mode, planning_time in MODES.items():
         title = "default settings" if planning_time is None else f"equal planning time, {planning_time * 1e3:.0f} ms a cycle"
         lines += [f"## {title}", "", "Per cycle, on the identical beliefs of DE missions (aEFE and EFE pooled):", "",
-                  "| n | planner | J / J(DE), quartiles | beats DE | feasible | time median |", "|---|---|---|---|---|---|"]
+                  "| n | planner | J / J(DE), quartiles | beats DE | feasible | time median | fallbacks (cycles) |",
+                  "|---|---|---|---|---|---|---|"]
         for n in HORIZONS:
             summary = read_json_object(out / mode / f"cycles-n{n}" / "summary.json")
             if summary is None:
                 continue
             replays = (read_json_object(p) for p in sorted((out / mode / f"cycles-n{n}").glob("replay_*.json")))
             pooled += [r for r in replays if r is not None]
-            lines.append(f"| {n} | de | 1 | - | {summary['de']['feasible']:.0%} | {summary['de']['time_median_s'] * 1e3:.0f} ms |")
+            lines.append(f"| {n} | de | 1 | - | {summary['de']['feasible']:.0%} | {summary['de']['time_median_s'] * 1e3:.0f} ms "
+                         f"| {fallbacks_in_summary(summary, 'de')} |")
             for name in CHALLENGERS:
                 e = summary[name]
                 q = e["ratio_to_de_quartiles"]
                 ratios[(mode, name, n)] = q[1] if q else float("nan")
                 quart = " / ".join(f"{v:.2f}" for v in q) if q else "n/a"
                 lines.append(f"| {n} | {name} | {quart} | {e['wins_over_de']:.0%} | {e['feasible']:.0%} "
-                             f"| {e['time_median_s'] * 1e3:.0f} ms |")
+                             f"| {e['time_median_s'] * 1e3:.0f} ms | {fallbacks_in_summary(summary, name)} |")
         groups = study_cells(out / mode / "missions", _cell, seeds)
         pooled += [r for runs in groups.values() for r in runs]
         lines += ["", "Per mission (kinematic, mean ± SEM over seeds):", "",
-                  "| objective | n | planner | runs | final RMSE | final regret | RMSE at 100 m | planning time [s] |",
-                  "|---|---|---|---|---|---|---|---|"]
+                  "| objective | n | planner | runs | final RMSE | final regret | RMSE at 100 m | planning time [s] "
+                  "| fallbacks (cycles) |", "|---|---|---|---|---|---|---|---|---|"]
         for objective in OBJECTIVES:
             for n in HORIZONS:
                 for planner in PLANNERS:
@@ -118,21 +122,25 @@ def horizon_report(out: Path, seeds: int | None = None) -> str:
                         continue
                     cells = []
                     for values in ([r["metrics"]["rmse"][-1] for r in runs], [r["metrics"]["simple_regret"][-1] for r in runs],
-                                   curves_on_grid(runs, "rmse", np.array([100.0]))[:, 0], [sum(r["plan_times_s"]) for r in runs]):
+                                   [sum(r["plan_times_s"]) for r in runs]):
                         m, s = map(float, mean_sem(np.asarray(values, dtype=float)))
                         cells.append((m, s))
+                    at_100 = reached_cell(curves_on_grid(runs, "rmse", np.array([100.0]))[:, 0])
                     finals[(mode, planner, objective, n)] = cells[0]
                     lines.append(f"| {objective} | {n} | {planner} | {len(runs)} | {mean_sem_cell(*cells[0])} | "
-                                 f"{mean_sem_cell(*cells[1])} | {mean_sem_cell(*cells[2])} | {mean_sem_cell(*cells[3], '{:.1f}')} |")
-        lines.append("")
+                                 f"{mean_sem_cell(*cells[1])} | {at_100} | {mean_sem_cell(*cells[2], '{:.1f}')} "
+                                 f"| {fallbacks_cell(runs)} |")
+        lines += ["", REACHED_NOTE + " " + FALLBACK_NOTE + " Per cycle: the cycles whose plan was a fallback, "
+                  "of those replayed.", ""]
     warn_if_provenance_differs(pooled, "rover-ipp horizons")
     text = "\n".join(lines) + "\n"
+    image = figure_png(_figure(ratios, finals), dpi=110)  # rendered before anything is written
     write_text_atomic(out / "horizons.md", text)
-    _figure(ratios, finals, out / "horizons.png")
+    write_bytes_atomic(out / "horizons.png", image)
     return text
 
 
-def _figure(ratios: dict, finals: dict, path: Path) -> Path:
+def _figure(ratios: dict, finals: dict):
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     styles = {"default": "-", "equal-time": "--"}
     for mode, style in styles.items():
@@ -155,6 +163,4 @@ def _figure(ratios: dict, finals: dict, path: Path) -> Path:
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return fig

@@ -3,7 +3,8 @@
 * :func:`comparison_figure`: RMSE and simple regret against path length, mean +- SEM over
   seeds, one line per method (the paper's Figure 4);
 * :func:`final_table`: final values per method as markdown (with the mean total planning time
-  of a run); :func:`along_table`: RMSE and regret at 50, 100 and 150 m;
+  of a run and the fallback cycles); :func:`along_table`: RMSE and regret at 50, 100 and 150 m,
+  each shown only where every pooled run reached that length (:func:`reach`);
 * :func:`run_figure`: one run like the paper's Figure 2 (truth, posterior mean, posterior std
   with the path, the objective map, the sample order, the error curves);
 * :func:`world_table`: the same methods in the kinematic and the MuJoCo world side by side
@@ -86,16 +87,83 @@ def group_runs(results: list[dict]) -> dict[str, list[dict]]:
     return {k: groups[k] for k in sorted(groups, key=order)}
 
 
+def reach(result: dict) -> float:
+    """How far (m of path, a team's distance for a team) the run's metrics tell: its budget if
+    it completed (it spent its budget, so its last value holds up to the budget), else its last
+    recorded path length (a run that ended early knows nothing beyond where it stopped)."""
+    last = float(result["metrics"]["path_length"][-1])
+    budget = (result.get("config") or {}).get("budget")
+    if str(result.get("status", "")).startswith("completed") and isinstance(budget, (int, float)):
+        return max(last, float(budget))
+    return last
+
+
 def curves_on_grid(runs: list[dict], metric: str, grid: np.ndarray) -> np.ndarray:
     """``(runs, len(grid))``: each run's metric after its last measurement at or before each
-    path length (a step function; the initial fit holds at length 0)."""
+    path length ``grid`` (m; a step function; the initial fit holds at length 0), and NaN
+    beyond the run's :func:`reach`: a value is never carried past where the run ended."""
+    grid = np.asarray(grid, dtype=float)
     out = np.empty((len(runs), len(grid)))
     for k, r in enumerate(runs):
         lengths = np.asarray(r["metrics"]["path_length"])
-        values = np.asarray(r["metrics"][metric])
+        values = np.asarray(r["metrics"][metric], dtype=float)
         index = np.searchsorted(lengths, grid, side="right") - 1
-        out[k] = values[np.clip(index, 0, len(values) - 1)]
+        out[k] = np.where(grid <= reach(r), values[np.clip(index, 0, len(values) - 1)], np.nan)
     return out
+
+
+REACHED_NOTE = ("A value at a path length (or time) is shown only where every pooled run reached it; "
+                "`— (k/n reached)` counts the runs that did. A run that completed reached every length up "
+                "to its budget; one that ended early, only where it stopped.")
+FALLBACK_NOTE = ("fallbacks: planning cycles whose plan ignored the objective (a straight-line fallback), "
+                 "total over the pooled runs, with the number of runs that had any.")
+
+
+def reached_cell(values, fmt: str = "{:.3f}") -> str:
+    """A table cell of the value of each pooled run at one length or time (NaN for a run that
+    did not reach it): ``mean ± sem`` if every run reached it, else ``— (k/n reached)``."""
+    values = np.asarray(values, dtype=float)
+    reached = int(np.sum(np.isfinite(values)))
+    if reached < len(values) or not len(values):
+        return f"— ({reached}/{len(values)} reached)"
+    return mean_sem_cell(*map(float, mean_sem(values)), fmt)
+
+
+def fallbacks_of(result: dict) -> int | None:
+    """The run's planning cycles whose plan ignored the objective: its ``fallbacks``, else the
+    count of its plans marked ``fallback``; None if the run (an older version's) recorded
+    neither."""
+    if isinstance(result.get("fallbacks"), int):
+        return int(result["fallbacks"])
+    plans = result.get("plans") or []
+    if plans and all(isinstance(p, dict) and "fallback" in p for p in plans):
+        return int(sum(bool(p["fallback"]) for p in plans))
+    return None
+
+
+def fallbacks_cell(runs: list[dict]) -> str:
+    """The fallback cycles of ``runs`` as a table cell (:data:`FALLBACK_NOTE`): ``0``, or
+    ``total (in k runs)``; ``n/a (not recorded in k runs)`` when some runs did not count them."""
+    counts = [fallbacks_of(r) for r in runs]
+    missing = sum(c is None for c in counts)
+    if missing:
+        return f"n/a (not recorded in {missing} run{'s' if missing > 1 else ''})"
+    total = sum(counts)
+    return "0" if total == 0 else f"{total} (in {sum(c > 0 for c in counts)} of {len(runs)} runs)"
+
+
+def readable_symlog(ax, linthresh: float) -> None:
+    """A symlog y axis (linear within ``linthresh`` of 0) that always labels at least two
+    major ticks: when the data span less than a decade, matplotlib's decade ticks fall outside
+    the view and no label is shown, so plain evenly spaced ticks are used instead."""
+    from matplotlib.ticker import FuncFormatter, MaxNLocator
+
+    ax.set_yscale("symlog", linthresh=linthresh)
+    lo, hi = ax.get_ylim()
+    shown = [t for t in ax.get_yticks() if lo <= t <= hi]
+    if len(shown) < 2:
+        ax.yaxis.set_major_locator(MaxNLocator(nbins=5, min_n_ticks=3))
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.3g}"))
 
 
 def mean_sem(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -113,31 +181,41 @@ def mean_sem_cell(mean: float, sem: float, fmt: str = "{:.3f}") -> str:
     return f"{fmt.format(mean)} (one run)" if not np.isfinite(sem) else f"{fmt.format(mean)} ± {fmt.format(sem)}"
 
 
-def comparison_figure(results: list[dict], path: Path) -> Path:
+def comparison_plot(results: list[dict]):
+    """The comparison figure (a matplotlib Figure): RMSE and simple regret against path length,
+    mean ± SEM over each group's runs, each group's curve drawn only as far as all its runs
+    reached (:func:`reach`): it ends where the shortest of them ends, never held flat beyond."""
     budget = max(r["config"]["budget"] for r in results)
     grid = np.linspace(0.0, budget, 201)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     for label, runs in group_runs(results).items():
         for ax, metric in zip(axes, ("rmse", "simple_regret")):
-            mean, sem = mean_sem(curves_on_grid(runs, metric, grid))
+            curves = curves_on_grid(runs, metric, grid)
+            mean, sem = mean_sem(curves)  # NaN where a run had ended: the line stops there
             (line,) = ax.plot(grid, mean, label=f"{label} (n={len(runs)})")
             ax.fill_between(grid, mean - sem, mean + sem, color=line.get_color(), alpha=0.2)
     for ax, title in zip(axes, ("Map RMSE", "Simple regret")):
         ax.set_xlabel("path length [m]")
-        ax.set_title(f"{title} (mean $\\pm$ SEM)")
+        ax.set_title(f"{title} (mean $\\pm$ SEM, as far as every run went)")
         ax.grid(alpha=0.3)
-    axes[1].set_yscale("symlog", linthresh=1e-2)
+    readable_symlog(axes[1], 1e-2)
     axes[0].legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return fig
+
+
+def comparison_figure(results: list[dict], path: Path) -> Path:
+    """:func:`comparison_plot` written to ``path`` as PNG, atomically (OutputError if it cannot
+    be written)."""
+    from .results_io import save_figure_atomic
+
+    return save_figure_atomic(comparison_plot(results), path, dpi=130)
 
 
 def final_table(results: list[dict]) -> str:
     """Markdown: final RMSE, simple regret (mean +- SEM), samples and path length per method."""
-    rows = ["| method | runs | final RMSE | final simple regret | samples | path length [m] | planning time [s] |",
-            "|---|---|---|---|---|---|---|"]
+    rows = ["| method | runs | final RMSE | final simple regret | samples | path length [m] | planning time [s] "
+            "| fallbacks (cycles) |", "|---|---|---|---|---|---|---|---|"]
     for label, runs in group_runs(results).items():
         rm, rs = mean_sem(np.array([r["metrics"]["rmse"][-1] for r in runs]))
         gm, gs = mean_sem(np.array([r["metrics"]["simple_regret"][-1] for r in runs]))
@@ -145,13 +223,14 @@ def final_table(results: list[dict]) -> str:
         length = np.mean([r["path_length"] for r in runs])
         planning = np.mean([sum(r["plan_times_s"]) for r in runs])
         rows.append(f"| {label} | {len(runs)} | {mean_sem_cell(rm, rs)} | {mean_sem_cell(gm, gs)} "
-                    f"| {samples:.0f} | {length:.1f} | {planning:.1f} |")
-    return "\n".join(rows) + "\n"
+                    f"| {samples:.0f} | {length:.1f} | {planning:.1f} | {fallbacks_cell(runs)} |")
+    return "\n".join(rows) + "\n\n" + FALLBACK_NOTE + "\n"
 
 
 def along_table(results: list[dict], lengths=(50.0, 100.0, 150.0)) -> str:
     """Markdown: RMSE and simple regret at each of ``lengths`` m of path, mean +- SEM per method
-    (each run's values after its last reading at or before that length)."""
+    (each run's values after its last reading at or before that length), shown only where every
+    pooled run reached that length, else ``— (k/n reached)`` (:data:`REACHED_NOTE`)."""
     grid = np.asarray(lengths, dtype=float)
     head = " | ".join([f"RMSE at {grid[0]:.0f} m", *(f"{v:.0f} m" for v in grid[1:]),
                        f"regret at {grid[0]:.0f} m", *(f"{v:.0f} m" for v in grid[1:])])
@@ -159,10 +238,9 @@ def along_table(results: list[dict], lengths=(50.0, 100.0, 150.0)) -> str:
     for label, runs in group_runs(results).items():
         cells = []
         for metric in ("rmse", "simple_regret"):
-            mean, sem = mean_sem(curves_on_grid(runs, metric, grid))
-            cells += [mean_sem_cell(m, e) for m, e in zip(mean, sem)]
+            cells += [reached_cell(column) for column in curves_on_grid(runs, metric, grid).T]
         rows.append(f"| {label} | " + " | ".join(cells) + " |")
-    return "\n".join(rows) + "\n"
+    return "\n".join(rows) + "\n\n" + REACHED_NOTE + "\n"
 
 
 def final_posterior(result: dict) -> GPPosterior:
@@ -177,7 +255,54 @@ def final_posterior(result: dict) -> GPPosterior:
     )
 
 
+def field_problem(result: dict) -> str | None:
+    """Why the field file ``result`` ran on cannot be trusted now, in a few words (``"no such
+    file"``, ``"its content changed since the run"``), or None if its content still has the
+    recorded sha256 (or the field is a registered one, built from its name: no file). The
+    single-run figure draws the field, so it needs this check; the tables do not."""
+    from .components import is_field_file
+    from .config import file_sha256
+
+    spec = result["config"].get("field")
+    if not is_field_file(spec):
+        return None
+    recorded = ((result.get("identity") or {}).get("config") or {}).get("field")
+    if not isinstance(recorded, dict) or not isinstance(recorded.get("sha256"), str):
+        return "the run recorded no sha256 of it"
+    try:
+        now = file_sha256(spec, "field")
+    except Exception as err:  # ConfigError: one line naming the file and why
+        return str(err).split(": ", 1)[-1]
+    return None if now == recorded["sha256"] else "its content changed since the run (its sha256 differs)"
+
+
+def older_version(result: dict) -> str | None:
+    """What an older rover-ipp's result lacks that this version writes and ``plot`` needs to
+    label and count it (the run identity, the fallback count, a setting), or None."""
+    identity = result.get("identity")
+    if not isinstance(identity, dict) or not isinstance(identity.get("config"), dict):
+        return "no run identity"
+    if fallbacks_of(result) is None:
+        return "no fallback count"
+    from .config import EpisodeConfig
+
+    missing = sorted(set(EpisodeConfig().to_dict()) - set(identity["config"]))
+    if missing:
+        return f"no setting {missing[0]}"
+    return None
+
+
 def run_figure(result: dict, path: Path, resolution: int = 100) -> Path:
+    """:func:`run_plot` written to ``path`` as PNG, atomically (OutputError if it cannot)."""
+    from .results_io import save_figure_atomic
+
+    return save_figure_atomic(run_plot(result, resolution), path, dpi=110)
+
+
+def run_plot(result: dict, resolution: int = 100):
+    """One run like the paper's Figure 2, as a matplotlib Figure; ``resolution`` grid points a
+    side for the field and belief panels (the field from ``config['field']`` as it is now:
+    check it first with :func:`field_problem`)."""
     config = result["config"]
     field = build_field(config["field"], config.get("field_params"))
     xs, ys, truth = field.grid(resolution)
@@ -254,9 +379,7 @@ def run_figure(result: dict, path: Path, resolution: int = 100) -> Path:
     fig.suptitle(f"{method_label(config)}{who}, seed {config['seed']}: {len(samples)} samples, "
                  f"{result['path_length']:.1f} m")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return fig
 
 
 WORLD_ROWS = (
@@ -275,10 +398,13 @@ WORLD_ROWS = (
     ("wheel slip (rim / chassis - 1)", lambda r: r["physics"]["slip"] if r.get("physics") else 0.0, "{:.2f}"),
     ("mission time [s]", lambda r: r["physics"]["simulated_seconds"] if r.get("physics") else float("nan"), "{:.0f}"),
     ("planning time [s]", lambda r: sum(r["plan_times_s"]), "{:.1f}"),
+    ("fallbacks (cycles a run)", lambda r: float("nan") if fallbacks_of(r) is None else float(fallbacks_of(r)), "{:.1f}"),
 )
+AT_ROWS = ("RMSE at 100 m",)  # values at a length: shown only where every run reached it
 
 
 def _metric_at(result: dict, metric: str, length: float) -> float:
+    """The run's ``metric`` at ``length`` m (NaN beyond its :func:`reach`)."""
     return float(curves_on_grid([result], metric, np.array([length]))[0, 0])
 
 
@@ -307,12 +433,16 @@ def world_table(results: list[dict], reference: str = "kinematic") -> str:
                   f"(mean ± SEM over seeds)", "",
                   f"| quantity | {ref_name} | {world_name} | {world_name} − {ref_name} |", "|---|---|---|---|"]
         for name, value, fmt in WORLD_ROWS:
-            (ma, sa), (mb, sb) = (map(float, mean_sem(np.array([value(r) for r in runs], dtype=float)))
-                                  for runs in (kin, phys))
+            a, b = (np.array([value(r) for r in runs], dtype=float) for runs in (kin, phys))
+            (ma, sa), (mb, sb) = (map(float, mean_sem(v)) for v in (a, b))
+            if name in AT_ROWS and not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+                lines.append(f"| {name} | {reached_cell(a, fmt)} | {reached_cell(b, fmt)} | — |")
+                continue
             lines.append(f"| {name} | {mean_sem_cell(ma, sa, fmt)} | {mean_sem_cell(mb, sb, fmt)} | "
                          f"{mean_sem_cell(mb - ma, float(np.hypot(sa, sb)), fmt)} |")
         ended = [r for r in phys if not r["status"].startswith("completed")]
-        lines += ["", f"{world_name} episodes that ended early: {len(ended)}" + (":" if ended else "."), ""]
+        lines += ["", REACHED_NOTE + " Fallbacks: planning cycles whose plan ignored the objective, mean per run.",
+                  "", f"{world_name} episodes that ended early: {len(ended)}" + (":" if ended else "."), ""]
         lines += [f"- seed {r['config']['seed']}: {r['status']}" for r in ended]
         lines.append("")
     return "\n".join(lines) + ("\n" if lines else "")

@@ -21,9 +21,17 @@ class OutputError(OSError):
     """An output location that cannot be written; the message says which and why."""
 
 
-def ensure_writable_dir(path: Path) -> Path:
-    """Create ``path`` if needed and check that a file can be written in it."""
+def ensure_writable_dir(path: Path, flag: str = "--out") -> Path:
+    """Create ``path`` if needed and check that a file can be written in it. OutputError with
+    one line if it cannot: ``"--out X is a file, not a folder"`` (``flag`` names the option
+    the user gave), or ``"--out X/Y: X is a file, not a folder"`` when a folder above it is."""
     path = Path(path)
+    for above in (path, *path.parents):
+        if above.exists() or above.is_symlink():
+            if not above.is_dir():
+                where = "" if above == path else f": {above} is a file, not a folder"
+                raise OutputError(f"{flag} {path}{where or ' is a file, not a folder'}")
+            break
     try:
         path.mkdir(parents=True, exist_ok=True)
         probe = path / f"{TEMP_MARKER}probe-{os.getpid()}"
@@ -40,13 +48,18 @@ def write_json_atomic(path: Path, data) -> None:
 
 
 def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (temp file, fsync, rename); OutputError if it
-    cannot be written."""
+    """Write ``text`` to ``path`` atomically (:func:`write_bytes_atomic`, UTF-8)."""
+    write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def write_bytes_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (temp file, fsync, rename); OutputError if it
+    cannot be written, and then no file of that name is left half-written."""
     path = Path(path)
     temp = path.with_name(f"{path.name}{TEMP_MARKER}{os.getpid()}")
     try:
-        with open(temp, "w") as handle:
-            handle.write(text)
+        with open(temp, "wb") as handle:
+            handle.write(data)
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(temp, path)
@@ -56,6 +69,28 @@ def write_text_atomic(path: Path, text: str) -> None:
     except BaseException:
         temp.unlink(missing_ok=True)
         raise
+
+
+def figure_png(fig, dpi: int) -> bytes:
+    """A matplotlib figure as PNG bytes (rendered in memory, so nothing is written yet); the
+    figure is closed."""
+    import io
+
+    import matplotlib.pyplot as plt
+
+    buffer = io.BytesIO()
+    try:
+        fig.savefig(buffer, format="png", dpi=dpi)
+    finally:
+        plt.close(fig)
+    return buffer.getvalue()
+
+
+def save_figure_atomic(fig, path: Path, dpi: int) -> Path:
+    """Render ``fig`` as PNG at ``dpi`` and write it to ``path`` atomically (OutputError if it
+    cannot be written); the figure is closed. Returns ``path``."""
+    write_bytes_atomic(path, figure_png(fig, dpi))
+    return Path(path)
 
 
 def write_png_atomic(path: Path, image) -> None:

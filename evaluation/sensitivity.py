@@ -19,7 +19,8 @@ import numpy as np
 from planners import OBJECTIVES
 
 from .config import COMPONENT_PARAMS, TEAM_DEFAULTS, EpisodeConfig
-from .plots import curves_on_grid, mean_sem, mean_sem_cell
+from .plots import (FALLBACK_NOTE, REACHED_NOTE, curves_on_grid, fallbacks_cell, mean_sem, mean_sem_cell,
+                    reached_cell)
 from .provenance import warn_if_provenance_differs
 
 ASSET_FIELDS = Path(__file__).resolve().parents[1] / "assets" / "fields"
@@ -78,8 +79,10 @@ def _pareto(points: dict[str, tuple[float, float]]) -> list[str]:
 
 
 def variant_summary(results: list[dict]) -> dict:
-    """Per method: final RMSE and regret and RMSE at 100 m (mean, SEM); the Pareto set; the
-    paired aEFE - EFE differences (same seeds); and the paper's claims, each True or False."""
+    """Per method: final RMSE and regret and RMSE at 100 m (mean, SEM; the last NaN unless every
+    run reached 100 m, ``rmse_100_cell`` the table's cell), the fallback cycles' cell; the Pareto
+    set; the paired aEFE - EFE differences (same seeds); and the paper's claims, each True or
+    False ("aEFE maps best at 100 m" is False unless every run of every method reached it)."""
     by_method = {m: sorted((r for r in results if r["config"]["objective"] == m), key=lambda r: r["config"]["seed"])
                  for m in METHODS}
     by_method = {m: runs for m, runs in by_method.items() if runs}
@@ -88,7 +91,8 @@ def variant_summary(results: list[dict]) -> dict:
         at_100 = curves_on_grid(runs, "rmse", np.array([100.0]))[:, 0]
         stats[m] = {"runs": len(runs), "high_regret": int(np.sum(_final(runs, "simple_regret") > HIGH_REGRET)),
                     **{k: tuple(map(float, mean_sem(v))) for k, v in
-                       (("rmse", _final(runs, "rmse")), ("regret", _final(runs, "simple_regret")), ("rmse_100", at_100))}}
+                       (("rmse", _final(runs, "rmse")), ("regret", _final(runs, "simple_regret")), ("rmse_100", at_100))},
+                    "rmse_100_cell": reached_cell(at_100), "fallbacks_cell": fallbacks_cell(runs)}
     summary = {"label": variant_label(results), "methods": stats,
                "pareto": _pareto({m: (s["rmse"][0], s["regret"][0]) for m, s in stats.items()})}
     if {"aefe", "efe"} <= by_method.keys():
@@ -132,11 +136,12 @@ def sensitivity_table(variants: dict[str, list[dict]], warn_as: str = "rover-ipp
     for name, s in summaries.items():
         lines += [f"## {s['label']} (`{name}`)", "",
                   f"| method | runs | final RMSE | final regret | runs with final regret > {HIGH_REGRET} "
-                  "| RMSE at 100 m |", "|---|---|---|---|---|---|"]
+                  "| RMSE at 100 m | fallbacks (cycles) |", "|---|---|---|---|---|---|---|"]
         for m, v in s["methods"].items():
             lines.append(f"| {OBJECTIVES.label(m)} | {v['runs']} | {_ms(v['rmse'])} | {_ms(v['regret'])} "
-                         f"| {v['high_regret']} | {_ms(v['rmse_100'])} |")
-        lines += ["", "Pareto set: " + ", ".join(OBJECTIVES.label(m) for m in s["pareto"]) + "."]
+                         f"| {v['high_regret']} | {v['rmse_100_cell']} | {v['fallbacks_cell']} |")
+        lines += ["", REACHED_NOTE + " " + FALLBACK_NOTE, "",
+                  "Pareto set: " + ", ".join(OBJECTIVES.label(m) for m in s["pareto"]) + "."]
         if "aefe_minus_efe" in s:
             d = s["aefe_minus_efe"]
             lines.append(f"aEFE − EFE over {s['paired_seeds']} paired seeds: RMSE {_ms(d['rmse'])}, "
@@ -158,8 +163,18 @@ def sensitivity_table(variants: dict[str, list[dict]], warn_as: str = "rover-ipp
 
 
 def sensitivity_figure(variants: dict[str, list[dict]], path: Path) -> Path:
-    """One panel a variant: each method's final RMSE against final regret, mean ± SEM."""
+    """:func:`sensitivity_plot` written to ``path`` as PNG, atomically (OutputError if it cannot)."""
+    from .results_io import save_figure_atomic
+
+    return save_figure_atomic(sensitivity_plot(variants), path, dpi=120)
+
+
+def sensitivity_plot(variants: dict[str, list[dict]]):
+    """One panel a variant: each method's final RMSE against final regret, mean ± SEM (a
+    matplotlib Figure)."""
     import matplotlib.pyplot as plt
+
+    from .plots import readable_symlog
 
     summaries = [variant_summary(runs) for runs in variants.values()]
     cols = min(5, len(summaries))
@@ -174,12 +189,12 @@ def sensitivity_figure(variants: dict[str, list[dict]], path: Path) -> Path:
         ax.grid(alpha=0.3)
     for ax in axes.flat[len(summaries):]:
         ax.set_visible(False)
+    for ax in axes.flat[:len(summaries)]:  # once every panel holds its data (the y axes are shared)
+        readable_symlog(ax, 1e-2)
     for ax in axes[-1]:
         ax.set_xlabel("final RMSE")
     for ax in axes[:, 0]:
         ax.set_ylabel("final simple regret")
     axes.flat[0].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return fig

@@ -215,3 +215,39 @@ class PosteriorVariance:
 def make_objective(name: str, params: dict | None = None):
     """The objective called ``name``, with ``params`` over its defaults (the paper's)."""
     return OBJECTIVES.get(name).build(params)
+
+
+class OutputCheck:
+    """Checks an objective's output once: the first scores it returns (per episode, one check
+    shared by the episode's scorers) must be finite and of the means' shape. A plug-in's NaN or
+    wrong shape would otherwise make every plan infeasible or every plan equal, and the run would
+    say it completed.
+
+    ``check(scores, shape)`` returns ``scores``; ComponentError (one line naming the objective)
+    if they are not one finite value per point. After the first call it does nothing.
+    """
+
+    def __init__(self, name: str):
+        self.name, self.done = name, False
+
+    def check(self, scores, shape: tuple[int, ...]):
+        if self.done:
+            return scores
+        self.done = True
+        from .registry import ComponentError
+
+        count = math.prod(shape)
+        got = np.shape(scores)
+        rule = "it must return one finite value per point (an array of the mean's shape)"
+        if got != tuple(shape):
+            raise ComponentError(f"objective {self.name!r} returned shape {got} for {count} points (mean and "
+                                 f"variance of shape {tuple(shape)}); {rule}")
+        values = np.asarray(scores)
+        if not np.issubdtype(values.dtype, np.number) or np.issubdtype(values.dtype, np.complexfloating):
+            raise ComponentError(f"objective {self.name!r} returned values of type {values.dtype} for {count} "
+                                 f"points; {rule}")
+        bad = int(np.size(values) - np.count_nonzero(np.isfinite(values)))
+        if bad:
+            raise ComponentError(f"objective {self.name!r} returned {bad} non-finite values (NaN or infinite) "
+                                 f"for {count} points; {rule}")
+        return scores

@@ -17,7 +17,9 @@ Third-party packages register components without importing anything here at impo
 through entry points in the groups ``rover_ipp.objectives``, ``rover_ipp.planners``,
 ``rover_ipp.worlds`` and ``rover_ipp.fields`` (the entry point's name is the component's name;
 its object is the factory). Registries are read at use time: a component registered after
-rover-ipp was imported, or installed beside it, is found.
+rover-ipp was imported, or installed beside it, is found. A plug-in whose entry point fails to
+load (its import raises) is left out with one warning line naming it, its distribution and the
+error; everything else works, and asking for it by name is a one-line error saying why.
 """
 
 from __future__ import annotations
@@ -25,11 +27,14 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import math
+import os
+import sys
 import typing
 from dataclasses import dataclass
 from importlib import metadata
 
 PLAIN_TYPES = (bool, int, float, str)
+WARNED_PLUGINS_VARIABLE = "ROVER_IPP_WARNED_PLUGINS"  # GROUP:NAME,... of the broken plug-ins warned about
 
 
 class ComponentError(ValueError):
@@ -71,7 +76,7 @@ class Parameter:
         bounds = [f"> {self.spec.gt:g}" if self.spec.gt is not None else "",
                   f">= {self.spec.ge:g}" if self.spec.ge is not None else "",
                   f"<= {self.spec.le:g}" if self.spec.le is not None else ""]
-        return " ".join([what, *filter(None, bounds)])
+        return " ".join([what, " and ".join(filter(None, bounds))]).strip()
 
     def check(self, value, owner: str = ""):
         """``value`` as this parameter's type (an int is a float too), or ComponentError whose
@@ -197,6 +202,7 @@ class Registry:
         self.kind, self.group, self.context = kind, group, context
         self._components: dict[str, Component] = {}
         self._loaded_entry_points: set[str] = set()
+        self._broken: dict[str, str] = {}  # plug-ins whose entry point failed to load: name -> why, one line
         self._scanned = False  # the installed packages' entry points read once, again on a miss
         self._builtins = builtins  # modules whose import registers the built-ins, imported on first use
 
@@ -233,14 +239,41 @@ class Registry:
             self._loaded_entry_points.add(ep.name)
             try:
                 factory = ep.load()
-            except Exception as err:
-                raise ComponentError(f"plug-in {self.kind} {ep.name!r} ({ep.value}) failed to load: "
-                                     f"{type(err).__name__}: {err}") from None
+            except Exception as err:  # a broken plug-in disables itself, not every command
+                self._left_out(ep, err)
+                continue
             if ep.name not in self._components:  # its module may have registered it on import
                 self.register(ep.name, factory=factory)
             if self._components[ep.name].factory is factory:  # the plug-in's (a built-in of that name stays)
                 self._components[ep.name] = dataclasses.replace(self._components[ep.name],
                                                                 distribution=entry_point_distribution(ep))
+
+    def _left_out(self, ep, err: Exception) -> None:
+        """Leave out the plug-in of entry point ``ep``, whose import raised ``err``: one warning
+        line on stderr (once, also across a sweep's worker processes, which inherit the
+        environment), and :meth:`get` of its name says why it is missing."""
+        name, version = entry_point_distribution(ep)
+        cause = (str(err).strip().splitlines() or [""])[0]
+        why = f"{type(err).__name__}{': ' + cause if cause else ''}"
+        if ep.name not in self._components:  # a built-in of that name stays usable
+            self._broken[ep.name] = (f"plug-in {self.kind} {ep.name!r} ({name} {version}, {ep.value}) failed to "
+                                     f"load: {why}")
+        key = f"{self.group}:{ep.name}"
+        warned = os.environ.get(WARNED_PLUGINS_VARIABLE, "")
+        if key not in warned.split(","):
+            os.environ[WARNED_PLUGINS_VARIABLE] = f"{warned},{key}" if warned else key
+            line = (f"rover-ipp: warning: plug-in {self.kind} {ep.name!r} of {name} {version} ({ep.value}) failed "
+                    f"to load and is left out: {why}")
+            if _held is None:
+                print(line, file=sys.stderr)
+            else:
+                _held.append((self._broken.get(ep.name), line))
+
+    def failure(self, name: str) -> str | None:
+        """Why the plug-in called ``name`` is missing (its entry point failed to load; one line),
+        or None."""
+        self._discover()
+        return None if name in self._components else self._broken.get(name)
 
     def loaded(self) -> list[Component]:
         """The components registered so far, without reading the built-ins or the entry points."""
@@ -256,6 +289,8 @@ class Registry:
         self._load_builtins()
         if name not in self._components:
             self._discover(again=True)  # a plug-in installed since the last scan
+        if name not in self._components and name in self._broken:
+            raise ComponentError(self._broken[name])
         if name not in self._components:
             raise ComponentError(f"unknown {self.kind} {name!r}; allowed: {', '.join(self._components)}")
         return self._components[name]
@@ -278,6 +313,28 @@ class Registry:
             return name
 
 
+_held: list[tuple[str | None, str]] | None = None  # while held: (the load failure, its warning line)
+
+
+def hold_warnings() -> None:
+    """Hold the warnings about broken plug-ins until :func:`print_held_warnings` (the CLI's
+    ``main``: a command that fails because it asked for that plug-in says so in its one error
+    line alone)."""
+    global _held
+    if _held is None:
+        _held = []
+
+
+def print_held_warnings(error: str | None = None) -> None:
+    """Print the held warnings on stderr, less that of the plug-in whose load failure is the
+    message ``error``; warnings from then on are printed at once."""
+    global _held
+    for failure, line in _held or ():
+        if failure is None or failure != error:
+            print(line, file=sys.stderr)
+    _held = None
+
+
 def entry_point_distribution(ep) -> tuple[str, str]:
     """``(name, version)`` of the distribution that ships entry point ``ep``: its ``dist``, else
     the installed distribution of its module's top-level package; ``"unknown"`` for what cannot
@@ -296,9 +353,9 @@ def entry_point_distribution(ep) -> tuple[str, str]:
 
 def parse_params(text: str, component: Component) -> dict:
     """``"tau2=5,kappa=0.2"`` as ``{"tau2": 5.0, "kappa": 0.2}``, each value parsed by its
-    declared type; ComponentError for an unknown name or a bad value."""
+    declared type; ComponentError for an unknown name, a bad value or a name given twice."""
     declared = {p.name: p for p in component.parameters}
-    out = {}
+    out, given = {}, {}
     for item in filter(None, (t.strip() for t in text.split(","))):
         name, sep, value = item.partition("=")
         name = name.strip()
@@ -309,5 +366,8 @@ def parse_params(text: str, component: Component) -> dict:
             allowed = ", ".join(declared) or "none"
             raise ComponentError(f"{component.kind} {component.name} has no parameter {name!r}; "
                                  f"its parameters: {allowed}")
+        if name in given:
+            raise ComponentError(f"{component.owner}{name} is given twice ({given[name]} and {item}); give it once")
+        given[name] = item
         out[name] = declared[name].parse(value.strip(), component.owner)
     return out

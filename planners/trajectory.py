@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .gp import GPPosterior
-from .objectives import ObjectiveState
+from .objectives import ObjectiveState, OutputCheck
 from .paths import FEASIBILITY_TOLERANCE, PlanningProblem, SplineBasis, arc_length_floor, constraint_violation
 
 
@@ -33,18 +33,38 @@ class PlanScores:
 
 @dataclass(frozen=True, eq=False)
 class TrajectoryScorer:
-    """Scores candidate via-points for one planning cycle (belief, pose, budget, objective)."""
+    """Scores candidate via-points for one planning cycle (belief, pose, budget, objective).
+
+    ``output_check``: optional :class:`planners.objectives.OutputCheck`, shared by an episode's
+    scorers, that checks the objective's first output (shape and finiteness)."""
 
     posterior: GPPosterior
     objective: object
     state: ObjectiveState
     problem: PlanningProblem
     basis: SplineBasis
+    output_check: OutputCheck | None = None
 
     def point_scores(self, via_points: np.ndarray) -> np.ndarray:
         """``(P, n)`` per-point scores along each fantasy path."""
         means, variances = self.posterior.fantasy_path_moments(via_points)
-        return self.objective(means, variances, self.state)
+        scores = self.objective(means, variances, self.state)
+        if self.output_check is not None:
+            scores = self.output_check.check(scores, np.shape(means))
+        return scores
+
+    def check_output(self) -> None:
+        """Run the output check, if there is one still to run, on two fixed plans (straight
+        toward the domain's centre and its opposite corner), before a planner calls the objective:
+        inside an optimiser the check's one-line error would come out wrapped in the optimiser's
+        own. Draws nothing from any generator, so the episode's results are unchanged."""
+        if self.output_check is None or self.output_check.done or self.objective is None:
+            return
+        domain = np.asarray(self.problem.domain, dtype=float)
+        start, n = np.asarray(self.problem.start, dtype=float)[:2], self.problem.horizon
+        ends = np.array([domain.mean(axis=1), domain[:, 0]])  # (2, 2)
+        steps = np.linspace(0.0, 1.0, n + 1)[1:, None]  # (n, 1)
+        self.point_scores(start + steps[None] * (ends[:, None] - start))  # (2, n, 2)
 
     def score(self, via_points: np.ndarray) -> PlanScores:
         """Score ``via_points: (P, n, 2)`` metres in one batched call."""

@@ -32,6 +32,9 @@ DEFAULT_DOMAIN = ((0.0, 20.0), (0.0, 20.0))
 STANDARDISATION_GRID = 256
 RELATIVE_VARIATION = 1e-9  # a std below this times max(1, |mean|) is rounding, not a field
 CHUNK_ELEMENTS = 1 << 20  # point-bump pairs evaluated at once: 8 MiB a temporary
+NPY_MAGIC = b"\x93NUMPY"  # the first bytes of every .npy file
+NOTICE_BUMPS = 200  # a bump field this large takes a second or more to standardise: said first
+CACHED_FILES = 8  # field files kept built (by path and modification), so a run builds each once
 
 # The paper's field: peaks at (5, 6) m and (5, 16) m. Unequal heights make the global maximum
 # unique (at the (5, 6) bump); the bumps are 10 m apart, so the other bump pulls the global
@@ -44,6 +47,18 @@ DEFAULT_BUMPS = (
 
 class FieldError(ValueError):
     """A field specification that cannot be used; the message says what is allowed."""
+
+
+_notices: list = [None]  # the callable that is told, in one line, before a long build (or None)
+_built_files: dict = {}  # (path, size, mtime_ns, inode) -> ScalarField
+_built_default: list = []
+
+
+def set_build_notices(callback: Callable[[str], None] | None) -> None:
+    """Have ``callback(line)`` told before a field build that takes long (a bump file of
+    :data:`NOTICE_BUMPS` or more bumps), e.g. ``building field big.json (20000 bumps)...``;
+    None (the default) for silence. The CLI sets it when its progress display is on."""
+    _notices[0] = callback
 
 
 @runtime_checkable
@@ -133,15 +148,26 @@ def as_scalar_field(field, description: str) -> ScalarField:
     return _standardised(domain, raw, description)
 
 
+def _all_numbers(value) -> bool:
+    """Whether ``value`` is a real number, or nested lists, tuples or numeric arrays of them
+    (not strings, which NumPy would convert, nor booleans)."""
+    if isinstance(value, np.ndarray):
+        return value.dtype.kind in "iuf"
+    if isinstance(value, (list, tuple)):
+        return all(_all_numbers(v) for v in value)
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
 def _check_domain(domain, source: str) -> np.ndarray:
+    form = f"field {source}: 'domain' must be [[x_min, x_max], [y_min, y_max]] of finite numbers"
+    if not _all_numbers(domain):
+        raise FieldError(f"{form} (JSON numbers, not strings or booleans), got {domain!r}")
     try:
         domain = np.asarray(domain, dtype=float)
     except (TypeError, ValueError):
         domain = None
     if domain is None or domain.shape != (2, 2) or not np.all(np.isfinite(domain)):
-        raise FieldError(
-            f"field {source}: 'domain' must be [[x_min, x_max], [y_min, y_max]] of finite numbers"
-        )
+        raise FieldError(form)
     if np.any(domain[:, 1] <= domain[:, 0]):
         raise FieldError(
             f"field {source}: domain {domain.tolist()} is empty; each max must exceed its min"
@@ -181,6 +207,8 @@ def gaussian_bumps_field(domain, bumps, description: str = "bumps") -> ScalarFie
             raise FieldError(f"field {description}: bump {k} sigma must be > 0 m, got {sigma}")
         centers.append(center), sigmas.append(sigma), heights.append(height)
     centers, sigmas, heights = np.array(centers), np.array(sigmas), np.array(heights)
+    if len(centers) >= NOTICE_BUMPS and _notices[0] is not None:
+        _notices[0](f"building field {description} ({len(centers)} bumps)...")
 
     def raw(points: np.ndarray) -> np.ndarray:
         # in chunks of points, so that memory stays about CHUNK_ELEMENTS floats whatever the
@@ -233,12 +261,19 @@ def bilinear(values: np.ndarray, origin, spacing, points: np.ndarray) -> np.ndar
 
 
 def default_field() -> ScalarField:
-    """The paper's two-bump field on the 20 m x 20 m domain."""
-    return gaussian_bumps_field(DEFAULT_DOMAIN, DEFAULT_BUMPS, description="default")
+    """The paper's two-bump field on the 20 m x 20 m domain (built once per process: a field
+    is immutable, so every caller shares it)."""
+    if not _built_default:
+        _built_default.append(gaussian_bumps_field(DEFAULT_DOMAIN, DEFAULT_BUMPS, description="default"))
+    return _built_default[0]
 
 
 def load_field(spec: str | Path | None) -> ScalarField:
     """A field from ``"default"`` (or None), a ``.json`` bump file or a ``.npy`` grid file.
+
+    A file's field is built (standardised: :data:`STANDARDISATION_GRID` squared points, each
+    against every bump) once and shared until the file changes (its size, modification time
+    or inode): checking a run's settings, its warnings and the episode ask for it three times.
 
     Raises:
         FieldError: one line naming the field and what is allowed.
@@ -252,14 +287,44 @@ def load_field(spec: str | Path | None) -> ScalarField:
         raise FieldError(f"field {path}: is a directory, not a file")
     if not path.is_file():
         raise FieldError(f"field {path}: no such file")
+    try:
+        stat = path.stat()
+        key = (str(path.resolve()), str(path), stat.st_size, stat.st_mtime_ns, stat.st_ino)
+    except OSError as err:
+        raise FieldError(f"field {path}: cannot be read ({err.strerror or err})") from None
+    if key not in _built_files:
+        field = _read_field_file(path)
+        while len(_built_files) >= CACHED_FILES:
+            _built_files.pop(next(iter(_built_files)))
+        _built_files[key] = field
+    return _built_files[key]
+
+
+def _read_field_file(path: Path) -> ScalarField:
     if path.suffix == ".npy":
+        try:
+            with open(path, "rb") as handle:
+                magic = handle.read(len(NPY_MAGIC))
+        except OSError as err:
+            raise FieldError(f"field {path}: cannot be read ({err.strerror or err})") from None
+        if magic != NPY_MAGIC:
+            raise FieldError(f"field {path} is not a NumPy .npy file (it lacks the .npy header; write the grid "
+                             "with numpy.save)")
         try:
             values = np.load(path, allow_pickle=False)
         except (OSError, ValueError) as err:
             raise FieldError(f"field {path}: not a readable .npy array ({err})") from None
         return grid_field(values, DEFAULT_DOMAIN, description=str(path))
+    def unique_keys(pairs: list) -> dict:
+        seen = set()
+        for key, _ in pairs:
+            if key in seen:
+                raise FieldError(f"field {path}: the key {key!r} is given twice in one object; give each key once")
+            seen.add(key)
+        return dict(pairs)
+
     try:
-        spec_dict = json.loads(path.read_text())
+        spec_dict = json.loads(path.read_text(), object_pairs_hook=unique_keys)
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
         raise FieldError(f"field {path}: not valid JSON ({err})") from None
     if not isinstance(spec_dict, dict) or set(spec_dict) != {"domain", "bumps"}:

@@ -29,6 +29,11 @@ class RenderError(RuntimeError):
     """No OpenGL backend could start; the message says what to install or set."""
 
 
+class VideoWriteError(OSError):
+    """A video that could not be written whole (a full disk, a file size limit, ffmpeg failing);
+    one line saying which file and why. Its partial file is removed."""
+
+
 def no_backend_message(err: Exception) -> str:
     backend = os.environ.get("MUJOCO_GL", "egl")
     if backend in ("off", "disable", "disabled", "false", "0") and GL_STARTUP_ERROR:
@@ -177,7 +182,10 @@ class VideoWriter:
     which a :meth:`close` that finishes renames to ``path``. :meth:`discard`, a close with no
     frames, and a close after a failed :meth:`append` or one that fails itself remove it
     instead: a film that fails leaves no empty or broken file, and a file already at ``path``
-    is replaced only by a finished one."""
+    is replaced only by a finished one. A close finishes only when ffmpeg exited cleanly and the
+    file holds every frame appended; otherwise, as when ffmpeg stops taking frames,
+    :class:`VideoWriteError` says why (imageio-ffmpeg itself ignores ffmpeg's exit status, so a
+    full disk would otherwise leave a truncated file that looks finished)."""
 
     def __init__(self, path: Path, width: int, height: int, fps: float = 30.0):
         import imageio_ffmpeg
@@ -194,18 +202,28 @@ class VideoWriter:
         except BaseException:
             self.discard()
             raise
+        # The ffmpeg process, a local of imageio-ffmpeg's generator (None if that ever changes:
+        # then the frame count alone tells a finished file).
+        frame = getattr(self._writer, "gi_frame", None)
+        self._process = frame.f_locals.get("p") if frame is not None else None
 
     def append(self, frame: np.ndarray) -> None:
         try:
             self.last_frame = np.ascontiguousarray(frame, dtype=np.uint8)
             self._writer.send(self.last_frame)
+        except OSError:  # ffmpeg stopped taking frames: it failed, or the file could not grow
+            self.failed = True
+            message = self._failure()
+            self.discard()
+            raise VideoWriteError(message) from None
         except BaseException:
             self.failed = True
             raise
         self.frames += 1
 
     def close(self) -> None:
-        """Finish the file at ``path``; or, with no frames or after a failed append, remove it."""
+        """Finish the file at ``path``; or, with no frames or after a failed append, remove it.
+        VideoWriteError (the partial file removed) if ffmpeg failed or the file is incomplete."""
         if self._writer is None:
             return
         if self.failed or self.frames == 0:
@@ -214,15 +232,67 @@ class VideoWriter:
         writer, self._writer = self._writer, None
         try:
             writer.close()
+            problem = self._unfinished()
+            if problem:
+                raise VideoWriteError(self._failure(problem))
             os.replace(self.partial, self.path)
+        except OSError as err:
+            self.partial.unlink(missing_ok=True)
+            if isinstance(err, VideoWriteError):
+                raise
+            raise VideoWriteError(f"cannot write the video {self.path}: {err.strerror or err}") from None
         except BaseException:
             self.partial.unlink(missing_ok=True)
             raise
 
+    def _unfinished(self) -> str | None:
+        """Why the closed partial file is not a whole video, or None if it is."""
+        import imageio_ffmpeg
+
+        code = None if self._process is None else self._process.poll()
+        if code:
+            return f"ffmpeg exited with status {code}"  # _failure words it
+        try:
+            frames, _ = imageio_ffmpeg.count_frames_and_secs(str(self.partial))
+        except (RuntimeError, OSError):
+            return "ffmpeg left a file it cannot read back"
+        if frames != self.frames:
+            return f"the file holds {frames} of the {self.frames} frames"
+        return None
+
+    def _failure(self, problem: str | None = None) -> str:
+        """The one line saying that and why the video failed, after ffmpeg ended or was told to."""
+        import signal
+
+        why = problem
+        code = None
+        if self._process is not None:
+            try:
+                code = self._process.wait(timeout=5)
+            except Exception:  # still running after being told to stop: its status says nothing
+                code = None
+        if code is not None and code < 0:
+            name = signal.Signals(-code).name if -code in signal.valid_signals() else f"signal {-code}"
+            why = f"ffmpeg was killed by {name}" + (" (the file size limit, ulimit -f, was reached)"
+                                                     if name == "SIGXFSZ" else "")
+        elif code:
+            why = f"ffmpeg exited with status {code}"
+        try:
+            if os.statvfs(self.path.parent).f_bavail == 0:
+                why = "no space left on device" + (f"; {why}" if why else "")
+        except OSError:
+            pass
+        return (f"the video {self.path} could not be written after {self.frames} frames: "
+                f"{why or 'ffmpeg stopped taking frames'}; its partial file was removed")
+
     def discard(self) -> None:
-        """Stop writing and remove what was written (``path`` is left as it was)."""
+        """Stop writing and remove what was written (``path`` is left as it was); ffmpeg is
+        stopped, not waited for."""
         writer, self._writer = self._writer, None
         try:
+            process = getattr(self, "_process", None)
+            if writer is not None and process is not None and process.poll() is None:
+                process.kill()  # encoding the rest of a film that is thrown away is wasted time
             if writer is not None:
                 writer.close()
         except Exception:  # ffmpeg's complaint about a file that is being thrown away

@@ -38,19 +38,45 @@ def grid_axes() -> tuple[np.ndarray, np.ndarray]:
 SPACING = (EXTENT[1] - EXTENT[0]) / (GRID - 1)  # metres between grid nodes
 
 
-def max_slope_deg(heights: np.ndarray) -> float:
-    """Steepest slope in degrees of any triangle the grid's cells can be split into.
-
-    Each cell's triangles have gradients made of one x-edge and one y-edge difference; the
-    maximum over the four corner pairings bounds both diagonal splits.
-    """
+def cell_slopes_deg(heights: np.ndarray) -> np.ndarray:
+    """``(127, 127)`` each grid cell's steepest slope in degrees: of any triangle the cell can
+    be split into. A cell's triangles have gradients made of one x-edge and one y-edge
+    difference; the maximum over the four corner pairings bounds both diagonal splits."""
     dx = np.diff(heights, axis=1) / SPACING  # (128, 127): along x, per row
     dy = np.diff(heights, axis=0) / SPACING  # (127, 128): along y, per column
-    steepest = 0.0
+    steepest = np.zeros((GRID - 1, GRID - 1))
     for row in (slice(None, -1), slice(1, None)):
         for col in (slice(None, -1), slice(1, None)):
-            steepest = max(steepest, float(np.sqrt(dx[row, :] ** 2 + dy[:, col] ** 2).max()))
-    return math.degrees(math.atan(steepest))
+            steepest = np.maximum(steepest, np.sqrt(dx[row, :] ** 2 + dy[:, col] ** 2))
+    return np.degrees(np.arctan(steepest))
+
+
+def max_slope_deg(heights: np.ndarray) -> float:
+    """Steepest slope in degrees of any triangle the grid's cells can be split into."""
+    return float(cell_slopes_deg(heights).max())
+
+
+# Measured (MuJoCo, Mars gravity, wheel-ground friction 1): settled on a 20 degree ramp the
+# Husky stays within 0.16 m of where it was put, facing up the slope or across it; on 25
+# degrees across the slope it slides 1.4 m, and on a cliff it ends 1.9 m away.
+STANDING_SLOPE_DEG = 20.0
+FOOTPRINT_RADIUS_M = 0.6  # the chassis' half-diagonal (0.49 x 0.29 m half-sides) and a margin
+
+
+def start_slope_problem(heights: np.ndarray, start, label: str = "the start") -> str | None:
+    """Why a rover cannot start at ``start (2,)`` m on ``heights (128, 128)`` m, or None: the
+    steepest cell within :data:`FOOTPRINT_RADIUS_M` of it is steeper than
+    :data:`STANDING_SLOPE_DEG`, so the rover would slide or fall away before the mission began."""
+    xs, ys = grid_axes()
+    cx, cy = np.meshgrid(xs[:-1] + SPACING / 2, ys[:-1] + SPACING / 2)
+    start = np.asarray(start, dtype=float)
+    under = np.hypot(cx - start[0], cy - start[1]) <= FOOTPRINT_RADIUS_M + SPACING / np.sqrt(2)
+    steepest = float(cell_slopes_deg(heights)[under].max())
+    if steepest <= STANDING_SLOPE_DEG:
+        return None
+    return (f"the ground under {label} {start.tolist()} m slopes {steepest:.0f} degrees (its steepest within "
+            f"{FOOTPRINT_RADIUS_M} m); a rover stands on at most {STANDING_SLOPE_DEG:g}: choose another start "
+            "or terrain")
 
 
 def procedural_heights(random: np.random.RandomState, num_dunes: int = 3,

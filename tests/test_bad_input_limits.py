@@ -211,8 +211,8 @@ BAD_SIZES = [
     (["run", "--planner", "casadi", "--planning-time", "100"],
      "--planning-time 100 s buys more work than planner casadi allows at this machine's rates: planner casadi: "
      "starts must be an integer from 1 to 256, got 20000"),  # 100 s x 40000 / 200 a start
-    (["run", "--num-initial", "100000"], "num_initial must be an integer from 1 to 500"),
-    (["run", "--rovers", "100000"], "rovers must be an integer from 1 to 8"),
+    (["run", "--num-initial", "100000"], "--num-initial must be an integer from 1 to 500"),
+    (["run", "--rovers", "100000"], "--rovers must be an integer from 1 to 8"),
 ]
 
 

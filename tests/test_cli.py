@@ -28,7 +28,7 @@ BAD_RUNS = [
     (["--budget", "-5"], "budget must be a finite number > 0"),
     (["--budget", "inf"], "budget must be a finite number > 0"),
     (["--budget", "nan"], "budget must be a finite number > 0"),
-    (["--max-segment-length", "0"], "max_segment_length must be a finite number > 0, got 0.0"),
+    (["--max-segment-length", "0"], "--max-segment-length must be a finite number > 0, got 0.0"),
     (["--horizon", "0"], "horizon must be an integer from 1 to 8, got 0"),
     (["--objective", "greedy"], "unknown objective 'greedy'; allowed: aefe"),
     (["--planner", "cmaes"], "unknown planner 'cmaes'; allowed: de"),
@@ -50,10 +50,10 @@ BAD_RUNS = [
     (["--world", "mujoco", "--video", "{out}/v.avi"], "video path must end in .mp4"),
     (["--world", "mujoco", "--video", "{out}/v.mp4", "--video-size", "640"], "video size must be WIDTHxHEIGHT"),
     (["--camera", "overhead"], "unknown camera 'overhead'"),  # checked without --video too
-    (["--gp-mean", "linear"], "unknown gp_mean 'linear'; allowed: constant, zero"),
-    (["--gp-fit", "many"], "unknown gp_fit 'many'; allowed: screened, fixed"),
-    (["--search-box", "square"], "unknown search_box 'square'; allowed: feasible, domain"),
-    (["--y-best", "max"], "unknown y_best 'max'; allowed: reading, mean"),
+    (["--gp-mean", "linear"], "unknown --gp-mean 'linear'; allowed: constant, zero"),
+    (["--gp-fit", "many"], "unknown --gp-fit 'many'; allowed: screened, fixed"),
+    (["--search-box", "square"], "unknown --search-box 'square'; allowed: feasible, domain"),
+    (["--y-best", "max"], "unknown --y-best 'max'; allowed: reading, mean"),
 ]
 
 
@@ -73,7 +73,7 @@ def test_unwritable_output_directory_is_a_clear_error(tmp_path, capsys):
     blocker.write_text("I am a file")
     assert main(["run", "--budget", "5", "--out", str(blocker / "out")]) == 2
     err = capsys.readouterr().err
-    assert "cannot be written" in err and err.count("\n") == 1
+    assert f"--out {blocker / 'out'}: {blocker} is a file, not a folder" in err and err.count("\n") == 1
     assert blocker.read_text() == "I am a file"
 
 

@@ -51,7 +51,7 @@ def test_a_plugin_planner_that_raises_is_one_line_naming_it_exit_1(broken_plugin
     done = rover_ipp(broken_plugin, "run", "--planner", "exploding", "--budget", "5", "--no-progress",
                      "--out", tmp_path / "out")
     assert done.returncode == 1
-    assert done.stderr == ("rover-ipp: error: plug-in planner 'exploding' (rover_ipp_broken) failed: "
+    assert done.stderr == ("rover-ipp run: error: plug-in planner 'exploding' (rover_ipp_broken) failed: "
                            "RuntimeError: the solver diverged (rerun with --debug for the traceback)\n")
     assert not list((tmp_path / "out").glob("*.json"))
 
@@ -62,7 +62,7 @@ def test_debug_adds_the_traceback_of_the_failing_component(broken_plugin, tmp_pa
     assert done.returncode == 1
     assert done.stderr.startswith("Traceback (most recent call last):")
     assert 'rover_ipp_broken.py", line 8, in _solve' in done.stderr
-    assert done.stderr.splitlines()[-1] == ("rover-ipp: error: plug-in planner 'exploding' (rover_ipp_broken) "
+    assert done.stderr.splitlines()[-1] == ("rover-ipp run: error: plug-in planner 'exploding' (rover_ipp_broken) "
                                             "failed: RuntimeError: the solver diverged")
 
 

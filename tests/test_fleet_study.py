@@ -76,14 +76,15 @@ def test_the_study_in_mujoco_reports_the_physics_clock_and_the_contacts(tmp_path
     text = (tmp_path / "fm" / "fleet.md").read_text()
     assert "aEFE, mujoco world" in text and "time by the physics" in text
     rows = {line.split(" |")[0]: line for line in text.splitlines() if line.startswith("| K = ")}
-    assert rows["| K = 1"].endswith("| - |")  # a lone rover touches no one
+    contacts = {k: [c.strip() for c in row.strip(" |").split("|")][-2] for k, row in rows.items()}  # then fallbacks
+    assert contacts["| K = 1"] == "-"  # a lone rover touches no one
     runs = [json.loads(p.read_text()) for p in (tmp_path / "fm").glob("*/missions/*.json")]
     assert len(runs) == 5 and {r["config"]["world"] for r in runs} == {"mujoco"}
     for r in runs:
         assert study.mission_times(r)[-1] == r["physics"]["simulated_seconds"]
     teams = [r for r in runs if r.get("team") and r["config"]["rovers"] == 4 and r["config"]["team_fantasies"] == "on"]
-    assert rows["| K = 4"].endswith(f"| {teams[0]['physics']['rover_contacts']} (in "
-                                    f"{int(teams[0]['physics']['rover_contacts'] > 0)} runs) |")
+    assert contacts["| K = 4"] == (f"{teams[0]['physics']['rover_contacts']} (in "
+                                   f"{int(teams[0]['physics']['rover_contacts'] > 0)} runs)")
 
 
 def test_the_study_refuses_a_world_without_a_team_in_one_line(capsys):
@@ -91,4 +92,4 @@ def test_the_study_refuses_a_world_without_a_team_in_one_line(capsys):
 
     assert main(["fleet", "--world", "nowhere", "--seeds", "1"]) == 2
     err = capsys.readouterr().err.strip()
-    assert err == "rover-ipp: error: --world: 'nowhere' is not a world with a team of rovers; allowed: kinematic, mujoco"
+    assert err == "rover-ipp fleet: error: --world: 'nowhere' is not a world with a team of rovers; allowed: kinematic, mujoco"

@@ -45,9 +45,10 @@ def test_regret_is_zero_when_the_mean_peaks_where_the_truth_does():
     assert regret == 0.0 and rmse < 0.02
 
 
-def _fake_run(objective, seed, lengths, rmse, regret):
-    return {"config": {"objective": objective, "seed": seed, "planner": "de", "world": "kinematic"},
-            "metrics": {"path_length": lengths, "rmse": rmse, "simple_regret": regret}}
+def _fake_run(objective, seed, lengths, rmse, regret, budget=160.0, status="completed"):
+    """A run that spent its ``budget`` (m): it reached every length up to it."""
+    return {"config": {"objective": objective, "seed": seed, "planner": "de", "world": "kinematic", "budget": budget},
+            "status": status, "metrics": {"path_length": lengths, "rmse": rmse, "simple_regret": regret}}
 
 
 def test_along_table_takes_each_runs_value_after_its_last_reading_before_the_length():

@@ -81,7 +81,7 @@ def test_the_planning_time_and_the_planners_own_setting_cannot_both_be_given(rat
 def test_a_planning_time_not_above_zero_or_not_finite_is_one_line_exit_2(tmp_path, capsys, value, shown):
     assert main(["run", "--planning-time", value, "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and f"planning_time must be a finite number > 0, got {shown}" in err
+    assert err.count("\n") == 1 and f"--planning-time must be a finite number > 0 and <= 3600, got {shown}" in err
     assert not (tmp_path / "out").exists()
 
 

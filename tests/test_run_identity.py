@@ -131,7 +131,7 @@ def test_one_sweep_per_folder_and_stale_locks_are_taken_over(tmp_path, capsys):
         assert json.loads((out / LOCK_NAME).read_text())["pid"] == os.getpid()
         assert sweep(out, "--objectives", "ei", "--seeds", "1", "--budget", "4") == 2
         err = capsys.readouterr().err
-        assert err.startswith(f"rover-ipp: error: another rover-ipp (PID {os.getpid()} on ")
+        assert err.startswith(f"rover-ipp sweep: error: another rover-ipp (PID {os.getpid()} on ")
         assert err.count("\n") == 1 and not list(out.glob("*.json"))
         with pytest.raises(LockedError):
             with directory_lock(out):
@@ -164,7 +164,7 @@ def test_a_mujoco_world_refuses_a_field_domain_its_terrain_cannot_hold(tmp_path,
     out = tmp_path / "out"
     assert main(["run", "--world", "mujoco", "--field", str(field), "--budget", "5", "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("rover-ipp: error: the mujoco world's terrain (128 x 128 cells of 0.20 m) holds "
+    assert err.startswith("rover-ipp run: error: the mujoco world's terrain (128 x 128 cells of 0.20 m) holds "
                           "field domains inside [[0.0, 20.0], [0.0, 20.0]] m")
     assert err.count("\n") == 1 and not out.exists()
     import rover_env
@@ -177,8 +177,8 @@ def test_a_mujoco_world_refuses_a_field_domain_its_terrain_cannot_hold(tmp_path,
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--horizon", "9"], "horizon must be an integer from 1 to 8, got 9"),
-    (["--num-initial", "10000"], "num_initial must be an integer from 1 to 500, got 10000"),
+    (["--horizon", "9"], "--horizon must be an integer from 1 to 8, got 9"),
+    (["--num-initial", "10000"], "--num-initial must be an integer from 1 to 500, got 10000"),
 ])
 def test_settings_past_their_bound_are_refused_in_one_line(tmp_path, capsys, args, message):
     assert main(["run", "--out", str(tmp_path / "o"), *args]) == 2

@@ -254,7 +254,7 @@ def test_an_unreachable_scheduler_is_one_line_exit_2_and_keeps_results(tmp_path)
                "--no-progress", "--out", str(out)]
     done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert done.returncode == 2
-    assert done.stderr.startswith("rover-ipp: error: cannot reach the Dask scheduler at tcp://127.0.0.1:9")
+    assert done.stderr.startswith("rover-ipp sweep: error: cannot reach the Dask scheduler at tcp://127.0.0.1:9")
     assert done.stderr.count("\n") == 1 and "Traceback" not in done.stderr
     assert [p.name for p in out.iterdir()] == ["keep.json"]
 
@@ -291,7 +291,7 @@ def test_a_full_disk_stops_the_sweep_with_one_line_and_corrupts_nothing(tmp_path
         pytest.skip(f"cannot mount a tmpfs in a user namespace here: {done.stderr.strip()[:200]}")
     stderr = (paths["logs"] / "stderr").read_text()
     assert (paths["logs"] / "rc").read_text().strip() == "2", stderr
-    assert stderr.startswith("rover-ipp: error: cannot write ") and "No space left on device" in stderr
+    assert stderr.startswith("rover-ipp sweep: error: cannot write ") and "No space left on device" in stderr
     assert "intact" in stderr and "rerun to resume" in stderr
     assert stderr.count("\n") == 1 and "Traceback" not in stderr
     after = paths["after"]
