@@ -1053,6 +1053,7 @@ def _cmd_compare(args) -> int:
         problem = symbolic_objective_problem(OBJECTIVES.get(config.objective).factory)
         if problem is not None:
             raise ConfigError(f"compare-planners: {problem}")
+    _study_folder(args.out)  # before the bar, so a refusal is one line
     from tqdm import tqdm
 
     with tqdm(total=len(configs), desc="compare-planners", unit="replay", disable=args.no_progress,

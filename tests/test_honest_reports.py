@@ -326,6 +326,5 @@ def test_an_out_that_is_a_file_is_said_so(tmp_path, capsys, command):
     target.write_text("mine\n")
     assert main([*command, "--out", str(target)]) == 2
     err = capsys.readouterr().err
-    line = err.strip().splitlines()[-1]  # (after a progress bar's first frame, where a command draws one)
-    assert "Traceback" not in err and line.endswith(f"--out {target} is a file, not a folder"), err
+    assert err.count("\n") == 1 and err.rstrip().endswith(f"--out {target} is a file, not a folder"), err
     assert target.read_text() == "mine\n"
