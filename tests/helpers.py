@@ -242,3 +242,15 @@ def todays_config_dict(old: dict) -> dict:
     if out["objective"] == "coverage":
         out.update(objective=None, planner="coverage")
     return out
+
+
+def installed_plugin(site, module: str, source: str, distribution: str, version: str, entry_points: str):
+    """A plug-in distribution "installed" in the folder ``site`` (put it on ``PYTHONPATH``):
+    ``module.py`` holding ``source``, and a ``module-version.dist-info`` naming
+    ``distribution`` whose ``entry_points.txt`` is ``entry_points``. Returns ``site``."""
+    (site / f"{module}.py").write_text(source)
+    info = site / f"{module}-{version}.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {distribution}\nVersion: {version}\n")
+    (info / "entry_points.txt").write_text(entry_points)
+    return site

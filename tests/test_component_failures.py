@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from helpers import installed_plugin
+
 ROOT = Path(__file__).resolve().parents[1]
 
 BROKEN = textwrap.dedent('''
@@ -32,13 +34,8 @@ BROKEN = textwrap.dedent('''
 
 @pytest.fixture(scope="module")
 def broken_plugin(tmp_path_factory):
-    site = tmp_path_factory.mktemp("site")
-    (site / "rover_ipp_broken.py").write_text(BROKEN)
-    info = site / "rover_ipp_broken-1.0.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: rover-ipp-broken\nVersion: 1.0\n")
-    (info / "entry_points.txt").write_text("[rover_ipp.planners]\nexploding = rover_ipp_broken:Exploding\n")
-    return site
+    return installed_plugin(tmp_path_factory.mktemp("site"), "rover_ipp_broken", BROKEN, "rover-ipp-broken", "1.0",
+                            "[rover_ipp.planners]\nexploding = rover_ipp_broken:Exploding\n")
 
 
 def rover_ipp(site, *args):

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import pytest
 
+from helpers import installed_plugin
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -121,14 +123,10 @@ class Once:
 
 @pytest.fixture(scope="module")
 def bad_objectives(tmp_path_factory):
-    site = tmp_path_factory.mktemp("site")
-    (site / "rover_ipp_bad_objectives.py").write_text(BAD_OBJECTIVES)
-    info = site / "rover_ipp_bad_objectives-1.0.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: rover-ipp-bad-objectives\nVersion: 1.0\n")
-    (info / "entry_points.txt").write_text("[rover_ipp.objectives]\nundefined = rover_ipp_bad_objectives:Undefined\n"
-                                           "short = rover_ipp_bad_objectives:Short\n"
-                                           "once = rover_ipp_bad_objectives:Once\n")
+    site = installed_plugin(tmp_path_factory.mktemp("site"), "rover_ipp_bad_objectives", BAD_OBJECTIVES,
+                            "rover-ipp-bad-objectives", "1.0",
+                            "[rover_ipp.objectives]\nundefined = rover_ipp_bad_objectives:Undefined\n"
+                            "short = rover_ipp_bad_objectives:Short\nonce = rover_ipp_bad_objectives:Once\n")
     return {"PYTHONPATH": os.pathsep.join([str(site), str(ROOT)])}
 
 

@@ -18,7 +18,7 @@ import pytest
 
 from evaluation.cli import main
 from evaluation.config import EpisodeConfig
-from helpers import without_timings
+from helpers import installed_plugin, without_timings
 from planners.calibration import CACHE_ENV
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -181,13 +181,8 @@ BROKEN_SOURCE = 'raise ImportError("no module named numpy_v9\\nsecond line")\n'
 @pytest.fixture(scope="module")
 def broken_site(tmp_path_factory):
     """A site folder with an installed distribution whose objective's import raises."""
-    site = tmp_path_factory.mktemp("site")
-    (site / "rover_ipp_shaky.py").write_text(BROKEN_SOURCE)
-    info = site / "rover_ipp_shaky-2.0.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: rover-ipp-shaky\nVersion: 2.0\n")
-    (info / "entry_points.txt").write_text("[rover_ipp.objectives]\nshaky = rover_ipp_shaky:Shaky\n")
-    return site
+    return installed_plugin(tmp_path_factory.mktemp("site"), "rover_ipp_shaky", BROKEN_SOURCE, "rover-ipp-shaky", "2.0",
+                            "[rover_ipp.objectives]\nshaky = rover_ipp_shaky:Shaky\n")
 
 
 def rover_ipp(site: Path, *args):
