@@ -407,9 +407,9 @@ def _configs(args) -> tuple[list, str | None]:
         if notice:  # a refusal after it is still one line
             sys.stderr.write("\r" + " " * len(notice) + "\r")
             sys.stderr.flush()
-    from planners.registry import print_held_warnings
+    from planners import plugin_warnings
 
-    print_held_warnings()  # before the runs begin, once every input is checked
+    plugin_warnings.release()  # before the runs begin, once every input is checked
     for config in configs:
         for warning in config.warnings():
             if warning not in _WARNED:
@@ -1173,13 +1173,13 @@ def main(argv=None) -> int:
     command = _command_of(argv)
     in_main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGINT, signal.default_int_handler) if in_main_thread else None
-    try:
-        from planners.registry import hold_warnings, print_held_warnings
+    from planners import plugin_warnings
 
-        hold_warnings()  # a broken plug-in's warning, unless the command fails for asking for it
+    try:
+        plugin_warnings.hold()  # a broken plug-in's warning, unless the command fails for asking for it
         args = build_parser([command]).parse_args(argv)
         status = COMMANDS[args.command](args)
-        print_held_warnings()
+        plugin_warnings.release()
         return status
     except KeyboardInterrupt:
         print(interrupted_message(command), file=sys.stderr)
@@ -1190,10 +1190,10 @@ def main(argv=None) -> int:
         return 130
     except Exception as err:
         if isinstance(err, _user_errors()):
-            print_held_warnings(error=str(err))
+            plugin_warnings.release(error=str(err))
             print(error_line(command, str(err)), file=sys.stderr)
             return 2
-        print_held_warnings()
+        plugin_warnings.release()
         plugin = failed_plugin(err)
         if plugin is None:
             raise  # rover-ipp's own failure: a bug, with its traceback
@@ -1207,8 +1207,7 @@ def main(argv=None) -> int:
               f"{'' if debug else ' (rerun with --debug for the traceback)'}", file=sys.stderr)
         return 1
     finally:
-        if "planners.registry" in sys.modules:  # warnings held past an interruption are not kept for later
-            sys.modules["planners.registry"]._held = None
+        plugin_warnings.discard()  # warnings held past an interruption are not kept for later
         if in_main_thread:
             signal.signal(signal.SIGINT, previous)
 

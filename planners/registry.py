@@ -28,10 +28,10 @@ import dataclasses
 import inspect
 import math
 import os
-import sys
 import typing
 from dataclasses import dataclass
-from importlib import metadata
+
+from . import plugin_warnings
 
 PLAIN_TYPES = (bool, int, float, str)
 WARNED_PLUGINS_VARIABLE = "ROVER_IPP_WARNED_PLUGINS"  # GROUP:NAME,... of the broken plug-ins warned about
@@ -233,6 +233,8 @@ class Registry:
         if self._scanned and not again:
             return
         self._scanned = True
+        from importlib import metadata  # 40 ms: not for a CLI that only parses its arguments
+
         for ep in metadata.entry_points(group=self.group):
             if ep.name in self._loaded_entry_points:
                 continue
@@ -264,10 +266,7 @@ class Registry:
             os.environ[WARNED_PLUGINS_VARIABLE] = f"{warned},{key}" if warned else key
             line = (f"rover-ipp: warning: plug-in {self.kind} {ep.name!r} of {name} {version} ({ep.value}) failed "
                     f"to load and is left out: {why}")
-            if _held is None:
-                print(line, file=sys.stderr)
-            else:
-                _held.append((self._broken.get(ep.name), line))
+            plugin_warnings.warn(line, self._broken.get(ep.name))
 
     def failure(self, name: str) -> str | None:
         """Why the plug-in called ``name`` is missing (its entry point failed to load; one line),
@@ -313,28 +312,6 @@ class Registry:
             return name
 
 
-_held: list[tuple[str | None, str]] | None = None  # while held: (the load failure, its warning line)
-
-
-def hold_warnings() -> None:
-    """Hold the warnings about broken plug-ins until :func:`print_held_warnings` (the CLI's
-    ``main``: a command that fails because it asked for that plug-in says so in its one error
-    line alone)."""
-    global _held
-    if _held is None:
-        _held = []
-
-
-def print_held_warnings(error: str | None = None) -> None:
-    """Print the held warnings on stderr, less that of the plug-in whose load failure is the
-    message ``error``; warnings from then on are printed at once."""
-    global _held
-    for failure, line in _held or ():
-        if failure is None or failure != error:
-            print(line, file=sys.stderr)
-    _held = None
-
-
 def entry_point_distribution(ep) -> tuple[str, str]:
     """``(name, version)`` of the distribution that ships entry point ``ep``: its ``dist``, else
     the installed distribution of its module's top-level package; ``"unknown"`` for what cannot
@@ -342,6 +319,8 @@ def entry_point_distribution(ep) -> tuple[str, str]:
     dist = getattr(ep, "dist", None)
     if dist is not None and dist.metadata["Name"]:
         return dist.metadata["Name"], dist.version
+    from importlib import metadata
+
     owners = metadata.packages_distributions().get(ep.module.split(".")[0], [])
     for name in owners:
         try:
