@@ -256,7 +256,7 @@ def test_a_rover_driven_into_a_teammate_touches_it_at_two_half_lengths_and_it_is
 
 
 # ------------------------------------------------------------------------------------------
-# 5. a filmed team mission, as the README runs it
+# 5. a filmed team mission, as docs/teams.md runs it
 @pytest.mark.slow
 def test_a_filmed_team_mission_from_the_command_line(tmp_path, monkeypatch, capsys):
     from evaluation.cli import main
