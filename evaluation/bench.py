@@ -31,13 +31,13 @@ import time
 
 import numpy as np
 
-from planners import (DEPlanner, ObjectiveState, PlanningProblem, SplineBasis, TrajectoryScorer,
+from planners import (DEPlanner, PlanningProblem, TrajectoryScorer,
                       fit_gp, make_objective)
 from planners.gp import negative_log_posterior, normalise
 from rover_env import default_field
 
 from .config import EpisodeConfig
-from .episode import run_episode
+from .mission import run_episode
 from .sweep import run_sweep
 
 
@@ -63,8 +63,7 @@ def bench_de_plan_cycle(sizes=(20, 60, 150, 500), repeats: int = 21) -> dict:
     for n in sizes:
         field, posterior = _belief(n)
         problem = PlanningProblem(np.asarray(field.domain), np.array([10.0, 10.0]), 50.0, 200.0)
-        state = ObjectiveState(posterior.best_observed_value, problem.progress)
-        scorer = TrajectoryScorer(posterior, make_objective("aefe"), state, problem, SplineBasis(3))
+        scorer = TrajectoryScorer.for_cycle(posterior, make_objective("aefe"), problem, posterior.best_observed_value)
         planner, rng = DEPlanner(), np.random.default_rng(0)
         planner.plan(scorer, rng)
         times = [planner.plan(scorer, rng).time_s for _ in range(repeats)]
@@ -79,8 +78,7 @@ def bench_casadi_plan_cycle(num_observations: int = 60, starts: int = 8, repeats
 
     field, posterior = _belief(num_observations)
     problem = PlanningProblem(np.asarray(field.domain), np.array([10.0, 10.0]), 50.0, 200.0)
-    state = ObjectiveState(posterior.best_observed_value, problem.progress)
-    scorer = TrajectoryScorer(posterior, make_objective("aefe"), state, problem, SplineBasis(3))
+    scorer = TrajectoryScorer.for_cycle(posterior, make_objective("aefe"), problem, posterior.best_observed_value)
     planner, rng = CasadiPlanner(starts=starts, seed_with_de=True), np.random.default_rng(0)
     t0 = time.perf_counter()
     planner.plan(scorer, rng)  # builds the NLP for this padded size
@@ -103,8 +101,7 @@ def bench_horizon_cycles(horizons=(2, 3, 5, 8), num_observations: int = 60, repe
     out = {}
     for n in horizons:
         problem = PlanningProblem(np.asarray(field.domain), np.array([10.0, 10.0]), 50.0, 200.0, horizon=n)
-        state = ObjectiveState(posterior.best_observed_value, problem.progress)
-        scorer = TrajectoryScorer(posterior, make_objective("aefe"), state, problem, SplineBasis(n))
+        scorer = TrajectoryScorer.for_cycle(posterior, make_objective("aefe"), problem, posterior.best_observed_value)
         row, de_scores = {}, None
         for name in ("de", "casadi", "de+casadi"):
             planner = make_planner(name)
@@ -132,14 +129,12 @@ def bench_team_plan_cycle(num_observations: int = 60, teammates: int = 3, repeat
     for name, team in (("lone", ()), ("team", segments)):
         problem = PlanningProblem(np.asarray(field.domain), np.array([10.0, 10.0]), 50.0, 200.0,
                                   teammate_segments=team, separation=SEPARATION)
-        state = ObjectiveState(posterior.best_observed_value, problem.progress)
-
         def cycle(k, problem=problem, team=team):
             belief = posterior
             if team:  # the fantasies are part of the cycle's cost
                 ends = np.array([s[-1] for s in team])
                 belief = belief.condition(ends, belief.predict(ends)[0])
-            scorer = TrajectoryScorer(belief, make_objective("aefe"), state, problem, SplineBasis(3))
+            scorer = TrajectoryScorer.for_cycle(belief, make_objective("aefe"), problem, posterior.best_observed_value)
             return DEPlanner().plan(scorer, np.random.default_rng(k))
 
         cycle(0)

@@ -31,7 +31,7 @@ def data_sets() -> list[tuple[str, np.ndarray, np.ndarray]]:
     """``(name, points (N, 2) m, values (N,))``: the paper's field and others, spread, clustered
     and as an aEFE mission gathers them."""
     from evaluation.config import EpisodeConfig
-    from evaluation.episode import run_episode
+    from evaluation.mission import run_episode
 
     field, rng = default_field(), np.random.default_rng(7)
     other = lambda p: np.sin(p[:, 0] / 2.0) * np.cos(p[:, 1] / 3.0) + 0.1 * p[:, 0]  # noqa: E731

@@ -246,7 +246,7 @@ def _experiment(args) -> tuple[dict, str]:
     objective given for a planner that scores none, a ``--*-param`` (or a file's parameter
     table) for a component that does not run, and a broken plug-in asked for by name are each
     a one-line ConfigError."""
-    from planners import OBJECTIVES, PLANNERS, ComponentError, needs_objective, parse_params
+    from planners import OBJECTIVES, PLANNERS, ComponentError, parse_params
 
     from .components import FIELDS, WORLDS, is_field_file, method_names
     from .config import COMPONENT_PARAMS, ConfigError, EpisodeConfig
@@ -308,7 +308,7 @@ def _experiment(args) -> tuple[dict, str]:
         _check_loaded(key, listed(key, getattr(d, key.rstrip("s"), None) or "", []))
 
     def scores(name) -> bool | None:  # None: not a planner (an objective, or unknown)
-        return needs_objective(PLANNERS.get(name).factory) if isinstance(name, str) and name in PLANNERS.names() else None
+        return PLANNERS.get(name).spec.needs_objective if isinstance(name, str) and name in PLANNERS.names() else None
 
     blind = [p for p in dict.fromkeys([*planners, *methods]) if scores(p) is False]
     scoring = [p for p in planners if scores(p)]
@@ -601,7 +601,7 @@ def _film_and_run(config, video, show_progress: bool):
     from dataclasses import replace
 
     from .results_io import ensure_writable_dir
-    from .episode import run_episode
+    from .mission import run_episode
 
     @contextmanager
     def filmed():
@@ -642,8 +642,7 @@ def _summary_line(result: dict) -> str:
 
 
 def _cmd_run(args) -> int:
-    from .components import WORLDS
-    from .config import ConfigError
+    from .config import ConfigError, filming_problem
     from .results_io import directory_lock, ensure_writable_dir, write_json_atomic
 
     configs, experiment_out = _configs(args)
@@ -655,9 +654,8 @@ def _cmd_run(args) -> int:
     video = _video_options(args, config, args.video or Path("unused.mp4"))  # checked even without --video
     if args.video is None:
         video = None
-    if video is not None and not getattr(WORLDS.get(config.world).factory, "filmable", False):
-        raise ConfigError(f"--video needs --world mujoco, a world that can be filmed (the {config.world} world "
-                          "has nothing to film)")
+    if video is not None and filming_problem(config.world):
+        raise ConfigError(f"--video: {filming_problem(config.world)}")
     out = ensure_writable_dir(args.out)
     with directory_lock(out):
         name = config.result_name()
@@ -773,13 +771,14 @@ def _cmd_horizons(args) -> int:
 
 def _cmd_fleet(args) -> int:
     from .components import WORLDS
-    from .config import ConfigError
+    from .config import ConfigError, team_problem
     from .fleet_study import fleet_report, run_study
 
     _check_study_arguments(args)
-    fleets = [w for w in WORLDS.names() if getattr(WORLDS.get(w).factory, "fleet", None)]
-    if args.world not in fleets:
-        raise ConfigError(f"--world: {args.world!r} is not a world with a team of rovers; allowed: {', '.join(fleets)}")
+    if args.world not in WORLDS.names():
+        raise ConfigError(f"--world: unknown world {args.world!r}; allowed: {', '.join(WORLDS.names())}")
+    if team_problem(args.world, 4):  # the study's largest team
+        raise ConfigError(f"--world: {team_problem(args.world, 4)}")
     if args.out is None:
         args.out = _out_dir("results/fleet" if args.world == "kinematic" else f"results/fleet-{args.world}")
     _study_folder(args.out)
@@ -1068,8 +1067,7 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_demo(args) -> int:
-    from .components import WORLDS
-    from .config import ConfigError
+    from .config import ConfigError, filming_problem
     from .plots import run_figure
     from .results_io import directory_lock, ensure_writable_dir, write_json_atomic
 
@@ -1077,8 +1075,8 @@ def _cmd_demo(args) -> int:
     if len(configs) != 1:
         raise ConfigError(f"experiment {args.config} describes {len(configs)} runs; demo films one")
     config = configs[0]
-    if not getattr(WORLDS.get(config.world).factory, "filmable", False):
-        raise ConfigError(f"demo films its episode: it needs --world mujoco, not {config.world!r}")
+    if filming_problem(config.world):
+        raise ConfigError(f"demo films its mission: {filming_problem(config.world)}")
     name = config.result_name()
     video = _video_options(args, config, args.out / f"{name}.mp4", still=args.out / f"{name}_frame.png")
     out = ensure_writable_dir(args.out)

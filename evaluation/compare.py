@@ -21,7 +21,7 @@ from pathlib import Path
 from planners import PLANNERS, make_planner
 
 from .config import HASH_CHARS, EpisodeConfig
-from .episode import run_episode
+from .mission import run_episode
 from .provenance import provenance, warn_if_provenance_differs
 from .results_io import ensure_writable_dir, read_json_object, write_json_atomic, write_text_atomic
 

@@ -1,82 +1,70 @@
 """Where the parts meet: the registries of worlds and fields (objectives and planners are
 :mod:`planners`'), and what a *method* is.
 
-* A **world** factory is called ``factory(field, seed, budget=..., start=..., num_initial=...,
-  sensor_noise_std=..., min_step_length=..., terrain=..., **params)`` and returns a
-  :class:`rover_env.World`. Optional attributes: ``has_terrain`` (it takes ``--terrain``),
-  ``filmable`` (it has an ``environment`` to film), ``domain_problem(domain) -> str | None``
-  (why it cannot hold a field's domain) and ``fleet(field, seed, starts=..., budget=...,
-  sharing=..., num_initial=..., sensor_noise_std=..., min_step_length=..., **params)`` (and
-  ``terrain=...`` for a world with terrain; ``params`` the world's own, as its factory takes
-  them), a factory of its :class:`rover_env.fleet.FleetWorld` for teams of rovers.
+* A **world** is a :class:`rover_env.contract.WorldSpec`: its factory, called
+  ``factory(field, seed, starts=(K, 2), budget=BudgetShare, <world settings>, **params)``
+  (the world settings are those :class:`~evaluation.config.EpisodeConfig` declares with
+  ``world``: ``num_initial``, ``sensor_noise_std``, ``min_step_length``, ``terrain``), which
+  returns a :class:`rover_env.contract.MissionWorld` of ``K`` rovers; and its declared
+  capabilities (``max_rovers``, ``terrain``, ``filmable``, ``domain_problem``). A plug-in's
+  entry point names its ``WorldSpec`` (or a bare factory: a lone rover's world with no
+  terrain). ``rover_env.check_world(spec, field)`` checks one against the contract.
 * A **field** factory is called ``factory(**params)`` and returns a :class:`rover_env.Field`
   (standardised here as the built-in fields are).
 * A **method** is what a figure's row is: the objective's name, or, for a planner that scores
-  no objective (``needs_objective = False``, like the lawnmower), the planner's name.
+  no objective (its spec's ``needs_objective = False``, like the lawnmower), the planner's name.
 """
 
 from __future__ import annotations
 
-from planners import OBJECTIVES, PLANNERS, needs_objective
+from planners import OBJECTIVES, PLANNERS
 from planners.registry import ComponentError, Registry
+from rover_env.contract import WorldSpec
 from rover_env.fields import FieldError, as_scalar_field, default_field, load_field
+from rover_env.fleet import MAX_ROVERS
 from rover_env.terrain import domain_fit_problem
 
-WORLD_CONTEXT = ("field", "seed", "budget", "start", "num_initial", "sensor_noise_std", "min_step_length",
-                 "terrain")
-WORLDS = Registry("world", "rover_ipp.worlds", context=WORLD_CONTEXT)
+
+def world_context() -> tuple[str, ...]:
+    """What the loop gives every world's factory itself (not parameters): the field, the seed,
+    the starts, the budget and the world settings."""
+    from .config import world_setting_names
+
+    return ("field", "seed", "starts", "budget", *world_setting_names())
+
+
+WORLDS = Registry("world", "rover_ipp.worlds", context=world_context, spec_type=WorldSpec)
 FIELDS = Registry("field", "rover_ipp.fields")
 FIELD_FILE_SUFFIXES = (".json", ".npy")
 
 
-@WORLDS.register("kinematic", label="kinematic")
-def kinematic_world(field, seed, *, budget, start, num_initial, sensor_noise_std, min_step_length,
-                    terrain="procedural"):
-    """The rover moves exactly along the waypoints: no physics; the speed model's clock."""
-    from rover_env.kinematic import KinematicExploreEnv
-
-    return KinematicExploreEnv(field, budget=budget, start=start, num_initial=num_initial,
-                               sensor_noise_std=sensor_noise_std, min_step_length=min_step_length, seed=seed)
-
-
-@WORLDS.register("mujoco", label="MuJoCo")
-def mujoco_world(field, seed, *, budget, start, num_initial, sensor_noise_std, min_step_length,
-                 terrain="procedural"):
-    """The skid-steer rover in MuJoCo, on ``terrain``, driven by the heading-and-speed controller."""
-    from rover_env.rover import ExploreWorld, load
-
-    environment = load("explore", task_kwargs={
-        "field": field, "terrain": terrain, "random": seed, "budget": budget, "start": start,
-        "num_initial": num_initial, "sensor_noise_std": sensor_noise_std, "min_step_length": min_step_length})
-    return ExploreWorld(environment)
-
-
-def kinematic_fleet(field, seed, *, starts, budget, sharing, num_initial, sensor_noise_std, min_step_length):
-    """A team in the kinematic world, timed by the MuJoCo rover's speed model."""
+@WORLDS.register("kinematic", label="kinematic", max_rovers=MAX_ROVERS)
+def kinematic_world(field, seed, *, starts, budget, num_initial, sensor_noise_std, min_step_length, terrain):
+    """The rovers move exactly along the waypoints: no physics; the speed model's clock."""
     from rover_env.fleet import KinematicFleet
 
-    return KinematicFleet(field, starts, budget=budget, sharing=sharing, num_initial=num_initial,
-                          sensor_noise_std=sensor_noise_std, min_step_length=min_step_length, seed=seed)
+    return KinematicFleet(field, starts, budget=budget, num_initial=num_initial, sensor_noise_std=sensor_noise_std,
+                          min_step_length=min_step_length, seed=seed)
 
 
-def mujoco_fleet(field, seed, *, starts, budget, sharing, num_initial, sensor_noise_std, min_step_length,
-                 terrain="procedural"):
-    """A team of Huskies in MuJoCo (the ``fleet_explore`` task), on ``terrain``."""
+@WORLDS.register("mujoco", label="MuJoCo", max_rovers=MAX_ROVERS, terrain=True, filmable=True,
+                 domain_problem=domain_fit_problem)
+def mujoco_world(field, seed, *, starts, budget, num_initial, sensor_noise_std, min_step_length, terrain):
+    """Skid-steer Huskies in MuJoCo, on ``terrain``, each driven by the heading-and-speed
+    controller: the ``explore`` task for one rover, ``fleet_explore`` for a team."""
+    from rover_env.contract import LoneWorld
+    from rover_env.rover import ExploreWorld, load
+
+    settings = {"field": field, "terrain": terrain, "random": seed, "num_initial": num_initial,
+                "sensor_noise_std": sensor_noise_std, "min_step_length": min_step_length}
+    if len(starts) == 1:
+        return LoneWorld(ExploreWorld(load("explore", task_kwargs={**settings, "budget": budget.budget,
+                                                                    "start": starts[0]})))
     from rover_env.fleet_explore import MujocoFleet
-    from rover_env.rover import load
 
-    environment = load("fleet_explore", task_kwargs={
-        "field": field, "terrain": terrain, "random": seed, "rovers": len(starts), "starts": starts,
-        "budget": budget, "sharing": sharing, "num_initial": num_initial, "sensor_noise_std": sensor_noise_std,
-        "min_step_length": min_step_length})
-    return MujocoFleet(environment)
+    return MujocoFleet(load("fleet_explore", task_kwargs={**settings, "rovers": len(starts), "starts": starts,
+                                                          "budget": budget}))
 
-
-kinematic_world.has_terrain, kinematic_world.filmable = False, False
-kinematic_world.fleet = kinematic_fleet
-mujoco_world.has_terrain, mujoco_world.filmable = True, True
-mujoco_world.domain_problem = domain_fit_problem
-mujoco_world.fleet = mujoco_fleet
 
 FIELDS.register("default", label="default", factory=default_field)
 
@@ -109,7 +97,7 @@ def build_field(spec: str, params: dict | None = None):
 
 def method_names() -> list[str]:
     """Every method: the objectives, then the planners that score no objective."""
-    return OBJECTIVES.names() + [p for p in PLANNERS.names() if not needs_objective(PLANNERS.get(p).factory)]
+    return OBJECTIVES.names() + [p for p in PLANNERS.names() if not PLANNERS.get(p).spec.needs_objective]
 
 
 def method_of(config: dict) -> str:

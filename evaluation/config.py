@@ -14,13 +14,14 @@ from pathlib import Path
 
 import numpy as np
 
-from planners import OBJECTIVES, PLANNERS, needs_objective, needs_symbolic
+from planners import OBJECTIVES, PLANNERS
 from planners.calibration import PlanningRates, planning_rates
 from planners.gp import GP_FITS, GP_MEANS
 from planners.paths import SEARCH_BOXES
 from planners.registry import PLAIN_TYPES, ComponentError, Param, Parameter
 from rover_env.fields import FieldError
-from rover_env.fleet import BUDGET_SHARING, MAX_ROVERS, SEPARATION, default_starts, starts_problem
+from rover_env.contract import BUDGET_SHARING
+from rover_env.fleet import MAX_ROVERS, SEPARATION, default_starts, starts_problem
 from rover_env.terrain import TERRAIN_KINDS, TerrainError, check_terrain_spec, load_terrain_file, start_slope_problem
 
 from .components import FIELDS, WORLDS, build_field, is_field_file, method_names
@@ -57,11 +58,57 @@ def check_at_most(flag: str, value: int, limit: int, why: str) -> None:
         raise ConfigError(f"{flag} must be from 1 to {limit} ({why}), got {value}")
 
 
-def setting(default, help: str, flag: str | None = "", **allowed):
+def terrain_problem(world: str) -> str | None:
+    """Why the world called ``world`` takes no ``terrain`` (its spec's ``terrain``), as one
+    line; None when it does."""
+    if WORLDS.get(world).spec.terrain:
+        return None
+    grounded = [w for w in WORLDS.names() if WORLDS.get(w).spec.terrain]
+    return (f"terrain is a setting of the {' and '.join(grounded) or 'no'} world; the {world} world has no ground to "
+            f"set ({'use --world ' + grounded[0] + ' or ' if grounded else ''}leave --terrain out)")
+
+
+def filming_problem(world: str) -> str | None:
+    """Why the world called ``world`` cannot be filmed (its spec's ``filmable``), as one line;
+    None when it can."""
+    if WORLDS.get(world).spec.filmable:
+        return None
+    filmable = [w for w in WORLDS.names() if WORLDS.get(w).spec.filmable]
+    return (f"the {world} world cannot be filmed (it has no scene to render); a video needs the "
+            f"{' or '.join(filmable) or 'no'} world" + (f" (add --world {filmable[0]})" if filmable else ""))
+
+
+def team_problem(world: str, rovers: int) -> str | None:
+    """Why the world called ``world`` cannot hold ``rovers`` rovers (its spec's
+    ``max_rovers``), as one line; None when it can."""
+    most = WORLDS.get(world).spec.max_rovers
+    if rovers <= most:
+        return None
+    teams = [w for w in WORLDS.names() if WORLDS.get(w).spec.max_rovers >= rovers]
+    held = "a lone rover only" if most == 1 else f"at most {most} rovers"
+    return (f"the {world} world holds {held}, not {rovers}" +
+            (f"; use --world {' or '.join(teams)}" if teams else ""))
+
+
+def setting(default, help: str, flag: str | None = "", world: str | bool = False, **allowed):
     """A declared episode setting: its default, its ``--help`` text, its CLI flag (``""``: the
-    name with dashes; None: not on the command line) and the values it allows (``gt``, ``ge``,
-    ``le``, ``choices``: see :class:`planners.registry.Param`)."""
-    return dataclasses.field(default=default, metadata={"param": Param(help, **allowed), "flag": flag})
+    name with dashes; None: not on the command line), whether the world consumes it (``world``:
+    True, or the keyword the world's factory takes it as; every world's factory is then given
+    it, :meth:`EpisodeConfig.world_settings`) and the values it allows (``gt``, ``ge``, ``le``,
+    ``choices``: see :class:`planners.registry.Param`)."""
+    return dataclasses.field(default=default, metadata={"param": Param(help, **allowed), "flag": flag,
+                                                        "world": world})
+
+
+def world_setting_names() -> tuple[str, ...]:
+    """The keywords the settings a world consumes are given to its factory as."""
+    return tuple(name for name, _ in _world_settings())
+
+
+def _world_settings() -> list[tuple[str, str]]:
+    """``(factory keyword, setting)`` of each setting declared with ``world``."""
+    return [(f.name if f.metadata["world"] is True else f.metadata["world"], f.name)
+            for f in fields(EpisodeConfig) if f.metadata.get("world")]
 
 
 @dataclass(frozen=True)
@@ -80,7 +127,7 @@ class EpisodeConfig:
     world: str = "kinematic"
     seed: int = setting(0, "episode seed", flag=None, ge=0)
     terrain: str = setting("procedural", "the ground of a world that has one (mujoco): procedural, flat or a "
-                           ".npy file of 128 x 128 heights in metres")
+                           ".npy file of 128 x 128 heights in metres", world=True)
     budget: float = setting(200.0, f"travel budget B, m; more than {BUDGET_DIAGONALS} diagonals of the "
                             "domain is warned about", gt=0)
     field: str = setting("default", "a registered field ('default', or a plug-in's), a .json bump file or a "
@@ -89,9 +136,9 @@ class EpisodeConfig:
     start: tuple[float, float] | None = None  # None: the domain's centre
     max_segment_length: float = setting(5.0, "L_max, cap on the first segment, m", gt=0)
     horizon: int = setting(3, "via-points n", ge=1, le=MAX_HORIZON)
-    min_segment_length: float = setting(0.3, "arc floor delta, m", gt=0)
-    num_initial: int = setting(3, "Sobol seed readings N0", ge=1, le=MAX_NUM_INITIAL)
-    sensor_noise_std: float = setting(0.3, "sigma_n, field units", flag="--sensor-noise", gt=0)
+    min_segment_length: float = setting(0.3, "arc floor delta, m", world="min_step_length", gt=0)
+    num_initial: int = setting(3, "Sobol seed readings N0", world=True, ge=1, le=MAX_NUM_INITIAL)
+    sensor_noise_std: float = setting(0.3, "sigma_n, field units", flag="--sensor-noise", world=True, gt=0)
     refit_every: int = setting(5, "refit the GP every k readings", ge=1)
     fixed_noise: bool = setting(False, "fix the GP noise to sigma_n^2 instead of fitting it")
     gp_mean: str = setting("constant", "the GP's prior mean: constant (fitted, as BoTorch's SingleTaskGP) or "
@@ -181,10 +228,10 @@ class EpisodeConfig:
         try:
             objective, planner = self.objective, self.planner
             if objective is not None and objective not in OBJECTIVES and objective in PLANNERS \
-                    and not needs_objective(PLANNERS.get(objective).factory):
+                    and not PLANNERS.get(objective).spec.needs_objective:
                 objective, planner = None, objective  # the method alias: --objective coverage
             planner_component = PLANNERS.get(planner)
-            if not needs_objective(planner_component.factory):
+            if not planner_component.spec.needs_objective:
                 if self.objective_params:
                     raise ConfigError(f"planner {planner} scores no objective, so objective parameters "
                                       f"{sorted(self.objective_params)} have no meaning here")
@@ -211,12 +258,13 @@ class EpisodeConfig:
     def _planning_work(self, planner: str, params: dict) -> dict:
         """``planning_time`` as the planner's parameters, at this machine's rates (recorded in
         ``planning_rates``; those of a recorded config are kept, so it resolves alike anywhere)."""
-        factory = PLANNERS.get(planner).factory
-        if self.planning_time is None or not needs_objective(factory):
+        spec = PLANNERS.get(planner).spec
+        if self.planning_time is None or not spec.needs_objective:
             return {"planning_rates": {}}  # a planner that scores nothing takes no time to plan
-        rule = getattr(factory, "planning_params", None)
+        rule = spec.planning_params
         if rule is None:
-            raise ConfigError(f"planner {planner} has no planning-time rule (planning_params); leave --planning-time out")
+            raise ConfigError(f"planner {planner} declares no planning-time rule (its spec's planning_params); "
+                              "leave --planning-time out")
         if not (isinstance(self.planning_time, (int, float)) and not isinstance(self.planning_time, bool)
                 and math.isfinite(self.planning_time) and self.planning_time > 0):
             raise ConfigError(f"planning_time must be a finite number > 0, got {self.planning_time!r}")
@@ -255,14 +303,13 @@ class EpisodeConfig:
             except ComponentError as err:
                 raise ConfigError(str(err)) from None
         config = self.resolved()
-        world = WORLDS.get(config.world).factory
         if config.terrain not in TERRAIN_KINDS and not config.terrain.endswith(".npy"):
             raise ConfigError(f"terrain must be {' or '.join(TERRAIN_KINDS)} or a .npy file, got {config.terrain!r}")
-        if not getattr(world, "has_terrain", False) and config.terrain != "procedural":
-            grounded = [w for w in WORLDS.names() if getattr(WORLDS.get(w).factory, "has_terrain", False)]
-            raise ConfigError(f"terrain is a setting of the {' and '.join(grounded)} world; the {config.world} world "
-                              f"has no ground to set (use --world {grounded[0]} or leave --terrain out)")
-        if needs_symbolic(PLANNERS.get(config.planner).factory):
+        if config.terrain != "procedural":
+            problem = terrain_problem(config.world)
+            if problem is not None:
+                raise ConfigError(problem)
+        if PLANNERS.get(config.planner).spec.needs_symbolic:
             from planners.casadi_planner import symbolic_objective_problem
 
             problem = symbolic_objective_problem(OBJECTIVES.get(config.objective).factory)
@@ -295,12 +342,11 @@ class EpisodeConfig:
                 if name != "starts" and getattr(self, name) != default:
                     raise ConfigError(f"--{name.replace('_', '-')} is a team setting; it needs --rovers 2 or more")
             return
-        if not needs_objective(PLANNERS.get(self.planner).factory):
+        if not PLANNERS.get(self.planner).spec.needs_objective:
             raise ConfigError(f"planner {self.planner} follows its own route and plans alone; use --rovers 1")
-        if not getattr(WORLDS.get(self.world).factory, "fleet", None):
-            fleets = [w for w in WORLDS.names() if getattr(WORLDS.get(w).factory, "fleet", None)]
-            raise ConfigError(f"the {self.world} world has no team of rovers yet; use --world {' or '.join(fleets)} "
-                              "with --rovers 2 or more")
+        problem = team_problem(self.world, self.rovers)
+        if problem is not None:
+            raise ConfigError(problem)
 
     def team_starts(self, domain: np.ndarray) -> np.ndarray:
         """``(K, 2)`` the rovers' start positions, m (``starts``, or the default spread), checked
@@ -313,6 +359,11 @@ class EpisodeConfig:
         if problem is not None:
             raise ConfigError(f"--starts: {problem}")
         return starts
+
+    def world_settings(self) -> dict:
+        """The settings the world consumes (declared with ``world``), by the keywords its
+        factory takes them as: ``{"num_initial": 3, "min_step_length": 0.3, ...}``."""
+        return {keyword: getattr(self, name) for keyword, name in _world_settings()}
 
     def validate_with_field(self) -> "EpisodeConfig":
         """:meth:`validate`, then build the field (FieldError if bad) and the terrain
@@ -340,7 +391,7 @@ class EpisodeConfig:
         if sides.min() < self.min_segment_length:
             raise ConfigError(f"the field's domain {field.domain.tolist()} m has a side shorter than the arc "
                               f"floor delta = {self.min_segment_length} m: no useful step fits in it")
-        domain_problem = getattr(WORLDS.get(self.world).factory, "domain_problem", None)
+        domain_problem = WORLDS.get(self.world).spec.domain_problem
         problem = None if domain_problem is None else domain_problem(field.domain)
         if problem is not None:
             raise ConfigError(problem)
@@ -358,7 +409,7 @@ class EpisodeConfig:
                        f"({BUDGET_DIAGONALS * diagonal:.0f} m): the GP grows with every reading, so such a "
                        "run may take hours")
         if self.planning_time is not None and self.planning_time > PLANNING_TIME_WARN_S \
-                and needs_objective(PLANNERS.get(self.planner).factory):
+                and PLANNERS.get(self.planner).spec.needs_objective:
             cycles = max(1, math.ceil(self.budget / self.max_segment_length))
             out.append(f"planning time {self.planning_time:g} s a cycle is more than {PLANNING_TIME_WARN_S:g} s: "
                        f"the mission plans at least {cycles} cycles (budget / max-segment-length), so it takes "

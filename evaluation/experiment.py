@@ -26,7 +26,7 @@ import json
 import tomllib
 from pathlib import Path
 
-from planners import OBJECTIVES, PLANNERS, needs_objective
+from planners import OBJECTIVES, PLANNERS
 
 from .components import WORLDS, method_names
 from .config import COMPONENT_PARAMS, ConfigError, EpisodeConfig
@@ -159,12 +159,11 @@ def _expand(experiment: dict) -> list[EpisodeConfig]:
             objective, planner = None, method  # a method that is a planner (coverage)
         else:
             objective = method
-        if not needs_objective(PLANNERS.get(planner).factory):
+        if not PLANNERS.get(planner).spec.needs_objective:
             objective = None
-        has_terrain = getattr(WORLDS.get(world).factory, "has_terrain", False)
+        has_terrain = WORLDS.get(world).spec.terrain
         for values in _grid(settings, pairs=("start",)):
-            if not has_terrain and "terrain" in values and any(
-                    getattr(WORLDS.get(w).factory, "has_terrain", False) for w in worlds):
+            if not has_terrain and "terrain" in values and any(WORLDS.get(w).spec.terrain for w in worlds):
                 values = {**values, "terrain": "procedural"}  # the ground of the worlds that have one
             if isinstance(values.get("start"), list):
                 values["start"] = tuple(values["start"])

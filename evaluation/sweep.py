@@ -83,7 +83,7 @@ def is_finished(out_dir: Path, config: EpisodeConfig, run_hash: str | None = Non
 
 def run_config(config_dict: dict) -> dict:
     """The task of every executor: one episode's results for ``config_dict``."""
-    from .episode import run_episode
+    from .mission import run_episode
 
     return run_episode(EpisodeConfig.from_dict(config_dict))
 

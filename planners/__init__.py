@@ -17,8 +17,9 @@ _WHERE = {  # public name -> the module that defines it
     **dict.fromkeys(("OBJECTIVES", "Objective", "ObjectiveState", "has_symbolic_form", "make_objective"),
                     "objectives"),
     **dict.fromkeys(("PlanningProblem", "SplineBasis"), "paths"),
-    **dict.fromkeys(("Component", "ComponentError", "Param", "Parameter", "Registry", "parse_params"), "registry"),
-    **dict.fromkeys(("PLANNERS", "Planner", "PlanResult", "needs_objective", "needs_symbolic"), "result"),
+    **dict.fromkeys(("Component", "ComponentError", "ComponentSpec", "Param", "Parameter", "PlannerSpec", "Registry",
+                     "parse_params"), "registry"),
+    **dict.fromkeys(("PLANNERS", "Planner", "PlanResult", "planner_spec"), "result"),
     **dict.fromkeys(("PlanScores", "TrajectoryScorer"), "trajectory"),
 }
 __all__ = sorted([*_WHERE, "make_planner"])

@@ -3,7 +3,7 @@
 Planners are compared at equal planning time (``--planning-time T``) without timing anything
 inside a run, so runs stay deterministic: the work a second buys is measured once per machine
 and horizon (:func:`measure_rates`), kept in a cache file, and each planner's rule
-(``planning_params(seconds, horizon, rates)`` on its factory) turns ``T`` into its own
+(``planning_params(seconds, horizon, rates, params)``, declared in its registered spec) turns ``T`` into its own
 parameters: DE's generations, CasADi's starts. The effective parameters and the rates are
 recorded in the results' ``config``.
 
@@ -65,8 +65,8 @@ def measure_rates(horizon: int, repeats: int = 5) -> PlanningRates:
     from .casadi_planner import CasadiPlanner
     from .de import DEPlanner
     from .gp import GPHyperparameters, GPPosterior
-    from .objectives import AdaptiveEFE, ObjectiveState
-    from .paths import PlanningProblem, SplineBasis
+    from .objectives import AdaptiveEFE
+    from .paths import PlanningProblem
     from .trajectory import TrajectoryScorer
 
     rng = np.random.default_rng(0)
@@ -75,8 +75,7 @@ def measure_rates(horizon: int, repeats: int = 5) -> PlanningRates:
     values = np.exp(-0.5 * np.sum((points - [14.0, 6.0]) ** 2, axis=1) / 9.0) + 0.05 * rng.normal(size=CALIBRATION_N)
     posterior = GPPosterior.from_data(domain, points, values, GPHyperparameters((0.2, 0.2), 0.02, 0.0))
     problem = PlanningProblem(domain, np.array([10.0, 10.0]), 50.0, 200.0, horizon=horizon)
-    scorer = TrajectoryScorer(posterior, AdaptiveEFE(), ObjectiveState(posterior.best_observed_value, problem.progress),
-                              problem, SplineBasis(horizon))
+    scorer = TrajectoryScorer.for_cycle(posterior, AdaptiveEFE(), problem, posterior.best_observed_value)
     de = DEPlanner()
     de.plan(scorer, np.random.default_rng(0))
     cycles = [de.plan(scorer, np.random.default_rng(k)) for k in range(repeats)]

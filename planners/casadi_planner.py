@@ -458,36 +458,16 @@ SOLVER = Annotated[str, Param("the refinement: batched trust-region Newton, or I
                               choices=SOLVERS)]
 
 
-@PLANNERS.register("casadi", label="CasADi")
-def casadi_planner(starts: STARTS = 8, max_iter: MAX_ITER = 2, solver: SOLVER = "newton") -> CasadiPlanner:
-    """Exact-derivative refinement from ``starts`` scrambled-Sobol starts in the search box."""
-    return CasadiPlanner(starts=starts, max_iter=max_iter, solver=solver)
-
-
-casadi_planner.needs_symbolic = True
-
-
 def _casadi_planning_params(seconds: float, horizon: int, rates, params: dict) -> dict:
     """``--planning-time``: as many starts as ``seconds`` buys (at least one), at the rate of
     the planner's solver."""
     return {"starts": max(1, int(plans_in(seconds, rates) // rates.per_start(params["solver"])))}
 
 
-casadi_planner.planning_params = _casadi_planning_params
-
-
-@PLANNERS.register("de+casadi", label="DE+CasADi")
-def de_casadi_planner(starts: STARTS = 8, max_iter: MAX_ITER = 2, solver: SOLVER = "newton",
-                      de_maxiter: Annotated[int, Param("generations of the seeding DE", ge=1)] = 12,
-                      de_popsize: Annotated[int, Param("population per dimension of the seeding DE", ge=1,
-                                                       le=MAX_POPSIZE)] = 5,
-                      ) -> CasadiPlanner:
-    """DE's plan and population refined with exact derivatives, topped up with Sobol starts."""
-    return CasadiPlanner(starts=starts, seed_with_de=True, de_planner=DEPlanner(de_maxiter, de_popsize),
-                         max_iter=max_iter, solver=solver)
-
-
-de_casadi_planner.needs_symbolic = True
+@PLANNERS.register("casadi", label="CasADi", needs_symbolic=True, planning_params=_casadi_planning_params)
+def casadi_planner(starts: STARTS = 8, max_iter: MAX_ITER = 2, solver: SOLVER = "newton") -> CasadiPlanner:
+    """Exact-derivative refinement from ``starts`` scrambled-Sobol starts in the search box."""
+    return CasadiPlanner(starts=starts, max_iter=max_iter, solver=solver)
 
 
 def _de_casadi_planning_params(seconds: float, horizon: int, rates, params: dict) -> dict:
@@ -500,4 +480,14 @@ def _de_casadi_planning_params(seconds: float, horizon: int, rates, params: dict
     return {"de_maxiter": generations_in(plans // 2, params["de_popsize"], horizon), "starts": 1}
 
 
-de_casadi_planner.planning_params = _de_casadi_planning_params
+@PLANNERS.register("de+casadi", label="DE+CasADi", needs_symbolic=True,
+                   planning_params=_de_casadi_planning_params)
+def de_casadi_planner(starts: STARTS = 8, max_iter: MAX_ITER = 2, solver: SOLVER = "newton",
+                      de_maxiter: Annotated[int, Param("generations of the seeding DE", ge=1)] = 12,
+                      de_popsize: Annotated[int, Param("population per dimension of the seeding DE", ge=1,
+                                                       le=MAX_POPSIZE)] = 5,
+                      ) -> CasadiPlanner:
+    """DE's plan and population refined with exact derivatives, topped up with Sobol starts."""
+    return CasadiPlanner(starts=starts, seed_with_de=True, de_planner=DEPlanner(de_maxiter, de_popsize),
+                         max_iter=max_iter, solver=solver)
+

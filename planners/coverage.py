@@ -46,12 +46,10 @@ def lawnmower_waypoints(domain: np.ndarray, margin: float = 2.0, spacing: float 
     return np.array(points)
 
 
-@PLANNERS.register("coverage", label="Coverage")
+@PLANNERS.register("coverage", label="Coverage", needs_objective=False)
 class CoveragePlanner:
     """Follows :func:`lawnmower_waypoints`; keeps its own cursor along the route. Scores
     nothing: the method is called ``coverage``, whatever the objective."""
-
-    needs_objective = False
 
     def __init__(self, margin: Annotated[float, Param("distance of the rows from the domain's edge, m", ge=0)] = 2.0,
                  spacing: Annotated[float, Param("distance between rows, m", gt=0)] = 1.5):

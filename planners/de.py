@@ -31,7 +31,13 @@ def generations_in(plans: int, popsize: int, horizon: int) -> int:
 MAX_POPSIZE = 1000
 
 
-@PLANNERS.register("de", label="DE")
+def de_planning_params(seconds: float, horizon: int, rates, params: dict) -> dict:
+    """``--planning-time``: as many generations as ``seconds`` buys (at least one), the
+    population (``popsize`` x 2n, scored once more at the start) kept."""
+    return {"maxiter": generations_in(plans_in(seconds, rates), params["popsize"], horizon)}
+
+
+@PLANNERS.register("de", label="DE", planning_params=de_planning_params)
 class DEPlanner:
     """Differential evolution (maxiter 12, popsize 5, no polish) over ``[V_1..V_n]``.
 
@@ -79,12 +85,6 @@ class DEPlanner:
             pulled, evaluations = shrink_to_feasible(scorer, pulled)
         pulled[-1] = straight_plan(problem, population[0, 0])  # scipy's population: best first
         return pulled.reshape(len(pulled), -1), evaluations
-
-    @staticmethod
-    def planning_params(seconds: float, horizon: int, rates, params: dict) -> dict:
-        """``--planning-time``: as many generations as ``seconds`` buys (at least one), the
-        population (``popsize`` x 2n, scored once more at the start) kept."""
-        return {"maxiter": generations_in(plans_in(seconds, rates), params["popsize"], horizon)}
 
     def plan(self, scorer: TrajectoryScorer, rng: np.random.Generator) -> PlanResult:
         t0 = time.perf_counter()

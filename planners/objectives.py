@@ -10,6 +10,7 @@ it is a planner of its own (:mod:`planners.coverage`).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Annotated, Protocol, Sequence, runtime_checkable
@@ -29,11 +30,15 @@ class ObjectiveState:
         best_value: ``y_best``, the best (noisy) reading so far, field units.
         progress: ``p = traveled / budget`` in [0, 1].
         sensor_noise_std: ``sigma_n``, field units.
+        problem: the cycle's :class:`~planners.paths.PlanningProblem` (pose, budget, domain,
+            teammates), for an objective that needs more than the belief; None outside a
+            mission's cycle.
     """
 
     best_value: float
     progress: float
     sensor_noise_std: float = SENSOR_NOISE_STD
+    problem: object = dataclasses.field(default=None, compare=False, repr=False)
 
 
 @runtime_checkable
@@ -56,10 +61,19 @@ class Objective(Protocol):
     def __call__(self, mean, variance, state: "ObjectiveState"): ...
 
 
+@runtime_checkable
+class SymbolicObjective(Protocol):
+    """An :class:`Objective` with the CasADi form the gradient planners need (see there)."""
+
+    def symbolic_parameters(self, state: "ObjectiveState"): ...
+
+    def symbolic_score(self, mean, variance, p): ...
+
+
 def has_symbolic_form(objective) -> bool:
-    """Whether ``objective`` (a class or an instance) has the optional CasADi form."""
-    return callable(getattr(objective, "symbolic_score", None)) and callable(
-        getattr(objective, "symbolic_parameters", None))
+    """Whether ``objective`` (a class or an instance) has the optional CasADi form: it keeps
+    the :class:`SymbolicObjective` protocol."""
+    return isinstance(objective, SymbolicObjective)
 
 
 OBJECTIVES = Registry("objective", "rover_ipp.objectives")

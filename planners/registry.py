@@ -146,22 +146,58 @@ def parameters_of(factory, context: tuple[str, ...] = ()) -> tuple[Parameter, ..
 
 
 @dataclass(frozen=True)
+class ComponentSpec:
+    """What a component is: its ``factory`` (a class or a function) and its ``label`` in figures
+    and tables (None: the factory's ``label`` attribute, else its name). Kinds of component that
+    can do more declare it as typed fields of a subclass (:class:`PlannerSpec`, and the worlds'
+    :class:`rover_env.contract.WorldSpec`), as gymnasium's ``EnvSpec`` does; a plug-in's entry
+    point may name such a spec instead of a bare factory."""
+
+    factory: typing.Callable
+    label: str | None = None
+
+
+@dataclass(frozen=True)
+class PlannerSpec(ComponentSpec):
+    """A planner's declared capabilities.
+
+    Attributes:
+        needs_objective: whether it scores plans by an objective (False for a planner that
+            follows its own route, like the lawnmower; its method is then named after it).
+        needs_symbolic: whether it needs the objective's CasADi form
+            (:class:`~planners.objectives.Objective`).
+        planning_params: its ``--planning-time`` rule, ``rule(seconds, horizon, rates, params)
+            -> {param: value}`` (:mod:`planners.calibration`), or None: it takes no planning
+            time.
+    """
+
+    needs_objective: bool = True
+    needs_symbolic: bool = False
+    planning_params: typing.Callable | None = None
+
+
+@dataclass(frozen=True)
 class Component:
-    """A registered factory with its name, its label for figures and its parameters; a plug-in's
-    (registered through an entry point) also with its ``distribution``, ``(name, version)`` of
-    the package that ships it, which enters the run identity of the runs that use it (so a
-    changed plug-in is never taken for the one that made a result)."""
+    """A registered component: its kind, name and :class:`ComponentSpec` (``spec``: the factory
+    and what it can do), and its parameters; a plug-in's (registered through an entry point)
+    also with its ``distribution``, ``(name, version)`` of the package that ships it, which
+    enters the run identity of the runs that use it (so a changed plug-in is never taken for the
+    one that made a result)."""
 
     kind: str
     name: str
-    factory: typing.Callable
+    spec: ComponentSpec
     label: str
-    context: tuple[str, ...] = ()
+    context: tuple[str, ...] | typing.Callable = ()
     distribution: tuple[str, str] | None = None  # a plug-in's (name, version); None: built in
 
     @property
+    def factory(self) -> typing.Callable:
+        return self.spec.factory
+
+    @property
     def parameters(self) -> tuple[Parameter, ...]:
-        return parameters_of(self.factory, self.context)
+        return parameters_of(self.factory, self.context() if callable(self.context) else self.context)
 
     @property
     def owner(self) -> str:
@@ -193,30 +229,45 @@ class Registry:
         kind: "objective", "planner", "world" or "field", for messages.
         group: the entry-point group of plug-ins, e.g. ``rover_ipp.objectives``.
         context: keyword arguments the caller passes every factory itself (a world's budget,
-            say): not parameters.
+            say): not parameters; a tuple, or a function returning it (read at use).
         builtins: the modules whose import registers the built-in components; imported, in
             this order, when the registry is first read (so importing the registry is cheap).
+        spec_type: the :class:`ComponentSpec` (sub)class of this kind's components: the
+            capabilities :meth:`register` takes as keywords.
     """
 
-    def __init__(self, kind: str, group: str, context: tuple[str, ...] = (), builtins: tuple[str, ...] = ()):
-        self.kind, self.group, self.context = kind, group, context
+    def __init__(self, kind: str, group: str, context=(), builtins: tuple[str, ...] = (),
+                 spec_type: type = ComponentSpec):
+        self.kind, self.group, self.context, self.spec_type = kind, group, context, spec_type
         self._components: dict[str, Component] = {}
         self._loaded_entry_points: set[str] = set()
         self._broken: dict[str, str] = {}  # plug-ins whose entry point failed to load: name -> why, one line
         self._scanned = False  # the installed packages' entry points read once, again on a miss
         self._builtins = builtins  # modules whose import registers the built-ins, imported on first use
 
-    def register(self, name: str, *, label: str | None = None, factory=None):
+    def register(self, name: str, *, label: str | None = None, factory=None, **capabilities):
         """Register ``factory`` under ``name``; as a decorator when ``factory`` is left out.
         ``label``: its name in figures and tables (default: the factory's ``label`` attribute,
-        else ``name``)."""
+        else ``name``); ``capabilities``: the fields of this registry's spec type (a planner's
+        ``needs_objective``, a world's ``max_rovers``, ...). ``factory`` may also be a whole
+        spec of that type."""
 
         def add(f):
             if not name or not isinstance(name, str) or any(c in name for c in " ,=/_"):
                 raise ComponentError(f"{self.kind} name {name!r}: a non-empty name without spaces, "
                                      "commas, '=', '/' or '_' (it becomes part of file names)")
-            self._components[name] = Component(self.kind, name, f, label or getattr(f, "label", None) or name,
-                                               self.context)
+            if isinstance(f, (ComponentSpec, self.spec_type)):  # a whole spec (a plug-in's entry point)
+                if capabilities or not isinstance(f, self.spec_type):
+                    raise ComponentError(f"{self.kind} {name}: its spec must be one {self.spec_type.__name__}, "
+                                         f"got a {type(f).__name__}{' and capabilities' if capabilities else ''}")
+                spec = f
+            else:
+                try:
+                    spec = self.spec_type(factory=f, label=label, **capabilities)
+                except TypeError as err:
+                    raise ComponentError(f"{self.kind} {name}: {err}") from None
+            shown = label or spec.label or getattr(spec.factory, "label", None) or name
+            self._components[name] = Component(self.kind, name, spec, shown, self.context)
             return f
 
         return add if factory is None else add(factory)
@@ -245,8 +296,13 @@ class Registry:
                 self._left_out(ep, err)
                 continue
             if ep.name not in self._components:  # its module may have registered it on import
-                self.register(ep.name, factory=factory)
-            if self._components[ep.name].factory is factory:  # the plug-in's (a built-in of that name stays)
+                try:
+                    self.register(ep.name, factory=factory)
+                except ComponentError as err:  # a spec of another kind: left out, as a failed import
+                    self._left_out(ep, err)
+                    continue
+            registered = self._components[ep.name].spec
+            if registered is factory or registered.factory is factory:  # the plug-in's (a built-in of that name stays)
                 self._components[ep.name] = dataclasses.replace(self._components[ep.name],
                                                                 distribution=entry_point_distribution(ep))
 

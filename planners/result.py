@@ -9,13 +9,13 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
-from .registry import Registry
+from .registry import PlannerSpec, Registry
 
 if TYPE_CHECKING:
     from .trajectory import TrajectoryScorer
 
 PLANNERS = Registry("planner", "rover_ipp.planners",
-                    builtins=("planners.de", "planners.casadi_planner", "planners.coverage"))
+                    builtins=("planners.de", "planners.casadi_planner", "planners.coverage"), spec_type=PlannerSpec)
 
 
 @runtime_checkable
@@ -30,22 +30,17 @@ class Planner(Protocol):
     must start at ``scorer.problem.start``, stay in the domain and be at most
     ``min(L_max, B - l)`` long.
 
-    Optional class attributes: ``needs_objective = False`` for a planner that scores nothing
-    (its method is then named after the planner, like ``coverage``); ``needs_symbolic = True``
-    for one that needs the objective's CasADi form (:class:`~planners.objectives.Objective`).
+    What a planner can do beyond this (score no objective, need the objective's CasADi form,
+    turn ``--planning-time`` into its parameters) is declared where it is registered, as the
+    fields of its :class:`~planners.registry.PlannerSpec`.
     """
 
     def plan(self, scorer: "TrajectoryScorer", rng: np.random.Generator) -> "PlanResult": ...
 
 
-def needs_objective(planner) -> bool:
-    """Whether ``planner`` (a class, factory or instance) scores plans by an objective."""
-    return bool(getattr(planner, "needs_objective", True))
-
-
-def needs_symbolic(planner) -> bool:
-    """Whether ``planner`` needs the objective's symbolic CasADi form."""
-    return bool(getattr(planner, "needs_symbolic", False))
+def planner_spec(name: str) -> PlannerSpec:
+    """The declared capabilities of the planner called ``name`` (ComponentError if unknown)."""
+    return PLANNERS.get(name).spec
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .gp import GPPosterior
-from .objectives import ObjectiveState, OutputCheck
+from .objectives import SENSOR_NOISE_STD, ObjectiveState, OutputCheck
 from .paths import FEASIBILITY_TOLERANCE, PlanningProblem, SplineBasis, arc_length_floor, constraint_violation
 
 
@@ -44,6 +44,18 @@ class TrajectoryScorer:
     problem: PlanningProblem
     basis: SplineBasis
     output_check: OutputCheck | None = None
+
+    @classmethod
+    def for_cycle(cls, posterior: GPPosterior, objective, problem: PlanningProblem, best_value: float,
+                  sensor_noise_std: float = SENSOR_NOISE_STD, basis: SplineBasis | None = None,
+                  output_check: OutputCheck | None = None) -> "TrajectoryScorer":
+        """One planning cycle's scorer: the belief ``posterior``, the ``objective`` (None for a
+        planner that scores nothing), the cycle's ``problem`` and its :class:`ObjectiveState`
+        (``y_best = best_value``, the problem's progress, ``sigma_n``, the problem itself);
+        ``basis`` defaults to the problem's horizon's. Every mission, benchmark and
+        calibration builds its cycles here."""
+        state = ObjectiveState(best_value, problem.progress, sensor_noise_std, problem)
+        return cls(posterior, objective, state, problem, basis or SplineBasis(problem.horizon), output_check)
 
     def point_scores(self, via_points: np.ndarray) -> np.ndarray:
         """``(P, n)`` per-point scores along each fantasy path."""

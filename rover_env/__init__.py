@@ -15,6 +15,9 @@ _WHERE = {  # public name -> the module that defines it
     **dict.fromkeys(("Field", "FieldError", "ScalarField", "as_scalar_field", "default_field",
                      "gaussian_bumps_field", "grid_field", "load_field"), "fields"),
     **dict.fromkeys(("KinematicExploreEnv", "sobol_points"), "kinematic"),
+    **dict.fromkeys(("Arrival", "BudgetShare", "LoneWorld", "MissionWorld", "WorldContractError", "WorldSpec",
+                     "check_world"), "contract"),
+    "KinematicFleet": "fleet",
     **dict.fromkeys(("SUITE", "Drive", "Explore", "ExploreWorld", "ModelError", "Physics", "load"), "rover"),
     **dict.fromkeys(("FleetExplore", "FleetPhysics", "MujocoFleet"), "fleet_explore"),
 }

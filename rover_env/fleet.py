@@ -1,12 +1,13 @@
-"""A team of rovers in one world, driving at the same time: the fleet interface and the
-kinematic fleet.
+"""Rovers in the kinematic world, as the mission loop drives them (a lone rover is a team of
+one), and what every team shares: starts, colours, the separation.
 
-The rovers share one field and one sensor model. A fleet is driven by events: ``commit(k,
-waypoints)`` sends rover ``k`` along a segment from the current mission time; ``advance()``
-runs the world until the next rover stops and returns its :class:`Arrival` (where it stopped,
-its reading there, what it drove, when). The other rovers keep driving meanwhile.
+The rovers share one field and one sensor model. :class:`KinematicFleet` keeps the world
+contract :class:`rover_env.contract.MissionWorld`: ``commit(k, waypoints)`` sends rover ``k``
+along a segment from the current mission time; ``advance()`` runs the world until the next
+rover stops and returns its :class:`~rover_env.contract.Arrival`. The other rovers keep
+driving meanwhile.
 
-The budget is hard for the team: in ``team`` sharing the sum of all rovers' distances never
+The budget is hard for the team (:class:`~rover_env.contract.BudgetShare`): in ``team`` sharing the sum of all rovers' distances never
 exceeds ``B`` (a committed segment is cut where the team's budget ends, counting every
 teammate's committed distance as spent); in ``per-rover`` sharing each rover's distance never
 exceeds ``B / K``. A rover retires when it stops with less than ``min_step_length`` of its
@@ -21,11 +22,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from .contract import Arrival, BudgetShare
+from .explore_interface import SEGMENT_SAMPLES
 from .kinematic import SENSOR_NOISE_STD, drive_time, sobol_points, walk_polyline
 
 MAX_ROVERS = 8
@@ -33,7 +34,6 @@ MAX_ROVERS = 8
 ROVER_COLOURS = ((0.122, 0.467, 0.706), (1.0, 0.498, 0.055), (0.173, 0.627, 0.173), (0.839, 0.153, 0.157),
                  (0.580, 0.404, 0.741), (0.549, 0.337, 0.294), (0.890, 0.467, 0.761), (0.498, 0.498, 0.498))
 SEPARATION = 1.5  # m: a planned segment's distance from every teammate's committed segment, at least
-BUDGET_SHARING = ("team", "per-rover")
 # Arrivals within this of the earliest are simultaneous, and the lowest rover index arrives
 # first: two rovers committed at one clock with mirror-image segments of one length arrive at
 # times equal in exact arithmetic but computed from different coordinates, and their last bits
@@ -66,83 +66,38 @@ def starts_problem(starts: np.ndarray, domain: np.ndarray) -> str | None:
     return None
 
 
-@dataclass(frozen=True)
-class Arrival:
-    """Rover ``rover`` stopped at ``position (2,)`` m at mission time ``time`` s and read
-    ``value`` there; it drove ``path (M, 2)``, ``distance`` m, and the step ended ``status``
-    (a :data:`rover_env.explore_interface.STEP_STATUS` name). ``retired``: it has less than
-    ``min_step_length`` of budget left and plans no more."""
-
-    rover: int
-    position: np.ndarray
-    value: float
-    path: np.ndarray
-    distance: float
-    status: str
-    time: float
-    retired: bool
-
-
-@runtime_checkable
-class FleetWorld(Protocol):
-    """What the team's loop needs of a world (see the module docstring):
-
-    * ``reset() -> (initial_positions (N0, 2), initial_values (N0,))``: the rovers at their
-      starts, the seed readings taken (free of travel);
-    * ``positions`` (``(K, 2)`` m), ``headings`` (``(K,)`` rad), ``distances`` (``(K,)`` m driven
-      or committed), ``budget_left(k)`` (m rover ``k`` may still drive);
-    * ``commit(k, waypoints (W, 2))``: rover ``k`` drives this segment from now (it must be
-      stopped); ``committed(k)``: the segment it is driving, or None;
-    * ``advance() -> Arrival``: the next rover to stop (``value`` NaN and ``status``
-      ``"flipped"`` when it rolled over and read nothing); ``mission_time()`` s;
-    * ``physics_summary()``: a JSON-ready dict of what the physics did (with
-      ``rover_contacts``, the contacts between rovers), or None; ``close()``.
-    """
-
-    positions: np.ndarray
-    headings: np.ndarray
-    distances: np.ndarray
-
-    def reset(self) -> tuple[np.ndarray, np.ndarray]: ...
-
-    def budget_left(self, rover: int) -> float: ...
-
-    def committed(self, rover: int) -> np.ndarray | None: ...
-
-    def commit(self, rover: int, waypoints: np.ndarray) -> None: ...
-
-    def advance(self) -> Arrival: ...
-
-    def mission_time(self) -> float: ...
-
-    def physics_summary(self) -> dict | None: ...
-
-    def close(self) -> None: ...
-
-
 class KinematicFleet:
-    """``K`` rovers in the kinematic world, timed by :func:`drive_time`.
+    """``K >= 1`` rovers in the kinematic world, timed by :func:`drive_time`: each moves exactly
+    along its waypoints, and a segment longer than what its rover may commit is cut there.
 
     Args:
         field: the hidden field; ``starts (K, 2)`` m inside its domain.
-        budget: ``B``, m; ``sharing``: ``"team"`` (the rovers' distances sum to at most ``B``)
-            or ``"per-rover"`` (each at most ``B / K``).
+        budget: ``B``, m, or a whole :class:`~rover_env.contract.BudgetShare`; ``sharing``:
+            ``"team"`` (the rovers' distances sum to at most ``B``) or ``"per-rover"`` (each at
+            most ``B / K``), for a ``budget`` in metres.
         num_initial, sensor_noise_std, min_step_length, seed: as
             :class:`~rover_env.kinematic.KinematicExploreEnv`'s.
     """
 
-    def __init__(self, field, starts: np.ndarray, budget: float = 200.0, sharing: str = "team",
+    segment_samples = SEGMENT_SAMPLES
+
+    def __init__(self, field, starts: np.ndarray, budget: float | BudgetShare = 200.0, sharing: str = "team",
                  num_initial: int = 3, sensor_noise_std: float = SENSOR_NOISE_STD,
                  min_step_length: float = 0.3, seed: int = 0):
         self.field = field
         self.domain = np.asarray(field.domain, dtype=float)
         self.starts = np.asarray(starts, dtype=float).reshape(-1, 2)
-        if sharing not in BUDGET_SHARING:
-            raise ValueError(f"budget sharing must be one of {', '.join(BUDGET_SHARING)}, got {sharing!r}")
-        self.budget, self.sharing = float(budget), sharing
+        self.share = budget if isinstance(budget, BudgetShare) else BudgetShare(float(budget), len(self.starts), sharing)
+        if self.share.rovers != len(self.starts):
+            raise ValueError(f"the budget is shared by {self.share.rovers} rovers, but {len(self.starts)} start")
+        self.budget = self.share.budget
         self.num_initial, self.sensor_noise_std = num_initial, sensor_noise_std
         self.min_step_length = min_step_length
         self._rng = np.random.default_rng(seed)
+
+    @property
+    def sharing(self) -> str:
+        return self.share.sharing
 
     @property
     def rovers(self) -> int:
@@ -161,9 +116,7 @@ class KinematicFleet:
 
     def budget_left(self, rover: int) -> float:
         """Metres rover ``rover`` may still commit: the team's remainder or its share's."""
-        if self.sharing == "team":
-            return max(self.budget - float(self.distances.sum()), 0.0)
-        return max(self.budget / self.rovers - float(self.distances[rover]), 0.0)
+        return self.share.left(self.distances, rover)
 
     def committed(self, rover: int) -> np.ndarray | None:
         """``(M, 2)`` the segment rover ``rover`` is driving, m, or None when it is stopped."""
@@ -174,10 +127,13 @@ class KinematicFleet:
         if rover in self._driving:
             raise ValueError(f"rover {rover} is still driving its last segment")
         waypoints = np.clip(np.asarray(waypoints, dtype=float), self.domain[:, 0], self.domain[:, 1])
-        end, moved, heading, path = walk_polyline(self.positions[rover], waypoints, self.budget_left(rover))
-        status = "budget" if moved >= self.budget_left(rover) and not np.allclose(end, waypoints[-1]) else "reached"
+        left = self.budget_left(rover)
+        end, moved, heading, path = walk_polyline(self.positions[rover], waypoints, left)
+        status = "budget" if moved >= left and not np.allclose(end, waypoints[-1]) else "reached"
         arrive = self._clock + drive_time(path, self.headings[rover])
-        self.distances[rover] += moved
+        others = float(self.distances.sum() - self.distances[rover])  # 0.0 exactly for a lone rover
+        most = self.share.share if self.sharing == "per-rover" else self.budget - others
+        self.distances[rover] = min(self.distances[rover] + moved, most)  # the cut's last bit never overspends
         self._headings_after[rover] = self.headings[rover] if heading is None else heading
         value = float(self._read(end[None])[0])  # drawn now: the order of the draws is the commits'
         self._driving[rover] = Arrival(rover=rover, position=end, value=value, path=path, distance=moved,

@@ -35,7 +35,7 @@ every rover has retired: flipped, or stopped with less than ``min_step_length`` 
 that can ever come to it (its share's remainder; or the team's, once no teammate drives: a
 driving teammate's claim may still fall).
 
-The budget is hard for the team, as in :class:`rover_env.fleet.KinematicFleet`. A rover that
+The budget is hard for the team (:class:`rover_env.contract.BudgetShare`), as in :class:`rover_env.fleet.KinematicFleet`. A rover that
 commits a segment of length ``L`` is allotted ``min(1.1 L + 0.3 m, what it may commit)``: the
 team's budget less every teammate's claim (``team``), or its own share ``B / K`` less its
 distance (``per-rover``). A driving rover's claim is where its allotment ends; its controller
@@ -43,7 +43,7 @@ brakes so it never travels past it, and once it stops, its claim falls to the di
 really drove. So the team's distance never exceeds ``B`` (unless a collision carries a rover
 past its claim: the planners' separation keeps the rovers apart).
 
-:class:`MujocoFleet` is this task as a :class:`rover_env.fleet.FleetWorld`, for the team's loop.
+:class:`MujocoFleet` is this task as a :class:`rover_env.contract.MissionWorld`, for the mission loop.
 """
 
 from __future__ import annotations
@@ -65,11 +65,11 @@ from . import terrain as terrain_lib
 from .controller import GOAL_TOLERANCE, HeadingSpeedController
 from .explore_interface import SEGMENT_SAMPLES, STEP_STATUS, explore_action_spec, validate_action
 from .fields import ScalarField, default_field
-from .fleet import BUDGET_SHARING, MAX_ROVERS, ROVER_COLOURS, Arrival, default_starts, starts_problem
+from .contract import Arrival, BudgetShare
+from .fleet import MAX_ROVERS, ROVER_COLOURS, default_starts, starts_problem
 from .kinematic import SENSOR_NOISE_STD, sobol_points
-from .rover import (ASSETS, CONTROL_PERIOD, FLIPPED_UPRIGHT, MAX_RIM_SPEED, SETTLE_TIME, STOP_SPEED, STUCK_WINDOW,
-                    SUITE, WHEEL_RADIUS, WHEELS, WORLD_XML, ModelError, TerrainPhysics, _first_line, _terrain_for,
-                    is_stuck)
+from .rover import (ASSETS, CONTROL_PERIOD, MAX_RIM_SPEED, SETTLE_TIME, STOP_SPEED, SUITE, WHEEL_RADIUS, WHEELS,
+                    WORLD_XML, DriveMonitor, ModelError, TerrainPhysics, _first_line, _terrain_for)
 
 HUSKY_XML = ASSETS / "husky.xml"
 ALLOTMENT_FACTOR, ALLOTMENT_RESERVE = 1.1, 0.3  # a committed segment's allotment: 1.1 L + 0.3 m
@@ -302,15 +302,14 @@ class FleetPhysics(TerrainPhysics):
 @dataclass
 class _Drive:
     """A rover's segment under way: its controller, where its allotment ends (m of its own
-    distance), when it began (physics s), its pose trace, and, once it brakes, why."""
+    distance), when it ends (:class:`~rover_env.rover.DriveMonitor`), its pose trace, and, once
+    it brakes, why."""
 
     controller: HeadingSpeedController
     claim: float
-    started: float
-    allowance: float
+    monitor: DriveMonitor
     distance_at_start: float
     path: list
-    history: list
     status: str | None = None
     braking_since: float | None = None
 
@@ -321,7 +320,8 @@ class FleetExplore(base.Task):
     Args:
         field: the hidden field; rovers: ``K`` (1 to 8); starts: ``(K, 2)`` m inside the
             field's domain, at least 1.5 m apart (default :func:`rover_env.fleet.default_starts`);
-        budget: ``B``, m; sharing: ``"team"`` or ``"per-rover"``;
+        budget: ``B``, m; sharing: ``"team"`` or ``"per-rover"`` (or ``budget`` a whole
+            :class:`~rover_env.contract.BudgetShare`);
         num_initial, sensor_noise_std, min_step_length, terrain: as :class:`rover_env.rover.Explore`'s.
 
     Besides the dm_env interface: :meth:`commit` (what a step's action does for one rover),
@@ -329,17 +329,18 @@ class FleetExplore(base.Task):
     :attr:`tick_callbacks`, called as ``f(physics)`` every control period.
     """
 
-    def __init__(self, field: ScalarField | None = None, rovers: int = 2, starts=None, budget: float = 200.0,
+    def __init__(self, field: ScalarField | None = None, rovers: int = 2, starts=None, budget: float | BudgetShare = 200.0,
                  sharing: str = "team", num_initial: int = 3, sensor_noise_std: float = SENSOR_NOISE_STD,
                  min_step_length: float = 0.3, terrain="procedural", random=None):
         self.field = field or default_field()
         self.domain = np.asarray(self.field.domain, dtype=float)
         if not (isinstance(rovers, (int, np.integer)) and 1 <= rovers <= MAX_ROVERS):
             raise ValueError(f"rovers must be an integer from 1 to {MAX_ROVERS}, got {rovers!r}")
-        if not (math.isfinite(budget) and budget > 0):
-            raise ValueError(f"budget must be a finite number > 0 m, got {budget}")
-        if sharing not in BUDGET_SHARING:
-            raise ValueError(f"budget sharing must be one of {', '.join(BUDGET_SHARING)}, got {sharing!r}")
+        share = budget if isinstance(budget, BudgetShare) else BudgetShare(budget, int(rovers), sharing)
+        if not (math.isfinite(share.budget) and share.budget > 0):
+            raise ValueError(f"budget must be a finite number > 0 m, got {share.budget}")
+        if share.rovers != rovers:
+            raise ValueError(f"the budget is shared by {share.rovers} rovers, the task has {rovers}")
         problem = terrain_lib.domain_fit_problem(self.domain)
         starts = default_starts(self.domain, rovers) if starts is None else np.asarray(starts, dtype=float)
         if problem is None and starts.shape != (rovers, 2):
@@ -347,7 +348,8 @@ class FleetExplore(base.Task):
         problem = problem or starts_problem(starts, self.domain)
         if problem is not None:
             raise ValueError(problem)
-        self.rovers, self.starts, self.budget, self.sharing = int(rovers), starts, float(budget), sharing
+        self.rovers, self.starts, self.share = int(rovers), starts, share
+        self.budget, self.sharing = float(share.budget), share.sharing
         self.num_initial, self.sensor_noise_std = num_initial, sensor_noise_std
         self.min_step_length, self.terrain = min_step_length, terrain
         self.tick_callbacks: list = []
@@ -434,12 +436,9 @@ class FleetExplore(base.Task):
         """Metres rover ``rover`` may commit now if it is stopped (the team's budget less every
         rover's claim, or its share less its distance); for a driving rover, the metres left
         of its allotment."""
-        claims = self.claims(physics)
         if rover in self._drives:
             return max(self._drives[rover].claim - float(physics.traveled_distances()[rover]), 0.0)
-        if self.sharing == "team":
-            return max(self.budget - float(claims.sum()), 0.0)
-        return max(self.budget / self.rovers - float(claims[rover]), 0.0)
+        return self.share.left(self.claims(physics), rover)
 
     def ready(self) -> list[int]:
         """The rovers stopped and awaiting a segment."""
@@ -465,9 +464,9 @@ class FleetExplore(base.Task):
         distance = float(physics.traveled_distances()[rover])
         now = float(physics.data.time)
         self._drives[rover] = _Drive(
-            controller=controller, claim=distance + allotment, started=now,
-            allowance=3.0 * controller.length / (0.5 * MAX_RIM_SPEED) + 10.0, distance_at_start=distance,
-            path=[position], history=[(0.0, position, float(physics.yaws()[rover]))])
+            controller=controller, claim=distance + allotment,
+            monitor=DriveMonitor(controller.length, position, float(physics.yaws()[rover]), now),
+            distance_at_start=distance, path=[position])
 
     # driving ---------------------------------------------------------------------------------------
     def advance(self, physics: FleetPhysics) -> list[Arrival]:
@@ -495,7 +494,8 @@ class FleetExplore(base.Task):
             for k, drive in self._drives.items():
                 drive.path.append(positions[k])
                 if drive.status is None:
-                    drive.status = self._ended(physics, k, drive, reached[k], positions[k], yaws[k], upright[k], now)
+                    drive.status = drive.monitor.ended(*reached[k], positions[k], yaws[k], upright[k],
+                                                       lambda k=k: physics.wheel_speeds(k), now)
                     if drive.status is not None:
                         drive.braking_since = now
                 elif (speeds[k] < STOP_SPEED and abs(yaw_rates[k]) < 0.05) or now - drive.braking_since >= BRAKE_LIMIT:
@@ -507,25 +507,6 @@ class FleetExplore(base.Task):
                 # a rover's retirement may depend on teammates stopped at the same time
                 return [dataclasses.replace(a, retired=bool(self._retired[a.rover])) for a in arrivals]
         return []
-
-    def _ended(self, physics, rover, drive, reached, position, yaw, upright, now) -> str | None:
-        """Why rover ``rover``'s drive ends after this control period, or None: the lone
-        rover's rules (:meth:`rover_env.rover.Explore.drive`)."""
-        if upright < FLIPPED_UPRIGHT:
-            return "flipped"
-        goal, allotment_spent = reached
-        if goal or allotment_spent:
-            return "reached" if goal else "budget"
-        elapsed = now - drive.started
-        drive.history.append((elapsed, position, yaw))
-        if elapsed > drive.allowance:
-            return "timeout"
-        while len(drive.history) > 1 and drive.history[1][0] <= elapsed - STUCK_WINDOW:
-            drive.history.pop(0)
-        if drive.history[0][0] <= elapsed - STUCK_WINDOW and is_stuck(position, yaw, physics.wheel_speeds(rover),
-                                                                      drive.history[0]):
-            return "stuck"
-        return None
 
     def _arrive(self, physics: FleetPhysics, rover: int) -> Arrival:
         drive = self._drives.pop(rover)
@@ -546,8 +527,7 @@ class FleetExplore(base.Task):
         for k in range(self.rovers):
             if k in self._drives:
                 continue
-            most = self.budget / self.rovers - traveled[k] if self.sharing == "per-rover" else self.budget - traveled.sum()
-            self._retired[k] = self._flipped[k] or most < self.min_step_length
+            self._retired[k] = self._flipped[k] or self.share.share - self.share.spent(traveled, k) < self.min_step_length
 
     def mission_time(self, physics: FleetPhysics) -> float:
         return float(physics.data.time) - self._start_time
@@ -567,11 +547,13 @@ def fleet_explore(random=None, environment_kwargs=None, rovers: int = 2, **task_
 
 
 class MujocoFleet:
-    """The ``fleet_explore`` task as a :class:`rover_env.fleet.FleetWorld`: the dm-control
+    """The ``fleet_explore`` task as a :class:`rover_env.contract.MissionWorld`: the dm-control
     Environment (``environment``) with the team loop's accessors. ``commit`` sends a rover at
     once; ``advance`` steps the environment (every ready rover holding) when no arrival is
     pending, and hands out the arrivals of one step one at a time, by rover, a rover counting
     as committed until its arrival is handed out."""
+
+    segment_samples = SEGMENT_SAMPLES
 
     def __init__(self, environment: control.Environment):
         self.environment = environment
@@ -584,6 +566,10 @@ class MujocoFleet:
         observation = self.environment.reset().observation
         self._pending, self._segments = [], {}
         return observation["initial_positions"], observation["initial_values"]
+
+    @property
+    def rovers(self) -> int:
+        return self.task.rovers
 
     @property
     def positions(self) -> np.ndarray:

@@ -1,10 +1,11 @@
 """The kinematic world: the rover moves exactly along the commanded waypoints.
 
-A ``dm_env.Environment`` with the ``explore`` interface of :mod:`rover_env.explore_interface`,
-the same one the MuJoCo ``explore`` task provides, so one episode loop drives either world.
-The budget is hard: a segment longer than the remaining budget is cut where the budget ends.
-Its clock is a speed model of the MuJoCo Husky under the heading-and-speed controller
-(:func:`drive_time`), as for a team of kinematic rovers (:mod:`rover_env.fleet`).
+The rovers are :class:`rover_env.fleet.KinematicFleet` (the world the mission loop drives, one
+rover or a team); :class:`KinematicExploreEnv` is one rover of it as a ``dm_env.Environment``
+with the ``explore`` interface of :mod:`rover_env.explore_interface`, the one the MuJoCo
+``explore`` task provides. The budget is hard: a segment longer than the remaining budget is
+cut where the budget ends. The clock is a speed model of the MuJoCo Husky under the
+heading-and-speed controller (:func:`drive_time`).
 """
 
 from __future__ import annotations
@@ -84,7 +85,8 @@ def walk_polyline(start: np.ndarray, waypoints: np.ndarray, max_distance: float)
 
 
 class KinematicExploreEnv(dm_env.Environment):
-    """IPP in a kinematic world.
+    """IPP in a kinematic world: the dm_env view of a :class:`~rover_env.fleet.KinematicFleet`
+    of one rover (the world the mission loop drives), for dm-control and Gymnasium users.
 
     Args:
         field: the hidden field (ground truth).
@@ -99,6 +101,8 @@ class KinematicExploreEnv(dm_env.Environment):
     def __init__(self, field: ScalarField, budget: float = 200.0, start=None, num_initial: int = 3,
                  sensor_noise_std: float = SENSOR_NOISE_STD, min_step_length: float = 0.3,
                  seed: int = 0):
+        from .fleet import KinematicFleet
+
         if not (math.isfinite(budget) and budget > 0):
             raise ValueError(f"budget must be a finite number > 0 m, got {budget}")
         self.field = field
@@ -107,13 +111,11 @@ class KinematicExploreEnv(dm_env.Environment):
         self.start = self.domain.mean(axis=1) if start is None else np.asarray(start, dtype=float)
         if not field.contains(self.start):
             raise ValueError(f"start {self.start.tolist()} is outside the domain {self.domain.tolist()}")
-        self.num_initial = num_initial
-        self.sensor_noise_std = sensor_noise_std
-        self.min_step_length = min_step_length
-        self._seed = seed
+        self.num_initial, self.min_step_length = num_initial, min_step_length
+        self._rover = KinematicFleet(field, self.start[None], budget=self.budget, num_initial=num_initial,
+                                     sensor_noise_std=sensor_noise_std, min_step_length=min_step_length, seed=seed)
         self._action_spec = explore_action_spec(self.domain)
         self._observation_spec = explore_observation_spec(num_initial)
-        self._rng = np.random.default_rng(seed)
         self._needs_reset = True
 
     # dm_env API ----------------------------------------------------------------------------
@@ -124,41 +126,27 @@ class KinematicExploreEnv(dm_env.Environment):
         return self._observation_spec
 
     def reset(self) -> dm_env.TimeStep:
-        self._position = self.start.copy()
-        self._heading = 0.0
-        self._traveled = 0.0
-        self._clock = 0.0
-        self._initial_positions = sobol_points(self.domain, self.num_initial, self._rng)
-        self._initial_values = self._read(self._initial_positions)
+        self._initial_positions, self._initial_values = self._rover.reset()
         self._needs_reset = False
-        self._status = STEP_STATUS["reached"]
-        self._step_path = self.start[None].copy()
-        return dm_env.restart(self._observation(0.0, self._position, False, 0.0))
+        self._status, self._step_path = STEP_STATUS["reached"], self.start[None].copy()
+        return dm_env.restart(self._observation(0.0, self.start, False, 0.0))
 
     def step(self, action) -> dm_env.TimeStep:
         if self._needs_reset:
             return self.reset()
-        waypoints = validate_action(self._action_spec, action)
-        remaining = self.budget - self._traveled
-        end, moved, heading, self._step_path = walk_polyline(self._position, waypoints, remaining)
-        cut = moved >= remaining and not np.allclose(end, waypoints[-1])
-        self._status = STEP_STATUS["budget"] if cut else STEP_STATUS["reached"]
-        self._clock += drive_time(self._step_path, self._heading)
-        self._position = end
-        self._heading = self._heading if heading is None else heading
-        self._traveled = min(self._traveled + moved, self.budget)
-        value = float(self._read(end[None])[0])
-        observation = self._observation(value, end, True, moved)
-        # The cut leaves ~0 m, far below delta; coverage landing on delta is computed identically on every CPU.
-        if self.budget - self._traveled < self.min_step_length:
+        self._rover.commit(0, validate_action(self._action_spec, action))
+        arrival = self._rover.advance()
+        self._status, self._step_path = STEP_STATUS[arrival.status], arrival.path
+        observation = self._observation(arrival.value, arrival.position, True, arrival.distance)
+        if arrival.retired:
             self._needs_reset = True
-            return dm_env.termination(value, observation)
-        return dm_env.transition(value, observation)
+            return dm_env.termination(arrival.value, observation)
+        return dm_env.transition(arrival.value, observation)
 
     # helpers --------------------------------------------------------------------------------
     @property
     def traveled_distance(self) -> float:
-        return self._traveled
+        return float(self._rover.distances[0])
 
     @property
     def last_step_path(self) -> np.ndarray:
@@ -170,7 +158,7 @@ class KinematicExploreEnv(dm_env.Environment):
     def mission_time(self) -> float:
         """Seconds since the reset, each step timed by :func:`drive_time` (from rest, facing
         the direction of the last motion)."""
-        return self._clock
+        return self._rover.mission_time()
 
     def physics_summary(self, traveled: float) -> None:
         return None
@@ -178,21 +166,18 @@ class KinematicExploreEnv(dm_env.Environment):
     def close(self) -> None:
         pass
 
-    def _read(self, points: np.ndarray) -> np.ndarray:
-        noise = self._rng.normal(0.0, self.sensor_noise_std, size=len(points))
-        return self.field(points) + noise
-
     def _observation(self, value, where, valid, moved):
+        rover, traveled = self._rover, float(self._rover.distances[0])
         return OrderedDict(
-            position=self._position.copy(),
-            heading=np.array([self._heading]),
+            position=rover.positions[0].copy(),
+            heading=np.array([rover.headings[0]]),
             measurement=np.array([value]),
             measurement_position=np.array(where, dtype=float),
             measurement_valid=np.array([1.0 if valid else 0.0]),
             initial_positions=self._initial_positions.copy(),
             initial_values=self._initial_values.copy(),
-            traveled_distance=np.array([self._traveled]),
-            remaining_budget=np.array([self.budget - self._traveled]),
+            traveled_distance=np.array([traveled]),
+            remaining_budget=np.array([self.budget - traveled]),
             step_distance=np.array([moved]),
             step_status=np.array([float(self._status)]),
         )

@@ -208,6 +208,50 @@ class Physics(TerrainPhysics):
         self.data.userdata[:] = 0.0
 
 
+def drive_allowance(length: float) -> float:
+    """Seconds a drive along a segment of ``length`` m may take before it times out: three
+    times its length at half the top rim speed, plus 10 s."""
+    return 3.0 * length / (0.5 * MAX_RIM_SPEED) + 10.0
+
+
+class DriveMonitor:
+    """When one drive ends, for the lone rover's task and each rover of the team's: call
+    :meth:`ended` after every control period. Rules, in order: flipped (the chassis tipped past
+    :data:`FLIPPED_UPRIGHT`), reached (the controller is at the goal), budget (its allotment is
+    spent), timeout (longer than :func:`drive_allowance`), stuck (:func:`is_stuck` over the
+    last :data:`STUCK_WINDOW` s).
+
+    Args:
+        length: the segment's length, m; position: ``(2,)`` m and yaw: rad at the start;
+        started: the physics time the drive began, s.
+    """
+
+    def __init__(self, length: float, position: np.ndarray, yaw: float, started: float):
+        self.allowance, self.started = drive_allowance(length), started
+        self.history = [(0.0, position, yaw)]  # (elapsed s, position, yaw), the last STUCK_WINDOW s
+
+    def ended(self, goal: bool, allotment_spent: bool, position: np.ndarray, yaw: float, upright: float,
+              wheel_speeds, now: float) -> str | None:
+        """How the drive ends after this control period (a :data:`STEP_STATUS` name), or None
+        while it goes on. ``goal`` and ``allotment_spent`` as the controller saw them before the
+        period; ``wheel_speeds()`` gives the ``(4,)`` rim speeds, m/s (read only when needed)."""
+        if upright < FLIPPED_UPRIGHT:
+            return "flipped"
+        if goal or allotment_spent:
+            return "reached" if goal else "budget"
+        elapsed = now - self.started
+        history = self.history
+        history.append((elapsed, position, yaw))
+        if elapsed > self.allowance:
+            return "timeout"
+        # elapsed sums equal timesteps, identically on every CPU; rounding picks 3.00 or 3.04 s the same way everywhere.
+        while len(history) > 1 and history[1][0] <= elapsed - STUCK_WINDOW:
+            history.pop(0)
+        if history[0][0] <= elapsed - STUCK_WINDOW and is_stuck(position, yaw, wheel_speeds(), history[0]):
+            return "stuck"
+        return None
+
+
 def is_stuck(position: np.ndarray, yaw: float, wheel_speeds: np.ndarray, then) -> bool:
     """Wheels turning (``wheel_speeds (4,)`` m/s), yet since ``then = (time, position, yaw)``,
     STUCK_WINDOW ago, the chassis neither moved 5 cm nor turned 0.1 rad."""
@@ -344,41 +388,22 @@ class Explore(base.Task):
         self._measured = True
 
     def drive(self, physics: Physics, waypoints: np.ndarray) -> int:
-        """Run the controller until the rover has stopped at the goal, or cannot; a status."""
+        """Run the controller until the rover has stopped at the goal, or cannot
+        (:class:`DriveMonitor`); a status code."""
         self.controller.reset(physics.position(), waypoints)
         substeps = int(round(CONTROL_PERIOD / physics.timestep()))
-        allowance = 3.0 * self.controller.length / (0.5 * MAX_RIM_SPEED) + 10.0
-        t0 = physics.data.time
-        history = [(0.0, physics.position(), physics.yaw())]
-        status = None
+        monitor = DriveMonitor(self.controller.length, physics.position(), physics.yaw(), physics.data.time)
         while True:
             budget_left = self.budget - physics.traveled_distance()
             command = self.controller.command(physics.position(), physics.yaw(), budget_left)
             physics.set_rim_speeds(command.left, command.right)
             self._tick(physics, substeps)
-            if physics.upright() < FLIPPED_UPRIGHT:
-                status = STEP_STATUS["flipped"]
-                break
-            if command.reached or budget_left <= 0.03 + 1e-9:
-                status = STEP_STATUS["reached"] if command.reached else STEP_STATUS["budget"]
-                break
-            elapsed = physics.data.time - t0
-            history.append((elapsed, physics.position(), physics.yaw()))
-            if elapsed > allowance:
-                status = STEP_STATUS["timeout"]
-                break
-            # elapsed sums equal timesteps, identically on every CPU; rounding picks 3.00 or 3.04 s the same way everywhere.
-            while len(history) > 1 and history[1][0] <= elapsed - STUCK_WINDOW:
-                history.pop(0)
-            if history[0][0] <= elapsed - STUCK_WINDOW and self._stuck(physics, history[0]):
-                status = STEP_STATUS["stuck"]
+            status = monitor.ended(command.reached, budget_left <= 0.03 + 1e-9, physics.position(), physics.yaw(),
+                                   physics.upright(), physics.wheel_speeds, physics.data.time)
+            if status is not None:
                 break
         self._brake(physics)
-        return status
-
-    @staticmethod
-    def _stuck(physics: Physics, then) -> bool:
-        return is_stuck(physics.position(), physics.yaw(), physics.wheel_speeds(), then)
+        return STEP_STATUS[status]
 
     def _brake(self, physics: Physics, max_seconds: float = 5.0) -> None:
         physics.set_rim_speeds(0.0, 0.0)

@@ -175,7 +175,7 @@ def breaking_planner():
 
 
 def test_an_episode_that_fails_while_filming_leaves_no_video_and_keeps_the_earlier_one(tmp_path, breaking_planner):
-    from evaluation.episode import run_episode
+    from evaluation.mission import run_episode
     from evaluation.video import VideoOptions
 
     path, still = tmp_path / "episode.mp4", tmp_path / "last.png"

@@ -44,7 +44,7 @@ BAD_RUNS = [
     (["--terrain", "flat"], "terrain is a setting of the mujoco world"),
     (["--world", "mujoco", "--terrain", "hills.npy"], "terrain hills.npy: cannot read it"),
     (["--world", "mujoco", "--terrain", "{grid}"], "128 x 128 heights in [0, 2.0] m"),
-    (["--video", "{out}/v.mp4"], "--video needs --world mujoco"),
+    (["--video", "{out}/v.mp4"], "--video: the kinematic world cannot be filmed"),
     (["--world", "mujoco", "--video", "{out}/v.mp4", "--camera", "overhead"], "unknown camera 'overhead'"),
     (["--world", "mujoco", "--video", "{out}/v.mp4", "--timelapse", "0"], "timelapse must be an integer >= 1"),
     (["--world", "mujoco", "--video", "{out}/v.avi"], "video path must end in .mp4"),

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from evaluation.config import EpisodeConfig
-from evaluation.episode import run_episode
+from evaluation.mission import run_episode
 from evaluation.metrics import MapMetrics
 from evaluation.plots import final_posterior
 from evaluation.components import method_names

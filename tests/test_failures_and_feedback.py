@@ -181,10 +181,10 @@ def bump_file(path: Path, bumps: int) -> Path:
     return path
 
 
-def test_checking_warning_and_running_share_one_field_object(tmp_path):
+def test_checking_warning_and_running_share_one_field_object(tmp_path, monkeypatch):
     from evaluation.components import build_field
     from evaluation.config import EpisodeConfig
-    from evaluation.episode import Episode
+    from evaluation import mission
     from rover_env.fields import default_field, load_field
 
     path = bump_file(tmp_path / "field.json", 3)
@@ -194,14 +194,15 @@ def test_checking_warning_and_running_share_one_field_object(tmp_path):
     assert load_field(path) is field  # was: a new build (a standardisation) every time
     assert build_field("default") is default_field() is default_field()
 
-    class Seen(Episode):  # the episode's world and metrics get that very field
-        def _make_world(self, field, seed):
-            self.field = field
-            return super()._make_world(field, seed)
+    seen, make_world = [], mission.make_world
 
-    episode = Seen(config)
-    episode.run()
-    assert episode.field is field
+    def seen_world(config, field, seed):  # the mission's world and metrics get that very field
+        seen.append(field)
+        return make_world(config, field, seed)
+
+    monkeypatch.setattr(mission, "make_world", seen_world)
+    mission.Mission(config).run()
+    assert seen == [field] and seen[0] is field
     text = path.read_text()
     path.write_text(text.replace("1.5", "2.5"))  # an edited file is built again
     assert load_field(path) is not field and load_field(path).raw(field.domain.mean(axis=1)[None]) != \

@@ -11,7 +11,7 @@ import pytest
 
 from evaluation.cli import main
 from evaluation.config import EpisodeConfig
-from evaluation.episode import run_episode
+from evaluation.mission import run_episode
 from planners import SplineBasis
 from planners.paths import distance_to_polyline
 from rover_env import default_field
@@ -257,7 +257,8 @@ def test_team_missions_sweep_resume_plot_and_replay(tmp_path, capsys):
 def test_a_rover_stepping_less_than_a_tenth_of_delta_twenty_times_stops_alone():
     result = run_episode(EpisodeConfig(objective="mi", rovers=2, max_segment_length=0.02, budget=5.0))
     for k, rover in enumerate(result["team"]["per_rover"]):
-        assert rover["status"] == "stopped: it moved less than 0.03 m (a tenth of delta) in 20 steps in a row"
+        assert rover["status"].startswith("stopped: the rover moved less than 0.03 m (a tenth of delta) in 20 steps "
+                                          "in a row (each plan was shorter than that), ")
         assert sum(p["rover"] == k for p in result["plans"]) == 20
 
 

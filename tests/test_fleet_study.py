@@ -12,7 +12,7 @@ import pytest
 
 import evaluation.fleet_study as study
 from evaluation.config import EpisodeConfig
-from evaluation.episode import run_episode
+from evaluation.mission import run_episode
 from rover_env import KinematicExploreEnv, SEGMENT_SAMPLES, default_field
 from rover_env.kinematic import drive_time
 
@@ -92,4 +92,4 @@ def test_the_study_refuses_a_world_without_a_team_in_one_line(capsys):
 
     assert main(["fleet", "--world", "nowhere", "--seeds", "1"]) == 2
     err = capsys.readouterr().err.strip()
-    assert err == "rover-ipp fleet: error: --world: 'nowhere' is not a world with a team of rovers; allowed: kinematic, mujoco"
+    assert err == "rover-ipp fleet: error: --world: unknown world 'nowhere'; allowed: kinematic, mujoco"

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import unittest
 
-import dm_env
 from dm_env import test_utils  # needs dm-tree, a dependency of dm-control
 import numpy as np
 import pytest

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from evaluation.config import EpisodeConfig
-from evaluation.episode import run_episode, thinned
+from evaluation.mission import run_episode, thinned
 from evaluation.metrics import tracking_error
 from planners.paths import distance_to_polyline
 from evaluation.components import method_names

@@ -10,7 +10,7 @@ import pytest
 
 from evaluation.cli import main
 from evaluation.config import ConfigError, EpisodeConfig
-from evaluation.episode import run_episode
+from evaluation.mission import run_episode
 from planners.calibration import CACHE_ENV, PlanningRates, measure_rates
 
 from helpers import without_timings

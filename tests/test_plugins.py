@@ -18,7 +18,7 @@ import pytest
 
 from evaluation.components import method_names
 from evaluation.config import ConfigError, EpisodeConfig
-from evaluation.episode import run_episode
+from evaluation.mission import run_episode
 from planners import OBJECTIVES, PLANNERS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -170,21 +170,20 @@ def test_a_world_or_planner_that_breaks_its_contract_is_named_in_one_line():
     from evaluation.components import WORLDS
     from rover_env import KinematicExploreEnv
 
-    def forgetful_world(field, seed, **settings):
-        world = KinematicExploreEnv(field, seed=seed, **{k: v for k, v in settings.items() if k != "terrain"})
-        return type("NoClock", (), {"reset": world.reset, "step": world.step, "action_spec": world.action_spec,
-                                    "last_step_path": None, "physics_summary": None, "close": None})()
+    def forgetful_world(field, seed, *, starts, budget, **settings):  # an explore dm_env world, not wrapped
+        return KinematicExploreEnv(field, seed=seed, budget=budget.budget, start=starts[0])
 
     WORLDS.register("forgetful", factory=forgetful_world)
     PLANNERS.register("planless", factory=lambda: object())
     try:
-        with pytest.raises(ConfigError, match=r"world forgetful: its factory returned a NoClock without mission_time"):
+        with pytest.raises(ConfigError, match=r"world forgetful: its factory returned a KinematicExploreEnv without "
+                                              r"budget_left, committed, commit, advance \(see rover_env.MissionWorld;"):
             run_episode(EpisodeConfig(world="forgetful", budget=4.0))
         with pytest.raises(ConfigError, match=r"planner planless: its factory returned a object without plan"):
             run_episode(EpisodeConfig(planner="planless", budget=4.0))
-        with pytest.raises(ConfigError, match=r"the forgetful world has no team of rovers yet; use --world "
-                                              r"kinematic or mujoco with --rovers 2 or more"):
-            EpisodeConfig(world="forgetful", rovers=2).validate()  # it has no fleet factory
+        with pytest.raises(ConfigError, match=r"the forgetful world holds a lone rover only, not 2; use --world "
+                                              r"kinematic or mujoco"):
+            EpisodeConfig(world="forgetful", rovers=2).validate()  # a bare factory declares one rover
     finally:
         WORLDS._components.pop("forgetful")
         PLANNERS._components.pop("planless")

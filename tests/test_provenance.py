@@ -18,7 +18,7 @@ import pytest
 
 from evaluation.cli import main
 from evaluation.config import EpisodeConfig
-from evaluation.episode import run_episode
+from evaluation.mission import run_episode
 from evaluation.provenance import PACKAGES, provenance_warning
 from evaluation.results_io import result_problem
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from evaluation.config import EpisodeConfig
-from evaluation.episode import run_episode
+from evaluation.mission import run_episode
 from evaluation.results_io import TEMP_MARKER, read_result
 from evaluation.sweep import run_sweep
 from tests.helpers import (kill_the_worker_always, kill_the_worker_on_seed_zero, result_file, run_names,

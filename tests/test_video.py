@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from evaluation.config import ConfigError, EpisodeConfig
-from evaluation.episode import run_episode
+from evaluation.mission import run_episode
 from evaluation.video import VideoOptions
 from rover_env.rover import CONTROL_PERIOD
 from tests.helpers import without_timings

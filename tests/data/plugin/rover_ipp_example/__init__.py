@@ -1,9 +1,10 @@
 """A third-party plug-in for rover-ipp, as a user would write one: an objective, a planner, a
-world (with a fleet, for teams) and a field, found by rover-ipp through entry points (``entry_points.txt`` beside this
+world (for one rover or a team: one class keeping the world contract) and a field, found by rover-ipp through entry points (``entry_points.txt`` beside this
 package). Nothing here is imported by rover-ipp itself."""
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 from typing import Annotated
@@ -11,8 +12,8 @@ from typing import Annotated
 import numpy as np
 
 from planners import Param, PlanResult
-from rover_env import KinematicExploreEnv
-from rover_env.fleet import KinematicFleet
+from rover_env import Arrival, WorldSpec
+from rover_env.kinematic import sobol_points, walk_polyline
 
 
 @dataclass(frozen=True)
@@ -58,22 +59,70 @@ class StraightLine:
                           self.candidates, time.perf_counter() - t0, "straight")
 
 
-def windy_world(field, seed, *, budget, start, num_initial, sensor_noise_std, min_step_length,
-                terrain="procedural", noise_scale: Annotated[float, Param("sensor noise factor", gt=0)] = 2.0):
-    """The kinematic world with ``noise_scale`` times the sensor noise."""
-    return KinematicExploreEnv(field, budget=budget, start=start, num_initial=num_initial,
-                               sensor_noise_std=sensor_noise_std * noise_scale,
-                               min_step_length=min_step_length, seed=seed)
+class WindyWorld:
+    """Rovers blown about: each moves exactly along its waypoints at 0.5 m/s, but reads with
+    ``noise_scale`` times the sensor noise. A whole world in one class, kept to rover-ipp's
+    world contract (``rover_env.MissionWorld``), for one rover or a team:
+    ``rover_env.check_world(WINDY, field)`` checks it (this package's test does)."""
+
+    segment_samples = 32
+    speed = 0.5  # m/s
+
+    def __init__(self, field, starts, budget, num_initial, sensor_noise_std, min_step_length, seed):
+        self.field, self.starts, self.share = field, np.asarray(starts, dtype=float), budget
+        self.domain = np.asarray(field.domain, dtype=float)
+        self.rovers = len(self.starts)
+        self.num_initial, self.noise, self.min_step_length = num_initial, sensor_noise_std, min_step_length
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self):
+        self.positions, self.distances = self.starts.copy(), np.zeros(self.rovers)
+        self.clock, self.driving = 0.0, {}  # driving: rover -> (its Arrival, its segment)
+        points = sobol_points(self.domain, self.num_initial, self.rng)
+        return points, self.read(points)
+
+    def read(self, points):
+        return self.field(points) + self.rng.normal(0.0, self.noise, size=len(points))
+
+    def budget_left(self, rover):
+        return self.share.left(self.distances, rover)
+
+    def committed(self, rover):
+        return self.driving[rover][1] if rover in self.driving else None
+
+    def commit(self, rover, waypoints):
+        waypoints = np.clip(np.asarray(waypoints, dtype=float), self.domain[:, 0], self.domain[:, 1])
+        left = self.budget_left(rover)
+        end, moved, _, path = walk_polyline(self.positions[rover], waypoints, left)
+        self.distances[rover] += moved
+        arrival = Arrival(rover, end, float(self.read(end[None])[0]), path, moved,
+                          "budget" if moved >= left else "reached", self.clock + moved / self.speed, False)
+        self.driving[rover] = (arrival, path)
+
+    def advance(self):
+        rover = min(self.driving, key=lambda k: (self.driving[k][0].time, k))
+        arrival, _ = self.driving.pop(rover)
+        self.clock, self.positions[rover] = arrival.time, arrival.position
+        return dataclasses.replace(arrival, position=arrival.position.copy(),
+                                   retired=self.budget_left(rover) < self.min_step_length)
+
+    def mission_time(self):
+        return self.clock
+
+    def physics_summary(self):
+        return None
+
+    def close(self):
+        pass
 
 
-def windy_fleet(field, seed, *, starts, budget, sharing, num_initial, sensor_noise_std, min_step_length,
-                noise_scale: float = 2.0):
-    """A team in the windy world: the kinematic fleet with ``noise_scale`` times the sensor noise."""
-    return KinematicFleet(field, starts, budget=budget, sharing=sharing, num_initial=num_initial,
-                          sensor_noise_std=sensor_noise_std * noise_scale, min_step_length=min_step_length, seed=seed)
+def windy_world(field, seed, *, starts, budget, num_initial, sensor_noise_std, min_step_length, terrain,
+                noise_scale: Annotated[float, Param("sensor noise factor", gt=0)] = 2.0):
+    """The windy world with ``noise_scale`` times the sensor noise."""
+    return WindyWorld(field, starts, budget, num_initial, sensor_noise_std * noise_scale, min_step_length, seed)
 
 
-windy_world.fleet = windy_fleet
+WINDY = WorldSpec(factory=windy_world, label="windy", max_rovers=4)
 
 
 class Ridge:

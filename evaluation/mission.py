@@ -1,0 +1,581 @@
+"""The mission loop: ``K >= 1`` rovers plan, commit their first segments, measure, update one
+shared belief, and replan (a lone rover is a team of one, through this same loop).
+
+The loop (:class:`Mission`) drives any :class:`rover_env.contract.MissionWorld` by its events:
+each stopped rover plans and commits its first segment; the world runs until the next rover
+stops; its reading goes into the one belief (refits counted on real readings), and that rover
+plans again while the others keep driving. A lone rover stops, reads and plans in turn, as in
+the paper.
+
+A rover plans with (``team_fantasies = "on"``) the readings its teammates are driving to, the
+ends of their committed segments, in its belief as fantasies: the GP conditioned on its own
+mean there, which leaves the mean alone and shrinks the variance, as along the paper's fantasy
+path; ``y_best`` comes from the real readings only. Its first segment must keep
+:data:`~rover_env.fleet.SEPARATION` m from every teammate's committed segment and from every
+stopped teammate (a constraint of the planning problem, so every planner meets it; from a
+teammate it is already closer to, it keeps its distance); a rover with no feasible plan waits,
+without a reading, until the next teammate stops. The budget it plans with is its share of the
+:class:`~rover_env.contract.BudgetShare` (the team's remainder, or its own ``B / K``).
+
+The distance recorded with each reading (``path_length`` of the samples and metrics) is the
+budget spent when it arrived: every rover's distance driven or under way. Each step's driven
+path is recorded beside the planned segment with its tracking error.
+
+The loop is built from small stages:
+
+* :class:`Belief`: the GP and its update rule (condition on each reading, refit every
+  ``refit_every`` readings);
+* :class:`PlanningCycles`: each cycle's planning problem and scorer, built once, here;
+* :class:`StopRules`: when a rover stops before its budget (flipped, held, idle), per rover;
+* observers (:class:`EpisodeObserver`): the metrics recorder, the progress callback, the
+  per-cycle callback and the video, each told of beliefs, plans and steps;
+* :class:`EpisodeResult`: what the results JSON holds, typed (a lone rover's file has no
+  ``team``, and its plans and samples no rover or times).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from planners import PlanningProblem, SplineBasis, TrajectoryScorer, fit_gp, make_objective, make_planner
+from planners.objectives import OutputCheck
+from planners.paths import polyline_length
+from rover_env.contract import CONTRACT_METHODS, BudgetShare
+from rover_env.fleet import SEPARATION
+
+from .components import WORLDS, build_field
+from .config import ConfigError, EpisodeConfig, filming_problem
+from .metrics import MapMetrics, tracking_error
+from .provenance import provenance
+
+MAX_STEPS = 100_000
+MAX_IDLE_STEPS = 20  # steps in a row that move the rover less than IDLE_FRACTION of delta
+IDLE_FRACTION = 0.1  # J floors every segment at delta, so it cannot tell apart steps far shorter
+MAX_HELD_STEPS = 20  # steps in a row that end stuck or timed out
+DRIVEN_PATH_SPACING = 0.2  # m between the driven-path points kept in the results
+
+
+def make_world(config: EpisodeConfig, field, seed: int):
+    """The config's :class:`rover_env.contract.MissionWorld` of ``config.rovers`` rovers, seeded
+    by ``seed``: its world's factory given the starts, the :class:`BudgetShare` and the world
+    settings; ConfigError naming what a plug-in's world lacks of the contract."""
+    world = WORLDS.get(config.world).build(
+        config.world_params, field=field, seed=seed, starts=config.team_starts(field.domain),
+        budget=BudgetShare(config.budget, config.rovers, config.budget_sharing), **config.world_settings())
+    missing = [name for name in CONTRACT_METHODS if not callable(getattr(world, name, None))]
+    if missing:
+        raise ConfigError(f"world {config.world}: its factory returned a {type(world).__name__} without "
+                          f"{', '.join(missing)} (see rover_env.MissionWorld; rover_env.check_world checks a world, "
+                          "and rover_env.LoneWorld wraps an explore dm_env world)")
+    return world
+
+
+def planned_path(scorer: TrajectoryScorer, plan, samples_per_segment: int = 16) -> np.ndarray:
+    """``(K, 2)`` the whole planned path of a spline plan, metres: from the pose through every
+    via-point (the fantasy path)."""
+    control = scorer.basis.control_points(scorer.problem.start, plan.via_points)
+    return np.vstack([scorer.basis.sample_segment(control, i, samples_per_segment)
+                      for i in range(len(plan.via_points))])
+
+
+def thinned(path: np.ndarray, spacing: float = DRIVEN_PATH_SPACING) -> np.ndarray:
+    """``path (K, 2)`` keeping its ends and points at least ``spacing`` m apart."""
+    keep, last = [0], path[0]
+    for k in range(1, len(path) - 1):
+        if np.linalg.norm(path[k] - last) >= spacing:
+            keep.append(k)
+            last = path[k]
+    if len(path) > 1:
+        keep.append(len(path) - 1)
+    return path[keep]
+
+
+def episode_seeds(seed: int) -> tuple[int, np.random.Generator]:
+    """The world's seed and the planner's generator, both derived from the episode seed."""
+    world_seq, planner_seq = np.random.SeedSequence(seed).spawn(2)
+    return int(world_seq.generate_state(1)[0]), np.random.default_rng(planner_seq)
+
+
+class Belief:
+    """The GP belief over the field and its update rule: the readings so far (``samples``, as
+    the results record them), the posterior, and a refit every ``refit_every`` readings
+    (between refits the posterior is conditioned in closed form)."""
+
+    def __init__(self, config: EpisodeConfig, domain: np.ndarray, points: list, values: list):
+        self.config, self.domain = config, domain
+        self.fixed_noise = config.sensor_noise_std**2 if config.fixed_noise else None
+        self.team = config.rovers > 1  # a team's samples say which rover read them, and when
+        self.samples = [{"x": p[0], "y": p[1], "value": v, "path_length": 0.0, "initial": True}
+                        for p, v in zip(points, values)]
+        if self.team:
+            for sample in self.samples:
+                sample.update(rover=None, mission_time=0.0)
+        self.initial_fit = self.last_fit = self._fit(np.array(points), np.array(values), warm_start=None)
+        self.posterior = self.initial_fit.posterior
+        self.since_fit, self.refits = 0, 1
+
+    def _fit(self, points, values, warm_start):
+        return fit_gp(self.domain, points, values, fixed_noise_variance=self.fixed_noise,
+                      warm_start=warm_start, mean=self.config.gp_mean, starts=self.config.gp_fit)
+
+    @property
+    def best_value(self) -> float:
+        """``y_best`` for the objectives, as the ``y_best`` setting says."""
+        if self.config.y_best == "reading":
+            return self.posterior.best_observed_value
+        return self.posterior.best_mean_at_observations
+
+    def add(self, where: np.ndarray, value: float, traveled: float, rover: int = 0,
+            mission_time: float = 0.0) -> dict | None:
+        """Take rover ``rover``'s reading ``value`` at ``where (2,)`` m, the team having spent
+        ``traveled`` m, at ``mission_time`` s; returns the refit's record if this reading
+        triggered one, else None."""
+        self.samples.append({"x": float(where[0]), "y": float(where[1]), "value": value,
+                             "path_length": traveled, "initial": False})
+        if self.team:
+            self.samples[-1].update(rover=rover, mission_time=mission_time)
+        self.since_fit += 1
+        if self.since_fit < self.config.refit_every:
+            self.posterior = self.posterior.condition(where[None], np.array([value]))
+            return None
+        points = np.array([[s["x"], s["y"]] for s in self.samples])
+        values = np.array([s["value"] for s in self.samples])
+        self.last_fit = self._fit(points, values, warm_start=self.posterior.hyperparameters)
+        self.posterior, self.since_fit, self.refits = self.last_fit.posterior, 0, self.refits + 1
+        return fit_record(self.last_fit)
+
+    def summary(self) -> dict:
+        """The final GP, as the results' ``final_gp``."""
+        hyper, stdz = self.posterior.hyperparameters, self.posterior.standardisation
+        return {"lengthscales": list(hyper.lengthscales), "noise_variance": hyper.noise_variance,
+                "y_mean": stdz.mean, "y_std": stdz.std, "domain": self.domain.tolist(), "refits": self.refits,
+                "constant_mean": hyper.constant_mean, "prior_mean": self.posterior.prior_mean,
+                "initial_fit": fit_record(self.initial_fit), "last_fit": fit_record(self.last_fit)}
+
+
+
+class PlanningCycles:
+    """Each planning cycle of a mission, built in one place: the objective, the planner, the
+    spline basis and the objective's output check (once per mission), and per cycle the
+    :class:`~planners.paths.PlanningProblem` of rover ``k`` (its pose, its share of the budget,
+    its teammates' segments to keep clear of) and its scorer."""
+
+    def __init__(self, config: EpisodeConfig, domain: np.ndarray):
+        self.config, self.domain = config, np.asarray(domain, dtype=float)
+        self.objective = None if config.objective is None else make_objective(config.objective, config.objective_params)
+        self.output_check = None if self.objective is None else OutputCheck(config.objective)
+        self.planner = make_planner(config.planner, config.planner_params)
+        if not callable(getattr(self.planner, "plan", None)):
+            raise ConfigError(f"planner {config.planner}: its factory returned a {type(self.planner).__name__} "
+                              "without plan(scorer, rng) (see planners.Planner)")
+        self.basis = SplineBasis(config.horizon)
+        self.share = BudgetShare(config.budget, config.rovers, config.budget_sharing)
+
+    def scorer(self, belief: "Belief", world, k: int) -> TrajectoryScorer:
+        """Rover ``k``'s cycle now: its problem, and the belief it plans with (with its driving
+        teammates' readings as fantasies, ``team_fantasies = "on"``)."""
+        config, others = self.config, [j for j in range(world.rovers) if j != k]
+        driving = tuple(world.committed(j) for j in others if world.committed(j) is not None)
+        parked = tuple(world.positions[j][None].copy() for j in others if world.committed(j) is None)
+        problem = PlanningProblem(
+            self.domain, world.positions[k].copy(), self.share.spent(world.distances, k), self.share.share,
+            config.max_segment_length, config.horizon, config.min_segment_length, config.search_box,
+            world.segment_samples, teammate_segments=driving + parked, separation=SEPARATION)
+        posterior = belief.posterior
+        if driving and config.team_fantasies == "on":
+            ends = np.array([segment[-1] for segment in driving])
+            posterior = posterior.condition(ends, posterior.predict(ends)[0])
+        scorer = TrajectoryScorer.for_cycle(posterior, self.objective, problem, belief.best_value,
+                                            config.sensor_noise_std, self.basis, self.output_check)
+        scorer.check_output()
+        return scorer
+
+    def plan(self, scorer: TrajectoryScorer, rng: np.random.Generator):
+        """The plan of this cycle, or None when a teammate's segment rules out every plan the
+        planner found (the rover then waits for the next teammate to stop)."""
+        plan = self.planner.plan(scorer, rng)
+        if not plan.feasible and scorer.problem.teammate_segments and _clear_alone(scorer, plan):
+            return None
+        return plan
+
+
+def _clear_alone(scorer: TrajectoryScorer, plan) -> bool:
+    """Whether ``plan``, infeasible, would be feasible without its teammates' segments: the
+    separation alone rules it out."""
+    alone = dataclasses.replace(scorer.problem, teammate_segments=())
+    return bool(dataclasses.replace(scorer, problem=alone).score(plan.via_points[None]).feasible[0])
+
+
+class StopRules:
+    """When a rover stops before its budget is spent, each rover on its own: after a flip,
+    :data:`MAX_HELD_STEPS` steps in a row stuck or timed out, or :data:`MAX_IDLE_STEPS` steps in
+    a row that moved less than :data:`IDLE_FRACTION` of the arc floor delta; and it completes
+    once the world retires it. Each status says why and what was left (``status[k]``:
+    ``"driving"`` until then).
+
+    The idle rule catches a rover that cannot move (its plans end within the controller's goal
+    tolerance, or it is held back) and a planner that keeps planning steps far shorter than
+    delta. The objective floors every segment's length at delta, so once less than about n
+    delta of budget remains it no longer depends on the lengths, and a planner that maximises it
+    exactly (the CasADi planners) may step a millimetre a cycle, reading at almost the same
+    place hundreds of times in the budget's last metre."""
+
+    def __init__(self, rovers: int, min_segment_length: float):
+        self.idle_step = IDLE_FRACTION * min_segment_length
+        self.recent = [[] for _ in range(rovers)]  # each rover's steps in a row shorter than idle_step
+        self.held = [0] * rovers
+        self.status = ["driving"] * rovers
+        self.ended = "the episode ended there" if rovers == 1 else "it plans no more"
+
+    def after_arrival(self, k: int, step: dict, retired: bool, driven: float, left: float) -> str | None:
+        """Rover ``k``'s status after its step ``step`` (its plan record), having driven
+        ``driven`` m with ``left`` m of its share left; None while it plans on."""
+        # Nothing builds a step of exactly delta/10.
+        self.recent[k] = self.recent[k] + [step] if step["step_distance"] < self.idle_step else []
+        self.held[k] = self.held[k] + 1 if step["step_status"] in ("stuck", "timeout") else 0
+        status, recent = None, self.recent[k]
+        if step["step_status"] == "flipped":
+            status = f"flipped: the rover rolled over after {driven:.1f} m; {self.ended}"
+        elif self.held[k] >= MAX_HELD_STEPS:
+            status = f"stopped: {MAX_HELD_STEPS} steps in a row ended stuck or timed out, {left:.2f} m of budget left"
+        elif len(recent) >= MAX_IDLE_STEPS:
+            if all(p["step_status"] == "reached" and p["planned_length"] < self.idle_step for p in recent):
+                why = "each plan was shorter than that"
+            elif all(p["step_status"] == "reached" for p in recent):
+                why = "each plan's segment ended within the controller's goal tolerance"
+            else:
+                why = "it was held back"
+            status = (f"stopped: the rover moved less than {self.idle_step:.3g} m (a tenth of delta) in "
+                      f"{MAX_IDLE_STEPS} steps in a row ({why}), {left:.2f} m of budget left")
+        elif retired:
+            status = "completed"
+        self.status[k] = status or "driving"
+        return status
+
+
+class EpisodeObserver:
+    """Told of the episode as it runs; every method does nothing unless overridden.
+
+    ``on_belief(belief, traveled, driven, reading)``: after the first fit (``driven`` and
+    ``reading`` None) and after each reading (``reading = (where (2,), value)``).
+    ``on_plan(scorer, plan)``: after each planning cycle, before the plan is driven.
+    ``on_step(traveled, budget)``: after each step. ``close()``: at the end, also on errors.
+    ``on_rover(rover)``: before the plan or the reading of rover ``rover`` (0 alone), which the
+    next call is about.
+    """
+
+    def on_rover(self, rover: int) -> None: ...
+
+    def on_belief(self, belief: Belief, traveled: float, driven=None, reading=None) -> None: ...
+
+    def on_plan(self, scorer: TrajectoryScorer, plan) -> None: ...
+
+    def on_step(self, traveled: float, budget: float) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class MetricsRecorder(EpisodeObserver):
+    """The map errors (RMSE, simple regret) after every belief, against the path length and
+    the mission time (``clock()``, seconds: the world's :meth:`~rover_env.World.mission_time`)."""
+
+    def __init__(self, metrics: MapMetrics, clock):
+        self.metrics, self.clock = metrics, clock
+        self.history = {"path_length": [], "rmse": [], "simple_regret": [], "num_observations": [],
+                        "mission_time": []}
+        self.mean = None  # the last belief's mean on the metric grid
+
+    def on_belief(self, belief, traveled, driven=None, reading=None):
+        self.mean = self.metrics.posterior_mean(belief.posterior)
+        rmse, regret = self.metrics.scores(self.mean)
+        for key, value in (("path_length", traveled), ("rmse", rmse), ("simple_regret", regret),
+                           ("num_observations", belief.posterior.num_observations),
+                           ("mission_time", float(self.clock()))):
+            self.history[key].append(value)
+
+
+class Callbacks(EpisodeObserver):
+    """The ``progress`` and ``on_cycle`` callbacks of :func:`run_episode`."""
+
+    def __init__(self, progress=None, on_cycle=None):
+        self.progress, self.on_cycle = progress, on_cycle
+
+    def on_plan(self, scorer, plan):
+        if self.on_cycle is not None:
+            self.on_cycle(scorer, plan)
+
+    def on_step(self, traveled, budget):
+        if self.progress is not None:
+            self.progress(traveled, budget)
+
+
+class VideoRecorder(EpisodeObserver):
+    """Films the episode, or a team's mission (:class:`evaluation.video.EpisodeVideo`), with
+    the belief panel beside it; the panel's mean is the metrics recorder's."""
+
+    def __init__(self, world, options, recorder: MetricsRecorder, budget: float):
+        self.world, self.options, self.recorder, self.budget = world, options, recorder, budget
+        self.film, self.rover = None, 0
+
+    def on_rover(self, rover):
+        self.rover = rover
+
+    def on_belief(self, belief, traveled, driven=None, reading=None):
+        image = self.recorder.metrics.as_image(self.recorder.mean)
+        if self.film is None:
+            from .video import EpisodeVideo
+
+            truth = self.recorder.metrics.truth
+            self.film = EpisodeVideo(self.world.environment, self.options, self.recorder.metrics.xs,
+                                     self.recorder.metrics.ys, (float(truth.min()), float(truth.max())),
+                                     self.budget, image, np.array([[s["x"], s["y"]] for s in belief.samples]))
+        else:
+            self.film.show_belief(image, belief.posterior.train_points, driven, traveled, reading=reading,
+                                  rover=self.rover)
+
+    def on_plan(self, scorer, plan):  # a planner that scores nothing shows the segment it drives
+        self.film.show_plan(plan.first_segment if scorer.objective is None else planned_path(scorer, plan),
+                            rover=self.rover)
+
+    def record(self) -> dict | None:
+        """What was filmed, as the results' ``video``, or None."""
+        if self.film is None:
+            return None
+        options = self.options
+        return {"path": str(options.path), "frames": self.film.frames, "camera": options.camera,
+                "timelapse": options.timelapse, "still": None if options.still is None else str(options.still)}
+
+    def close(self):
+        if self.film is not None:
+            self.film.close()
+
+
+
+def filming(config: EpisodeConfig, video) -> None:
+    """ConfigError unless ``video`` (VideoOptions or None) is valid and ``config``'s world can
+    be filmed (its spec's ``filmable``)."""
+    if video is None:
+        return
+    video.validate()
+    problem = filming_problem(config.world)
+    if problem is not None:
+        raise ConfigError(problem)
+
+
+@dataclass
+class EpisodeResult:
+    """One episode's results: exactly what its JSON file holds (:meth:`to_json`).
+
+    ``samples``: every reading (position m, value, path length m, whether a seed reading);
+    ``metrics``: RMSE and regret after each belief against path length and mission time; ``plans``: each cycle's
+    plan, what was driven and the refit it triggered; ``final_gp``: the last belief and fits;
+    ``physics``: the world's :meth:`~rover_env.World.physics_summary`; ``video``: what was
+    filmed, or None; ``provenance``: the software and machine that made it
+    (:func:`evaluation.provenance.provenance`; not part of ``identity``, so results stay
+    comparable across machines).
+    """
+
+    run_hash: str
+    identity: dict
+    config: dict
+    status: str
+    path_length: float
+    samples: list
+    metrics: dict
+    executed_path: list
+    plans: list
+    plan_times_s: list
+    final_gp: dict
+    physics: dict | None
+    video: dict | None
+    wall_time_s: float
+    fallbacks: int = 0  # cycles whose plan ignored the objective (PlanResult.fallback)
+    team: dict | None = None  # a team's mission: per-rover paths, distances, status; None alone
+    provenance: dict = dataclasses.field(default_factory=provenance)
+
+    def to_json(self) -> dict:
+        data = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        if data["team"] is None:  # a lone rover's file is what it was before teams
+            del data["team"]
+        return data
+
+
+
+def run_episode(config: EpisodeConfig, progress=None, on_cycle=None, video=None) -> dict:
+    """Run one mission (one rover or a team) and return its results as JSON-ready data
+    (:class:`EpisodeResult`).
+
+    Args:
+        config: the settings (validated here).
+        progress: optional callable ``progress(traveled_m, budget_m)`` after each step.
+        on_cycle: optional callable ``on_cycle(scorer, plan)`` after each planning cycle, with
+            the cycle's scorer (belief, pose, budget) and the plan that will be executed.
+        video: optional :class:`evaluation.video.VideoOptions` to film the mission (a world
+            that can be filmed only); filming does not change the results.
+    """
+    return Mission(config, video=video, observers=[Callbacks(progress, on_cycle)]).run().to_json()
+
+
+class Mission:
+    """One receding-horizon mission of ``config`` (``config.rovers >= 1``), with extra
+    ``observers`` and an optional ``video``; :meth:`run` returns its :class:`EpisodeResult`."""
+
+    def __init__(self, config: EpisodeConfig, video=None, observers=()):
+        self.config = config.validate()
+        filming(self.config, video)
+        self.video, self.extra_observers = video, list(observers)
+
+    def run(self) -> EpisodeResult:
+        config, t_start = self.config, time.perf_counter()
+        identity = config.identity()
+        field = build_field(config.field, config.field_params)
+        world_seed, planner_rng = episode_seeds(config.seed)
+        world = make_world(config, field, world_seed)
+        try:
+            log = self._run(world, field, planner_rng)
+            return log.result(config, identity, world, time.perf_counter() - t_start)
+        finally:
+            world.close()
+
+    def _run(self, world, field, rng) -> "MissionLog":
+        config, rovers = self.config, self.config.rovers
+        cycles = PlanningCycles(config, field.domain)
+        recorder = MetricsRecorder(MapMetrics(field, config.metric_resolution), world.mission_time)
+        observers = [recorder, *self.extra_observers]
+        if self.video is not None:
+            observers.append(VideoRecorder(world, self.video, recorder, config.budget))
+        belief = Belief(config, cycles.domain, *(np.asarray(a).tolist() for a in world.reset()))
+        log = MissionLog(belief, recorder, observers, world.positions, config.team_starts(field.domain))
+        stops = StopRules(rovers, config.min_segment_length)
+        in_flight, ready, waiting, short = {}, list(range(rovers)), [], []  # in_flight: rover -> its plan's record
+        try:
+            for observer in observers:
+                observer.on_belief(belief, 0.0)
+            while True:
+                for k in sorted(ready):
+                    if world.budget_left(k) < config.min_segment_length:
+                        if any(world.committed(j) is not None for j in range(rovers)):
+                            short.append(k)  # a teammate's claim may yet fall (MuJoCo's allotments)
+                        else:
+                            stops.status[k] = "completed"
+                        continue
+                    if len(log.plans) >= MAX_STEPS:
+                        log.status = f"stopped: more than {MAX_STEPS} steps"
+                        break
+                    scorer = cycles.scorer(belief, world, k)
+                    plan = cycles.plan(scorer, rng)
+                    if plan is None:  # no segment keeps clear of the teammates: wait
+                        waiting.append(k)
+                        log.waits += 1
+                        continue
+                    for observer in observers:
+                        observer.on_rover(k)
+                        observer.on_plan(scorer, plan)
+                    world.commit(k, plan.first_segment)
+                    in_flight[k] = {"rover": k, "time": world.mission_time(), "plan": plan}
+                    log.plans.append(in_flight[k])
+                ready = []
+                if log.status != "completed" or all(world.committed(k) is None for k in range(rovers)):
+                    for k in short:
+                        stops.status[k] = "completed"
+                    break
+                arrival = world.advance()
+                k, record = arrival.rover, in_flight.pop(arrival.rover)
+                record.update(step=plan_record(record["plan"], arrival), arrival=arrival.time)
+                log.paths[k].append(arrival.position.tolist())
+                log.arrivals.append(arrival.position.tolist())
+                team_distance = float(np.sum(world.distances))
+                if np.isfinite(arrival.value):  # a flipped rover reads nothing
+                    record["step"]["refit"] = belief.add(arrival.position, arrival.value, team_distance, k, arrival.time)
+                    for observer in observers:
+                        observer.on_rover(k)
+                        observer.on_belief(belief, team_distance, arrival.path, (arrival.position, arrival.value))
+                for observer in observers:
+                    observer.on_step(team_distance, config.budget)
+                left = cycles.share.share - cycles.share.spent(world.distances, k)
+                if stops.after_arrival(k, record["step"], arrival.retired, float(world.distances[k]), left) is None:
+                    ready.append(k)
+                ready += waiting + short
+                waiting, short = [], []
+        finally:
+            for observer in observers:
+                observer.close()
+        log.finish(stops, waiting)
+        return log
+
+
+class MissionLog:
+    """What a mission recorded as it ran (plans, paths, waits, its status) and the
+    :class:`EpisodeResult` it becomes."""
+
+    def __init__(self, belief: Belief, recorder: MetricsRecorder, observers: list, positions: np.ndarray,
+                 starts: np.ndarray):
+        self.belief, self.recorder, self.observers, self.starts = belief, recorder, observers, starts
+        self.plans, self.arrivals, self.waits, self.status = [], [], 0, "completed"
+        # each rover's stops: where it stood after the reset (a lone rover), or its start (a team's), first
+        self.paths = [[p.tolist()] for p in np.asarray(positions if len(starts) == 1 else starts)]
+        self.rover_status: list[str] = []
+
+    def finish(self, stops: StopRules, waiting: list) -> None:
+        """Each rover's status once the loop ended, and the mission's."""
+        for k in waiting:
+            stops.status[k] = "waiting: no segment clear of its teammates"
+        self.rover_status = list(stops.status)
+        if waiting and self.status == "completed":
+            self.status = (f"stopped: rovers {', '.join(str(k + 1) for k in waiting)} had no segment clear of their "
+                           f"teammates and no teammate was driving")
+        if len(stops.status) == 1 and self.status == "completed" and stops.status[0] not in ("completed", "driving"):
+            self.status = stops.status[0]  # a lone rover's stop is its mission's
+
+    def result(self, config: EpisodeConfig, identity: dict, world, wall_time_s: float) -> "EpisodeResult":
+        lone = config.rovers == 1
+        steps = [p for p in self.plans if "step" in p]
+        records = [p["step"] if lone else dict(p["step"], rover=p["rover"], time=p["time"], arrival=p["arrival"])
+                   for p in steps]
+        physics, distances = world.physics_summary(), np.asarray(world.distances, dtype=float)
+        team = None if lone else {
+            "rovers": config.rovers, "starts": np.asarray(self.starts).tolist(), "budget_sharing": config.budget_sharing,
+            "team_fantasies": config.team_fantasies, "separation": SEPARATION, "mission_time": world.mission_time(),
+            "waits": self.waits, "rover_contacts": None if physics is None else physics["rover_contacts"],
+            "per_rover": [{"distance": float(distances[k]), "status": self.rover_status[k],
+                           "samples": sum(1 for s in self.belief.samples if s.get("rover") == k),
+                           "executed_path": self.paths[k]} for k in range(config.rovers)]}
+        return EpisodeResult(
+            run_hash=EpisodeConfig.hash_of(identity), identity=identity, config=config.to_dict(), status=self.status,
+            path_length=float(distances.sum()), samples=self.belief.samples, metrics=self.recorder.history,
+            executed_path=self.paths[0] if lone else self.arrivals, plans=records,
+            plan_times_s=[p["plan"].time_s for p in steps], final_gp=self.belief.summary(), physics=physics,
+            video=next((o.record() for o in self.observers if isinstance(o, VideoRecorder)), None),
+            wall_time_s=wall_time_s, fallbacks=sum(r["fallback"] for r in records), team=team)
+
+
+def plan_record(plan, arrival) -> dict:
+    """A planning cycle as the results record it: the plan, what the world did with it (its
+    :class:`~rover_env.contract.Arrival`), and (set by the loop) the refit its reading
+    triggered."""
+    return {"via_points": plan.via_points.tolist(),
+            "first_segment": plan.first_segment[::4].tolist() + [plan.first_segment[-1].tolist()],
+            "score": _finite_or_none(plan.score),
+            "feasible": plan.feasible, "nfev": plan.nfev, "message": plan.message,
+            "fallback": bool(plan.fallback),
+            "planned_length": polyline_length(plan.first_segment),
+            "driven_path": thinned(arrival.path).tolist(),
+            "step_distance": float(arrival.distance),
+            "step_status": arrival.status,
+            "tracking_error": tracking_error(plan.first_segment, arrival.path),
+            "refit": None}
+
+
+def fit_record(fit) -> dict:
+    """A refit as the results record it: its MAP loss, the readings it saw, its constant mean
+    (standardised units) and the hyperparameters that ended on a bound."""
+    return {"num_observations": fit.posterior.num_observations, "loss": fit.loss,
+            "constant_mean": fit.posterior.constant_mean, "at_bounds": list(fit.at_bounds)}
+
+
+def _finite_or_none(value: float):
+    return float(value) if np.isfinite(value) else None
