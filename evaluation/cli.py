@@ -94,7 +94,7 @@ def _video_size(text: str):
 def _add_video(p: argparse.ArgumentParser) -> None:
     from rover_env.cameras import offscreen_size
 
-    from .video import VIDEO_CAMERAS, VideoOptions
+    from .reports.video import VIDEO_CAMERAS, VideoOptions
 
     d = VideoOptions(Path("x.mp4"))
     p.add_argument("--camera", default=None, help=f"video camera: {', '.join(VIDEO_CAMERAS)} (default chase for one "
@@ -110,7 +110,7 @@ def _add_video(p: argparse.ArgumentParser) -> None:
 
 
 def _video_options(args, config, path: Path, still: Path | None = None):
-    from .video import VideoOptions
+    from .reports.video import VideoOptions
 
     width, height = args.video_size
     camera = args.camera or ("top_down" if config.rovers > 1 else "chase")
@@ -137,9 +137,9 @@ def _add_settings(p: argparse.ArgumentParser, sweep: bool = False, defaults: dic
     ``{"worlds": ["mujoco"]}``); ``planners``: whether the planner can be chosen."""
     from planners import PLANNERS
 
-    from .components import WORLDS, method_names
-    from .config import COMPONENT_PARAMS, EpisodeConfig
-    from .experiment import SHIPPED
+    from .core.components import WORLDS, method_names
+    from .core.config import COMPONENT_PARAMS, EpisodeConfig
+    from .core.experiment import SHIPPED
 
     d, defaults = EpisodeConfig(), dict(defaults or {})
     p.set_defaults(settings_sweep=sweep, settings_defaults=defaults)
@@ -193,8 +193,8 @@ def _read_config(spec: str) -> dict:
     """The ``--config`` experiment, its relative paths (``out``, a field file, a terrain file)
     taken from the file's folder, not the current directory; a shipped experiment's ``out`` is
     the current directory's (``results/...``)."""
-    from .components import is_field_file
-    from .experiment import SHIPPED, read_experiment
+    from .core.components import is_field_file
+    from .core.experiment import SHIPPED, read_experiment
 
     data = read_experiment(spec)
     if spec in SHIPPED:
@@ -230,7 +230,7 @@ def _check_flag(parameter, flag: str, value) -> None:
 
     from planners import ComponentError
 
-    from .config import ConfigError
+    from .core.config import ConfigError
 
     try:
         dataclasses.replace(parameter, name=flag).check(value)
@@ -248,8 +248,8 @@ def _experiment(args) -> tuple[dict, str]:
     a one-line ConfigError."""
     from planners import OBJECTIVES, PLANNERS, ComponentError, parse_params
 
-    from .components import FIELDS, WORLDS, is_field_file, method_names
-    from .config import COMPONENT_PARAMS, ConfigError, EpisodeConfig
+    from .core.components import FIELDS, WORLDS, is_field_file, method_names
+    from .core.config import COMPONENT_PARAMS, ConfigError, EpisodeConfig
 
     sweep = args.settings_sweep
     experiment = {**({"objectives": "all", "seeds": 20} if sweep else {}), **args.settings_defaults}
@@ -369,7 +369,7 @@ def _check_loaded(key: str, names: list) -> None:
     ``key`` (objectives, planners, worlds, field) is a plug-in that failed to load."""
     from planners import OBJECTIVES, PLANNERS
 
-    from .components import FIELDS, WORLDS, is_field_file, method_names
+    from .core.components import FIELDS, WORLDS, is_field_file, method_names
     from planners import ComponentError
 
     registries = {"objectives": (OBJECTIVES, PLANNERS), "planners": (PLANNERS,), "worlds": (WORLDS,),
@@ -387,7 +387,7 @@ def _check_loaded(key: str, names: list) -> None:
 def _configs(args) -> tuple[list, str | None]:
     """The validated runs the command line asks for (each warning printed once), and the
     experiment file's output directory (None if it names none)."""
-    from .experiment import experiment_configs
+    from .core.experiment import experiment_configs
 
     if not getattr(args, "no_progress", False):  # a long field build says so first
         from rover_env.fields import set_build_notices
@@ -427,7 +427,7 @@ def _about_runs(experiment: dict) -> int:
     settings' grids left out): the size a long check announces."""
     from planners import PLANNERS
 
-    from .components import WORLDS, method_names
+    from .core.components import WORLDS, method_names
 
     runs = 1
     for key, names in (("objectives", method_names), ("planners", PLANNERS.names), ("worlds", WORLDS.names)):
@@ -488,7 +488,7 @@ def _declare_run(run) -> None:
 
 
 def _declare_sweep(sweep) -> None:
-    from .sweep import EXECUTORS
+    from .runs.sweep import EXECUTORS
 
     sweep.add_argument("--workers", type=int, default=2, help="worker processes, local pool or local "
                        "Dask cluster (default %(default)s)")
@@ -502,8 +502,8 @@ def _declare_sweep(sweep) -> None:
 
 
 def _declare_sensitivity(sens) -> None:
-    from .config import EpisodeConfig
-    from .sensitivity import VARIANTS
+    from .core.config import EpisodeConfig
+    from .studies.sensitivity import VARIANTS
 
     sens.add_argument("--variants", default="all", help="'all' or a comma list of "
                       f"{', '.join(VARIANTS)} (default %(default)s)")
@@ -600,8 +600,8 @@ def _film_and_run(config, video, show_progress: bool):
     from contextlib import contextmanager
     from dataclasses import replace
 
-    from .results_io import ensure_writable_dir
-    from .mission import run_episode
+    from .runs.results_io import ensure_writable_dir
+    from .core.mission import run_episode
 
     @contextmanager
     def filmed():
@@ -642,8 +642,8 @@ def _summary_line(result: dict) -> str:
 
 
 def _cmd_run(args) -> int:
-    from .config import ConfigError, filming_problem
-    from .results_io import directory_lock, ensure_writable_dir, write_json_atomic
+    from .core.config import ConfigError, filming_problem
+    from .runs.results_io import directory_lock, ensure_writable_dir, write_json_atomic
 
     configs, experiment_out = _configs(args)
     if len(configs) != 1:
@@ -666,14 +666,14 @@ def _cmd_run(args) -> int:
         if video is not None:
             print(f"video -> {video.path} ({result['video']['frames']} frames)")
         if args.figure:
-            from .plots import run_figure
+            from .reports.plots import run_figure
 
             print(f"figure -> {run_figure(result, out / f'{name}.png')}")
     return 0
 
 
 def _comma_list(text: str, allowed, what: str) -> list[str]:
-    from .config import ConfigError
+    from .core.config import ConfigError
     names = list(allowed) if text == "all" else [v.strip() for v in text.split(",") if v.strip()]
     for name in names or [text]:
         if name not in allowed:
@@ -682,20 +682,20 @@ def _comma_list(text: str, allowed, what: str) -> list[str]:
 
 
 def _cmd_sweep(args) -> int:
-    from .config import ConfigError
-    from .sweep import EXECUTORS
-    from .sweep import run_sweep
+    from .core.config import ConfigError
+    from .runs.sweep import EXECUTORS
+    from .runs.sweep import run_sweep
 
     if args.seeds is not None and args.seeds < 1:
         raise ConfigError(f"--seeds must be >= 1, got {args.seeds}")
     if args.workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {args.workers}")
-    from .config import check_at_most
-    from .sweep import MAX_WORKERS
+    from .core.config import check_at_most
+    from .runs.sweep import MAX_WORKERS
 
     check_at_most("--workers", args.workers, MAX_WORKERS, "each a process of a few hundred MB")
     if args.seeds is not None:
-        from .experiment import MAX_SEEDS
+        from .core.experiment import MAX_SEEDS
 
         check_at_most("--seeds", args.seeds, MAX_SEEDS, "each run's config is held in memory")
     if args.executor not in EXECUTORS:
@@ -719,7 +719,7 @@ def _cmd_sweep(args) -> int:
 
 def _add_study_arguments(parser, out: Path, budget_help: str) -> None:
     """A study command's --seeds, --budget, --workers, --out and --no-progress."""
-    from .config import EpisodeConfig
+    from .core.config import EpisodeConfig
     parser.add_argument("--seeds", type=int, default=20, help="missions a setting (default %(default)s)")
     parser.add_argument("--budget", type=float, default=EpisodeConfig().budget, help=f"{budget_help} "
                         "(default %(default)s)")
@@ -731,10 +731,10 @@ def _add_study_arguments(parser, out: Path, budget_help: str) -> None:
 
 def _check_study_arguments(args, counts=("seeds", "workers")) -> None:
     """ConfigError (one line) on a count below 1 or a bad budget."""
-    from .config import ConfigError, EpisodeConfig
-    from .config import check_at_most
-    from .experiment import MAX_SEEDS
-    from .sweep import MAX_WORKERS
+    from .core.config import ConfigError, EpisodeConfig
+    from .core.config import check_at_most
+    from .core.experiment import MAX_SEEDS
+    from .runs.sweep import MAX_WORKERS
 
     for name in counts:
         if getattr(args, name) < 1:
@@ -749,14 +749,14 @@ def _check_study_arguments(args, counts=("seeds", "workers")) -> None:
 def _study_folder(out: Path) -> None:
     """A study writes into folders below ``out``: check ``out`` itself first, so a refusal
     names what the user gave (OutputError)."""
-    from .results_io import ensure_writable_dir
+    from .runs.results_io import ensure_writable_dir
 
     ensure_writable_dir(out)
 
 
 def _cmd_horizons(args) -> int:
-    from .config import ConfigError
-    from .horizons import horizon_report, run_study
+    from .core.config import ConfigError
+    from .studies.horizons import horizon_report, run_study
 
     _check_study_arguments(args, ("seeds", "replay_seeds", "workers"))
     _study_folder(args.out)
@@ -770,9 +770,9 @@ def _cmd_horizons(args) -> int:
 
 
 def _cmd_fleet(args) -> int:
-    from .components import WORLDS
-    from .config import ConfigError, team_problem
-    from .fleet_study import fleet_report, run_study
+    from .core.components import WORLDS
+    from .core.config import ConfigError, team_problem
+    from .studies.fleet import fleet_report, run_study
 
     _check_study_arguments(args)
     if args.world not in WORLDS.names():
@@ -792,7 +792,7 @@ def _cmd_fleet(args) -> int:
 
 
 def _cmd_calibrate(args) -> int:
-    from .config import ConfigError, EpisodeConfig
+    from .core.config import ConfigError, EpisodeConfig
     from planners.calibration import cache_path, planning_rates
 
     try:
@@ -812,8 +812,8 @@ def _cmd_calibrate(args) -> int:
 def _cmd_components(args) -> int:
     from planners import OBJECTIVES, PLANNERS
 
-    from .components import FIELDS, WORLDS
-    from .config import ConfigError
+    from .core.components import FIELDS, WORLDS
+    from .core.config import ConfigError
     registries = {"objective": OBJECTIVES, "planner": PLANNERS, "world": WORLDS, "field": FIELDS}
     kinds = [args.kind] if args.kind else list(registries)
     for kind in kinds:
@@ -831,9 +831,9 @@ def _cmd_components(args) -> int:
 
 
 def _cmd_sensitivity(args) -> int:
-    from .config import ConfigError, EpisodeConfig
-    from .sensitivity import VARIANTS, variant_configs
-    from .sweep import run_sweep
+    from .core.config import ConfigError, EpisodeConfig
+    from .studies.sensitivity import VARIANTS, variant_configs
+    from .runs.sweep import run_sweep
 
     names = _comma_list(args.variants, VARIANTS, "variant")
     _check_flag(next(p for p, _ in EpisodeConfig.settings() if p.name == "budget"), "--budget", args.budget)
@@ -841,9 +841,9 @@ def _cmd_sensitivity(args) -> int:
         raise ConfigError(f"--seeds must be >= 1, got {args.seeds}")
     if args.workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {args.workers}")
-    from .config import check_at_most
-    from .experiment import MAX_SEEDS
-    from .sweep import MAX_WORKERS
+    from .core.config import check_at_most
+    from .core.experiment import MAX_SEEDS
+    from .runs.sweep import MAX_WORKERS
 
     check_at_most("--seeds", args.seeds, MAX_SEEDS, "each run's config is held in memory")
     check_at_most("--workers", args.workers, MAX_WORKERS, "each a process of a few hundred MB")
@@ -861,9 +861,9 @@ def _cmd_sensitivity(args) -> int:
 
 
 def _plot_sensitivity(directory: Path, variants: dict[Path, list[dict]]) -> int:
-    from .results_io import ensure_writable_dir, figure_png, write_bytes_atomic, write_text_atomic
-    from .sensitivity import VARIANTS
-    from .sensitivity import sensitivity_plot, sensitivity_table
+    from .runs.results_io import ensure_writable_dir, figure_png, write_bytes_atomic, write_text_atomic
+    from .studies.sensitivity import VARIANTS
+    from .studies.sensitivity import sensitivity_plot, sensitivity_table
 
     order = list(VARIANTS)
     runs = {d.name: variants[d] for d in sorted(
@@ -901,9 +901,9 @@ def _plot_study(directory: Path, kind: str) -> int:
         raise UsageError(f"rover-ipp plot: error: {directory} is one mode of a {kind[:-5]} study: plot the study's "
                          f"folder {directory.parent} (its {kind[:-5]} report), or {directory / 'missions'} (these "
                          "missions alone)")
-    from .compare import compare_report
-    from .fleet_study import fleet_report
-    from .horizons import horizon_report
+    from .studies.compare import compare_report
+    from .studies.fleet import fleet_report
+    from .studies.horizons import horizon_report
 
     report, written = {"horizons": (horizon_report, ("horizons.md", "horizons.png")),
                        "fleet": (fleet_report, ("fleet.md", "fleet.png")),
@@ -919,8 +919,8 @@ def _plot_study(directory: Path, kind: str) -> int:
 
 def _older_ones(valid: list, older: list) -> list:
     """``valid`` results (path, data) less those of an older rover-ipp, which go to ``older``
-    as (path, why) (:func:`~evaluation.plots.older_version`)."""
-    from .plots import older_version
+    as (path, why) (:func:`~evaluation.reports.plots.older_version`)."""
+    from .reports.plots import older_version
 
     kept = []
     for path, data in valid:
@@ -930,7 +930,7 @@ def _older_ones(valid: list, older: list) -> list:
 
 
 def _cmd_plot(args) -> int:
-    from .results_io import OutputError
+    from .runs.results_io import OutputError
 
     try:
         return _plot(args)
@@ -941,9 +941,9 @@ def _cmd_plot(args) -> int:
 def _plot(args) -> int:
     """``plot``: every check first (the folder, the --run, the field of the single-run figure),
     then every figure and table rendered, and only then written, each atomically."""
-    from .plots import (along_table, comparison_plot, field_problem, final_table, run_plot,
+    from .reports.plots import (along_table, comparison_plot, field_problem, final_table, run_plot,
                         world_table)
-    from .results_io import ensure_writable_dir, figure_png, scan_results, write_bytes_atomic, write_text_atomic
+    from .runs.results_io import ensure_writable_dir, figure_png, scan_results, write_bytes_atomic, write_text_atomic
 
     directory = args.directory
     if not directory.is_dir():
@@ -992,7 +992,7 @@ def _plot(args) -> int:
             raise UsageError(f"rover-ipp plot: error: the field {field}{where} of run {chosen}: {why}; its single-run "
                              "figure cannot draw the field it ran on, so nothing was written (--no-run-figure writes "
                              "the comparison figure and tables, from the recorded metrics)")
-    from .provenance import warn_if_provenance_differs
+    from .core.provenance import warn_if_provenance_differs
 
     warn_if_provenance_differs(results, "rover-ipp plot")  # one line if they were made differently
     ensure_writable_dir(directory)
@@ -1016,8 +1016,8 @@ def _plot(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from .results_io import ensure_writable_dir, write_json_atomic
-    from .bench import BENCHMARKS, SLOW_BENCHMARKS, run_benchmarks
+    from .runs.results_io import ensure_writable_dir, write_json_atomic
+    from .studies.bench import BENCHMARKS, SLOW_BENCHMARKS, run_benchmarks
 
     names = None if args.only is None else _comma_list(args.only, BENCHMARKS, "benchmark")
     if args.out is not None:
@@ -1034,14 +1034,14 @@ def _cmd_compare(args) -> int:
     from planners import OBJECTIVES
     from planners.casadi_planner import symbolic_objective_problem
 
-    from .compare import replay_all, summary_table
-    from .config import ConfigError
+    from .studies.compare import replay_all, summary_table
+    from .core.config import ConfigError
 
     if args.casadi_starts < 1:
         raise ConfigError(f"--casadi-starts must be >= 1, got {args.casadi_starts}")
     from planners.casadi_planner import MAX_STARTS
 
-    from .config import check_at_most
+    from .core.config import check_at_most
 
     check_at_most("--casadi-starts", args.casadi_starts, MAX_STARTS, "memory grows as starts x readings")
     configs, _ = _configs(args)
@@ -1067,9 +1067,9 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_demo(args) -> int:
-    from .config import ConfigError, filming_problem
-    from .plots import run_figure
-    from .results_io import directory_lock, ensure_writable_dir, write_json_atomic
+    from .core.config import ConfigError, filming_problem
+    from .reports.plots import run_figure
+    from .runs.results_io import directory_lock, ensure_writable_dir, write_json_atomic
 
     configs, _ = _configs(args)
     if len(configs) != 1:
@@ -1096,7 +1096,7 @@ def settings_reference() -> str:
     """``docs/settings.md``: every episode setting's flag, default, allowed values and meaning,
     from their one declaration (:meth:`EpisodeConfig.settings`); ``make docs`` writes it and a
     test fails when the file is stale."""
-    from .config import EpisodeConfig
+    from .core.config import EpisodeConfig
 
     rows = ["# Episode settings", "",
             "Generated from `EpisodeConfig`'s declarations by `make docs` (a test fails when this file is "
@@ -1123,13 +1123,13 @@ COMMANDS = {"run": _cmd_run, "sweep": _cmd_sweep, "components": _cmd_components,
 
 # The errors that mean bad input (one line, exit 2), by module: a module not loaded yet cannot
 # have raised its error, so none is imported just to be caught.
-USER_ERRORS = {"evaluation.config": ("ConfigError",), "planners.registry": ("ComponentError",),
-               "rover_env.fields": ("FieldError",), "evaluation.results_io": ("OutputError", "LockedError"),
-               "evaluation.sweep": ("SweepError",), "rover_env.rendering": ("RenderError", "VideoWriteError"),
+USER_ERRORS = {"evaluation.core.config": ("ConfigError",), "planners.registry": ("ComponentError",),
+               "rover_env.fields": ("FieldError",), "evaluation.runs.results_io": ("OutputError", "LockedError"),
+               "evaluation.runs.sweep": ("SweepError",), "rover_env.rendering": ("RenderError", "VideoWriteError"),
                "rover_env.rover": ("ModelError",)}
 OUR_PACKAGES = ("planners", "rover_env", "evaluation")
 REGISTRIES = {"planners.objectives": "OBJECTIVES", "planners.result": "PLANNERS",
-              "evaluation.components": ("WORLDS", "FIELDS")}
+              "evaluation.core.components": ("WORLDS", "FIELDS")}
 
 
 def _user_errors() -> tuple[type, ...]:

@@ -3,7 +3,7 @@
 Not on the hot path: it is the autodiff reference the tests check the hand-written numpy
 gradient against, and the alternative ``rover-ipp bench`` times. The numpy gradient is the
 one the fit uses: on the 2-core CPU machine it is 1.6-3.5 x faster at N = 100-200 and on par
-below, and jit would recompile at every new N (see the README).
+below, and jit would recompile at every new N (docs/benchmarks.md, "GP gradient: numpy or JAX").
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ It tracks a commanded segment given as waypoints (a sampled plan curve):
   0.71 m/s at 90 degrees, so the rover never drives at ``V_MAX`` here. Without it a rover
   facing away from a near goal drives wide arcs, or circles the goal when it lies inside its
   turning circle. A pure-pursuit turn rate at full speed instead is quicker but tracks no
-  better (README, "Controller");
+  better (docs/mujoco.md, "Controller");
 * wheels: ``v -+ omega * EFFECTIVE_TRACK / 2``, scaled together so neither exceeds ``V_MAX``
   (1.0 m/s, the Husky's top speed) nor ``sqrt(2 A_BRAKE (budget_left - BUDGET_MARGIN))``, so
   the rover can always stop within the travel budget it has left.

@@ -21,7 +21,7 @@ from .explore_interface import (STEP_STATUS, explore_action_spec, explore_observ
 from .fields import ScalarField
 
 SENSOR_NOISE_STD = 0.3
-# The speed model, from the MuJoCo rover's measured behaviour (README, "The closed loop in MuJoCo"):
+# The speed model, from the MuJoCo rover's measured behaviour (docs/mujoco.md, "The closed loop in MuJoCo"):
 STRAIGHT_SPEED = 0.45  # m/s: the controller's speed law on a straight line (look-ahead 0.6 m)
 TURN_RATE = 0.47  # rad/s: turning in place with full opposite rim speeds
 BRAKE = 0.8  # m/s^2: the controller's acceleration and braking limit

@@ -182,7 +182,7 @@ def kill_the_worker_on_seed_zero(config_dict):
     """A sweep task that kills its own worker process for seed 0, else runs the episode."""
     if config_dict["seed"] == 0:
         os._exit(1)
-    from evaluation.sweep import run_config
+    from evaluation.runs.sweep import run_config
 
     return run_config(config_dict)
 
@@ -203,7 +203,7 @@ def run_names(directory) -> list[str]:
     """Sorted run names of the result files (``*.json``, temp files aside) in ``directory``."""
     from pathlib import Path
 
-    from evaluation.results_io import TEMP_MARKER
+    from evaluation.runs.results_io import TEMP_MARKER
 
     return sorted(without_hash(p.stem) for p in Path(directory).glob("*.json") if TEMP_MARKER not in p.name)
 
@@ -225,7 +225,7 @@ def todays_config(old: dict):
     ``de_maxiter`` / ``de_popsize`` are the de planner's parameters, Coverage is the coverage
     planner (``objective`` None), and the CasADi planners ran IPOPT, 4 iterations a start
     (today's defaults are the Newton solver, 2 Hessians)."""
-    from evaluation.config import EpisodeConfig
+    from evaluation.core.config import EpisodeConfig
 
     old = dict(old)
     planner_params = {MOVED_TO_PLANNER_PARAMS[k]: old.pop(k) for k in list(old) if k in MOVED_TO_PLANNER_PARAMS}

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from evaluation.cli import main
-from evaluation.config import ConfigError, EpisodeConfig
+from evaluation.core.config import ConfigError, EpisodeConfig
 from planners.calibration import CACHE_ENV, planning_rates
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -175,8 +175,8 @@ def breaking_planner():
 
 
 def test_an_episode_that_fails_while_filming_leaves_no_video_and_keeps_the_earlier_one(tmp_path, breaking_planner):
-    from evaluation.mission import run_episode
-    from evaluation.video import VideoOptions
+    from evaluation.core.mission import run_episode
+    from evaluation.reports.video import VideoOptions
 
     path, still = tmp_path / "episode.mp4", tmp_path / "last.png"
     path.write_bytes(b"an earlier video")

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import pytest
 
-from evaluation.mission import run_episode
+from evaluation.core.mission import run_episode
 
 from helpers import (MOVED_TO_PLANNER_PARAMS as MOVED, assert_reproduces, position_tolerance, todays_config,
                      todays_config_dict, without_timings)

@@ -145,9 +145,9 @@ def test_solver_failures_never_escape_and_are_recorded():
 
 
 def test_replay_runs_every_planner_on_the_de_episodes_own_cycles():
-    from evaluation.compare import replay_cycles, summarise
-    from evaluation.config import EpisodeConfig
-    from evaluation.mission import run_episode
+    from evaluation.studies.compare import replay_cycles, summarise
+    from evaluation.core.config import EpisodeConfig
+    from evaluation.core.mission import run_episode
 
     config = EpisodeConfig(objective="aefe", seed=4, budget=12.0)
     records = replay_cycles(config, starts=2)

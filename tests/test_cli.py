@@ -149,7 +149,7 @@ def test_console_script_help_and_error_exit_codes():
 
 
 def test_sensitivity_runs_each_variant_into_its_folder_and_plot_tabulates_them(tmp_path, capsys):
-    from evaluation.sensitivity import METHODS, variant_summary as summary_of
+    from evaluation.studies.sensitivity import METHODS, variant_summary as summary_of
 
     out = tmp_path / "sens"
     assert main(["sensitivity", "--variants", "paper,gp-mean-zero", "--seeds", "2", "--budget", "12",

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from evaluation.config import EpisodeConfig
-from evaluation.mission import run_episode
+from evaluation.core.config import EpisodeConfig
+from evaluation.core.mission import run_episode
 from planners.coverage import lawnmower_waypoints
 
 DOMAIN = np.array([[0.0, 20.0], [0.0, 20.0]])

@@ -254,8 +254,8 @@ def _remaining_before_each_plan(result: dict) -> list[float]:
 def test_a_long_horizon_mission_plans_by_the_objective_to_its_last_metres():
     """At n = 8 and B = 40 m, 35 of 41 cycles were objective-blind straight lines (no DE member
     feasible). Now none is; the results count such cycles (0) and record each plan's flag."""
-    from evaluation.config import EpisodeConfig
-    from evaluation.mission import run_episode
+    from evaluation.core.config import EpisodeConfig
+    from evaluation.core.mission import run_episode
 
     result = run_episode(EpisodeConfig(horizon=8, budget=40.0))
     assert result["fallbacks"] == sum(p["fallback"] for p in result["plans"]) == 0
@@ -268,8 +268,8 @@ def test_a_long_horizon_mission_plans_by_the_objective_to_its_last_metres():
 def test_aefe_and_efe_plan_differently_where_de_used_to_fall_back():
     """With B = 10 m at n = 8 every cycle was the fallback, so aEFE and EFE drove the identical
     mission; planned by the objective, their temperatures tell them apart."""
-    from evaluation.config import EpisodeConfig
-    from evaluation.mission import run_episode
+    from evaluation.core.config import EpisodeConfig
+    from evaluation.core.mission import run_episode
 
     paths = [run_episode(EpisodeConfig(objective=o, horizon=8, budget=10.0))["executed_path"] for o in ("aefe", "efe")]
     assert paths[0] != paths[1]

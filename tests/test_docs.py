@@ -9,7 +9,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_the_settings_reference_is_generated_from_the_declarations_and_current():
-    from evaluation.config import EpisodeConfig
+    from evaluation.core.config import EpisodeConfig
 
     text = (ROOT / "docs" / "settings.md").read_text()
     assert text == settings_reference(), "docs/settings.md is stale: run `make docs`"

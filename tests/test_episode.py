@@ -5,11 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from evaluation.config import EpisodeConfig
-from evaluation.mission import run_episode
-from evaluation.metrics import MapMetrics
-from evaluation.plots import final_posterior
-from evaluation.components import method_names
+from evaluation.core.config import EpisodeConfig
+from evaluation.core.mission import run_episode
+from evaluation.core.metrics import MapMetrics
+from evaluation.reports.plots import final_posterior
+from evaluation.core.components import method_names
 
 METHODS = method_names()
 from rover_env import default_field

@@ -8,7 +8,7 @@ import json
 import pytest
 
 from evaluation.cli import _configs, build_parser, main
-from evaluation.experiment import SHIPPED, experiment_configs, read_experiment
+from evaluation.core.experiment import SHIPPED, experiment_configs, read_experiment
 
 
 def configs_of(*argv):
@@ -121,7 +121,7 @@ def test_demo_and_compare_planners_take_the_same_settings_as_run_and_sweep():
 
 def test_every_declared_setting_reaches_the_config_from_the_flag_and_from_a_file(tmp_path, monkeypatch):
     """One declaration (EpisodeConfig's settings) makes the flag, the file key and the config."""
-    from evaluation.config import EpisodeConfig
+    from evaluation.core.config import EpisodeConfig
     from planners.calibration import CACHE_ENV
 
     monkeypatch.setenv(CACHE_ENV, str(tmp_path))  # known rates for --planning-time, none measured

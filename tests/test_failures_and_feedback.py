@@ -182,9 +182,9 @@ def bump_file(path: Path, bumps: int) -> Path:
 
 
 def test_checking_warning_and_running_share_one_field_object(tmp_path, monkeypatch):
-    from evaluation.components import build_field
-    from evaluation.config import EpisodeConfig
-    from evaluation import mission
+    from evaluation.core.components import build_field
+    from evaluation.core.config import EpisodeConfig
+    from evaluation.core import mission
     from rover_env.fields import default_field, load_field
 
     path = bump_file(tmp_path / "field.json", 3)

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from evaluation.cli import main
-from evaluation.config import EpisodeConfig
-from evaluation.mission import run_episode
+from evaluation.core.config import EpisodeConfig
+from evaluation.core.mission import run_episode
 from planners import SplineBasis
 from planners.paths import distance_to_polyline
 from rover_env import default_field

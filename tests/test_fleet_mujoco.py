@@ -18,9 +18,9 @@ from rover_env.explore_interface import SEGMENT_SAMPLES, STEP_STATUS
 from rover_env.fleet import ROVER_COLOURS
 from rover_env.fleet_explore import ALLOTMENT_FACTOR, ALLOTMENT_RESERVE, read_fleet_model
 from rover_env.rover import CONTROL_PERIOD, STOP_SPEED
-from evaluation.metrics import MapMetrics
+from evaluation.core.metrics import MapMetrics
 from planners.paths import distance_to_polyline
-from evaluation.video import BeliefPanel
+from evaluation.reports.video import BeliefPanel
 from rover_env.fields import default_field
 from tests.helpers import ReachesEndOfEpisode
 from tests.test_mujoco_world import HUSKY_MASS, segment

@@ -10,9 +10,9 @@ import math
 import numpy as np
 import pytest
 
-import evaluation.fleet_study as study
-from evaluation.config import EpisodeConfig
-from evaluation.mission import run_episode
+import evaluation.studies.fleet as study
+from evaluation.core.config import EpisodeConfig
+from evaluation.core.mission import run_episode
 from rover_env import KinematicExploreEnv, SEGMENT_SAMPLES, default_field
 from rover_env.kinematic import drive_time
 

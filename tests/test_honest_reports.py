@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from evaluation.cli import main
-from evaluation.results_io import TEMP_MARKER
+from evaluation.runs.results_io import TEMP_MARKER
 
 ROOT = Path(__file__).resolve().parents[1]
 FIELD = ROOT / "assets" / "fields" / "wide_bumps.json"
@@ -100,7 +100,7 @@ def test_plot_draws_a_field_whose_content_still_matches(runs, capsys):
 
 # 2. honest curves and tables ------------------------------------------------------------------
 def test_comparison_tables_show_values_only_where_every_run_reached(runs, capsys):
-    from evaluation.plots import along_table, curves_on_grid, reached_cell
+    from evaluation.reports.plots import along_table, curves_on_grid, reached_cell
 
     out, _ = runs
     assert main(["plot", str(out), "--no-run-figure"]) == 0
@@ -127,7 +127,7 @@ def test_comparison_tables_show_values_only_where_every_run_reached(runs, capsys
 
 
 def test_a_groups_curve_ends_where_its_runs_end(tmp_path, runs, capsys):
-    from evaluation.plots import comparison_plot
+    from evaluation.reports.plots import comparison_plot
 
     out, field = runs
     assert sweep(out, "--objectives", "aefe", "--seeds", "2", "--field", str(field), "--budget", "12") == 0
@@ -143,11 +143,11 @@ def test_a_groups_curve_ends_where_its_runs_end(tmp_path, runs, capsys):
 
 
 def test_world_sensitivity_horizon_and_fleet_tables_blank_what_no_run_reached(runs, tmp_path, capsys):
-    from evaluation import horizons
-    from evaluation.compare import replay_all
-    from evaluation.experiment import experiment_configs
-    from evaluation.plots import fallbacks_cell, world_table
-    from evaluation.sensitivity import sensitivity_table
+    from evaluation.studies import horizons
+    from evaluation.studies.compare import replay_all
+    from evaluation.core.experiment import experiment_configs
+    from evaluation.reports.plots import fallbacks_cell, world_table
+    from evaluation.studies.sensitivity import sensitivity_table
 
     out, _ = runs
     results = results_in(out)
@@ -196,7 +196,7 @@ def test_the_fleet_study_blanks_times_no_mission_lasted_and_plot_reads_its_folde
 
 # 3. fallback counts in every table -------------------------------------------------------------
 def test_every_table_counts_the_fallback_cycles(runs, capsys):
-    from evaluation.plots import fallbacks_cell, final_table
+    from evaluation.reports.plots import fallbacks_cell, final_table
 
     out, _ = runs
     results = [r for r in results_in(out) if r["config"]["objective"] == "aefe"]
@@ -300,7 +300,7 @@ def test_plot_skips_results_of_an_older_version_with_one_note(runs, capsys):
 
 # 7. readable regret ticks ------------------------------------------------------------------------
 def test_the_regret_axis_labels_ticks_within_one_decade(runs):
-    from evaluation.plots import comparison_plot
+    from evaluation.reports.plots import comparison_plot
 
     out, _ = runs
     results = results_in(out)

@@ -8,8 +8,8 @@ import json
 import numpy as np
 import pytest
 
-import evaluation.horizons as horizons
-from evaluation.experiment import read_experiment
+import evaluation.studies.horizons as horizons
+from evaluation.core.experiment import read_experiment
 from planners.calibration import CACHE_ENV
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from evaluation.cli import main
-from evaluation.config import EpisodeConfig
+from evaluation.core.config import EpisodeConfig
 from helpers import installed_plugin, without_timings
 from planners.calibration import CACHE_ENV
 

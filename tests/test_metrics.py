@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from evaluation.metrics import MapMetrics
+from evaluation.core.metrics import MapMetrics
 from planners import GPHyperparameters, GPPosterior
 from rover_env import default_field
 
@@ -52,7 +52,7 @@ def _fake_run(objective, seed, lengths, rmse, regret, budget=160.0, status="comp
 
 
 def test_along_table_takes_each_runs_value_after_its_last_reading_before_the_length():
-    from evaluation.plots import along_table
+    from evaluation.reports.plots import along_table
 
     runs = [_fake_run("mi", 0, [0.0, 40.0, 90.0, 160.0], [1.0, 0.8, 0.6, 0.4], [2.0, 1.0, 0.5, 0.1]),
             _fake_run("mi", 1, [0.0, 60.0, 100.0, 149.0], [1.2, 0.9, 0.7, 0.3], [1.5, 1.1, 0.2, 0.0])]

@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from evaluation.config import EpisodeConfig
-from evaluation.mission import run_episode, thinned
-from evaluation.metrics import tracking_error
+from evaluation.core.config import EpisodeConfig
+from evaluation.core.mission import run_episode, thinned
+from evaluation.core.metrics import tracking_error
 from planners.paths import distance_to_polyline
-from evaluation.components import method_names
+from evaluation.core.components import method_names
 
 METHODS = method_names()
 PLANNERS = ("de", "casadi", "de+casadi")  # the optimisers
@@ -176,7 +176,7 @@ def test_plans_shorter_than_the_goal_tolerance_leave_the_rover_in_place_and_end_
 
 
 def test_world_table_gives_means_sems_and_differences_of_methods_run_in_both_worlds(runs):
-    from evaluation.plots import world_table
+    from evaluation.reports.plots import world_table
 
     kinematic = [run_episode(EpisodeConfig(objective="aefe", seed=s, budget=BUDGET, sensor_noise_std=NOISE,
                                            fixed_noise=True)) for s in (3, 4)]

@@ -9,8 +9,8 @@ import json
 import pytest
 
 from evaluation.cli import main
-from evaluation.config import ConfigError, EpisodeConfig
-from evaluation.mission import run_episode
+from evaluation.core.config import ConfigError, EpisodeConfig
+from evaluation.core.mission import run_episode
 from planners.calibration import CACHE_ENV, PlanningRates, measure_rates
 
 from helpers import without_timings

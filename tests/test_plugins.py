@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from evaluation.components import method_names
-from evaluation.config import ConfigError, EpisodeConfig
-from evaluation.mission import run_episode
+from evaluation.core.components import method_names
+from evaluation.core.config import ConfigError, EpisodeConfig
+from evaluation.core.mission import run_episode
 from planners import OBJECTIVES, PLANNERS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -167,7 +167,7 @@ def test_parameters_are_declared_once_and_checked_from_that_declaration():
 
 
 def test_a_world_or_planner_that_breaks_its_contract_is_named_in_one_line():
-    from evaluation.components import WORLDS
+    from evaluation.core.components import WORLDS
     from rover_env import KinematicExploreEnv
 
     def forgetful_world(field, seed, *, starts, budget, **settings):  # an explore dm_env world, not wrapped

@@ -17,10 +17,10 @@ from pathlib import Path
 import pytest
 
 from evaluation.cli import main
-from evaluation.config import EpisodeConfig
-from evaluation.mission import run_episode
-from evaluation.provenance import PACKAGES, provenance_warning
-from evaluation.results_io import result_problem
+from evaluation.core.config import EpisodeConfig
+from evaluation.core.mission import run_episode
+from evaluation.core.provenance import PACKAGES, provenance_warning
+from evaluation.runs.results_io import result_problem
 
 ROOT = Path(__file__).resolve().parents[1]
 PLUGIN = Path(__file__).parent / "data" / "plugin"  # rover_ipp_example and its 0.1 dist-info
@@ -106,7 +106,7 @@ def test_the_warning_counts_each_value_and_names_only_fields_that_differ(coverag
 def identities(plugin_dir: Path) -> dict:
     """In a fresh process with ``plugin_dir`` on the path: the identity and run hash of a run with
     the plug-in's objective, and the run hash of a built-in run."""
-    script = ("import json; from evaluation.config import EpisodeConfig as C; p = C(objective='greedy', budget=4.0); "
+    script = ("import json; from evaluation.core.config import EpisodeConfig as C; p = C(objective='greedy', budget=4.0); "
               "print(json.dumps({'plugin': p.identity(), 'plugin_hash': p.run_hash(), "
               "'builtin_hash': C(objective='coverage', seed=0, budget=5.0).run_hash()}))")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(plugin_dir), str(ROOT)])}

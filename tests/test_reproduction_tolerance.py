@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from evaluation.mission import run_episode
+from evaluation.core.mission import run_episode
 
 from helpers import (EXACT_REPRODUCTION_VARIABLE, POSITION_TOLERANCE_M, assert_reproduces, reproduction_differences,
                      todays_config, without_timings)

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from evaluation.cli import main
-from evaluation.config import EpisodeConfig
-from evaluation.results_io import LOCK_NAME, LockedError, directory_lock, read_result, result_problem
+from evaluation.core.config import EpisodeConfig
+from evaluation.runs.results_io import LOCK_NAME, LockedError, directory_lock, read_result, result_problem
 from helpers import result_file, run_names, without_timings
 
 BUMPS = {"domain": [[0, 20], [0, 20]], "bumps": [{"center": [5, 6], "sigma": 2.5, "height": 1.0}]}

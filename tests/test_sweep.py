@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from evaluation.config import EpisodeConfig
-from evaluation.mission import run_episode
-from evaluation.results_io import TEMP_MARKER, read_result
-from evaluation.sweep import run_sweep
+from evaluation.core.config import EpisodeConfig
+from evaluation.core.mission import run_episode
+from evaluation.runs.results_io import TEMP_MARKER, read_result
+from evaluation.runs.sweep import run_sweep
 from tests.helpers import (kill_the_worker_always, kill_the_worker_on_seed_zero, result_file, run_names,
                            without_hash, without_timings)
 
@@ -428,7 +428,7 @@ def test_a_sweep_killed_at_random_points_five_times_resumes_to_the_uninterrupted
     """Fault injection: SIGKILL of the sweep's process at 5 random moments, then a resume. Every
     run exists exactly once, every file is a valid result equal to an uninterrupted sweep's, and
     no process is left behind."""
-    from evaluation.results_io import result_problem
+    from evaluation.runs.results_io import result_problem
 
     objectives, seeds, budget = ("aefe", "mi", "coverage"), 3, 20.0
     configs = [EpisodeConfig(objective=o, seed=s, budget=budget) for o in objectives for s in range(seeds)]

@@ -6,9 +6,9 @@ import matplotlib.image
 import numpy as np
 import pytest
 
-from evaluation.config import ConfigError, EpisodeConfig
-from evaluation.mission import run_episode
-from evaluation.video import VideoOptions
+from evaluation.core.config import ConfigError, EpisodeConfig
+from evaluation.core.mission import run_episode
+from evaluation.reports.video import VideoOptions
 from rover_env.rover import CONTROL_PERIOD
 from tests.helpers import without_timings
 
@@ -89,7 +89,7 @@ def test_a_video_of_the_kinematic_world_is_refused(tmp_path):
 
 def test_dense_polyline_points_are_close_together_and_on_the_polyline():
     from planners.paths import distance_to_polyline
-    from evaluation.video import _dense
+    from evaluation.reports.video import _dense
 
     polyline = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 0.37]])  # a repeated vertex too
     dense = _dense(polyline, spacing=0.05)

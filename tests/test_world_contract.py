@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from evaluation.components import WORLDS
-from evaluation.config import ConfigError, EpisodeConfig
+from evaluation.core.components import WORLDS
+from evaluation.core.config import ConfigError, EpisodeConfig
 from rover_env import (BudgetShare, KinematicExploreEnv, KinematicFleet, LoneWorld, WorldContractError, WorldSpec,
                        check_world)
 from rover_env.fields import default_field
@@ -150,7 +150,7 @@ def test_what_a_world_declares_is_what_the_settings_check_reads():
         with pytest.raises(ConfigError, match=r"^terrain is a setting of the mujoco world; the solo world has no "
                                               r"ground to set \(use --world mujoco or leave --terrain out\)$"):
             EpisodeConfig(world="solo", terrain="flat").validate()
-        from evaluation.mission import run_episode
+        from evaluation.core.mission import run_episode
 
         result = run_episode(EpisodeConfig(world="solo", budget=3.0))
         assert result["path_length"] <= 3.0 and "team" not in result

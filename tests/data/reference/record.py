@@ -1,8 +1,8 @@
 """Record today's results (commit 964deb7, zero prior mean) for the bit-for-bit tests."""
 import json, os, sys
 os.environ["OPENBLAS_NUM_THREADS"] = "1"
-from evaluation.config import EpisodeConfig
-from evaluation.mission import run_episode
+from evaluation.core.config import EpisodeConfig
+from evaluation.core.mission import run_episode
 out = sys.argv[1]
 cases = [dict(objective=o, budget=30.0, seed=1) for o in ("aefe", "efe", "ei", "ucb", "mi", "var", "coverage")]
 cases += [dict(objective="aefe", planner="de+casadi", budget=20.0, seed=2),

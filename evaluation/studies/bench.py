@@ -36,9 +36,9 @@ from planners import (DEPlanner, PlanningProblem, TrajectoryScorer,
 from planners.gp import negative_log_posterior, normalise
 from rover_env import default_field
 
-from .config import EpisodeConfig
-from .mission import run_episode
-from .sweep import run_sweep
+from ..core.config import EpisodeConfig
+from ..core.mission import run_episode
+from ..runs.sweep import run_sweep
 
 
 def _median_time(fn, repeats: int) -> float:
@@ -241,7 +241,7 @@ def bench_kinematic_episode(repeats: int = 3) -> dict:
 
 
 def bench_sweep(seeds: int = 20, workers: int = 2) -> dict:
-    from .components import method_names
+    from ..core.components import method_names
 
     configs = [EpisodeConfig(objective=m, seed=s) for m in method_names() for s in range(seeds)]
     with tempfile.TemporaryDirectory() as tmp:

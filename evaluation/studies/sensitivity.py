@@ -18,12 +18,12 @@ import numpy as np
 
 from planners import OBJECTIVES
 
-from .config import COMPONENT_PARAMS, TEAM_DEFAULTS, EpisodeConfig
-from .plots import (FALLBACK_NOTE, REACHED_NOTE, curves_on_grid, fallbacks_cell, mean_sem, mean_sem_cell,
+from ..core.config import COMPONENT_PARAMS, TEAM_DEFAULTS, EpisodeConfig
+from ..reports.plots import (FALLBACK_NOTE, REACHED_NOTE, curves_on_grid, fallbacks_cell, mean_sem, mean_sem_cell,
                     reached_cell)
-from .provenance import warn_if_provenance_differs
+from ..core.provenance import warn_if_provenance_differs
 
-ASSET_FIELDS = Path(__file__).resolve().parents[1] / "assets" / "fields"
+ASSET_FIELDS = Path(__file__).resolve().parents[2] / "assets" / "fields"
 METHODS = ("aefe", "efe", "ei", "mi")
 HIGH_REGRET = 0.5  # field units: a final regret above it is a run that settled on a lower peak
 
@@ -126,7 +126,7 @@ def _ms(pair) -> str:
 def sensitivity_table(variants: dict[str, list[dict]], warn_as: str = "rover-ipp plot") -> str:
     """Markdown: one section a variant (folder name: results), then the claims across them. One
     line on stderr, ``WARN_AS: warning: ...``, warns if the runs it pools were made with
-    differing software or machines (:func:`~evaluation.provenance.provenance_warning`)."""
+    differing software or machines (:func:`~evaluation.core.provenance.provenance_warning`)."""
     warn_if_provenance_differs([r for runs in variants.values() for r in runs], warn_as)
     summaries = {name: variant_summary(runs) for name, runs in variants.items()}
     lines = ["# Sensitivity of the paper's comparison", "",
@@ -164,7 +164,7 @@ def sensitivity_table(variants: dict[str, list[dict]], warn_as: str = "rover-ipp
 
 def sensitivity_figure(variants: dict[str, list[dict]], path: Path) -> Path:
     """:func:`sensitivity_plot` written to ``path`` as PNG, atomically (OutputError if it cannot)."""
-    from .results_io import save_figure_atomic
+    from ..runs.results_io import save_figure_atomic
 
     return save_figure_atomic(sensitivity_plot(variants), path, dpi=120)
 
@@ -174,7 +174,7 @@ def sensitivity_plot(variants: dict[str, list[dict]]):
     matplotlib Figure)."""
     import matplotlib.pyplot as plt
 
-    from .plots import readable_symlog
+    from ..reports.plots import readable_symlog
 
     summaries = [variant_summary(runs) for runs in variants.values()]
     cols = min(5, len(summaries))

@@ -22,11 +22,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .experiment import experiment_configs, read_experiment  # noqa: E402
-from .plots import (FALLBACK_NOTE, fallbacks_cell, mean_sem, mean_sem_cell, reach, reached_cell,  # noqa: E402
+from ..core.experiment import experiment_configs, read_experiment  # noqa: E402
+from ..reports.plots import (FALLBACK_NOTE, fallbacks_cell, mean_sem, mean_sem_cell, reach, reached_cell,  # noqa: E402
                     readable_symlog)
-from .provenance import warn_if_provenance_differs  # noqa: E402
-from .results_io import figure_png, refuse_other_settings, study_cells, write_bytes_atomic, write_text_atomic  # noqa: E402
+from ..core.provenance import warn_if_provenance_differs  # noqa: E402
+from ..runs.results_io import figure_png, refuse_other_settings, study_cells, write_bytes_atomic, write_text_atomic  # noqa: E402
 
 EXPERIMENTS = {"fantasies-on": "fleet", "fantasies-off": "fleet_no_fantasies"}
 TIMES = (120.0, 240.0, 360.0)  # s: the report's columns
@@ -42,7 +42,7 @@ def mission_configs(mode: str, seeds: int, budget: float = 200.0, world: str = "
 def run_study(out: Path, seeds: int = 20, workers: int = 2, budget: float = 200.0, show_progress: bool = True,
               report=print, world: str = "kinematic") -> int:
     """Every mission of the study in ``world`` into ``out`` (resuming); returns the failures."""
-    from .sweep import run_sweep
+    from ..runs.sweep import run_sweep
 
     failed = 0
     for mode in EXPERIMENTS:
@@ -65,7 +65,7 @@ def mission_times(result: dict) -> np.ndarray:
 def _on_grid(runs: list[dict], metric: str, grid: np.ndarray, axis: str) -> np.ndarray:
     """``(R, G)``: each run's metric as a step function of ``axis`` (``time``, s, or
     ``distance``, m) on ``grid``, NaN beyond the run's end: its last mission time, or its
-    :func:`~evaluation.plots.reach` in distance (a value is never carried past the mission)."""
+    :func:`~evaluation.reports.plots.reach` in distance (a value is never carried past the mission)."""
     rows = []
     for r in runs:
         x = mission_times(r) if axis == "time" else np.asarray(r["metrics"]["path_length"], dtype=float)
@@ -94,7 +94,7 @@ def _groups(out: Path, seeds: int | None) -> dict:
 def fleet_report(out: Path, seeds: int | None = None) -> str:
     """``fleet.md`` (returned) and ``fleet.png`` from a study folder. One line on stderr warns
     if the missions it pools were made with differing software or machines
-    (:func:`~evaluation.provenance.provenance_warning`)."""
+    (:func:`~evaluation.core.provenance.provenance_warning`)."""
     groups = _groups(out, seeds)
     warn_if_provenance_differs([r for runs in groups.values() for r in runs], "rover-ipp fleet")
     worlds = sorted({r["config"]["world"] for runs in groups.values() for r in runs})

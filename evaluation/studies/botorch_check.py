@@ -1,4 +1,4 @@
-"""The GP belief against BoTorch itself: ``python -m evaluation.botorch_check [--out FILE.md]``.
+"""The GP belief against BoTorch itself: ``python -m evaluation.studies.botorch_check [--out FILE.md]``.
 
 Needs ``torch`` and ``botorch``, which rover-ipp does not depend on: run it in an environment
 that has them (``pip install torch botorch`` beside rover-ipp), outside the test suite.
@@ -30,8 +30,8 @@ DOMAIN = np.array([[0.0, 20.0], [0.0, 20.0]])
 def data_sets() -> list[tuple[str, np.ndarray, np.ndarray]]:
     """``(name, points (N, 2) m, values (N,))``: the paper's field and others, spread, clustered
     and as an aEFE mission gathers them."""
-    from evaluation.config import EpisodeConfig
-    from evaluation.mission import run_episode
+    from evaluation.core.config import EpisodeConfig
+    from evaluation.core.mission import run_episode
 
     field, rng = default_field(), np.random.default_rng(7)
     other = lambda p: np.sin(p[:, 0] / 2.0) * np.cos(p[:, 1] / 3.0) + 0.1 * p[:, 0]  # noqa: E731
@@ -138,7 +138,7 @@ def table(rows: list[dict]) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m evaluation.botorch_check", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m evaluation.studies.botorch_check", description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=None, help="also write the markdown table here")
     args = parser.parse_args(argv)
     try:

@@ -16,13 +16,13 @@ results on either:
 Results travel back to this process, which writes each finished run atomically as
 ``DIR/<objective>_<planner>_<world>_seed<S>_<hash>.json``, so workers need no shared disk and
 every run is written exactly once. ``<hash>`` is the start of the run hash
-(:meth:`~evaluation.config.EpisodeConfig.run_hash`: every setting, the input files' contents,
+(:meth:`~evaluation.core.config.EpisodeConfig.run_hash`: every setting, the input files' contents,
 the package version), so runs of different configurations never share a file. A rerun skips
 runs whose file holds a valid result with the same hash, so a killed sweep resumes and loses
 nothing; leftover temp files are removed first. A lock file keeps a second sweep out of the
 folder while one runs. A
 run that raises is reported and the others go on; a write that fails (a full disk) stops the
-sweep with :class:`~evaluation.results_io.OutputError`, leaving every finished file intact.
+sweep with :class:`~evaluation.runs.results_io.OutputError`, leaving every finished file intact.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .config import EpisodeConfig
+from ..core.config import EpisodeConfig
 from .results_io import (TEMP_MARKER, OutputError, directory_lock, ensure_writable_dir, read_result,
                          write_json_atomic)
 from .workers import report_start_then, worker_init
@@ -83,7 +83,7 @@ def is_finished(out_dir: Path, config: EpisodeConfig, run_hash: str | None = Non
 
 def run_config(config_dict: dict) -> dict:
     """The task of every executor: one episode's results for ``config_dict``."""
-    from .mission import run_episode
+    from ..core.mission import run_episode
 
     return run_episode(EpisodeConfig.from_dict(config_dict))
 

@@ -3,7 +3,7 @@
 
 * A **world** is a :class:`rover_env.contract.WorldSpec`: its factory, called
   ``factory(field, seed, starts=(K, 2), budget=BudgetShare, <world settings>, **params)``
-  (the world settings are those :class:`~evaluation.config.EpisodeConfig` declares with
+  (the world settings are those :class:`~evaluation.core.config.EpisodeConfig` declares with
   ``world``: ``num_initial``, ``sensor_noise_std``, ``min_step_length``, ``terrain``), which
   returns a :class:`rover_env.contract.MissionWorld` of ``K`` rovers; and its declared
   capabilities (``max_rovers``, ``terrain``, ``filmable``, ``domain_problem``). A plug-in's

@@ -20,10 +20,10 @@ from pathlib import Path
 
 from planners import PLANNERS, make_planner
 
-from .config import HASH_CHARS, EpisodeConfig
-from .mission import run_episode
-from .provenance import provenance, warn_if_provenance_differs
-from .results_io import ensure_writable_dir, read_json_object, write_json_atomic, write_text_atomic
+from ..core.config import HASH_CHARS, EpisodeConfig
+from ..core.mission import run_episode
+from ..core.provenance import provenance, warn_if_provenance_differs
+from ..runs.results_io import ensure_writable_dir, read_json_object, write_json_atomic, write_text_atomic
 
 CHALLENGERS = ("casadi", "de+casadi")
 
@@ -161,7 +161,7 @@ def replay_all(configs: list[EpisodeConfig], out_dir: Path, starts: int = 8, rep
     """Replay every config into ``out_dir`` (one file a replay, named and resumed by a run hash
     of the config, ``starts`` and the challengers' settings; a broken one is redone) and write ``summary.json`` and
     ``summary.md`` of all their cycles; returns the summary. ``report(line)`` is told of each.
-    Each replay records its :func:`~evaluation.provenance.provenance`; if the pooled replays'
+    Each replay records its :func:`~evaluation.core.provenance.provenance`; if the pooled replays'
     differ, one warning line on stderr says so, as ``WARN_AS: warning: ...`` (None: no
     warning, for a caller that warns over more than these)."""
     out = ensure_writable_dir(Path(out_dir))

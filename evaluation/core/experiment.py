@@ -6,7 +6,7 @@ both become the same dict and :func:`experiment_configs` expands it. Keys:
 * ``objectives``: ``"all"`` or a list of methods (objectives, or planners that score none such
   as ``coverage``); ``planners``, ``worlds``: lists; ``seeds``: a count S (seeds 0..S-1) or a
   list of seeds, at most :data:`MAX_SEEDS` (100 000);
-* any episode setting of :class:`~evaluation.config.EpisodeConfig` by its name (``budget``,
+* any episode setting of :class:`~evaluation.core.config.EpisodeConfig` by its name (``budget``,
   ``gp_mean``, ...); a list is a grid over its values (``start`` is a grid when it is a list
   of pairs);
 * ``[objective_params.NAME]``, ``[planner_params.NAME]``, ``[world_params.NAME]``,
@@ -31,7 +31,7 @@ from planners import OBJECTIVES, PLANNERS
 from .components import WORLDS, method_names
 from .config import COMPONENT_PARAMS, ConfigError, EpisodeConfig
 
-EXPERIMENTS_DIR = Path(__file__).resolve().parent / "experiments"
+EXPERIMENTS_DIR = Path(__file__).resolve().parents[1] / "experiments"  # evaluation/experiments
 SHIPPED = {p.stem: p for p in sorted(EXPERIMENTS_DIR.glob("*.toml"))}
 LIST_KEYS = ("objectives", "planners", "worlds", "seeds")
 MAX_SEEDS = 100_000  # a count S of seeds (0..S-1): each run's config is built, validated and held in memory

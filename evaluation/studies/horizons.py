@@ -24,12 +24,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .compare import CHALLENGERS, fallbacks_in_summary, replay_all  # noqa: E402
-from .config import EpisodeConfig  # noqa: E402
-from .experiment import experiment_configs, read_experiment  # noqa: E402
-from .plots import (FALLBACK_NOTE, REACHED_NOTE, curves_on_grid, fallbacks_cell, mean_sem, mean_sem_cell,  # noqa: E402
+from ..core.config import EpisodeConfig  # noqa: E402
+from ..core.experiment import experiment_configs, read_experiment  # noqa: E402
+from ..reports.plots import (FALLBACK_NOTE, REACHED_NOTE, curves_on_grid, fallbacks_cell, mean_sem, mean_sem_cell,  # noqa: E402
                     reached_cell)
-from .provenance import warn_if_provenance_differs  # noqa: E402
-from .results_io import (figure_png, read_json_object, refuse_other_settings, study_cells,  # noqa: E402
+from ..core.provenance import warn_if_provenance_differs  # noqa: E402
+from ..runs.results_io import (figure_png, read_json_object, refuse_other_settings, study_cells,  # noqa: E402
                          write_bytes_atomic, write_text_atomic)
 
 EXPERIMENTS = {"default": "horizons", "equal-time": "horizons_equal_time"}  # the shipped missions
@@ -57,7 +57,7 @@ def replay_configs(horizon: int, seeds: int, planning_time: float | None, budget
 def run_study(out: Path, seeds: int = 20, replay_seeds: int = 5, workers: int = 2, budget: float = 200.0,
               show_progress: bool = True, report=print) -> int:
     """Every mission and replay of the study into ``out`` (resuming); returns the failures."""
-    from .sweep import run_sweep
+    from ..runs.sweep import run_sweep
 
     failed = 0
     for mode in MODES:
@@ -84,7 +84,7 @@ def horizon_report(out: Path, seeds: int | None = None) -> str:
     """``horizons.md`` (returned) and ``horizons.png`` from a study folder; the missions of
     seeds below ``seeds`` only, when given (so both modes compare the same seeds). One line on
     stderr warns if the missions and replays it pools were made with differing software or
-    machines (:func:`~evaluation.provenance.provenance_warning`)."""
+    machines (:func:`~evaluation.core.provenance.provenance_warning`)."""
     lines = ["# DE against CasADi across planning horizons", ""]
     pooled = []  # every mission and replay read, for the provenance warning
     ratios = {}  # (mode, planner, n) -> median J / J(DE) per cycle

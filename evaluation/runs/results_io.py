@@ -134,7 +134,7 @@ FINAL_GP_KEYS = ("lengthscales", "noise_variance", "y_mean", "y_std", "domain", 
 def result_problem(data) -> str | None:
     """What makes ``data`` not a results file that resume, ``plot`` and ``compare-planners`` can
     use, in a few words, or None if it is one. The one schema check of results."""
-    from .config import ConfigError, EpisodeConfig
+    from ..core.config import ConfigError, EpisodeConfig
 
     if not isinstance(data, dict):
         return "not a JSON object"

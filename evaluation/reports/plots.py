@@ -25,8 +25,8 @@ import numpy as np  # noqa: E402
 
 from planners import GPHyperparameters, GPPosterior, ObjectiveState, Standardisation, make_objective  # noqa: E402
 
-from .components import WORLDS, build_field, method_label, method_labels_in_order  # noqa: E402
-from .config import COMPONENT_PARAMS, TEAM_DEFAULTS  # noqa: E402
+from ..core.components import WORLDS, build_field, method_label, method_labels_in_order  # noqa: E402
+from ..core.config import COMPONENT_PARAMS, TEAM_DEFAULTS  # noqa: E402
 
 # The seed varies; the rest is in the label (a world's parameters with the world).
 GROUPING_EXCLUDES = ("seed", "objective", "planner", "world", "world_params")
@@ -207,7 +207,7 @@ def comparison_plot(results: list[dict]):
 def comparison_figure(results: list[dict], path: Path) -> Path:
     """:func:`comparison_plot` written to ``path`` as PNG, atomically (OutputError if it cannot
     be written)."""
-    from .results_io import save_figure_atomic
+    from ..runs.results_io import save_figure_atomic
 
     return save_figure_atomic(comparison_plot(results), path, dpi=130)
 
@@ -260,8 +260,8 @@ def field_problem(result: dict) -> str | None:
     file"``, ``"its content changed since the run"``), or None if its content still has the
     recorded sha256 (or the field is a registered one, built from its name: no file). The
     single-run figure draws the field, so it needs this check; the tables do not."""
-    from .components import is_field_file
-    from .config import file_sha256
+    from ..core.components import is_field_file
+    from ..core.config import file_sha256
 
     spec = result["config"].get("field")
     if not is_field_file(spec):
@@ -284,7 +284,7 @@ def older_version(result: dict) -> str | None:
         return "no run identity"
     if fallbacks_of(result) is None:
         return "no fallback count"
-    from .config import EpisodeConfig
+    from ..core.config import EpisodeConfig
 
     missing = sorted(set(EpisodeConfig().to_dict()) - set(identity["config"]))
     if missing:
@@ -294,7 +294,7 @@ def older_version(result: dict) -> str | None:
 
 def run_figure(result: dict, path: Path, resolution: int = 100) -> Path:
     """:func:`run_plot` written to ``path`` as PNG, atomically (OutputError if it cannot)."""
-    from .results_io import save_figure_atomic
+    from ..runs.results_io import save_figure_atomic
 
     return save_figure_atomic(run_plot(result, resolution), path, dpi=110)
 

@@ -314,7 +314,7 @@ class Callbacks(EpisodeObserver):
 
 
 class VideoRecorder(EpisodeObserver):
-    """Films the episode, or a team's mission (:class:`evaluation.video.EpisodeVideo`), with
+    """Films the episode, or a team's mission (:class:`evaluation.reports.video.EpisodeVideo`), with
     the belief panel beside it; the panel's mean is the metrics recorder's."""
 
     def __init__(self, world, options, recorder: MetricsRecorder, budget: float):
@@ -327,7 +327,7 @@ class VideoRecorder(EpisodeObserver):
     def on_belief(self, belief, traveled, driven=None, reading=None):
         image = self.recorder.metrics.as_image(self.recorder.mean)
         if self.film is None:
-            from .video import EpisodeVideo
+            from ..reports.video import EpisodeVideo
 
             truth = self.recorder.metrics.truth
             self.film = EpisodeVideo(self.world.environment, self.options, self.recorder.metrics.xs,
@@ -375,7 +375,7 @@ class EpisodeResult:
     plan, what was driven and the refit it triggered; ``final_gp``: the last belief and fits;
     ``physics``: the world's :meth:`~rover_env.World.physics_summary`; ``video``: what was
     filmed, or None; ``provenance``: the software and machine that made it
-    (:func:`evaluation.provenance.provenance`; not part of ``identity``, so results stay
+    (:func:`evaluation.core.provenance.provenance`; not part of ``identity``, so results stay
     comparable across machines).
     """
 
@@ -414,7 +414,7 @@ def run_episode(config: EpisodeConfig, progress=None, on_cycle=None, video=None)
         progress: optional callable ``progress(traveled_m, budget_m)`` after each step.
         on_cycle: optional callable ``on_cycle(scorer, plan)`` after each planning cycle, with
             the cycle's scorer (belief, pose, budget) and the plan that will be executed.
-        video: optional :class:`evaluation.video.VideoOptions` to film the mission (a world
+        video: optional :class:`evaluation.reports.video.VideoOptions` to film the mission (a world
             that can be filmed only); filming does not change the results.
     """
     return Mission(config, video=video, observers=[Callbacks(progress, on_cycle)]).run().to_json()

@@ -47,7 +47,7 @@ class VideoOptions:
     still: Path | None = None
 
     def validate(self) -> "VideoOptions":
-        from .config import ConfigError
+        from ..core.config import ConfigError
 
         if self.camera not in VIDEO_CAMERAS:
             raise ConfigError(f"unknown camera {self.camera!r}; allowed: {', '.join(VIDEO_CAMERAS)}")
@@ -251,7 +251,7 @@ class EpisodeVideo:
             if self.video is not None:
                 self.video.close()
                 if self.options.still is not None and self.video.last_frame is not None:
-                    from .results_io import write_png_atomic
+                    from ..runs.results_io import write_png_atomic
 
                     write_png_atomic(self.options.still, self.video.last_frame)
         finally:

@@ -1,0 +1,3 @@
+"""Reports: figures and tables of results (:mod:`.plots`) and mission videos (:mod:`.video`).
+Importing this package imports nothing.
+"""
