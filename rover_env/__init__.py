@@ -25,12 +25,11 @@ __all__ = sorted(_WHERE)
 
 
 def __getattr__(name: str):
-    if name in _WHERE:
-        value = getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    """PEP 562: load ``name``'s module on first use, and keep the name here."""
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
+    return globals()[name]
 
 
-def __dir__():
-    return sorted({*globals(), *__all__})
+__dir__ = lambda: sorted({*globals(), *__all__})  # noqa: E731  (the lazy names too)
