@@ -79,6 +79,13 @@ class BudgetShare:
         """Metres rover ``rover`` may still commit: its share less what it has spent, >= 0."""
         return max(self.share - self.spent(distances, rover), 0.0)
 
+    def most(self, distances: np.ndarray, rover: int) -> float:
+        """The largest distance rover ``rover`` itself may have driven, m: its share, or the
+        budget less its teammates' distances (exactly ``budget`` for a lone rover)."""
+        if self.sharing == "per-rover":
+            return self.share
+        return self.budget - float(np.sum(distances) - distances[rover])
+
 
 @runtime_checkable
 class MissionWorld(Protocol):

@@ -131,9 +131,8 @@ class KinematicFleet:
         end, moved, heading, path = walk_polyline(self.positions[rover], waypoints, left)
         status = "budget" if moved >= left and not np.allclose(end, waypoints[-1]) else "reached"
         arrive = self._clock + drive_time(path, self.headings[rover])
-        others = float(self.distances.sum() - self.distances[rover])  # 0.0 exactly for a lone rover
-        most = self.share.share if self.sharing == "per-rover" else self.budget - others
-        self.distances[rover] = min(self.distances[rover] + moved, most)  # the cut's last bit never overspends
+        # the cut's last bit never overspends
+        self.distances[rover] = min(self.distances[rover] + moved, self.share.most(self.distances, rover))
         self._headings_after[rover] = self.headings[rover] if heading is None else heading
         value = float(self._read(end[None])[0])  # drawn now: the order of the draws is the commits'
         self._driving[rover] = Arrival(rover=rover, position=end, value=value, path=path, distance=moved,

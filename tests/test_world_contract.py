@@ -110,6 +110,8 @@ def test_the_budget_share_in_closed_form():
     assert (team.share, team.spent(distances, 1), team.left(distances, 1)) == (30.0, 12.5, 17.5)
     assert (own.share, own.spent(distances, 1), own.left(distances, 1)) == (10.0, 7.5, 2.5)
     assert own.left(np.array([0.0, 11.0, 0.0]), 1) == 0.0  # never negative
+    assert (team.most(distances, 1), own.most(distances, 1)) == (25.0, 10.0)
+    assert BudgetShare(0.1 + 0.2).most(np.array([0.7]), 0) == 0.1 + 0.2  # a lone rover's: the budget, exactly
     with pytest.raises(ValueError, match="budget sharing must be one of team, per-rover"):
         BudgetShare(30.0, 3, "shared")
 
