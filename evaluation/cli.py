@@ -8,6 +8,11 @@ line naming it, and exit status 1 (``--debug``, anywhere on the line, adds the t
 Ctrl-C ends it with one line and exit status 130, from the first instruction on (the package's
 ``__init__`` takes it until :func:`main` runs). This module imports only the standard library
 when it loads, and each command loads what it needs, so ``rover-ipp --help`` answers at once.
+
+The commands of the studies (sensitivity, bench, compare-planners, horizons, fleet) are their
+:class:`~evaluation.studies.base.Study`'s, registered as found (:func:`_commands`, listed after
+``sweep``, a study's module loaded when its command runs); ``plot`` on a study's folder
+rewrites that study's report.
 """
 
 from __future__ import annotations
@@ -31,8 +36,22 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_var] = "1"
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 from pathlib import Path  # noqa: E402
+
+
+def _out_dir(text: str) -> Path:
+    """``--out`` as a path (:func:`evaluation.studies.base.out_dir`, shared with the studies)."""
+    from .studies.base import out_dir
+
+    return out_dir(text)
+
+
+def _check_flag(parameter, flag: str, value) -> None:
+    """:func:`evaluation.studies.base.check_flag` (shared with the studies): ConfigError naming
+    ``flag`` if ``value`` is not allowed for the setting ``parameter``."""
+    from .studies.base import check_flag
+
+    check_flag(parameter, flag, value)
 
 
 class UsageError(Exception):
@@ -48,7 +67,7 @@ def error_line(command: str | None, message: str) -> str:
     """The one line of a user error: ``rover-ipp <command>: error: <message>`` (``rover-ipp:
     error: ...`` before a command is known); a message that already carries a ``rover-ipp``
     prefix (argparse's, plot's) is given this one instead."""
-    prefix = f"rover-ipp {command}" if command in COMMANDS else "rover-ipp"
+    prefix = f"rover-ipp {command}" if command in _commands() else "rover-ipp"
     for old in (f"{prefix}: error: ", f"{prefix}: ", "rover-ipp: error: ", "rover-ipp: "):
         if message.startswith(old):
             message = message[len(old):]
@@ -62,12 +81,6 @@ def _start(text: str):
     except ValueError:
         raise argparse.ArgumentTypeError(f"start must be X,Y in metres, got {text!r}") from None
     return (x, y)
-
-
-def _out_dir(text: str) -> Path:
-    if not text.strip():
-        raise argparse.ArgumentTypeError("the output directory must be a path, not empty (use . for this folder)")
-    return Path(text)
 
 
 def _joined_values(argv: list[str]) -> list[str]:
@@ -221,21 +234,6 @@ def _split_params(text: str) -> tuple[list[str], dict[str, list[str]]]:
         else:
             general.append(item)
     return general, named
-
-
-def _check_flag(parameter, flag: str, value) -> None:
-    """``value`` given as ``flag`` checked against the setting ``parameter``: the one-line
-    error names the flag the user typed (``--sensor-noise``), not the setting."""
-    import dataclasses
-
-    from planners import ComponentError
-
-    from .core.config import ConfigError
-
-    try:
-        dataclasses.replace(parameter, name=flag).check(value)
-    except ComponentError as err:
-        raise ConfigError(str(err)) from None
 
 
 def _experiment(args) -> tuple[dict, str]:
@@ -442,19 +440,11 @@ def _out(args, experiment_out: str | None, default: str) -> Path:
     return args.out if args.out is not None else Path(experiment_out or default)
 
 
-COMMAND_HELP = {
+COMMAND_HELP = {  # the CLI's own commands; a study's help is its Study's
     "run": "one episode, one results JSON",
     "sweep": "every objective x planner x world x seed, on local processes or a Dask cluster, resumable",
-    "sensitivity": "aEFE, EFE, EI and MI x seeds under the paper's settings and under each open choice "
-                   "changed, one sweep a variant in OUT/<variant>",
     "plot": "comparison figure, final table and a single-run figure; sensitivity.md for a directory of "
             "sensitivity variants",
-    "bench": "speed figures as JSON (medians)",
-    "compare-planners": "DE, casadi and de+casadi on the identical beliefs of DE episodes' planning cycles",
-    "horizons": "the horizon study: DE, casadi and de+casadi at n = 2, 3, 5, 8 via-points, at default "
-                "settings and at equal planning time; writes horizons.md",
-    "fleet": "the team study: aEFE with 1, 2 and 4 rovers sharing one belief and budget, teammates' "
-             "fantasies on and off; writes fleet.md",
     "calibrate": "measure what a second of planning buys on this machine (for --planning-time) and keep it "
                  "in the rates file",
     "components": "every registered objective, planner, world and field (plug-ins included) with its "
@@ -471,11 +461,39 @@ def build_parser(commands=None) -> argparse.ArgumentParser:
                      epilog="--debug, anywhere on the line: the traceback of a failing component too. "
                             "rover-ipp COMMAND --help: the command's settings.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for name, text in COMMAND_HELP.items():
+    for name, (text, declare, _) in _commands().items():
         p = sub.add_parser(name, help=text, description=text)
         if commands is None or name in commands:
-            _DECLARE[name](p)
+            declare(p)
     return parser
+
+
+_COMMANDS: dict = {}
+
+
+def _commands() -> dict:
+    """Every command, ``name -> (help, declare(parser), command(args) -> exit status)``: the
+    CLI's own, with each study's after ``sweep`` (:func:`evaluation.studies.study_commands`;
+    its module, and its Study's ``add_arguments`` and ``command``, loaded when called). Found
+    once a process."""
+    if not _COMMANDS:
+        from .studies import study_commands
+
+        def of_study(module: str, part: str):
+            def call(value):
+                from .studies import study_of
+
+                return getattr(study_of(module), part)(value)
+
+            return call
+
+        own = {name: (text, _DECLARE[name], _RUN[name]) for name, text in COMMAND_HELP.items()}
+        studies = {name: (text, of_study(module, "add_arguments"), of_study(module, "command"))
+                   for name, (module, text) in study_commands().items()}
+        first = ("run", "sweep")
+        _COMMANDS.update({**{n: own[n] for n in first}, **studies,
+                          **{n: c for n, c in own.items() if n not in first}})
+    return _COMMANDS
 
 
 def _declare_run(run) -> None:
@@ -501,20 +519,6 @@ def _declare_sweep(sweep) -> None:
     _add_settings(sweep, sweep=True)
 
 
-def _declare_sensitivity(sens) -> None:
-    from .core.config import EpisodeConfig
-    from .studies.sensitivity import VARIANTS
-
-    sens.add_argument("--variants", default="all", help="'all' or a comma list of "
-                      f"{', '.join(VARIANTS)} (default %(default)s)")
-    sens.add_argument("--seeds", type=int, default=20, help="seeds 0..S-1 (default %(default)s)")
-    sens.add_argument("--budget", type=float, default=EpisodeConfig().budget,
-                      help="travel budget B, m, for every variant (default %(default)s)")
-    sens.add_argument("--workers", type=int, default=2, help="worker processes (default %(default)s)")
-    sens.add_argument("--out", type=_out_dir, default=Path("results/sensitivity"), help="output directory (default %(default)s)")
-    sens.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-
 def _declare_plot(plot) -> None:
     plot.add_argument("directory", type=Path, help="a directory of results JSON files, of variant "
                       "directories written by rover-ipp sensitivity, or a horizons, fleet or compare-planners "
@@ -523,35 +527,6 @@ def _declare_plot(plot) -> None:
                       "or a prefix of it (such as the run name) that only one run has (default: the first aefe run)")
     plot.add_argument("--no-run-figure", action="store_true", help="no single-run figure: only the comparison "
                       "figure and tables, from the recorded metrics (they need no field file)")
-
-
-def _declare_bench(bench) -> None:
-    bench.add_argument("--out", type=Path, default=None, help="also write the JSON here")
-    bench.add_argument("--only", default=None, help="comma list of benchmarks to run (default: all)")
-    bench.add_argument("--skip-slow", action="store_true", help="leave out the demo and the 7 x 20 sweep (minutes each)")
-    bench.add_argument("--no-progress", action="store_true", help="no progress bar (on stderr; stdout holds the JSON)")
-
-
-def _declare_compare(compare) -> None:
-    compare.add_argument("--casadi-starts", type=int, default=8, help="the challengers' CasADi starts a cycle "
-                         "(default %(default)s)")
-    compare.add_argument("--out", type=_out_dir, default=Path("results/compare"), help="output directory (default %(default)s)")
-    compare.add_argument("--no-progress", action="store_true", help="no progress bar (on stderr)")
-    _add_settings(compare, sweep=True, defaults={"objectives": ["aefe", "efe"], "seeds": 5, "planners": ["de"]},
-                  planners=False)
-
-
-def _declare_horizons(horizons) -> None:
-    horizons.add_argument("--replay-seeds", type=int, default=5, help="DE missions replayed per cycle a setting "
-                          "(default %(default)s)")
-    _add_study_arguments(horizons, Path("results/horizons"), "travel budget B, m")
-
-
-def _declare_fleet(fleet) -> None:
-    _add_study_arguments(fleet, None, "the team's travel budget B, m")
-    fleet.add_argument("--world", default="kinematic", help="the world the missions run in: kinematic or mujoco, or a "
-                       "plug-in's with a fleet (default %(default)s; --out defaults to results/fleet, or "
-                       "results/fleet-WORLD for another world)")
 
 
 def _declare_calibrate(calibrate) -> None:
@@ -568,10 +543,8 @@ def _declare_demo(demo) -> None:
     _add_video(demo)
 
 
-_DECLARE = {"run": _declare_run, "sweep": _declare_sweep, "sensitivity": _declare_sensitivity, "plot": _declare_plot,
-            "bench": _declare_bench, "compare-planners": _declare_compare, "horizons": _declare_horizons,
-            "fleet": _declare_fleet, "calibrate": _declare_calibrate, "components": _declare_components,
-            "demo": _declare_demo}
+_DECLARE = {"run": _declare_run, "sweep": _declare_sweep, "plot": _declare_plot, "calibrate": _declare_calibrate,
+            "components": _declare_components, "demo": _declare_demo}
 
 
 # --------------------------------------------------------------------------------------------
@@ -672,15 +645,6 @@ def _cmd_run(args) -> int:
     return 0
 
 
-def _comma_list(text: str, allowed, what: str) -> list[str]:
-    from .core.config import ConfigError
-    names = list(allowed) if text == "all" else [v.strip() for v in text.split(",") if v.strip()]
-    for name in names or [text]:
-        if name not in allowed:
-            raise ConfigError(f"unknown {what} {name!r}; allowed: a comma list of {', '.join(allowed)}")
-    return list(dict.fromkeys(names))
-
-
 def _cmd_sweep(args) -> int:
     from .core.config import ConfigError
     from .runs.sweep import EXECUTORS
@@ -715,80 +679,6 @@ def _cmd_sweep(args) -> int:
     for name, why in summary.failed.items():
         print(f"failed: {name}: {why}", file=sys.stderr)
     return 1 if summary.failed else 0
-
-
-def _add_study_arguments(parser, out: Path, budget_help: str) -> None:
-    """A study command's --seeds, --budget, --workers, --out and --no-progress."""
-    from .core.config import EpisodeConfig
-    parser.add_argument("--seeds", type=int, default=20, help="missions a setting (default %(default)s)")
-    parser.add_argument("--budget", type=float, default=EpisodeConfig().budget, help=f"{budget_help} "
-                        "(default %(default)s)")
-    parser.add_argument("--workers", type=int, default=2, help="worker processes (default %(default)s)")
-    parser.add_argument("--out", type=_out_dir, default=out, help="output directory" + (
-        " (default %(default)s)" if out is not None else ""))
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-
-def _check_study_arguments(args, counts=("seeds", "workers")) -> None:
-    """ConfigError (one line) on a count below 1 or a bad budget."""
-    from .core.config import ConfigError, EpisodeConfig
-    from .core.config import check_at_most
-    from .core.experiment import MAX_SEEDS
-    from .runs.sweep import MAX_WORKERS
-
-    for name in counts:
-        if getattr(args, name) < 1:
-            raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
-        limit, why = (MAX_WORKERS, "each a process of a few hundred MB") if name == "workers" else \
-            (MAX_SEEDS, "each mission's config is held in memory")
-        check_at_most(f"--{name.replace('_', '-')}", getattr(args, name), limit, why)
-    _check_flag(next(p for p, _ in EpisodeConfig.settings() if p.name == "budget"), "--budget", args.budget)
-    EpisodeConfig(budget=args.budget).validate()
-
-
-def _study_folder(out: Path) -> None:
-    """A study writes into folders below ``out``: check ``out`` itself first, so a refusal
-    names what the user gave (OutputError)."""
-    from .runs.results_io import ensure_writable_dir
-
-    ensure_writable_dir(out)
-
-
-def _cmd_horizons(args) -> int:
-    from .core.config import ConfigError
-    from .studies.horizons import horizon_report, run_study
-
-    _check_study_arguments(args, ("seeds", "replay_seeds", "workers"))
-    _study_folder(args.out)
-    try:
-        failed = run_study(args.out, args.seeds, args.replay_seeds, args.workers, args.budget, not args.no_progress)
-        print(horizon_report(args.out, args.seeds), end="")
-    except ValueError as err:  # a folder holding another study's missions
-        raise ConfigError(str(err)) from None
-    print(f"horizons -> {args.out / 'horizons.md'}, {args.out / 'horizons.png'}")
-    return 1 if failed else 0
-
-
-def _cmd_fleet(args) -> int:
-    from .core.components import WORLDS
-    from .core.config import ConfigError, team_problem
-    from .studies.fleet import fleet_report, run_study
-
-    _check_study_arguments(args)
-    if args.world not in WORLDS.names():
-        raise ConfigError(f"--world: unknown world {args.world!r}; allowed: {', '.join(WORLDS.names())}")
-    if team_problem(args.world, 4):  # the study's largest team
-        raise ConfigError(f"--world: {team_problem(args.world, 4)}")
-    if args.out is None:
-        args.out = _out_dir("results/fleet" if args.world == "kinematic" else f"results/fleet-{args.world}")
-    _study_folder(args.out)
-    try:
-        failed = run_study(args.out, args.seeds, args.workers, args.budget, not args.no_progress, world=args.world)
-        print(fleet_report(args.out, args.seeds), end="")
-    except ValueError as err:  # a folder holding another study's missions
-        raise ConfigError(str(err)) from None
-    print(f"fleet -> {args.out / 'fleet.md'}, {args.out / 'fleet.png'}")
-    return 1 if failed else 0
 
 
 def _cmd_calibrate(args) -> int:
@@ -830,105 +720,6 @@ def _cmd_components(args) -> int:
     return 0
 
 
-def _cmd_sensitivity(args) -> int:
-    from .core.config import ConfigError, EpisodeConfig
-    from .studies.sensitivity import VARIANTS, variant_configs
-    from .runs.sweep import run_sweep
-
-    names = _comma_list(args.variants, VARIANTS, "variant")
-    _check_flag(next(p for p, _ in EpisodeConfig.settings() if p.name == "budget"), "--budget", args.budget)
-    if args.seeds < 1:
-        raise ConfigError(f"--seeds must be >= 1, got {args.seeds}")
-    if args.workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
-    from .core.config import check_at_most
-    from .core.experiment import MAX_SEEDS
-    from .runs.sweep import MAX_WORKERS
-
-    check_at_most("--seeds", args.seeds, MAX_SEEDS, "each run's config is held in memory")
-    check_at_most("--workers", args.workers, MAX_WORKERS, "each a process of a few hundred MB")
-    plan = {name: variant_configs({**VARIANTS[name], "budget": args.budget}, args.seeds) for name in names}
-    _study_folder(args.out)
-    failed = 0
-    for name, configs in plan.items():
-        summary = run_sweep(configs, args.out / name, workers=args.workers, show_progress=not args.no_progress)
-        failed += len(summary.failed)
-        print(f"sensitivity {name}: {len(summary.ran)} ran, {len(summary.skipped)} already finished, "
-              f"{len(summary.failed)} failed -> {args.out / name}")
-        for run, why in summary.failed.items():
-            print(f"failed: {name}/{run}: {why}", file=sys.stderr)
-    return 1 if failed else 0
-
-
-def _plot_sensitivity(directory: Path, variants: dict[Path, list[dict]]) -> int:
-    from .runs.results_io import ensure_writable_dir, figure_png, write_bytes_atomic, write_text_atomic
-    from .studies.sensitivity import VARIANTS
-    from .studies.sensitivity import sensitivity_plot, sensitivity_table
-
-    order = list(VARIANTS)
-    runs = {d.name: variants[d] for d in sorted(
-        variants, key=lambda d: (order.index(d.name) if d.name in order else len(order), d.name))}
-    ensure_writable_dir(directory)
-    table = sensitivity_table(runs)
-    figure = directory / "sensitivity.png"
-    image = figure_png(sensitivity_plot(runs), dpi=120)  # rendered before anything is written
-    write_text_atomic(directory / "sensitivity.md", table)
-    write_bytes_atomic(figure, image)
-    print(table, end="")
-    print(f"sensitivity -> {directory / 'sensitivity.md'}, {figure}")
-    return 0
-
-
-STUDY_MODES = {"horizons": ("default", "equal-time"), "fleet": ("fantasies-on", "fantasies-off")}
-
-
-def _study_kind(directory: Path) -> str | None:
-    """``horizons``, ``fleet`` or ``compare-planners`` for such a command's output folder
-    (``horizons-mode``/``fleet-mode`` for one mode's folder inside a study), else None."""
-    for kind, modes in STUDY_MODES.items():
-        if any((directory / mode / "missions").is_dir() for mode in modes):
-            return kind
-        if directory.name in modes and (directory / "missions").is_dir():
-            return f"{kind}-mode"
-    if next(directory.glob("replay_*.json"), None) is not None:
-        return "compare-planners"
-    return None
-
-
-def _plot_study(directory: Path, kind: str) -> int:
-    """A study command's report rewritten from its folder (its runs are not rerun)."""
-    if kind.endswith("-mode"):
-        raise UsageError(f"rover-ipp plot: error: {directory} is one mode of a {kind[:-5]} study: plot the study's "
-                         f"folder {directory.parent} (its {kind[:-5]} report), or {directory / 'missions'} (these "
-                         "missions alone)")
-    from .studies.compare import compare_report
-    from .studies.fleet import fleet_report
-    from .studies.horizons import horizon_report
-
-    report, written = {"horizons": (horizon_report, ("horizons.md", "horizons.png")),
-                       "fleet": (fleet_report, ("fleet.md", "fleet.png")),
-                       "compare-planners": (compare_report, ("summary.md", "summary.json"))}[kind]
-    try:
-        text = report(directory)
-    except ValueError as err:  # a study folder mixing runs made with other settings, or none
-        raise UsageError(f"rover-ipp plot: error: {err}") from None
-    print(text, end="")
-    print(f"{kind} -> " + ", ".join(str(directory / name) for name in written))
-    return 0
-
-
-def _older_ones(valid: list, older: list) -> list:
-    """``valid`` results (path, data) less those of an older rover-ipp, which go to ``older``
-    as (path, why) (:func:`~evaluation.reports.plots.older_version`)."""
-    from .reports.plots import older_version
-
-    kept = []
-    for path, data in valid:
-        why = older_version(data)
-        (older.append((path, why)) if why else kept.append((path, data)))
-    return kept
-
-
 def _cmd_plot(args) -> int:
     from .runs.results_io import OutputError
 
@@ -938,36 +729,51 @@ def _cmd_plot(args) -> int:
         raise UsageError(f"rover-ipp plot: error: {err}") from None
 
 
+def _study_holding(directory: Path):
+    """``(study, mode)``: the study whose folder ``directory`` is (mode None), or one of whose
+    modes' folder it is; ``(None, None)`` if none's. Modes first: a mode's folder holds
+    missions, which would make it a folder of sweeps."""
+    from .studies import all_studies
+
+    studies = all_studies()
+    for study in studies:
+        mode = study.mode_of(directory)
+        if mode is not None:
+            return study, mode
+    return next(((study, None) for study in studies if study.holds(directory)), (None, None))
+
+
+def _plot_study(directory: Path, study, mode: str | None) -> int:
+    """A study's report rewritten from its folder (its runs are not rerun)."""
+    if mode is not None:
+        raise UsageError(f"rover-ipp plot: error: {directory} is one mode of a {study.name} study: plot the study's "
+                         f"folder {directory.parent} (its {study.name} report), or {directory / 'missions'} (these "
+                         "missions alone)")
+    try:
+        text = study.report(directory)
+    except ValueError as err:  # a study folder mixing runs made with other settings, or none
+        raise UsageError(f"rover-ipp plot: error: {err}") from None
+    print(text, end="")
+    print(f"{study.name} -> {study.written(directory)}")
+    return 0
+
+
 def _plot(args) -> int:
     """``plot``: every check first (the folder, the --run, the field of the single-run figure),
-    then every figure and table rendered, and only then written, each atomically."""
+    then every figure and table rendered, and only then written, each atomically. A study's
+    folder (its Study ``holds`` it: a sensitivity study's is a folder of sweeps) is its report's."""
     from .reports.plots import (along_table, comparison_plot, field_problem, final_table, run_plot,
                         world_table)
-    from .runs.results_io import ensure_writable_dir, figure_png, scan_results, write_bytes_atomic, write_text_atomic
+    from .runs.results_io import ensure_writable_dir, figure_png, write_bytes_atomic, write_text_atomic
+    from .studies.base import read_results_folders
 
     directory = args.directory
     if not directory.is_dir():
         raise UsageError(f"rover-ipp plot: error: {directory} is not a directory of results")
-    kind = _study_kind(directory)
-    if kind is not None:
-        return _plot_study(directory, kind)
-    scans = {folder: scan_results(folder) for folder in
-             [directory, *(d for d in directory.iterdir() if d.is_dir())]}
-    for _, invalid in scans.values():
-        for path, why in invalid:
-            print(f"rover-ipp plot: skipped {path}: {why}", file=sys.stderr)
-    older: list = []
-    found = _older_ones(scans.pop(directory)[0], older)
-    variants = {d: [data for _, data in kept] for d, (valid, _) in scans.items()
-                if (kept := _older_ones(valid, older))}
-    if older:
-        path, why = older[0]
-        print(f"rover-ipp plot: note: skipped {len(older)} result{'s' if len(older) > 1 else ''} of an older "
-              f"rover-ipp ({path.name}: {why}{', ...' if len(older) > 1 else ''}); rerun "
-              f"{'them' if len(older) > 1 else 'it'} with this version to include {'them' if len(older) > 1 else 'it'}",
-              file=sys.stderr)
-    if not found and variants:
-        return _plot_sensitivity(directory, variants)
+    study, mode = _study_holding(directory)
+    if study is not None:
+        return _plot_study(directory, study, mode)
+    found, _, older = read_results_folders(directory)  # its own; its folders' are the sensitivity study's if it has none
     if not found:
         raise UsageError(f"rover-ipp plot: error: no results JSON files in {directory}"
                          + (f" but {len(older)} of an older rover-ipp" if older else ""))
@@ -1012,57 +818,6 @@ def _plot(args) -> int:
     print(f"figures -> {figure}{single}; table -> {directory / 'comparison.md'}")
     if worlds:
         print(f"kinematic vs MuJoCo -> {directory / 'worlds.md'}")
-    return 0
-
-
-def _cmd_bench(args) -> int:
-    from .runs.results_io import ensure_writable_dir, write_json_atomic
-    from .studies.bench import BENCHMARKS, SLOW_BENCHMARKS, run_benchmarks
-
-    names = None if args.only is None else _comma_list(args.only, BENCHMARKS, "benchmark")
-    if args.out is not None:
-        ensure_writable_dir(args.out.parent, flag="--out's folder")
-    results = run_benchmarks(names, skip=SLOW_BENCHMARKS if args.skip_slow else (), progress=not args.no_progress)
-    text = json.dumps(results, indent=2)
-    print(text)
-    if args.out is not None:
-        write_json_atomic(args.out, results)
-    return 0
-
-
-def _cmd_compare(args) -> int:
-    from planners import OBJECTIVES
-    from planners.casadi_planner import symbolic_objective_problem
-
-    from .studies.compare import replay_all, summary_table
-    from .core.config import ConfigError
-
-    if args.casadi_starts < 1:
-        raise ConfigError(f"--casadi-starts must be >= 1, got {args.casadi_starts}")
-    from planners.casadi_planner import MAX_STARTS
-
-    from .core.config import check_at_most
-
-    check_at_most("--casadi-starts", args.casadi_starts, MAX_STARTS, "memory grows as starts x readings")
-    configs, _ = _configs(args)
-    for config in configs:
-        if config.objective is None:
-            raise ConfigError(f"compare-planners replays the cycles of a scored objective; planner {config.planner} "
-                              f"scores none; allowed: {', '.join(OBJECTIVES.names())}")
-        problem = symbolic_objective_problem(OBJECTIVES.get(config.objective).factory)
-        if problem is not None:
-            raise ConfigError(f"compare-planners: {problem}")
-    _study_folder(args.out)  # before the bar, so a refusal is one line
-    from tqdm import tqdm
-
-    with tqdm(total=len(configs), desc="compare-planners", unit="replay", disable=args.no_progress,
-              file=sys.stderr) as bar:
-        def report(line: str) -> None:
-            tqdm.write(line, file=sys.stdout)
-            bar.update()
-
-        summary = replay_all(configs, args.out, args.casadi_starts, report=report)
-    print(summary_table(summary), end="")
     return 0
 
 
@@ -1117,9 +872,8 @@ def settings_reference() -> str:
     return "\n".join(rows)
 
 
-COMMANDS = {"run": _cmd_run, "sweep": _cmd_sweep, "components": _cmd_components, "calibrate": _cmd_calibrate,
-            "horizons": _cmd_horizons, "fleet": _cmd_fleet, "sensitivity": _cmd_sensitivity, "plot": _cmd_plot,
-            "bench": _cmd_bench, "compare-planners": _cmd_compare, "demo": _cmd_demo}
+_RUN = {"run": _cmd_run, "sweep": _cmd_sweep, "plot": _cmd_plot, "calibrate": _cmd_calibrate,
+        "components": _cmd_components, "demo": _cmd_demo}
 
 # The errors that mean bad input (one line, exit 2), by module: a module not loaded yet cannot
 # have raised its error, so none is imported just to be caught.
@@ -1176,7 +930,7 @@ def main(argv=None) -> int:
     try:
         plugin_warnings.hold()  # a broken plug-in's warning, unless the command fails for asking for it
         args = build_parser([command]).parse_args(argv)
-        status = COMMANDS[args.command](args)
+        status = _commands()[args.command][2](args)
         plugin_warnings.release()
         return status
     except KeyboardInterrupt:

@@ -21,27 +21,29 @@
 * ``rendering``: offscreen EGL frames at 640 x 480 from each camera, frames per second;
 * ``cli_startup``: ``rover-ipp --help`` and two bad inputs answered, seconds from the start of
   the process (and as a multiple of a bare Python start).
+
+The study's interface is :data:`STUDY` (:class:`~evaluation.studies.base.Study`). This module
+imports only the standard library and light modules when it loads; each benchmark imports
+what it measures.
 """
 
 from __future__ import annotations
 
 import sys
-import tempfile
 import time
+from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
+from . import LISTED
+from .base import Study, comma_list, no_configs
 
-from planners import (DEPlanner, PlanningProblem, TrajectoryScorer,
-                      fit_gp, make_objective)
-from planners.gp import negative_log_posterior, normalise
-from rover_env import default_field
-
-from ..core.config import EpisodeConfig
-from ..core.mission import run_episode
-from ..runs.sweep import run_sweep
+if TYPE_CHECKING:
+    import numpy as np
 
 
 def _median_time(fn, repeats: int) -> float:
+    import numpy as np
+
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -51,6 +53,11 @@ def _median_time(fn, repeats: int) -> float:
 
 
 def _belief(num_observations: int, seed: int = 0):
+    import numpy as np
+
+    from planners import fit_gp
+    from rover_env import default_field
+
     field = default_field()
     rng = np.random.default_rng(seed)
     points = rng.uniform(0.0, 20.0, (num_observations, 2))
@@ -59,6 +66,10 @@ def _belief(num_observations: int, seed: int = 0):
 
 
 def bench_de_plan_cycle(sizes=(20, 60, 150, 500), repeats: int = 21) -> dict:
+    import numpy as np
+
+    from planners import DEPlanner, PlanningProblem, TrajectoryScorer, make_objective
+
     out = {}
     for n in sizes:
         field, posterior = _belief(n)
@@ -74,7 +85,9 @@ def bench_de_plan_cycle(sizes=(20, 60, 150, 500), repeats: int = 21) -> dict:
 
 def bench_casadi_plan_cycle(num_observations: int = 60, starts: int = 8, repeats: int = 9) -> dict:
     """``de+casadi`` at N observations with ``starts`` starts; NLP builds counted."""
-    from planners import CasadiPlanner
+    import numpy as np
+
+    from planners import CasadiPlanner, DEPlanner, PlanningProblem, TrajectoryScorer, make_objective
 
     field, posterior = _belief(num_observations)
     problem = PlanningProblem(np.asarray(field.domain), np.array([10.0, 10.0]), 50.0, 200.0)
@@ -95,7 +108,9 @@ def bench_casadi_plan_cycle(num_observations: int = 60, starts: int = 8, repeats
 def bench_horizon_cycles(horizons=(2, 3, 5, 8), num_observations: int = 60, repeats: int = 5) -> dict:
     """Each planner's cycle at ``n`` via-points (N = 60, default settings): median time, and
     its median J over DE's at the same n (DE measured in the same run)."""
-    from planners import make_planner
+    import numpy as np
+
+    from planners import PlanningProblem, TrajectoryScorer, make_objective, make_planner
 
     field, posterior = _belief(num_observations)
     out = {}
@@ -119,6 +134,9 @@ def bench_team_plan_cycle(num_observations: int = 60, teammates: int = 3, repeat
     """A DE cycle at N = 60 for a rover with ``teammates`` driving: its belief conditioned on
     their segments' ends (mean-valued fantasies) and its first segment kept 1.5 m from their
     segments, against a lone rover's cycle on the same belief (same rng draws)."""
+    import numpy as np
+
+    from planners import DEPlanner, PlanningProblem, TrajectoryScorer, make_objective
     from rover_env.fleet import SEPARATION
 
     field, posterior = _belief(num_observations)
@@ -149,6 +167,8 @@ def bench_team_plan_cycle(num_observations: int = 60, teammates: int = 3, repeat
 
 
 def bench_fantasy_matmul(sizes=(60, 500), queries: int = 90, repeats: int = 201) -> dict:
+    import numpy as np
+
     out = {}
     rng = np.random.default_rng(0)
     for n in sizes:
@@ -162,6 +182,9 @@ def bench_fantasy_matmul(sizes=(60, 500), queries: int = 90, repeats: int = 201)
 
 
 def bench_gp_gradient(sizes=(20, 50, 100, 200), repeats: int = 51) -> dict:
+    import numpy as np
+
+    from planners.gp import negative_log_posterior, normalise
     from planners.gp_jax import value_and_grad_jit
 
     jitted = value_and_grad_jit()
@@ -184,6 +207,11 @@ def bench_gp_gradient(sizes=(20, 50, 100, 200), repeats: int = 51) -> dict:
 
 
 def bench_gp_fit(sizes=(60, 300), repeats: int = 7) -> dict:
+    import numpy as np
+
+    from planners import fit_gp
+    from rover_env import default_field
+
     field, rng = default_field(), np.random.default_rng(0)
     out = {}
     for n in sizes:
@@ -196,6 +224,11 @@ def bench_gp_fit(sizes=(60, 300), repeats: int = 7) -> dict:
 
 
 def bench_mujoco_episode(repeats: int = 3) -> dict:
+    import numpy as np
+
+    from ..core.config import EpisodeConfig
+    from ..core.mission import run_episode
+
     factors, walls, planning = [], [], []
     for seed in range(repeats):
         result = run_episode(EpisodeConfig(objective="aefe", world="mujoco", seed=seed))
@@ -209,6 +242,11 @@ def bench_mujoco_episode(repeats: int = 3) -> dict:
 def bench_team_mujoco_episode(repeats: int = 3, rovers: int = 4) -> dict:
     """A 200 m aEFE mission of ``rovers`` rovers in MuJoCo (team budget), no video: mission
     seconds per wall-clock second, planning included."""
+    import numpy as np
+
+    from ..core.config import EpisodeConfig
+    from ..core.mission import run_episode
+
     factors, walls, planning, contacts = [], [], [], []
     for seed in range(repeats):
         result = run_episode(EpisodeConfig(objective="aefe", world="mujoco", rovers=rovers, seed=seed))
@@ -224,6 +262,7 @@ def bench_team_mujoco_episode(repeats: int = 3, rovers: int = 4) -> dict:
 def bench_demo() -> dict:
     import subprocess
     import sys
+    import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
@@ -236,12 +275,21 @@ def bench_demo() -> dict:
 
 
 def bench_kinematic_episode(repeats: int = 3) -> dict:
+    import numpy as np
+
+    from ..core.config import EpisodeConfig
+    from ..core.mission import run_episode
+
     times = [run_episode(EpisodeConfig(objective="aefe", seed=s))["wall_time_s"] for s in range(repeats)]
     return {"median_s": float(np.median(times)), "seeds": list(range(repeats))}
 
 
 def bench_sweep(seeds: int = 20, workers: int = 2) -> dict:
+    import tempfile
+
     from ..core.components import method_names
+    from ..core.config import EpisodeConfig
+    from ..runs.sweep import run_sweep
 
     configs = [EpisodeConfig(objective=m, seed=s) for m in method_names() for s in range(seeds)]
     with tempfile.TemporaryDirectory() as tmp:
@@ -254,6 +302,8 @@ def bench_sweep(seeds: int = 20, workers: int = 2) -> dict:
 
 def _scripted_segments(env, rng: np.random.Generator):
     """Yield straight 32-waypoint segments of 2-5 m from the rover's position, in the domain."""
+    import numpy as np
+
     while True:
         position = env.physics.position()
         angle, length = rng.uniform(0, 2 * np.pi), rng.uniform(2.0, 5.0)
@@ -262,6 +312,8 @@ def _scripted_segments(env, rng: np.random.Generator):
 
 
 def bench_explore_physics(budget: float = 60.0, repeats: int = 3) -> dict:
+    import numpy as np
+
     import rover_env
 
     factors = []
@@ -342,3 +394,39 @@ def run_benchmarks(names=None, skip=(), progress: bool = False) -> dict:
             bar.set_postfix_str(name, refresh=True)
             results[name] = BENCHMARKS[name]()
     return results
+
+
+def run_study(out: Path | None = None, names=None, skip=(), progress: bool = False, report=print) -> int:
+    """The benchmarks ``names`` (default all) less ``skip``: their JSON told to ``report``
+    (printed), and written to ``out`` too if given; returns 0 (a benchmark finishes or raises)."""
+    import json
+
+    from ..runs.results_io import write_json_atomic
+
+    results = run_benchmarks(names, skip=skip, progress=progress)
+    report(json.dumps(results, indent=2))
+    if out is not None:
+        write_json_atomic(out, results)
+    return 0
+
+
+def add_arguments(parser) -> None:
+    """``rover-ipp bench``'s flags."""
+    parser.add_argument("--out", type=Path, default=None, help="also write the JSON here")
+    parser.add_argument("--only", default=None, help="comma list of benchmarks to run (default: all)")
+    parser.add_argument("--skip-slow", action="store_true", help="leave out the demo and the 7 x 20 sweep (minutes each)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar (on stderr; stdout holds the JSON)")
+
+
+def command(args) -> int:
+    """``rover-ipp bench``: the names and the folder of ``--out`` checked, then the benchmarks."""
+    from ..runs.results_io import ensure_writable_dir
+
+    names = None if args.only is None else comma_list(args.only, BENCHMARKS, "benchmark")
+    if args.out is not None:
+        ensure_writable_dir(args.out.parent, flag="--out's folder")
+    return run_study(args.out, names, SLOW_BENCHMARKS if args.skip_slow else (), not args.no_progress)
+
+
+STUDY = Study(*LISTED["bench"], configs=no_configs, run=run_study, report=None, figure=None,
+              add_arguments=add_arguments, command=command)

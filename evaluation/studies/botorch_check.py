@@ -11,27 +11,34 @@ For each data set it builds BoTorch's ``SingleTaskGP`` (``Normalize`` inputs ove
   (field units), and BoTorch's own loss ``-N * mll`` with this project's loss at that point;
 * **MAP**: fits BoTorch's model with ``fit_gpytorch_mll`` and evaluates both fits under this
   project's loss (unprofiled, at each fit's own constant): ours should be at least as good.
+
+Its interface is :data:`STUDY` (:class:`~evaluation.studies.base.Study`); it has no
+``rover-ipp`` command. This module imports only the standard library when it loads.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
+from .base import Study, no_configs
 
-from planners.gp import fit_gp, negative_log_posterior, normalise
-from rover_env import default_field
+if TYPE_CHECKING:
+    import numpy as np
 
-DOMAIN = np.array([[0.0, 20.0], [0.0, 20.0]])
+DOMAIN = ((0.0, 20.0), (0.0, 20.0))  # m: x and y bounds
 
 
 def data_sets() -> list[tuple[str, np.ndarray, np.ndarray]]:
     """``(name, points (N, 2) m, values (N,))``: the paper's field and others, spread, clustered
     and as an aEFE mission gathers them."""
-    from evaluation.core.config import EpisodeConfig
-    from evaluation.core.mission import run_episode
+    import numpy as np
+
+    from rover_env import default_field
+
+    from ..core.config import EpisodeConfig
+    from ..core.mission import run_episode
 
     field, rng = default_field(), np.random.default_rng(7)
     other = lambda p: np.sin(p[:, 0] / 2.0) * np.cos(p[:, 1] / 3.0) + 0.1 * p[:, 0]  # noqa: E731
@@ -52,13 +59,14 @@ def data_sets() -> list[tuple[str, np.ndarray, np.ndarray]]:
 
 
 def _botorch_model(points, values):
+    import numpy as np
     import torch
     from botorch.models import SingleTaskGP
     from botorch.models.transforms import Normalize, Standardize
 
     train_x = torch.tensor(points, dtype=torch.float64)
     train_y = torch.tensor(values, dtype=torch.float64).unsqueeze(-1)
-    bounds = torch.tensor(DOMAIN.T, dtype=torch.float64)
+    bounds = torch.tensor(np.asarray(DOMAIN).T, dtype=torch.float64)
     return SingleTaskGP(train_x, train_y, input_transform=Normalize(d=2, bounds=bounds),
                         outcome_transform=Standardize(m=1))
 
@@ -86,18 +94,27 @@ def _load(model, lengthscales, noise, constant) -> None:
 
 def _our_loss_at(points, values, lengthscales, noise, constant) -> float:
     """This project's MAP loss at ``(l, s2, c)``, the constant not profiled."""
+    import numpy as np
+
+    from planners.gp import negative_log_posterior, normalise
+
     mean, std = values.mean(), values.std(ddof=1)
     targets = (values - mean) / std - constant
     theta = np.log([*lengthscales, noise])
-    return negative_log_posterior(theta, normalise(points, DOMAIN), targets, mean="zero")[0]
+    return negative_log_posterior(theta, normalise(points, np.asarray(DOMAIN)), targets, mean="zero")[0]
 
 
 def check(name, points, values) -> dict:
+    """One data set against BoTorch: the posterior differences at equal hyperparameters (field
+    units), both losses there, and each fit under this project's loss."""
+    import numpy as np
     import torch
     from botorch.fit import fit_gpytorch_mll
     from gpytorch.mlls import ExactMarginalLogLikelihood
 
-    ours = fit_gp(DOMAIN, points, values)
+    from planners.gp import fit_gp
+
+    ours = fit_gp(np.asarray(DOMAIN), points, values)
     hyper = ours.posterior.hyperparameters
     model = _botorch_model(points, values)
     _load(model, hyper.lengthscales, hyper.noise_variance, hyper.constant_mean)
@@ -137,15 +154,16 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m evaluation.studies.botorch_check", description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=None, help="also write the markdown table here")
-    args = parser.parse_args(argv)
-    try:
-        import botorch  # noqa: F401
-    except ImportError:
-        print("botorch_check: needs torch and botorch (pip install torch botorch)")
-        return 2
+def failed(row: dict) -> bool:
+    """Whether a :func:`check` row fails: a posterior off by more than 1e-6 at equal
+    hyperparameters, our MAP worse than BoTorch's, or BoTorch's loss not ours at our point."""
+    return not (max(row["mean_diff"], row["var_diff"]) <= 1e-6 and row["loss_ours"] <= row["loss_botorch_fit"] + 1e-6
+                and math.isclose(row["loss_ours"], row["loss_botorch_same_point"], abs_tol=1e-6))
+
+
+def run_check(out: Path | None = None) -> int:
+    """Every data set checked (torch and botorch needed): the table and a summary printed, and
+    written to ``out`` too if given; returns how many data sets failed (:func:`failed`)."""
     rows = [check(*data) for data in data_sets()]
     text = table(rows)
     worst = max(max(r["mean_diff"], r["var_diff"]) for r in rows)
@@ -154,10 +172,27 @@ def main(argv=None) -> int:
              f"Our MAP worse than BoTorch's in {len(worse_fits)} of {len(rows)} data sets"
              f"{': ' + ', '.join(worse_fits) if worse_fits else ''}.\n")
     print(text, end="")
-    if args.out is not None:
-        args.out.write_text(text)
-    return 0 if worst <= 1e-6 and not worse_fits and all(
-        math.isclose(r["loss_ours"], r["loss_botorch_same_point"], abs_tol=1e-6) for r in rows) else 1
+    if out is not None:
+        out.write_text(text)
+    return sum(failed(r) for r in rows)
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m evaluation.studies.botorch_check", description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=None, help="also write the markdown table here")
+    args = parser.parse_args(argv)
+    try:
+        import botorch  # noqa: F401
+    except ImportError:
+        print("botorch_check: needs torch and botorch (pip install torch botorch)")
+        return 2
+    return 1 if run_check(args.out) else 0
+
+
+STUDY = Study(name="botorch_check", help="the GP belief against BoTorch itself (needs torch and botorch)",
+              configs=no_configs, run=run_check, report=None, figure=None)
 
 
 if __name__ == "__main__":

@@ -8,24 +8,30 @@ executes DE's plan, so all planners always see the states DE reached.
 With ``planning_time`` set, every planner gets that time's work (DE in the episode, and each
 challenger by its own planning-time rule, :mod:`planners.calibration`); else the challengers
 run with ``starts`` starts.
+
+``rover-ipp compare-planners`` (:data:`STUDY`) replays the DE episodes its settings describe
+(default :data:`DEFAULTS`) into ``OUT`` and prints :func:`summary_table`; ``rover-ipp plot OUT``
+rewrites ``summary.md`` and ``summary.json`` from the replays there (:func:`compare_report`).
+Its settings are the episode flags of ``run`` and ``sweep``, which the CLI declares and reads.
+This module imports only the standard library and :mod:`.base` when it loads.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
-
-import numpy as np
-
+import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from planners import PLANNERS, make_planner
+from . import LISTED
+from .base import Study, out_dir as _out_dir, study_folder
 
-from ..core.config import HASH_CHARS, EpisodeConfig
-from ..core.mission import run_episode
-from ..core.provenance import provenance, warn_if_provenance_differs
-from ..runs.results_io import ensure_writable_dir, read_json_object, write_json_atomic, write_text_atomic
+if TYPE_CHECKING:
+    from ..core.config import EpisodeConfig
 
 CHALLENGERS = ("casadi", "de+casadi")
+DEFAULTS = {"objectives": ["aefe", "efe"], "seeds": 5, "planners": ["de"]}  # the DE episodes replayed
 
 
 def challenger_params(config: EpisodeConfig, name: str, starts: int) -> dict:
@@ -38,12 +44,20 @@ def challenger_params(config: EpisodeConfig, name: str, starts: int) -> dict:
 def challenger_settings(config: EpisodeConfig, starts: int) -> dict:
     """Every challenger's full parameters (defaults filled in) in the replay of ``config``: part
     of a replay's identity, so a replay made with other planner settings is never reused."""
+    from planners import PLANNERS
+
     resolved = config.resolved()
     return {name: PLANNERS.get(name).resolve(challenger_params(resolved, name, starts)) for name in CHALLENGERS}
 
 
 def replay_cycles(config: EpisodeConfig, starts: int = 8) -> list[dict]:
     """One record per planning cycle of the DE episode ``config``."""
+    import numpy as np
+
+    from planners import make_planner
+
+    from ..core.mission import run_episode
+
     config = config.resolved()
     if config.planner != "de" or config.objective is None:
         raise ValueError("replay needs a DE episode with a scored objective")
@@ -92,6 +106,8 @@ def summarise(records: list[dict]) -> dict:
 
     (J can be negative, so ratios are taken where DE's J is positive; wins use all cycles.)
     """
+    import numpy as np
+
     out = {"cycles": len(records)}
     de = np.array([r["de"]["score"] for r in records])
     for name in ("de", *CHALLENGERS):
@@ -143,6 +159,9 @@ def compare_report(out_dir: Path) -> str:
     """``summary.json`` and ``summary.md`` rewritten from the replays in ``out_dir`` (a
     ``compare-planners`` folder; nothing is replayed); returns the table. ValueError (one line)
     if the folder holds no whole replay."""
+    from ..core.provenance import warn_if_provenance_differs
+    from ..runs.results_io import read_json_object, write_json_atomic, write_text_atomic
+
     replays = [data for path in sorted(Path(out_dir).glob("replay_*.json"))
                if (data := read_json_object(path)) is not None
                and replay_problem(data, None, data.get("run_hash")) is None]
@@ -164,6 +183,10 @@ def replay_all(configs: list[EpisodeConfig], out_dir: Path, starts: int = 8, rep
     Each replay records its :func:`~evaluation.core.provenance.provenance`; if the pooled replays'
     differ, one warning line on stderr says so, as ``WARN_AS: warning: ...`` (None: no
     warning, for a caller that warns over more than these)."""
+    from ..core.config import HASH_CHARS, EpisodeConfig
+    from ..core.provenance import provenance, warn_if_provenance_differs
+    from ..runs.results_io import ensure_writable_dir, read_json_object, write_json_atomic, write_text_atomic
+
     out = ensure_writable_dir(Path(out_dir))
     every, replays = [], []
     for config in configs:
@@ -186,3 +209,71 @@ def replay_all(configs: list[EpisodeConfig], out_dir: Path, starts: int = 8, rep
     write_json_atomic(out / "summary.json", summary)
     write_text_atomic(out / "summary.md", summary_table(summary))
     return summary
+
+
+def study_configs(experiment: dict | None = None) -> list[EpisodeConfig]:
+    """The DE episodes replayed: :data:`DEFAULTS` with ``experiment``'s keys over them."""
+    from ..core.experiment import experiment_configs
+
+    return experiment_configs({**copy.deepcopy(DEFAULTS), **(experiment or {})})
+
+
+def run_study(out: Path, configs: list[EpisodeConfig] | None = None, starts: int = 8, report=None) -> int:
+    """Every replay of ``configs`` (default :func:`study_configs`) into ``out``, resuming;
+    returns 0 (a replay either finishes or raises)."""
+    replay_all(study_configs() if configs is None else configs, out, starts, report=report)
+    return 0
+
+
+def add_arguments(parser) -> None:
+    """``rover-ipp compare-planners``' flags: its own, then the episode settings of a sweep."""
+    from ..cli import _add_settings  # the CLI's episode flags, declared once for every command
+
+    parser.add_argument("--casadi-starts", type=int, default=8, help="the challengers' CasADi starts a cycle "
+                        "(default %(default)s)")
+    parser.add_argument("--out", type=_out_dir, default=Path("results/compare"),
+                        help="output directory (default %(default)s)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar (on stderr)")
+    _add_settings(parser, sweep=True, defaults=copy.deepcopy(DEFAULTS), planners=False)
+
+
+def command(args) -> int:
+    """``rover-ipp compare-planners``: every input checked, then the replays, then the table."""
+    from planners import OBJECTIVES
+    from planners.casadi_planner import MAX_STARTS, symbolic_objective_problem
+
+    from ..cli import _configs  # the episodes the command line's settings describe
+    from ..core.config import ConfigError, check_at_most
+
+    if args.casadi_starts < 1:
+        raise ConfigError(f"--casadi-starts must be >= 1, got {args.casadi_starts}")
+    check_at_most("--casadi-starts", args.casadi_starts, MAX_STARTS, "memory grows as starts x readings")
+    configs, _ = _configs(args)
+    for config in configs:
+        if config.objective is None:
+            raise ConfigError(f"compare-planners replays the cycles of a scored objective; planner {config.planner} "
+                              f"scores none; allowed: {', '.join(OBJECTIVES.names())}")
+        problem = symbolic_objective_problem(OBJECTIVES.get(config.objective).factory)
+        if problem is not None:
+            raise ConfigError(f"compare-planners: {problem}")
+    study_folder(args.out)  # before the bar, so a refusal is one line
+    from tqdm import tqdm
+
+    with tqdm(total=len(configs), desc="compare-planners", unit="replay", disable=args.no_progress,
+              file=sys.stderr) as bar:
+        def report(line: str) -> None:
+            tqdm.write(line, file=sys.stdout)
+            bar.update()
+
+        summary = replay_all(configs, args.out, args.casadi_starts, report=report)
+    print(summary_table(summary), end="")
+    return 0
+
+
+def holds(directory: Path) -> bool:
+    """A ``compare-planners`` folder: it holds replays."""
+    return next(Path(directory).glob("replay_*.json"), None) is not None
+
+
+STUDY = Study(*LISTED["compare"], configs=study_configs, run=run_study, report=compare_report, figure=None,
+              outputs=("summary.md", "summary.json"), holds=holds, add_arguments=add_arguments, command=command)

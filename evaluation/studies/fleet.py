@@ -10,31 +10,33 @@ against the team's distance, mean and SEM over seeds.
 Every mission records its clock beside its metrics: MuJoCo's physics time, or, in the
 kinematic world, a lone rover's or a team's steps timed by the same speed model
 (:func:`rover_env.kinematic.drive_time`), so the two compare alike.
+
+The study's interface is :data:`STUDY` (:class:`~evaluation.studies.base.Study`). This module
+imports only the standard library and light modules when it loads; its functions import the
+rest.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import matplotlib
+from . import LISTED
+from .base import Study, add_study_arguments, check_study_arguments, out_dir, run_then_report
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from ..core.experiment import experiment_configs, read_experiment  # noqa: E402
-from ..reports.plots import (FALLBACK_NOTE, fallbacks_cell, mean_sem, mean_sem_cell, reach, reached_cell,  # noqa: E402
-                    readable_symlog)
-from ..core.provenance import warn_if_provenance_differs  # noqa: E402
-from ..runs.results_io import figure_png, refuse_other_settings, study_cells, write_bytes_atomic, write_text_atomic  # noqa: E402
+if TYPE_CHECKING:
+    import numpy as np
 
 EXPERIMENTS = {"fantasies-on": "fleet", "fantasies-off": "fleet_no_fantasies"}
 TIMES = (120.0, 240.0, 360.0)  # s: the report's columns
+LARGEST_TEAM = 4  # rovers: the study's largest team, which its world must be able to field
 
 
 def mission_configs(mode: str, seeds: int, budget: float = 200.0, world: str = "kinematic"):
     """The missions of ``mode`` (``fantasies-on`` or ``-off``): the shipped experiment's, with
     ``seeds`` seeds, a ``budget`` m team budget, in ``world``."""
+    from ..core.experiment import experiment_configs, read_experiment
+
     return experiment_configs({**read_experiment(EXPERIMENTS[mode]), "seeds": seeds, "budget": budget,
                                "worlds": [world]})
 
@@ -42,6 +44,7 @@ def mission_configs(mode: str, seeds: int, budget: float = 200.0, world: str = "
 def run_study(out: Path, seeds: int = 20, workers: int = 2, budget: float = 200.0, show_progress: bool = True,
               report=print, world: str = "kinematic") -> int:
     """Every mission of the study in ``world`` into ``out`` (resuming); returns the failures."""
+    from ..runs.results_io import refuse_other_settings
     from ..runs.sweep import run_sweep
 
     failed = 0
@@ -59,6 +62,8 @@ def run_study(out: Path, seeds: int = 20, workers: int = 2, budget: float = 200.
 def mission_times(result: dict) -> np.ndarray:
     """Mission time (s) at each entry of ``result['metrics']``: the world's clock (MuJoCo's
     physics, or the kinematic world's speed model, alone or in a team)."""
+    import numpy as np
+
     return np.asarray(result["metrics"]["mission_time"], dtype=float)
 
 
@@ -66,6 +71,10 @@ def _on_grid(runs: list[dict], metric: str, grid: np.ndarray, axis: str) -> np.n
     """``(R, G)``: each run's metric as a step function of ``axis`` (``time``, s, or
     ``distance``, m) on ``grid``, NaN beyond the run's end: its last mission time, or its
     :func:`~evaluation.reports.plots.reach` in distance (a value is never carried past the mission)."""
+    import numpy as np
+
+    from ..reports.plots import reach
+
     rows = []
     for r in runs:
         x = mission_times(r) if axis == "time" else np.asarray(r["metrics"]["path_length"], dtype=float)
@@ -84,6 +93,8 @@ def _cell(config: dict) -> tuple:
 def _groups(out: Path, seeds: int | None) -> dict:
     """``label -> runs``: ``K = 1``, ``K = 2``, ... and ``K = 2, no fantasies``, ...; a folder
     mixing runs of one cell made with other settings is refused (ValueError)."""
+    from ..runs.results_io import study_cells
+
     groups = {}
     for mode in EXPERIMENTS:
         for (k, fantasies), runs in study_cells(out / mode / "missions", _cell, seeds).items():
@@ -95,6 +106,12 @@ def fleet_report(out: Path, seeds: int | None = None) -> str:
     """``fleet.md`` (returned) and ``fleet.png`` from a study folder. One line on stderr warns
     if the missions it pools were made with differing software or machines
     (:func:`~evaluation.core.provenance.provenance_warning`)."""
+    import numpy as np
+
+    from ..core.provenance import warn_if_provenance_differs
+    from ..reports.plots import FALLBACK_NOTE, fallbacks_cell, mean_sem, mean_sem_cell, reached_cell
+    from ..runs.results_io import figure_png, write_bytes_atomic, write_text_atomic
+
     groups = _groups(out, seeds)
     warn_if_provenance_differs([r for runs in groups.values() for r in runs], "rover-ipp fleet")
     worlds = sorted({r["config"]["world"] for runs in groups.values() for r in runs})
@@ -135,7 +152,16 @@ def _contacts_cell(runs: list[dict]) -> str:
 
 
 def _figure(groups: dict):
-    """The study's figure: each team's mean curve drawn only as far as all its missions went."""
+    """The study's figure (a matplotlib Figure) from :func:`_groups`' runs: each team's mean
+    curve drawn only as far as all its missions went."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from ..reports.plots import mean_sem, readable_symlog
+
     fig, axes = plt.subplots(2, 2, figsize=(11, 8))
     longest = max((mission_times(r)[-1] for runs in groups.values() for r in runs), default=1.0)
     budget = max((r["config"]["budget"] for runs in groups.values() for r in runs), default=1.0)
@@ -158,3 +184,37 @@ def _figure(groups: dict):
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
     return fig
+
+
+def study_configs(seeds: int = 20, budget: float = 200.0, world: str = "kinematic") -> list:
+    """The study's missions: those of every mode, in ``world``."""
+    return [c for mode in EXPERIMENTS for c in mission_configs(mode, seeds, budget, world)]
+
+
+def add_arguments(parser) -> None:
+    """``rover-ipp fleet``'s flags."""
+    add_study_arguments(parser, None, "the team's travel budget B, m")
+    parser.add_argument("--world", default="kinematic", help="the world the missions run in: kinematic or mujoco, or a "
+                        "plug-in's with a fleet (default %(default)s; --out defaults to results/fleet, or "
+                        "results/fleet-WORLD for another world)")
+
+
+def command(args) -> int:
+    """``rover-ipp fleet``: the input and the world checked, the study run (resuming), its report."""
+    from ..core.components import WORLDS
+    from ..core.config import ConfigError, team_problem
+
+    check_study_arguments(args)
+    if args.world not in WORLDS.names():
+        raise ConfigError(f"--world: unknown world {args.world!r}; allowed: {', '.join(WORLDS.names())}")
+    if team_problem(args.world, LARGEST_TEAM):
+        raise ConfigError(f"--world: {team_problem(args.world, LARGEST_TEAM)}")
+    if args.out is None:
+        args.out = out_dir("results/fleet" if args.world == "kinematic" else f"results/fleet-{args.world}")
+    return run_then_report(STUDY, args.out, args.seeds, workers=args.workers, budget=args.budget,
+                           show_progress=not args.no_progress, world=args.world)
+
+
+STUDY = Study(*LISTED["fleet"], configs=study_configs, run=run_study, report=fleet_report, figure=_figure,
+              outputs=("fleet.md", "fleet.png"), modes=tuple(EXPERIMENTS), add_arguments=add_arguments,
+              command=command)

@@ -11,42 +11,46 @@ The missions are the shipped experiments ``horizons`` and ``horizons_equal_time`
   (``OUT/<mode>/cycles-n<n>``), for J / J(DE) quartiles, feasibility and time per cycle.
 
 Both resume. :func:`horizon_report` then writes ``OUT/horizons.md`` and ``OUT/horizons.png``.
+The study's interface is :data:`STUDY` (:class:`~evaluation.studies.base.Study`). This module
+imports only the standard library and light modules when it loads; its functions import the
+rest.
 """
 
 from __future__ import annotations
 
+import tomllib
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import matplotlib
+from . import LISTED
+from .base import Study, add_study_arguments, check_study_arguments, run_then_report
+from .compare import CHALLENGERS, fallbacks_in_summary, replay_all
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from .compare import CHALLENGERS, fallbacks_in_summary, replay_all  # noqa: E402
-from ..core.config import EpisodeConfig  # noqa: E402
-from ..core.experiment import experiment_configs, read_experiment  # noqa: E402
-from ..reports.plots import (FALLBACK_NOTE, REACHED_NOTE, curves_on_grid, fallbacks_cell, mean_sem, mean_sem_cell,  # noqa: E402
-                    reached_cell)
-from ..core.provenance import warn_if_provenance_differs  # noqa: E402
-from ..runs.results_io import (figure_png, read_json_object, refuse_other_settings, study_cells,  # noqa: E402
-                         write_bytes_atomic, write_text_atomic)
+if TYPE_CHECKING:
+    from ..core.config import EpisodeConfig
 
 EXPERIMENTS = {"default": "horizons", "equal-time": "horizons_equal_time"}  # the shipped missions
-_DEFAULT = read_experiment(EXPERIMENTS["default"])
+_SHIPPED = Path(__file__).resolve().parents[1] / "experiments"  # read as TOML: no core import to load this
+_DEFAULT, _EQUAL_TIME = (tomllib.loads((_SHIPPED / f"{EXPERIMENTS[mode]}.toml").read_text())
+                         for mode in ("default", "equal-time"))
 HORIZONS = tuple(_DEFAULT["horizon"])
 PLANNERS = tuple(_DEFAULT["planners"])
 OBJECTIVES = tuple(_DEFAULT["objectives"])
-EQUAL_TIME_S = read_experiment(EXPERIMENTS["equal-time"])["planning_time"]  # about five DE cycles at n = 3
+EQUAL_TIME_S = _EQUAL_TIME["planning_time"]  # about five DE cycles at n = 3
 MODES = {"default": None, "equal-time": EQUAL_TIME_S}
 
 
 def mission_configs(mode: str, seeds: int, budget: float = 200.0) -> list[EpisodeConfig]:
     """The missions of ``mode`` (its shipped experiment file), with ``seeds`` and ``budget``."""
+    from ..core.experiment import experiment_configs, read_experiment
+
     return experiment_configs({**read_experiment(EXPERIMENTS[mode]), "seeds": seeds, "budget": budget})
 
 
 def replay_configs(horizon: int, seeds: int, planning_time: float | None, budget: float = 200.0) -> list[EpisodeConfig]:
+    """The DE episodes whose cycles are replayed at ``horizon`` via-points."""
+    from ..core.experiment import experiment_configs
+
     experiment = {"objectives": list(OBJECTIVES), "planners": ["de"], "seeds": seeds, "horizon": horizon,
                   "budget": budget}
     if planning_time is not None:
@@ -57,6 +61,7 @@ def replay_configs(horizon: int, seeds: int, planning_time: float | None, budget
 def run_study(out: Path, seeds: int = 20, replay_seeds: int = 5, workers: int = 2, budget: float = 200.0,
               show_progress: bool = True, report=print) -> int:
     """Every mission and replay of the study into ``out`` (resuming); returns the failures."""
+    from ..runs.results_io import refuse_other_settings
     from ..runs.sweep import run_sweep
 
     failed = 0
@@ -85,6 +90,13 @@ def horizon_report(out: Path, seeds: int | None = None) -> str:
     seeds below ``seeds`` only, when given (so both modes compare the same seeds). One line on
     stderr warns if the missions and replays it pools were made with differing software or
     machines (:func:`~evaluation.core.provenance.provenance_warning`)."""
+    import numpy as np
+
+    from ..core.provenance import warn_if_provenance_differs
+    from ..reports.plots import (FALLBACK_NOTE, REACHED_NOTE, curves_on_grid, fallbacks_cell, mean_sem,
+                                 mean_sem_cell, reached_cell)
+    from ..runs.results_io import figure_png, read_json_object, study_cells, write_bytes_atomic, write_text_atomic
+
     lines = ["# DE against CasADi across planning horizons", ""]
     pooled = []  # every mission and replay read, for the provenance warning
     ratios = {}  # (mode, planner, n) -> median J / J(DE) per cycle
@@ -141,6 +153,15 @@ def horizon_report(out: Path, seeds: int | None = None) -> str:
 
 
 def _figure(ratios: dict, finals: dict):
+    """The study's figure (a matplotlib Figure) from :func:`horizon_report`'s ``ratios``
+    (mode, planner, n) -> median J / J(DE) a cycle, and ``finals`` (mode, planner, objective,
+    n) -> (final RMSE mean, SEM)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     styles = {"default": "-", "equal-time": "--"}
     for mode, style in styles.items():
@@ -164,3 +185,29 @@ def _figure(ratios: dict, finals: dict):
             ax.legend(fontsize=7)
     fig.tight_layout()
     return fig
+
+
+def study_configs(seeds: int = 20, replay_seeds: int = 5, budget: float = 200.0) -> list[EpisodeConfig]:
+    """The study's episodes: the missions of every mode, then the DE episodes replayed."""
+    missions = [c for mode in MODES for c in mission_configs(mode, seeds, budget)]
+    return missions + [c for planning_time in MODES.values() for n in HORIZONS
+                       for c in replay_configs(n, replay_seeds, planning_time, budget)]
+
+
+def add_arguments(parser) -> None:
+    """``rover-ipp horizons``' flags."""
+    parser.add_argument("--replay-seeds", type=int, default=5, help="DE missions replayed per cycle a setting "
+                        "(default %(default)s)")
+    add_study_arguments(parser, Path("results/horizons"), "travel budget B, m")
+
+
+def command(args) -> int:
+    """``rover-ipp horizons``: the input checked, the study run (resuming), its report."""
+    check_study_arguments(args, ("seeds", "replay_seeds", "workers"))
+    return run_then_report(STUDY, args.out, args.seeds, replay_seeds=args.replay_seeds, workers=args.workers,
+                           budget=args.budget, show_progress=not args.no_progress)
+
+
+STUDY = Study(*LISTED["horizons"], configs=study_configs, run=run_study, report=horizon_report, figure=_figure,
+              outputs=("horizons.md", "horizons.png"), modes=tuple(MODES), add_arguments=add_arguments,
+              command=command)

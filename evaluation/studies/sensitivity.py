@@ -2,26 +2,27 @@
 
 ``rover-ipp sensitivity`` runs aEFE, EFE, EI and MI x seeds under the paper's settings and under
 each variant of :data:`VARIANTS` (one setting changed from the defaults), each variant a sweep of
-its own in ``OUT/<variant>/``; ``rover-ipp plot OUT`` then writes ``sensitivity.md`` and
-``sensitivity.png`` (:func:`sensitivity_table`, :func:`sensitivity_figure`).
+its own in ``OUT/<variant>/`` (:func:`run_study`); ``rover-ipp plot OUT`` then writes
+``sensitivity.md`` and ``sensitivity.png`` (:func:`sensitivity_report`: :func:`sensitivity_table`,
+:func:`sensitivity_plot`).
 
 A variant is labelled by what its runs' configs say differs from the defaults, so the table
-shows what was run, whatever the folder is called.
+shows what was run, whatever the folder is called. The study's interface is :data:`STUDY`
+(:class:`~evaluation.studies.base.Study`); this module imports only the standard library and
+light modules when it loads, its functions the rest.
 """
 
 from __future__ import annotations
 
-from dataclasses import fields
+import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
+from . import LISTED
+from .base import Study, check_flag, comma_list, out_dir, read_results_folders, study_folder
 
-from planners import OBJECTIVES
-
-from ..core.config import COMPONENT_PARAMS, TEAM_DEFAULTS, EpisodeConfig
-from ..reports.plots import (FALLBACK_NOTE, REACHED_NOTE, curves_on_grid, fallbacks_cell, mean_sem, mean_sem_cell,
-                    reached_cell)
-from ..core.provenance import warn_if_provenance_differs
+if TYPE_CHECKING:
+    from ..core.config import EpisodeConfig
 
 ASSET_FIELDS = Path(__file__).resolve().parents[2] / "assets" / "fields"
 METHODS = ("aefe", "efe", "ei", "mi")
@@ -44,6 +45,8 @@ VARIANTS = {
 
 def variant_configs(settings: dict, seeds: int) -> list[EpisodeConfig]:
     """The study's runs of one variant: :data:`METHODS` x seeds ``0..seeds-1``."""
+    from ..core.config import EpisodeConfig
+
     return [EpisodeConfig(objective=m, seed=s, **settings).validate_with_field()
             for m in METHODS for s in range(seeds)]
 
@@ -51,6 +54,10 @@ def variant_configs(settings: dict, seeds: int) -> list[EpisodeConfig]:
 def variant_label(results: list[dict]) -> str:
     """What the runs' configs set differently from the defaults (``paper settings`` if
     nothing), e.g. ``gp_mean = zero``; a field or terrain file by its name."""
+    from dataclasses import fields
+
+    from ..core.config import COMPONENT_PARAMS, TEAM_DEFAULTS, EpisodeConfig
+
     default = {**TEAM_DEFAULTS, **EpisodeConfig().to_dict()}  # a lone rover's record leaves the team out
     varying = {"objective", "seed", "planner", "world", *COMPONENT_PARAMS}  # the methods' own
     changed = {}
@@ -69,6 +76,8 @@ def variant_label(results: list[dict]) -> str:
 
 
 def _final(runs, metric):
+    import numpy as np
+
     return np.array([r["metrics"][metric][-1] for r in runs])
 
 
@@ -83,6 +92,10 @@ def variant_summary(results: list[dict]) -> dict:
     run reached 100 m, ``rmse_100_cell`` the table's cell), the fallback cycles' cell; the Pareto
     set; the paired aEFE - EFE differences (same seeds); and the paper's claims, each True or
     False ("aEFE maps best at 100 m" is False unless every run of every method reached it)."""
+    import numpy as np
+
+    from ..reports.plots import curves_on_grid, fallbacks_cell, mean_sem, reached_cell
+
     by_method = {m: sorted((r for r in results if r["config"]["objective"] == m), key=lambda r: r["config"]["seed"])
                  for m in METHODS}
     by_method = {m: runs for m, runs in by_method.items() if runs}
@@ -120,6 +133,8 @@ def variant_summary(results: list[dict]) -> dict:
 
 
 def _ms(pair) -> str:
+    from ..reports.plots import mean_sem_cell
+
     return mean_sem_cell(*pair)
 
 
@@ -127,6 +142,11 @@ def sensitivity_table(variants: dict[str, list[dict]], warn_as: str = "rover-ipp
     """Markdown: one section a variant (folder name: results), then the claims across them. One
     line on stderr, ``WARN_AS: warning: ...``, warns if the runs it pools were made with
     differing software or machines (:func:`~evaluation.core.provenance.provenance_warning`)."""
+    from planners import OBJECTIVES
+
+    from ..core.provenance import warn_if_provenance_differs
+    from ..reports.plots import FALLBACK_NOTE, REACHED_NOTE
+
     warn_if_provenance_differs([r for runs in variants.values() for r in runs], warn_as)
     summaries = {name: variant_summary(runs) for name, runs in variants.items()}
     lines = ["# Sensitivity of the paper's comparison", "",
@@ -174,6 +194,8 @@ def sensitivity_plot(variants: dict[str, list[dict]]):
     matplotlib Figure)."""
     import matplotlib.pyplot as plt
 
+    from planners import OBJECTIVES
+
     from ..reports.plots import readable_symlog
 
     summaries = [variant_summary(runs) for runs in variants.values()]
@@ -198,3 +220,109 @@ def sensitivity_plot(variants: dict[str, list[dict]]):
     axes.flat[0].legend(fontsize=7)
     fig.tight_layout()
     return fig
+
+
+def study_configs(seeds: int = 20, budget: float | None = None, variants=None) -> list[EpisodeConfig]:
+    """The runs of each of ``variants`` (names of :data:`VARIANTS`, default all), in order, with
+    ``budget`` m (default the episode default) for every variant."""
+    return [c for configs in _plan(variants or list(VARIANTS), seeds, budget).values() for c in configs]
+
+
+def _plan(names: list[str], seeds: int, budget: float | None) -> dict[str, list[EpisodeConfig]]:
+    return {name: variant_configs({**VARIANTS[name], **({} if budget is None else {"budget": budget})}, seeds)
+            for name in names}
+
+
+def run_study(out: Path, variants=None, seeds: int = 20, budget: float | None = None, workers: int = 2,
+              show_progress: bool = True, report=print) -> int:
+    """Each of ``variants`` (default all) a sweep of its own into ``out/<variant>`` (resuming),
+    every run checked first; ``report(line)`` told of each variant, each failure one line on
+    stderr; returns the failures."""
+    from ..runs.sweep import run_sweep
+
+    plan = _plan(list(variants or VARIANTS), seeds, budget)
+    study_folder(out)
+    failed = 0
+    for name, configs in plan.items():
+        summary = run_sweep(configs, out / name, workers=workers, show_progress=show_progress)
+        failed += len(summary.failed)
+        report(f"sensitivity {name}: {len(summary.ran)} ran, {len(summary.skipped)} already finished, "
+               f"{len(summary.failed)} failed -> {out / name}")
+        for run, why in summary.failed.items():
+            print(f"failed: {name}/{run}: {why}", file=sys.stderr)
+    return failed
+
+
+def sensitivity_report(out: Path, warn_as: str = "rover-ipp plot") -> str:
+    """``sensitivity.md`` (returned) and ``sensitivity.png`` from the variant folders of ``out``
+    (nothing is rerun), read as ``rover-ipp plot`` reads results (what is not a result of this
+    version is skipped, one line on stderr each, ``WARN_AS: ...``); a variant is a folder
+    holding results, in :data:`VARIANTS`' order, then by name. ValueError if none holds any."""
+    from ..runs.results_io import ensure_writable_dir, figure_png, write_bytes_atomic, write_text_atomic
+
+    out = Path(out)
+    _, folders, older = read_results_folders(out, warn_as)
+    if not folders:
+        raise ValueError(f"no results JSON files in {out}" + (f" but {len(older)} of an older rover-ipp" if older else ""))
+    order = list(VARIANTS)
+    runs = {d.name: folders[d] for d in sorted(
+        folders, key=lambda d: (order.index(d.name) if d.name in order else len(order), d.name))}
+    ensure_writable_dir(out)
+    table = sensitivity_table(runs, warn_as)
+    image = figure_png(sensitivity_plot(runs), dpi=120)  # rendered before anything is written
+    write_text_atomic(out / "sensitivity.md", table)
+    write_bytes_atomic(out / "sensitivity.png", image)
+    return table
+
+
+def holds(directory: Path) -> bool:
+    """A sensitivity folder: a folder of variant sweeps, that is results JSON in a folder of it
+    and no result of this version of its own (``rover-ipp plot`` tabulates the variants)."""
+    directory = Path(directory)
+    if not directory.is_dir() or not any(next(d.glob("*.json"), None) is not None
+                                         for d in directory.iterdir() if d.is_dir()):
+        return False
+    if next(directory.glob("*.json"), None) is None:
+        return True
+    from ..reports.plots import older_version
+    from ..runs.results_io import scan_results
+
+    return not any(older_version(data) is None for _, data in scan_results(directory)[0])
+
+
+def add_arguments(parser) -> None:
+    """``rover-ipp sensitivity``'s flags."""
+    from ..core.config import EpisodeConfig
+
+    parser.add_argument("--variants", default="all", help="'all' or a comma list of "
+                        f"{', '.join(VARIANTS)} (default %(default)s)")
+    parser.add_argument("--seeds", type=int, default=20, help="seeds 0..S-1 (default %(default)s)")
+    parser.add_argument("--budget", type=float, default=EpisodeConfig().budget,
+                        help="travel budget B, m, for every variant (default %(default)s)")
+    parser.add_argument("--workers", type=int, default=2, help="worker processes (default %(default)s)")
+    parser.add_argument("--out", type=out_dir, default=Path("results/sensitivity"),
+                        help="output directory (default %(default)s)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def command(args) -> int:
+    """``rover-ipp sensitivity``: every input checked, then each variant's sweep."""
+    from ..core.config import ConfigError, EpisodeConfig, check_at_most
+    from ..core.experiment import MAX_SEEDS
+    from ..runs.sweep import MAX_WORKERS
+
+    names = comma_list(args.variants, VARIANTS, "variant")
+    check_flag(next(p for p, _ in EpisodeConfig.settings() if p.name == "budget"), "--budget", args.budget)
+    if args.seeds < 1:
+        raise ConfigError(f"--seeds must be >= 1, got {args.seeds}")
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+    check_at_most("--seeds", args.seeds, MAX_SEEDS, "each run's config is held in memory")
+    check_at_most("--workers", args.workers, MAX_WORKERS, "each a process of a few hundred MB")
+    failed = run_study(args.out, names, args.seeds, args.budget, args.workers, not args.no_progress)
+    return 1 if failed else 0
+
+
+STUDY = Study(*LISTED["sensitivity"], configs=study_configs, run=run_study, report=sensitivity_report,
+              figure=sensitivity_plot, outputs=("sensitivity.md", "sensitivity.png"), holds=holds,
+              add_arguments=add_arguments, command=command)
