@@ -1,0 +1,57 @@
+"""The skid-steer measurement (:mod:`rover_env.skid_steer`): the estimator recovers the yaw rate,
+the speed and chi of a differential drive simulated in closed form, and the MuJoCo rover's
+figures obey what any skid-steer vehicle must (chi >= 1, turns wider than ideal, in place
+without drift, full speed straight)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rover_env.skid_steer import (TRACK, TURN_RADII, Turn, effective_track_multiplier, rim_speeds_for_radius,
+                                  skid_steer_figures, steady_motion)
+
+
+def drive_in_closed_form(left: float, right: float, chi: float, seconds: float = 4.0, dt: float = 0.04):
+    """The pose trace of a skid-steer rover with effective-track multiplier ``chi``: it turns at
+    ``(right - left) / (chi W)`` and drives at ``(left + right) / 2``, exactly."""
+    t = np.arange(0.0, seconds + dt / 2, dt)
+    omega, v = (right - left) / (chi * TRACK), (left + right) / 2.0
+    yaw = 0.3 + omega * t
+    if omega == 0:
+        xy = np.stack([v * t * math.cos(0.3), v * t * math.sin(0.3)], axis=1)
+    else:
+        xy = np.stack([(np.sin(yaw) - math.sin(0.3)) * v / omega, (math.cos(0.3) - np.cos(yaw)) * v / omega], axis=1)
+    return t, xy + [10.0, 10.0], np.arctan2(np.sin(yaw), np.cos(yaw))  # yaws wrapped, as the physics gives them
+
+
+@pytest.mark.parametrize("left, right, chi", [(-1.0, 1.0, 1.0), (-1.0, 1.0, 1.8), (0.4, 1.0, 2.6), (1.0, 1.0, 1.0)])
+def test_the_estimator_recovers_a_closed_form_drive(left, right, chi):
+    rate, speed = steady_motion(*drive_in_closed_form(left, right, chi))
+    assert rate == pytest.approx((right - left) / (chi * TRACK), abs=1e-9)
+    assert speed == pytest.approx(abs(left + right) / 2.0, rel=1e-3, abs=1e-9)  # chords of the arc: 7e-5 short
+    expected = None if left == right else chi
+    assert Turn(left, right, rate, speed).chi == pytest.approx(expected) if expected else Turn(left, right, rate, speed).chi is None
+
+
+def test_rim_speeds_turn_an_ideal_drive_on_the_radius_asked():
+    for radius in TURN_RADII:
+        left, right = rim_speeds_for_radius(radius)
+        assert right == 1.0 and 0 < left < right
+        omega, v = (right - left) / TRACK, (left + right) / 2.0
+        assert v / omega == pytest.approx(radius, rel=1e-12)
+        assert effective_track_multiplier(left, right, omega) == pytest.approx(1.0, rel=1e-12)
+
+
+def test_the_mujoco_rover_turns_as_a_skid_steer_vehicle_must():
+    figures = skid_steer_figures()
+    assert figures["top_speed"] == pytest.approx(1.0, rel=0.03)  # the rims' top speed, hardly slipping
+    assert figures["straight"]["chi"] is None and abs(figures["straight"]["yaw_rate"]) < 0.01
+    in_place = figures["in_place"]
+    assert in_place["speed"] < 0.05 and in_place["chi"] >= 1.0  # no drift; it scrubs, never turns faster than ideal
+    radii = [figures[f"radius_{r:g}_m"] for r in TURN_RADII]
+    for nominal, turn in zip(TURN_RADII, radii):
+        assert turn["yaw_rate"] > 0 and turn["chi"] >= 1.0 and turn["radius"] >= nominal * 0.99  # scrub widens a turn
+    assert [t["radius"] for t in radii] == sorted(t["radius"] for t in radii)
