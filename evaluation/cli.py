@@ -627,8 +627,9 @@ def _cmd_run(args) -> int:
     video = _video_options(args, config, args.video or Path("unused.mp4"))  # checked even without --video
     if args.video is None:
         video = None
-    if video is not None and filming_problem(config.world):
-        raise ConfigError(f"--video: {filming_problem(config.world)}")
+    problem = None if video is None else filming_problem(config.world)
+    if problem:
+        raise ConfigError(f"--video: {problem}")
     out = ensure_writable_dir(args.out)
     with directory_lock(out):
         name = config.result_name()
@@ -830,8 +831,9 @@ def _cmd_demo(args) -> int:
     if len(configs) != 1:
         raise ConfigError(f"experiment {args.config} describes {len(configs)} runs; demo films one")
     config = configs[0]
-    if filming_problem(config.world):
-        raise ConfigError(f"demo films its mission: {filming_problem(config.world)}")
+    problem = filming_problem(config.world)
+    if problem:
+        raise ConfigError(f"demo films its mission: {problem}")
     name = config.result_name()
     video = _video_options(args, config, args.out / f"{name}.mp4", still=args.out / f"{name}_frame.png")
     out = ensure_writable_dir(args.out)

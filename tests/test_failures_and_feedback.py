@@ -196,9 +196,9 @@ def test_checking_warning_and_running_share_one_field_object(tmp_path, monkeypat
 
     seen, make_world = [], mission.make_world
 
-    def seen_world(config, field, seed):  # the mission's world and metrics get that very field
+    def seen_world(config, field, seed, starts=None):  # the mission's world and metrics get that very field
         seen.append(field)
-        return make_world(config, field, seed)
+        return make_world(config, field, seed, starts)
 
     monkeypatch.setattr(mission, "make_world", seen_world)
     mission.Mission(config).run()

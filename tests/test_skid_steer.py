@@ -32,8 +32,22 @@ def test_the_estimator_recovers_a_closed_form_drive(left, right, chi):
     rate, speed = steady_motion(*drive_in_closed_form(left, right, chi))
     assert rate == pytest.approx((right - left) / (chi * TRACK), abs=1e-9)
     assert speed == pytest.approx(abs(left + right) / 2.0, rel=1e-3, abs=1e-9)  # chords of the arc: 7e-5 short
-    expected = None if left == right else chi
-    assert Turn(left, right, rate, speed).chi == pytest.approx(expected) if expected else Turn(left, right, rate, speed).chi is None
+    measured = Turn(left, right, rate, speed).chi
+    if left == right:
+        assert measured is None  # straight: the rims say nothing of the track
+    else:
+        assert measured == pytest.approx(chi, rel=1e-9)
+
+
+def test_the_track_is_the_models_wheel_spacing():
+    from rover_env.rover import read_model
+
+    physics = read_model()
+    try:
+        left, right = (physics.model.body(f"front_{side}_wheel").pos[1] for side in ("left", "right"))
+    finally:
+        physics.free()
+    assert TRACK == pytest.approx(left - right, abs=1e-4)
 
 
 def test_rim_speeds_turn_an_ideal_drive_on_the_radius_asked():

@@ -6,7 +6,6 @@ against hand-computed cases; what a world declares is what the settings check re
 from __future__ import annotations
 
 import dataclasses
-import math
 import sys
 from pathlib import Path
 
@@ -164,5 +163,4 @@ def test_a_world_setting_is_declared_once_and_reaches_every_world_by_its_keyword
     config = EpisodeConfig(num_initial=4, sensor_noise_std=0.2, min_segment_length=0.5, terrain="flat")
     assert config.world_settings() == {"terrain": "flat", "min_step_length": 0.5, "num_initial": 4,
                                        "sensor_noise_std": 0.2}
-    assert not {p.name for p in WORLDS.get("mujoco").parameters} & set(config.world_settings())
-    assert math.isclose(config.min_segment_length, config.world_settings()["min_step_length"])
+    assert not {p.name for p in WORLDS.get("mujoco").parameters} & set(config.world_settings())  # none a parameter

@@ -59,12 +59,14 @@ MAX_HELD_STEPS = 20  # steps in a row that end stuck or timed out
 DRIVEN_PATH_SPACING = 0.2  # m between the driven-path points kept in the results
 
 
-def make_world(config: EpisodeConfig, field, seed: int):
+def make_world(config: EpisodeConfig, field, seed: int, starts: np.ndarray | None = None):
     """The config's :class:`rover_env.contract.MissionWorld` of ``config.rovers`` rovers, seeded
-    by ``seed``: its world's factory given the starts, the :class:`BudgetShare` and the world
-    settings; ConfigError naming what a plug-in's world lacks of the contract."""
+    by ``seed``: its world's factory given the ``starts (K, 2)`` m (default the config's), the
+    :class:`BudgetShare` and the world settings; ConfigError naming what a plug-in's world lacks
+    of the contract."""
+    starts = config.team_starts(field.domain) if starts is None else starts
     world = WORLDS.get(config.world).build(
-        config.world_params, field=field, seed=seed, starts=config.team_starts(field.domain),
+        config.world_params, field=field, seed=seed, starts=starts,
         budget=BudgetShare(config.budget, config.rovers, config.budget_sharing), **config.world_settings())
     missing = [name for name in CONTRACT_METHODS if not callable(getattr(world, name, None))]
     if missing:
@@ -178,9 +180,10 @@ class PlanningCycles:
     def scorer(self, belief: "Belief", world, k: int) -> TrajectoryScorer:
         """Rover ``k``'s cycle now: its problem, and the belief it plans with (with its driving
         teammates' readings as fantasies, ``team_fantasies = "on"``)."""
-        config, others = self.config, [j for j in range(world.rovers) if j != k]
-        driving = tuple(world.committed(j) for j in others if world.committed(j) is not None)
-        parked = tuple(world.positions[j][None].copy() for j in others if world.committed(j) is None)
+        config = self.config
+        segments = {j: world.committed(j) for j in range(world.rovers) if j != k}
+        driving = tuple(segment for segment in segments.values() if segment is not None)
+        parked = tuple(world.positions[j][None].copy() for j, segment in segments.items() if segment is None)
         problem = PlanningProblem(
             self.domain, world.positions[k].copy(), self.share.spent(world.distances, k), self.share.share,
             config.max_segment_length, config.horizon, config.min_segment_length, config.search_box,
@@ -434,14 +437,15 @@ class Mission:
         identity = config.identity()
         field = build_field(config.field, config.field_params)
         world_seed, planner_rng = episode_seeds(config.seed)
-        world = make_world(config, field, world_seed)
+        starts = config.team_starts(field.domain)
+        world = make_world(config, field, world_seed, starts)
         try:
-            log = self._run(world, field, planner_rng)
+            log = self._run(world, field, planner_rng, starts)
             return log.result(config, identity, world, time.perf_counter() - t_start)
         finally:
             world.close()
 
-    def _run(self, world, field, rng) -> "MissionLog":
+    def _run(self, world, field, rng, starts: np.ndarray) -> "MissionLog":
         config, rovers = self.config, self.config.rovers
         cycles = PlanningCycles(config, field.domain)
         recorder = MetricsRecorder(MapMetrics(field, config.metric_resolution), world.mission_time)
@@ -449,7 +453,7 @@ class Mission:
         if self.video is not None:
             observers.append(VideoRecorder(world, self.video, recorder, config.budget))
         belief = Belief(config, cycles.domain, *(np.asarray(a).tolist() for a in world.reset()))
-        log = MissionLog(belief, recorder, observers, world.positions, config.team_starts(field.domain))
+        log = MissionLog(belief, recorder, observers, world.positions, starts)
         stops = StopRules(rovers, config.min_segment_length)
         in_flight, ready, waiting, short = {}, list(range(rovers)), [], []  # in_flight: rover -> its plan's record
         try:
