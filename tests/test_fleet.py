@@ -5,6 +5,7 @@ the speed model's clock, one-line errors, and a lone rover unchanged."""
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -257,8 +258,11 @@ def test_team_missions_sweep_resume_plot_and_replay(tmp_path, capsys):
 def test_a_rover_stepping_less_than_a_tenth_of_delta_twenty_times_stops_alone():
     result = run_episode(EpisodeConfig(objective="mi", rovers=2, max_segment_length=0.02, budget=5.0))
     for k, rover in enumerate(result["team"]["per_rover"]):
-        assert rover["status"].startswith("stopped: the rover moved less than 0.03 m (a tenth of delta) in 20 steps "
-                                          "in a row (each plan was shorter than that), ")
+        stop = re.fullmatch(r"stopped: the rover moved less than 0\.03 m \(a tenth of delta\) in 20 steps in a row "
+                            r"\(each plan was shorter than that\), (\d+\.\d\d) m of budget left", rover["status"])
+        assert stop is not None, rover["status"]
+        # the team's remainder when it stopped: at least what is left at the end, at most the budget
+        assert 5.0 - result["path_length"] - 0.005 <= float(stop.group(1)) <= 5.0
         assert sum(p["rover"] == k for p in result["plans"]) == 20
 
 
