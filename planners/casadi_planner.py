@@ -12,7 +12,10 @@ written symbolically, from the same basis matrices and the same GP state:
 * the per-point objective and ``J = sum_i score_i / max(dl_i, delta)``;
 * with an energy budget, each segment's predicted energy (:mod:`planners.energy`: tangent
   angles, the terrain's heights as a table) in the budget row and in
-  ``J = sum_i score_i / max(E_i, E_floor)`` (:class:`CasadiTrajectory`).
+  ``J = sum_i score_i / max(E_i, E_floor)`` (:class:`CasadiTrajectory`);
+* with a binding slope limit, IPOPT's rows ``tan^2(tilt) - tan^2(allowed) <= 0`` at every slope
+  check point (:mod:`planners.traversability`: the four wheel contacts' heights from the same
+  table); the Newton solver's steps are accepted by the numpy check of the same limit.
 
 The GP state enters as NLP parameters, padded to a multiple of ``PAD`` observations (padded
 inputs sit far outside the domain, their kernel row is 0), so an NLP is built once per padded
@@ -51,6 +54,7 @@ from .paths import NEWTON_STEPS, SplineBasis, straight_plan
 from .registry import Param
 from .result import PLANNERS, PlanResult
 from .trajectory import TrajectoryScorer, shrink_to_feasible
+from .traversability import Footprint, slope_sample_bases
 
 PAD = 32
 FAR = 1e3  # padded inputs, in lengthscale units: exp(-0.5 * FAR^2) == 0
@@ -105,14 +109,20 @@ class CasadiTrajectory:
     """
 
     def __init__(self, basis: SplineBasis, padded: int, objective, num_objective_parameters: int,
-                 max_iter: int = 4, energy: bool = False, terrain: TerrainGrid | None = None):
+                 max_iter: int = 4, energy: bool = False, terrain: TerrainGrid | None = None,
+                 footprint: Footprint | None = None):
         n, m, k = basis.horizon, padded, num_objective_parameters
         self.basis, self.padded, self.energy, self.terrain = basis, m, energy, terrain
+        self.footprint = footprint
+        if footprint is not None and terrain is None:
+            raise ValueError("a slope limit's NLP needs the terrain it holds on")
         x = ca.MX.sym("x", 2 * n)  # [V_1x, V_1y, V_2x, ...], the DE planner's flat layout
         V = ca.reshape(x, 2, n).T
         shapes = [(m, 2), (m, 1), (m, m), (m, 1), (2, 1), (4, 1), (2, 1), (2, 1), (2, 1), (3, 1), (max(k, OBJECTIVE_SLOTS), 1)]
         if energy:
             shapes.append((ENERGY_BLOCK, 1))
+        if footprint is not None:
+            shapes.append((1, 1))  # the slope block: tan^2 of the tilt the NLP allows
         p = ca.MX.sym("p", sum(r * c for r, c in shapes))
         parts, offset = [], 0
         for rows, cols in shapes:  # column-major blocks, as parameters() writes them
@@ -196,6 +206,16 @@ class CasadiTrajectory:
         # energy left <= 0), and the domain-check points' x then y coordinates between the
         # domain's bounds (two-sided rows, bounds set per cycle).
         g_nlp = ca.vertcat(fixed_lengths[0] - limits_nlp[1], budget_row, ca.vec(checks_nlp))
+        self.num_slope_rows = 0
+        if footprint is not None:
+            # tan^2(tilt) at every slope check point, as planners.traversability.slope_excess
+            # computes it; the NLP allows max(limit, the start's tilt) everywhere (the numpy
+            # check, which every returned plan passes, keeps the escape radius exact).
+            tilt_squared = self._tilt_squared(control)
+            self.tilt_function = ca.Function("tilt2", [x, p], [tilt_squared])
+            rows = ca.Function("slope_rows", [x, p], [tilt_squared - p[p.shape[0] - 1]])(x, p_nlp[:self.num_params])
+            self.num_slope_rows = rows.shape[0]
+            g_nlp = ca.vertcat(g_nlp, rows)
         self._nlp = {"x": x, "p": p_nlp, "f": -ca.sum1(nlp_scores / floor), "g": g_nlp}
         self._max_iter = max_iter
         self._batched_models: dict = {}
@@ -298,6 +318,25 @@ class CasadiTrajectory:
             energies.append(energy)
         return ca.vertcat(*energies)
 
+    def _tilt_squared(self, control):
+        """``(n S, 1)``: ``tan^2`` of the footprint's tilt at every slope check point of the
+        spline through ``control (n + 1, 2)``: the wheel contacts' heights from the terrain
+        table, facing the tangent's direction (:func:`planners.traversability.footprint_pitch_roll`)."""
+        position_rows, tangent_rows = slope_sample_bases(self.basis)
+        rows = lambda basis_rows: ca.mtimes(ca.DM(basis_rows.reshape(-1, basis_rows.shape[-1])), control)
+        points, tangents = rows(position_rows), rows(tangent_rows)  # (n S, 2)
+        speed = ca.sqrt(tangents[:, 0] ** 2 + tangents[:, 1] ** 2)
+        ux, uy = tangents[:, 0] / speed, tangents[:, 1] / speed
+        a, b = self.footprint.half_length, self.footprint.half_width
+        heights = []
+        for along, across in ((a, b), (a, -b), (-a, b), (-a, -b)):  # FL FR RL RR
+            wheel = ca.horzcat(points[:, 0] + along * ux - across * uy, points[:, 1] + along * uy + across * ux)
+            heights.append(self._heights(wheel))
+        fl, fr, rl, rr = heights
+        pitch = (fl + fr - rl - rr) / (4.0 * a)
+        roll = (fl + rl - fr - rr) / (4.0 * b)
+        return pitch * pitch + roll * roll
+
     @cached_property
     def _corner_heights(self) -> ca.Function:
         """``(2, S) -> (4, S)``: the corner heights ``h[i, j], h[i, j + 1], h[i + 1, j],
@@ -357,6 +396,12 @@ class CasadiTrajectory:
             values.append(energy_parameters(problem, self.terrain))
         elif problem.energy is not None:
             raise ValueError("this NLP has no energy model, and the problem has one: build it with the problem")
+        if self.footprint is not None:
+            if not problem.slope_binds or problem.terrain.fingerprint != self.terrain.fingerprint:
+                raise ValueError("this NLP holds a slope limit on another terrain than the problem's")
+            values.append(np.array([max(problem.slope_limit.tan_limit, problem.start_tilt) ** 2]))
+        elif problem.slope_binds:
+            raise ValueError("this NLP has no slope limit, and the problem has one: build it with the problem")
         return np.concatenate([np.asarray(v, dtype=float).reshape(-1, order="F") for v in values])
 
     def energies(self, via_points: np.ndarray, params: np.ndarray) -> np.ndarray:
@@ -460,17 +505,19 @@ class CasadiPlanner:
         except TypeError:  # an unhashable plug-in objective: the same object
             key = (basis.horizon, padded, id(objective), None)
         energy = planning_problem is not None and planning_problem.energy is not None
-        terrain = planning_problem.terrain if energy else None
-        if energy:
+        slope = planning_problem is not None and planning_problem.slope_binds
+        terrain = planning_problem.terrain if energy or slope else None
+        footprint = planning_problem.slope_limit.footprint if slope else None
+        if energy or slope:
             ground = None if terrain is None else terrain.fingerprint
-            key += (("energy", ground),)
+            key += (("ground", energy, footprint, ground),)
             if ground is not None:
-                for old in [k for k in self._models if len(k) == 5 and k[4][1] not in (None, ground)]:
+                for old in [k for k in self._models if len(k) == 5 and k[4][3] not in (None, ground)]:
                     del self._models[old]
         if key not in self._models:
             size = len(objective_parameters(objective, state or ObjectiveState(0.0, 0.0)))
             self._models[key] = CasadiTrajectory(basis, padded, objective, size, self.max_iter,
-                                                 energy=energy, terrain=terrain)
+                                                 energy=energy, terrain=terrain, footprint=footprint)
             self.builds += 1
         return self._models[key]
 
@@ -506,6 +553,12 @@ class CasadiPlanner:
         pool = np.concatenate([starts, np.array(solutions).reshape(-1, n, 2)]) if solutions else starts
         scores = scorer.score(pool)
         nfev += len(pool)
+        if not scores.feasible.any() and not (de_result is not None and de_result.feasible):
+            # IPOPT's few iterations from infeasible starts (the slope limit's keep-out is not
+            # convex): each pulled toward the rover, as DE's population is, before any fallback
+            pool, evaluations = shrink_to_feasible(scorer, pool)
+            scores = scorer.score(pool)
+            nfev += evaluations + len(pool)
         message = f"{self.name}: {note}"
         if failures:
             message += "; " + ", ".join(f"{k} x{v}" for k, v in sorted(failures.items()))
@@ -538,8 +591,9 @@ class CasadiPlanner:
         problem, basis = scorer.problem, scorer.basis
         bounds = problem.search_bounds()
         checks = model.num_checks
-        glo = np.concatenate([[-np.inf, -np.inf], np.repeat(problem.domain[:, 0], checks)])
-        ghi = np.concatenate([[0.0, 0.0], np.repeat(problem.domain[:, 1], checks)])
+        slope_rows = model.num_slope_rows
+        glo = np.concatenate([[-np.inf, -np.inf], np.repeat(problem.domain[:, 0], checks), np.full(slope_rows, -np.inf)])
+        ghi = np.concatenate([[0.0, 0.0], np.repeat(problem.domain[:, 1], checks), np.zeros(slope_rows)])
         solutions, failures = [], {}
         for start in starts:
             try:

@@ -9,6 +9,12 @@ rows; after the last row it turns back along the rows, as often as the budget la
 narrower than two margins gets one row along its middle). Each step advances ``min(L_max, B - l)`` metres along the route
 and measures where it stops, so Coverage samples every 5 m of route (the same per-step cap as
 every other method); it uses no objective and no optimiser.
+
+With a binding slope limit (:attr:`~planners.paths.PlanningProblem.slope_binds`) the route is
+terrain-blind but the rover is not: a step stops where its piece of route first meets ground
+steeper than the limit (:func:`traversable_prefix`, checked every 5 cm as a world checks a
+driven path), and once the rover stands within ``delta`` of such ground on its route the plan
+is infeasible: the mission then stops the rover (no traversable plan).
 """
 
 from __future__ import annotations
@@ -18,7 +24,7 @@ from typing import Annotated
 
 import numpy as np
 
-from .paths import densify_polyline, resample_polyline
+from .paths import densify_polyline, polyline_length, resample_polyline
 from .registry import Param
 from .result import PLANNERS, PlanResult
 from .trajectory import TrajectoryScorer
@@ -86,11 +92,16 @@ class CoveragePlanner:
         segment = self._route_piece(self._cursor, self._cursor + step)
         segment[0] = problem.start  # start from where the rover really is
         self._cursor += step
+        feasible, message = True, "lawnmower"
+        if problem.slope_binds:
+            segment, feasible = traversable_prefix(problem, segment)
+            if not feasible:
+                message = "lawnmower: its route meets ground steeper than the slope limit"
         return PlanResult(
             via_points=segment[[-1]].repeat(problem.horizon, axis=0),
             first_segment=_as_waypoints(segment, problem.segment_samples),
-            score=float("nan"), feasible=True, nfev=0,
-            time_s=time.perf_counter() - t0, message="lawnmower",
+            score=float("nan"), feasible=feasible, nfev=0,
+            time_s=time.perf_counter() - t0, message=message,
         )
 
     def _route_piece(self, a: float, b: float) -> np.ndarray:
@@ -104,6 +115,34 @@ class CoveragePlanner:
         inside = (cumulative > a) & (cumulative < b)
         ends = [np.array([np.interp(t, cumulative, route[:, d]) for d in range(2)]) for t in (a, b)]
         return np.vstack([ends[0], route[inside], ends[1]])
+
+
+def traversable_prefix(problem, segment: np.ndarray) -> tuple[np.ndarray, bool]:
+    """``(prefix (M, 2), feasible)``: the polyline ``segment (K, 2)`` m up to the first point
+    (every 5 cm) where the footprint's tilt, facing along it, breaks ``problem``'s slope limit
+    (the start's own tilt allowed within the escape radius, as for every plan), and whether
+    that prefix is at least ``delta`` long (a step worth driving)."""
+    from .traversability import ESCAPE_RADIUS, footprint_pitch_roll
+
+    limit, terrain = problem.slope_limit, problem.terrain
+    dense = resample_polyline(segment, max(int(np.ceil(polyline_length(segment) / 0.05)), 1) + 1)
+    edges = np.diff(dense, axis=0)
+    lengths = np.linalg.norm(edges, axis=1)
+    if not np.any(lengths > 1e-9):
+        return dense[:1].repeat(2, axis=0), False
+    directions = np.vstack([edges, edges[-1:]]) / np.maximum(np.append(lengths, lengths[-1]), 1e-300)[:, None]
+    pitch, roll = footprint_pitch_roll(terrain, limit.footprint, dense, directions)  # each point faces its next edge
+    tilts = np.hypot(pitch, roll)
+    allowed = np.full(len(dense), limit.tan_limit)
+    if problem.start_tilt > limit.tan_limit:
+        allowed[np.linalg.norm(dense - problem.start, axis=1) <= ESCAPE_RADIUS] = problem.start_tilt
+    bad = np.flatnonzero(tilts > allowed)
+    if len(bad) == 0:
+        return segment, True
+    prefix = dense[: max(int(bad[0]), 1)]
+    if len(prefix) < 2:
+        prefix = dense[:1].repeat(2, axis=0)
+    return prefix, polyline_length(prefix) >= problem.min_segment_length
 
 
 def _as_waypoints(segment: np.ndarray, num: int) -> np.ndarray:

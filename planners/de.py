@@ -58,7 +58,8 @@ class DEPlanner:
     (:func:`~planners.trajectory.shrink_to_feasible`: the plan's shape kept, its size cut) and
     DE runs again from there, as many generations (so such a cycle costs up to twice a
     cycle's plans; ``nfev`` counts them all). Every other cycle is scipy's DE as it was. Only a
-    population that no pull makes feasible (a teammate's keep-out region is not convex) ends
+    population that no pull makes feasible (a teammate's keep-out region and the ground the
+    slope limit forbids are not convex) ends
     in the objective-blind fallback: the straight line toward the best member's first
     via-point (``PlanResult.fallback``).
     """
@@ -74,14 +75,14 @@ class DEPlanner:
         """``(M, 2n)`` an infeasible population ``(M, n, 2)`` made a feasible one that keeps
         each member's shape: each scaled about the rover by its
         :func:`~planners.paths.largest_feasible_scale` (so it spends as much of the budget as
-        it may), those a teammate still rules out pulled in further
+        it may), those a teammate or the slope limit still rules out pulled in further
         (:func:`~planners.trajectory.shrink_to_feasible`), and the last member replaced by
         the straight plan toward the best member's first via-point, so that DE's result is
         never worse than the fallback it replaces; and the plans that scored (a teammate's)."""
         problem, origin = scorer.problem, scorer.problem.start
         scale = largest_feasible_scale(problem, scorer.basis, population)
         pulled, evaluations = origin + scale[:, None, None] * (population - origin), 0
-        if problem.teammate_segments:
+        if problem.teammate_segments or problem.slope_binds:  # neither keep-out is convex
             pulled, evaluations = shrink_to_feasible(scorer, pulled)
         pulled[-1] = straight_plan(problem, population[0, 0], scorer.basis)  # scipy's population: best first
         return pulled.reshape(len(pulled), -1), evaluations

@@ -134,10 +134,14 @@ class TerrainGrid:
         """``(...)`` the ground at ``points (..., 2)`` metres, bilinear, metres (the same
         arithmetic as ``rover_env.fields.bilinear``, so the same numbers as the world's)."""
         points = np.asarray(points, dtype=float)
+        return self.height_at_xy(points[..., 0], points[..., 1])
+
+    def height_at_xy(self, x, y) -> np.ndarray:
+        """``(...)`` :meth:`height_at` of the points ``(x, y)``, given as two arrays of one shape."""
         values, (x0, y0), (dx, dy) = self.heights, self.origin, self.spacing
         rows, cols = values.shape
-        u = np.clip((points[..., 0] - x0) / dx, 0.0, cols - 1)
-        v = np.clip((points[..., 1] - y0) / dy, 0.0, rows - 1)
+        u = np.clip((x - x0) / dx, 0.0, cols - 1)
+        v = np.clip((y - y0) / dy, 0.0, rows - 1)
         j = np.minimum(np.floor(u).astype(int), cols - 2)
         i = np.minimum(np.floor(v).astype(int), rows - 2)
         fu, fv = u - j, v - i

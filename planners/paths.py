@@ -31,6 +31,7 @@ from functools import cached_property
 import numpy as np
 
 from .energy import ENERGY_RESERVE, HEIGHT_EPS, EnergyModel, TerrainGrid, height_sample_basis
+from .traversability import SlopeLimit, slope_excess
 
 # The graded rule (96 nodes a segment): on 4,500 random segments, sharp turns included, its
 # worst relative error is 1.4e-7 against adaptive quadrature.
@@ -74,7 +75,12 @@ class PlanningProblem:
             (:meth:`~planners.energy.EnergyModel.segment_energies`), and the objective is per
             Wh (:attr:`cost_floor`). ``L_max`` and ``delta`` stay metres.
         heading: the rover's yaw, rad (the first segment's turn starts from it), or None.
-        terrain: a :class:`~planners.energy.TerrainGrid` the energies climb, or None (flat).
+        terrain: a :class:`~planners.energy.TerrainGrid`: the ground the energies climb and
+            the slope limit is checked on, or None (flat).
+        slope_limit: a :class:`~planners.traversability.SlopeLimit`: every check point of
+            every segment keeps the footprint's tilt within it on ``terrain``
+            (:func:`~planners.traversability.slope_excess`); None, or a terrain that cannot
+            break it (:attr:`slope_binds`), checks nothing.
     """
 
     domain: np.ndarray
@@ -91,6 +97,20 @@ class PlanningProblem:
     energy: EnergyModel | None = None
     heading: float | None = None
     terrain: TerrainGrid | None = None
+    slope_limit: SlopeLimit | None = None
+
+    @cached_property
+    def slope_binds(self) -> bool:
+        """Whether the slope limit can rule out a plan here (a limit, and ground that can
+        break it: :meth:`~planners.traversability.SlopeLimit.binds`)."""
+        return self.slope_limit is not None and self.slope_limit.binds(self.terrain)
+
+    @cached_property
+    def start_tilt(self) -> float:
+        """``tan`` of the footprint's worst tilt at the start (0 without a binding limit)."""
+        if not self.slope_binds:
+            return 0.0
+        return float(self.slope_limit.worst_tilt(self.terrain, self.start))
 
     @cached_property
     def teammates_in_reach(self) -> tuple[tuple, np.ndarray]:
@@ -376,10 +396,11 @@ def constraint_violation(problem: PlanningProblem, basis: SplineBasis,
 
     The constraints: ``dl_1 <= L_max``, the budget (``sum_i dl_i <= B - l``, or with an energy
     model ``sum_i E_i (1 + ENERGY_RESERVE) <= remaining``), every domain-check point inside
-    the domain, and (in a fleet) the first segment's check points at least ``separation`` m
-    from every teammate's segment. Returns ``(violation (...,), lengths (..., n) metres)``:
+    the domain, (in a fleet) the first segment's check points at least ``separation`` m
+    from every teammate's segment, and (with a binding slope limit) the footprint's tilt
+    within it along every segment. Returns ``(violation (...,), lengths (..., n) metres)``:
     the violation is the sum of each constraint's excess in its own unit, metres, except the
-    energy budget's, Wh (feasible is ``violation <= FEASIBILITY_TOLERANCE`` either way).
+    energy budget's, Wh, and the slope's, a sum of tangents (feasible is ``violation <= FEASIBILITY_TOLERANCE`` either way).
     """
     violation, lengths, _ = constraint_violation_and_costs(problem, basis, control)
     return violation, lengths
@@ -408,6 +429,8 @@ def constraint_violation_and_costs(problem: PlanningProblem, basis: SplineBasis,
     if near:
         first = points[..., : points.shape[-2] // problem.horizon, :]  # the first segment's checks
         violation = violation + _separation_violation(first, near, clearances)
+    if problem.slope_binds:
+        violation = violation + slope_excess(problem, basis, control)
     return violation, lengths, costs
 
 

@@ -207,6 +207,9 @@ class WorldSpec:
         max_rovers: the most rovers one mission may have (1: a lone rover only).
         terrain: whether it has ground that ``terrain`` sets (else ``terrain`` must be left at
             its default).
+        default_terrain: the ground it stands on when ``terrain`` is unset: ``"procedural"``
+            (the MuJoCo world's dunes, and what a world without ground is given), or another
+            terrain kind (the kinematic world's is ``"flat"``).
         filmable: whether its world has an ``environment`` to film.
         domain_problem: ``domain_problem(domain (2, 2)) -> str | None``, why it cannot hold a
             field's domain (None: any domain).
@@ -219,6 +222,7 @@ class WorldSpec:
     label: str | None = None
     max_rovers: int = 1
     terrain: bool = False
+    default_terrain: str = "procedural"
     filmable: bool = False
     domain_problem: Callable | None = None
     budget_kinds: tuple[str, ...] = ("distance",)

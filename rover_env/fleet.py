@@ -13,8 +13,8 @@ teammate's committed distance as spent); in ``per-rover`` sharing each rover's d
 exceeds ``B / K``. A rover retires when it stops with less than ``min_step_length`` of its
 budget left.
 
-With an energy model (``energy_model.path_energy(path (M, 2) m, heading rad, None) -> Wh``,
-the planners' ``EnergyModel``, taken as this world's truth on flat ground) each commit's
+With an energy model (``energy_model.path_energy(path (M, 2) m, heading rad, ground) -> Wh``,
+the planners' ``EnergyModel``, taken as this world's truth on its ground) each commit's
 energy is the model's energy of the path walked from the rover's heading, reading included,
 committed with the segment as its distance is. With an energy budget (``kind="energy"``,
 always per rover) a segment is cut where the rover's energy runs out: the walked path's
@@ -97,6 +97,10 @@ class KinematicFleet:
         reading_time: s each reading adds to the clock; reading_power: W it draws (for
             :attr:`~rover_env.contract.Arrival.reading_energy` when the model has no
             ``reading_energy`` of its own).
+        ground: the terrain the rovers drive on, or None (flat): an object with ``heights (G,
+            G)`` m and ``extent ((x0, x1), (y0, y1))`` m, which :meth:`terrain` reports, and
+            what ``energy_model.path_energy`` climbs (the planners' ``TerrainGrid``,
+            duck-typed). The rovers follow their waypoints on it exactly, whatever its slopes.
     """
 
     segment_samples = SEGMENT_SAMPLES
@@ -105,7 +109,7 @@ class KinematicFleet:
     def __init__(self, field, starts: np.ndarray, budget: float | BudgetShare = 200.0, sharing: str = "team",
                  num_initial: int = 3, sensor_noise_std: float = SENSOR_NOISE_STD,
                  min_step_length: float = 0.3, seed: int = 0, energy_model=None, reading_time: float = 0.0,
-                 reading_power: float = 0.0):
+                 reading_power: float = 0.0, ground=None):
         self.field = field
         self.domain = np.asarray(field.domain, dtype=float)
         self.starts = np.asarray(starts, dtype=float).reshape(-1, 2)
@@ -122,6 +126,7 @@ class KinematicFleet:
         self.reading_energy = (0.0 if energy_model is None else
                                float(getattr(energy_model, "reading_energy", reading_energy(reading_time, reading_power))))
         self._rng = np.random.default_rng(seed)
+        self.ground = ground
 
     @property
     def sharing(self) -> str:
@@ -154,8 +159,11 @@ class KinematicFleet:
         ``energy_model.floor(min_step_length)`` Wh."""
         return retirement_floor(self.share.kind, self.min_step_length, self.energy_model)
 
-    def terrain(self) -> None:
-        return None  # flat ground
+    def terrain(self) -> tuple[np.ndarray, tuple] | None:
+        """``(heights (G, G) m, ((x0, x1), (y0, y1)) m)`` of the ground, or None (flat)."""
+        if self.ground is None:
+            return None
+        return np.array(self.ground.heights, dtype=float), tuple(tuple(side) for side in self.ground.extent)
 
     def committed(self, rover: int) -> np.ndarray | None:
         """``(M, 2)`` the segment rover ``rover`` is driving, m, or None when it is stopped."""
@@ -173,7 +181,7 @@ class KinematicFleet:
             end, moved, heading, path = walk_polyline(start, waypoints, left)
             status = "budget" if moved >= left and not np.allclose(end, waypoints[-1]) else "reached"
             if self.energy_model is not None:
-                energy = float(self.energy_model.path_energy(path, facing, None))
+                energy = float(self.energy_model.path_energy(path, facing, self.ground))
         else:
             end, moved, heading, path, energy = self._walk_within_energy(start, facing, waypoints,
                                                                          self.budget_left(rover))
@@ -201,17 +209,17 @@ class KinematicFleet:
         without energy even to read where it stands stays there and spends what it has."""
         model = self.energy_model
         end, moved, heading_after, path = walk_polyline(start, waypoints, math.inf)
-        energy = float(model.path_energy(path, heading, None))
+        energy = float(model.path_energy(path, heading, self.ground))
         if energy <= left:
             return end, moved, heading_after, path, energy
-        standing = float(model.path_energy(start[None], heading, None))
+        standing = float(model.path_energy(start[None], heading, self.ground))
         if standing > left:
             return start.copy(), 0.0, None, start[None].copy(), left
         low, high, kept = 0.0, moved, (start.copy(), 0.0, None, start[None].copy(), standing)
         while high - low > ENERGY_CUT_TOLERANCE:
             middle = 0.5 * (low + high)
             walked = walk_polyline(start, waypoints, middle)
-            energy = float(model.path_energy(walked[3], heading, None))
+            energy = float(model.path_energy(walked[3], heading, self.ground))
             if energy <= left:
                 low, kept = middle, (*walked, energy)
             else:

@@ -73,7 +73,7 @@ from .fleet import MAX_ROVERS, ROVER_COLOURS, default_starts, starts_problem
 from .energy import WH, check_reading, reading_periods, retirement_floor
 from .kinematic import SENSOR_NOISE_STD, sobol_points
 from .rover import (ASSETS, BRAKE_LIMIT, CONTROL_PERIOD, MAX_RIM_SPEED, SETTLE_TIME, STOP_SPEED, SUITE, WHEEL_RADIUS,
-                    WHEELS, WORLD_XML, DriveMonitor, ModelError, TerrainPhysics, _first_line, _terrain_for)
+                    WHEELS, WORLD_XML, DriveMonitor, ModelError, TerrainPhysics, _first_line)
 
 HUSKY_XML = ASSETS / "husky.xml"
 ALLOTMENT_FACTOR, ALLOTMENT_RESERVE = 1.1, 0.3  # a committed segment's allotment: 1.1 L + 0.3 m
@@ -423,7 +423,7 @@ class FleetExplore(base.Task):
     def initialize_episode(self, physics: FleetPhysics) -> None:
         if physics.rovers != self.rovers:
             raise ValueError(f"the physics holds {physics.rovers} rovers, the task {self.rovers}")
-        physics.set_terrain(_terrain_for(self.terrain, self.random))
+        physics.set_terrain(terrain_lib.terrain_heights(self.terrain, self.random))
         physics.place_rovers(self.starts, np.zeros(self.rovers))
         physics.settle()
         sobol_rng = np.random.default_rng(self.random.randint(2**31))

@@ -309,18 +309,6 @@ def is_stuck(position: np.ndarray, yaw: float, wheel_speeds: np.ndarray, then) -
     return moved < STUCK_PROGRESS and turned < 0.1 and np.abs(wheel_speeds).max() > 0.1
 
 
-def _terrain_for(spec, random: np.random.RandomState) -> np.ndarray:
-    """Heights for ``spec``: ``"procedural"`` (drawn from ``random``), ``"flat"``, a ``.npy``
-    path or a ``(128, 128)`` array, metres."""
-    if isinstance(spec, (str, Path)):
-        if spec == "procedural":
-            return terrain_lib.procedural_heights(random)
-        if spec == "flat":
-            return np.zeros((terrain_lib.GRID, terrain_lib.GRID))
-        return terrain_lib.load_terrain_file(spec)
-    return np.asarray(spec, dtype=float)
-
-
 class Drive(base.Task):
     """Low-level driving: wheel speeds in, pose and velocities out.
 
@@ -339,7 +327,7 @@ class Drive(base.Task):
         super().__init__(random=random)
 
     def initialize_episode(self, physics: Physics) -> None:
-        physics.set_terrain(_terrain_for(self.terrain, self.random))
+        physics.set_terrain(terrain_lib.terrain_heights(self.terrain, self.random))
         physics.place_rover(self.start, self.start_yaw)
         physics.settle()
         super().initialize_episode(physics)
@@ -430,7 +418,7 @@ class Explore(base.Task):
         return explore_observation_spec(self.num_initial)
 
     def initialize_episode(self, physics: Physics) -> None:
-        physics.set_terrain(_terrain_for(self.terrain, self.random))
+        physics.set_terrain(terrain_lib.terrain_heights(self.terrain, self.random))
         physics.place_rover(self.start, 0.0)
         physics.settle()
         sobol_rng = np.random.default_rng(self.random.randint(2**31))

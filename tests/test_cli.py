@@ -21,7 +21,9 @@ def bad_field_files(tmp_path):
     empty.write_text(json.dumps({"domain": [[0, 0], [0, 20]], "bumps": [{"center": [1, 1], "sigma": 1, "height": 1}]}))
     grid = tmp_path / "flat.npy"
     np.save(grid, np.zeros(5))
-    return {"broken": broken, "empty": empty, "grid": grid}
+    wide = tmp_path / "wide.json"
+    wide.write_text(json.dumps({"domain": [[0, 30], [0, 30]], "bumps": [{"center": [5, 5], "sigma": 2, "height": 1}]}))
+    return {"broken": broken, "empty": empty, "grid": grid, "wide": wide}
 
 
 BAD_RUNS = [
@@ -41,7 +43,13 @@ BAD_RUNS = [
     (["--field", "{grid}"], "2-D array of real numbers"),
     (["--budget", "lots"], "invalid float value"),
     (["--world", "mars"], "unknown world 'mars'; allowed: kinematic, mujoco"),
-    (["--terrain", "flat"], "terrain is a setting of the mujoco world"),
+    (["--terrain", "craters", "--field", "{wide}"], "the craters terrain (128 x 128 cells of 0.20 m) holds field domains"),
+    (["--terrain", "dunes"], "terrain must be procedural, craters, flat or a .npy file, got 'dunes'"),
+    (["--max-slope", "0"], "--max-slope must be a finite number > 0"),
+    (["--max-slope", "95"], "max-slope must be"),
+    (["--max-slope", "nan"], "max-slope must be"),
+    (["--plan-cost", "energy"], "--plan-cost energy divides EFE by a plan's predicted Wh, which only an energy budget"),
+    (["--plan-cost", "joules"], "unknown --plan-cost 'joules'; allowed: distance, energy"),
     (["--world", "mujoco", "--terrain", "hills.npy"], "terrain hills.npy: cannot read it"),
     (["--world", "mujoco", "--terrain", "{grid}"], "128 x 128 heights in [0, 2.0] m"),
     (["--video", "{out}/v.mp4"], "--video: the kinematic world cannot be filmed"),

@@ -143,7 +143,7 @@ def test_every_declared_setting_reaches_the_config_from_the_flag_and_from_a_file
         else:
             value = parameter.type(parameter.default * 3 // 2 if parameter.type is int else parameter.default * 1.5)
         changed[parameter.name] = (flag, value)
-    assert len(changed) == 19
+    assert len(changed) == 21
     argv = [a for flag, value in changed.values()
             for a in ([flag] if isinstance(value, bool) else [flag, str(value)])]
     (from_flags,) = configs_of("run", *argv)

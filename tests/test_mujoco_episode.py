@@ -205,7 +205,8 @@ def test_a_rover_walled_in_stops_after_twenty_stuck_steps(tmp_path):
     xs, ys = grid_axes()
     radius = np.hypot(*(np.stack(np.meshgrid(xs, ys)) - 10.0))
     np.save(tmp_path / "pit.npy", np.where((radius > 1.0) & (radius < 2.0), 2.0, 0.0))  # a 2 m wall
-    result = run_episode(mujoco_config("de", budget=60.0, terrain=str(tmp_path / "pit.npy")))
+    # no slope limit: the planner plans into the wall, and the physics holds the rover back
+    result = run_episode(mujoco_config("de", budget=60.0, terrain=str(tmp_path / "pit.npy"), max_slope=90.0))
     left = 60.0 - result["path_length"]
     assert result["status"] == f"stopped: 20 steps in a row ended stuck or timed out, {left:.2f} m of budget left"
     assert [p["step_status"] for p in result["plans"][-20:]] == ["stuck"] * 20

@@ -269,7 +269,7 @@ def test_terrain_errors_say_which_check_failed(tmp_path, capsys, heights, why):
     np.save(path, heights)
     assert main(["run", "--world", "mujoco", "--terrain", str(path), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
-    assert f"terrain {path}: {why}; expected 'procedural', 'flat' or a .npy file" in err
+    assert f"terrain {path}: {why}; expected 'procedural', 'craters', 'flat' or a .npy file" in err
 
 
 # ------------------------------------------------------------------------------------------

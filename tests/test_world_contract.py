@@ -148,8 +148,8 @@ def test_what_a_world_declares_is_what_the_settings_check_reads():
         with pytest.raises(ConfigError, match=r"^the solo world holds a lone rover only, not 2; use --world "
                                               r"kinematic or mujoco"):
             EpisodeConfig(world="solo", rovers=2).validate()
-        with pytest.raises(ConfigError, match=r"^terrain is a setting of the mujoco world; the solo world has no "
-                                              r"ground to set \(use --world mujoco or leave --terrain out\)$"):
+        with pytest.raises(ConfigError, match=r"^terrain is a setting of the kinematic and mujoco worlds; the solo world "
+                                              r"has no ground to set \(use --world kinematic or leave --terrain out\)$"):
             EpisodeConfig(world="solo", terrain="flat").validate()
         from evaluation.core.mission import run_episode
 

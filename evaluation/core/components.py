@@ -24,7 +24,7 @@ from planners.registry import ComponentError, Registry
 from rover_env.contract import BUDGET_KINDS, WorldSpec
 from rover_env.fields import FieldError, as_scalar_field, default_field, load_field
 from rover_env.fleet import MAX_ROVERS
-from rover_env.terrain import domain_fit_problem
+from rover_env.terrain import crater_ice_field, domain_fit_problem
 
 
 def world_context() -> tuple[str, ...]:
@@ -40,16 +40,24 @@ FIELDS = Registry("field", "rover_ipp.fields")
 FIELD_FILE_SUFFIXES = (".json", ".npy")
 
 
-@WORLDS.register("kinematic", label="kinematic", max_rovers=MAX_ROVERS, budget_kinds=BUDGET_KINDS)
+@WORLDS.register("kinematic", label="kinematic", max_rovers=MAX_ROVERS, budget_kinds=BUDGET_KINDS, terrain=True,
+                 default_terrain="flat")
 def kinematic_world(field, seed, *, starts, budget, num_initial, sensor_noise_std, min_step_length, terrain,
                     energy_model=None, reading_time=0.0, reading_power=0.0):
     """The rovers move exactly along the waypoints: no physics; the speed model's clock (and
-    each reading's ``reading_time``); the energy model's energy."""
-    from rover_env.fleet import KinematicFleet
+    each reading's ``reading_time``); the energy model's energy, climbing ``terrain`` (flat
+    unless set: the MuJoCo world's terrains, drawn from the same seed)."""
+    import numpy as np
 
+    from planners.energy import TerrainGrid
+    from rover_env.fleet import KinematicFleet
+    from rover_env.terrain import EXTENT, terrain_heights
+
+    ground = None if terrain == "flat" else TerrainGrid(terrain_heights(terrain, np.random.RandomState(seed)),
+                                                         (EXTENT, EXTENT))
     return KinematicFleet(field, starts, budget=budget, num_initial=num_initial, sensor_noise_std=sensor_noise_std,
                           min_step_length=min_step_length, seed=seed, energy_model=energy_model,
-                          reading_time=reading_time, reading_power=reading_power)
+                          reading_time=reading_time, reading_power=reading_power, ground=ground)
 
 
 @WORLDS.register("mujoco", label="MuJoCo", max_rovers=MAX_ROVERS, terrain=True, filmable=True,
@@ -76,6 +84,7 @@ def mujoco_world(field, seed, *, starts, budget, num_initial, sensor_noise_std, 
 
 
 FIELDS.register("default", label="default", factory=default_field)
+FIELDS.register("crater-ice", label="crater ice", factory=crater_ice_field)
 
 
 def is_field_file(spec: str) -> bool:

@@ -18,11 +18,13 @@ from planners import OBJECTIVES, PLANNERS
 from planners.calibration import PlanningRates, planning_rates
 from planners.gp import GP_FITS, GP_MEANS
 from planners.paths import SEARCH_BOXES
+from planners.traversability import MAX_SLOPE_LIMIT_DEG
 from planners.registry import PLAIN_TYPES, ComponentError, Param, Parameter
 from rover_env.fields import FieldError
 from rover_env.contract import BUDGET_KINDS, BUDGET_SHARING
 from rover_env.fleet import MAX_ROVERS, SEPARATION, default_starts, starts_problem
-from rover_env.terrain import TERRAIN_KINDS, TerrainError, check_terrain_spec, load_terrain_file, start_slope_problem
+from rover_env.terrain import (TERRAIN_KINDS, TerrainError, check_terrain_spec, domain_fit_problem, start_slope_problem,
+                               terrain_heights)
 
 from .components import FIELDS, WORLDS, build_field, is_field_file, method_names
 
@@ -56,6 +58,10 @@ MAX_READING_POWER_W = 1000.0
 # The settings a distance run records only where they differ from these: its record (and hash) is
 # what it was before energy budgets.
 ENERGY_DEFAULTS = {"budget_kind": "distance", **READING_DEFAULTS["distance"], "energy_model": {}}
+# The slope limit's default, degrees: the MuJoCo Husky on Mars gravity stands on 20 degrees and
+# climbs it at speed; it slides or stalls from about 25-30 degrees (docs/traversability.md).
+DEFAULT_MAX_SLOPE_DEG = 20.0
+PLAN_COSTS = ("distance", "energy")
 # The keywords a world's factory takes the energy settings as, given only to a world whose factory
 # takes them (a world written before energy budgets runs distance budgets as it did).
 ENERGY_KEYWORDS = ("energy_model", "reading_time", "reading_power")
@@ -83,7 +89,8 @@ def terrain_problem(world: str) -> str | None:
     if WORLDS.get(world).spec.terrain:
         return None
     grounded = [w for w in WORLDS.names() if WORLDS.get(w).spec.terrain]
-    return (f"terrain is a setting of the {' and '.join(grounded) or 'no'} world; the {world} world has no ground to "
+    return (f"terrain is a setting of the {' and '.join(grounded) or 'no'} world{'s' if len(grounded) > 1 else ''}; "
+            f"the {world} world has no ground to "
             f"set ({'use --world ' + grounded[0] + ' or ' if grounded else ''}leave --terrain out)")
 
 
@@ -156,8 +163,10 @@ class EpisodeConfig:
     planner: str = "de"
     world: str = "kinematic"
     seed: int = setting(0, "episode seed", flag=None, ge=0)
-    terrain: str = setting("procedural", "the ground of a world that has one (mujoco): procedural, flat or a "
-                           ".npy file of 128 x 128 heights in metres", world=True)
+    terrain: str | None = setting(None, "the ground: procedural (dunes drawn from the seed), craters (crater walls of "
+                                  "25-35 degrees, the crater-ice field's), flat or a .npy file of 128 x 128 heights "
+                                  "in metres; unset: the world's own (mujoco: procedural, kinematic: flat)",
+                                  world=True)
     budget: float = setting(200.0, f"the budget B: m of travel (more than {BUDGET_DIAGONALS} diagonals of the "
                             "domain is warned about), or with --budget-kind energy Wh of the battery (at most "
                             f"{MAX_ENERGY_BUDGET_WH:g} Wh a rover, the Husky's battery)", gt=0)
@@ -188,6 +197,14 @@ class EpisodeConfig:
                            "zero (the readings' mean)", choices=GP_MEANS)
     gp_fit: str = setting("screened", "the MAP search: screened (fixed starts and the best of 64 screened "
                           "points) or fixed (the warm start, the priors' mode and one more)", choices=GP_FITS)
+    max_slope: float = setting(DEFAULT_MAX_SLOPE_DEG, "the steepest tilt of the rover's footprint a plan may meet "
+                               "on the terrain, degrees (pitch along the path and roll across it, every planner; "
+                               f"{MAX_SLOPE_LIMIT_DEG:g}: no limit); the default keeps a margin from where the "
+                               "MuJoCo Husky slides or stalls (docs/traversability.md)", gt=0, le=MAX_SLOPE_LIMIT_DEG)
+    plan_cost: str | None = setting(None, "what the planner divides a plan's EFE by: energy (its predicted Wh: EFE "
+                                    "per joule; needs --budget-kind energy) or distance (its metres: EFE per metre, "
+                                    "the paper's; with an energy budget it plans the metres the energy left drives "
+                                    "on the flat); unset: the budget's kind", choices=PLAN_COSTS)
     search_box: str = setting("feasible", "the optimisers' box per via-point: feasible (the smallest box "
                               "holding every feasible plan) or domain (the whole domain, the paper's literal "
                               "[0, 20]^2)", choices=SEARCH_BOXES)
@@ -292,6 +309,10 @@ class EpisodeConfig:
                       "world_params": WORLDS.get(self.world).resolve(self.world_params)}
             values.update(self._planning_work(planner, values["planner_params"]))
             values.update(self._energy_settings())
+            if self.terrain is None:
+                values["terrain"] = WORLDS.get(self.world).spec.default_terrain
+            if self.plan_cost is None:
+                values["plan_cost"] = self.budget_kind
             if is_field_file(self.field):
                 if self.field_params:
                     raise ConfigError(f"field {self.field}: a field file takes no parameters, got {sorted(self.field_params)}")
@@ -399,12 +420,16 @@ class EpisodeConfig:
             except ComponentError as err:
                 raise ConfigError(str(err)) from None
         config = self.resolved()
-        if config.terrain not in TERRAIN_KINDS and not config.terrain.endswith(".npy"):
-            raise ConfigError(f"terrain must be {' or '.join(TERRAIN_KINDS)} or a .npy file, got {config.terrain!r}")
-        if config.terrain != "procedural":
+        if not isinstance(config.terrain, str) or (config.terrain not in TERRAIN_KINDS
+                                                    and not config.terrain.endswith(".npy")):
+            raise ConfigError(f"terrain must be {', '.join(TERRAIN_KINDS)} or a .npy file, got {config.terrain!r}")
+        if config.terrain != WORLDS.get(config.world).spec.default_terrain:
             problem = terrain_problem(config.world)
             if problem is not None:
                 raise ConfigError(problem)
+        if config.plan_cost == "energy" and config.budget_kind != "energy":
+            raise ConfigError("--plan-cost energy divides EFE by a plan's predicted Wh, which only an energy budget "
+                              "has; give --budget-kind energy, or --plan-cost distance")
         if PLANNERS.get(config.planner).spec.needs_symbolic:
             from planners.casadi_planner import symbolic_objective_problem
 
@@ -506,8 +531,8 @@ class EpisodeConfig:
             )
         starts = (self.team_starts(field.domain) if self.rovers > 1 or self.starts is not None
                   else np.asarray([field.domain.mean(axis=1) if self.start is None else self.start], dtype=float))
-        if self.terrain not in TERRAIN_KINDS:  # a user's terrain file: the built-in ones are at most 12 degrees
-            heights = load_terrain_file(self.terrain)
+        if self.terrain not in ("procedural", "flat"):  # craters or a file: the dunes are at most 12 degrees
+            heights = terrain_heights(self.terrain, np.random.RandomState(self.seed))
             for k, start in enumerate(starts):
                 problem = start_slope_problem(heights, start, "the start" if len(starts) == 1 else f"rover {k + 1}'s start")
                 if problem is not None:
@@ -518,6 +543,9 @@ class EpisodeConfig:
                               f"floor delta = {self.min_segment_length} m: no useful step fits in it")
         domain_problem = WORLDS.get(self.world).spec.domain_problem
         problem = None if domain_problem is None else domain_problem(field.domain)
+        terrain = self.resolved().terrain
+        if problem is None and terrain != "flat" and WORLDS.get(self.world).spec.terrain:
+            problem = domain_fit_problem(field.domain, terrain)
         if problem is not None:
             raise ConfigError(problem)
         return self
@@ -627,8 +655,8 @@ class EpisodeConfig:
         that scores no objective); a terrain other than the procedural one is named after the
         world (``mujoco-flat``, ``mujoco-<file stem>``)."""
         world, config = self.world, self.resolved()
-        if self.terrain != "procedural":
-            world += "-" + Path(self.terrain).stem.replace("_", "-")
+        if config.terrain != WORLDS.get(self.world).spec.default_terrain:
+            world += "-" + Path(config.terrain).stem.replace("_", "-")
         if self.rovers > 1:
             world += f"-{self.rovers}rovers"
         head = f"{config.objective}_{config.planner}" if config.objective else config.planner

@@ -164,7 +164,7 @@ def _expand(experiment: dict) -> list[EpisodeConfig]:
         has_terrain = WORLDS.get(world).spec.terrain
         for values in _grid(settings, pairs=("start",)):
             if not has_terrain and "terrain" in values and any(WORLDS.get(w).spec.terrain for w in worlds):
-                values = {**values, "terrain": "procedural"}  # the ground of the worlds that have one
+                values = {**values, "terrain": None}  # the ground is the other worlds' setting: this one's own
             if isinstance(values.get("start"), list):
                 values["start"] = tuple(values["start"])
             field = values.get("field", default.field)

@@ -43,13 +43,15 @@ import numpy as np
 
 from planners import PlanningProblem, SplineBasis, TrajectoryScorer, fit_gp, make_objective, make_planner
 from planners.energy import ENERGY_RESERVE, TerrainGrid
+from planners.traversability import MAX_SLOPE_LIMIT_DEG, Footprint, SlopeLimit, polyline_tilts, tilt_degrees
 from planners.objectives import OutputCheck
 from planners.paths import polyline_length
 from rover_env.contract import BudgetShare, contract_methods
 from rover_env.fleet import SEPARATION
+from rover_env.skid_steer import TRACK, WHEELBASE
 
 from .components import WORLDS, build_field
-from .config import ConfigError, EpisodeConfig, filming_problem
+from .config import DEFAULT_MAX_SLOPE_DEG, ConfigError, EpisodeConfig, filming_problem
 from .metrics import MapMetrics, tracking_error
 from .provenance import provenance
 
@@ -58,6 +60,8 @@ MAX_STEPS = 100_000
 MAX_IDLE_STEPS = 20  # steps in a row that move the rover less than IDLE_FRACTION of delta
 IDLE_FRACTION = 0.1  # J floors every segment at delta, so it cannot tell apart steps far shorter
 MAX_HELD_STEPS = 20  # steps in a row that end stuck or timed out
+HUSKY_FOOTPRINT = Footprint(WHEELBASE / 2, TRACK / 2)  # m: the wheel contacts about the rover's centre
+NO_TRAVERSABLE_PLAN = "no traversable plan"  # PlanningCycles.plan: the slope limit rules out every plan found
 DRIVEN_PATH_SPACING = 0.2  # m between the driven-path points kept in the results
 
 
@@ -207,7 +211,10 @@ class PlanningCycles:
             (self.energy.floor(config.min_segment_length) + (config.horizon - 1) * self.energy.fixed_energy)
             * (1.0 + ENERGY_RESERVE))
         self.unit = "m" if self.energy is None else "Wh"
-        self._terrain = None  # the world's ground, read once (an energy budget's planner climbs it)
+        self.plans_energy = config.plan_cost == "energy"  # EFE per Wh; else per metre (with an energy budget too)
+        self.slope_limit = slope_limit(config.max_slope)
+        self._terrain = None  # the world's ground, read once (the energies climb it, the slope limit holds on it)
+        self._steep = None
 
     def planned_share(self, world) -> float:
         """The share a rover plans with, in the budget's unit: its share, less (an energy
@@ -231,20 +238,37 @@ class PlanningCycles:
             self._terrain = (terrain_grid(world),)
         return self._terrain[0]
 
+    def steep_ground(self, world) -> bool:
+        """Whether the world's ground can break the default slope limit
+        (:data:`~evaluation.core.config.DEFAULT_MAX_SLOPE_DEG`), whatever this mission's: then
+        each step records the footprint's steepest tilt along its driven path (``max_tilt_deg``);
+        on the dunes and the flat no path can, and the results are what they were."""
+        if self._steep is None:
+            self._steep = slope_limit(DEFAULT_MAX_SLOPE_DEG).binds(self.terrain(world))
+        return self._steep
+
     def scorer(self, belief: "Belief", world, k: int) -> TrajectoryScorer:
         """Rover ``k``'s cycle now: its problem, and the belief it plans with (with its driving
-        teammates' readings as fantasies, ``team_fantasies = "on"``). With an energy budget the
-        problem holds the energy model, the rover's heading and the ground."""
+        teammates' readings as fantasies, ``team_fantasies = "on"``). The problem holds the
+        rover's heading, the ground and the slope limit; with an energy budget planned per Wh
+        (``plan_cost = "energy"``) the energy model too. An energy budget planned per metre
+        (``plan_cost = "distance"``) plans in metres: those driven, and as many more as the
+        energy left drives (:meth:`metres_for`)."""
         config = self.config
         segments = {j: world.committed(j) for j in range(world.rovers) if j != k}
         driving = tuple(segment for segment in segments.values() if segment is not None)
         parked = tuple(world.positions[j][None].copy() for j, segment in segments.items() if segment is None)
-        energy = {} if self.energy is None else {"energy": self.energy, "heading": float(world.headings[k]),
-                                                 "terrain": self.terrain(world)}
+        spent, share = self.spent(world, k), self.planned_share(world)
+        if self.energy is not None and not self.plans_energy:
+            spent = float(world.distances[k])
+            share = spent + self.metres_for(max(share - self.spent(world, k), 0.0))
         problem = PlanningProblem(
-            self.domain, world.positions[k].copy(), self.spent(world, k), self.planned_share(world),
+            self.domain, world.positions[k].copy(), spent, share,
             config.max_segment_length, config.horizon, config.min_segment_length, config.search_box,
-            world.segment_samples, teammate_segments=driving + parked, separation=SEPARATION, **energy)
+            world.segment_samples, teammate_segments=driving + parked, separation=SEPARATION,
+            energy=self.energy if self.plans_energy else None,
+            heading=float(world.headings[k]) if hasattr(world, "headings") else None,  # an energy world's
+            terrain=self.terrain(world), slope_limit=self.slope_limit)
         posterior = belief.posterior
         if driving and config.team_fantasies == "on":
             ends = np.array([segment[-1] for segment in driving])
@@ -254,12 +278,22 @@ class PlanningCycles:
         scorer.check_output()
         return scorer
 
+    def metres_for(self, energy_wh: float) -> float:
+        """The metres ``energy_wh`` drives on the flat in straight ``L_max`` steps, each with its
+        start, stop and reading, by the energy model: what a per-metre planner plans with."""
+        length = self.config.max_segment_length
+        return energy_wh / self.energy.floor(length) * length
+
     def plan(self, scorer: TrajectoryScorer, rng: np.random.Generator):
-        """The plan of this cycle, or None when a teammate's segment rules out every plan the
-        planner found (the rover then waits for the next teammate to stop)."""
+        """The plan of this cycle; None when a teammate's segment rules out every plan the
+        planner found (the rover then waits for the next teammate to stop); :data:`NO_TRAVERSABLE_PLAN`
+        when the slope limit rules it out (the rover then stops: the ground around it is too steep
+        for any plan the planner found)."""
         plan = self.planner.plan(scorer, rng)
         if not plan.feasible and scorer.problem.teammate_segments and _clear_alone(scorer, plan):
             return None
+        if not plan.feasible and scorer.problem.slope_binds and _clear_of_slopes(scorer, plan):
+            return NO_TRAVERSABLE_PLAN
         return plan
 
     def predicted_energy(self, scorer: TrajectoryScorer, plan) -> float | None:
@@ -270,10 +304,25 @@ class PlanningCycles:
         if self.energy is None:
             return None
         problem = scorer.problem
-        if scorer.objective is None:
+        if scorer.objective is None or not self.plans_energy:
             return float(self.energy.path_energy(plan.first_segment, problem.heading, problem.terrain))
         control = scorer.basis.control_points(problem.start, plan.via_points)
         return float(self.energy.segment_energies(scorer.basis, control, problem.heading, problem.terrain)[0])
+
+
+def slope_limit(max_slope_deg: float) -> SlopeLimit | None:
+    """The planners' :class:`~planners.traversability.SlopeLimit` of ``max_slope_deg`` for the
+    Husky's footprint (its wheel contacts: half the wheelbase by half the track, m), or None at
+    :data:`~planners.traversability.MAX_SLOPE_LIMIT_DEG` (no limit)."""
+    if max_slope_deg >= MAX_SLOPE_LIMIT_DEG:
+        return None
+    return SlopeLimit(float(max_slope_deg), HUSKY_FOOTPRINT)
+
+
+def _clear_of_slopes(scorer: TrajectoryScorer, plan) -> bool:
+    """Whether ``plan``, infeasible, would be feasible without the slope limit."""
+    free = dataclasses.replace(scorer.problem, slope_limit=None)
+    return bool(dataclasses.replace(scorer, problem=free).score(plan.via_points[None]).feasible[0])
 
 
 def _clear_alone(scorer: TrajectoryScorer, plan) -> bool:
@@ -394,11 +443,13 @@ class Callbacks(EpisodeObserver):
 class VideoRecorder(EpisodeObserver):
     """Films the episode, or a team's mission (:class:`evaluation.reports.video.EpisodeVideo`), with
     the belief panel beside it; the panel's mean is the metrics recorder's. Its bar shows the
-    budget spent: the distance, or ``spent()`` (an energy budget's Wh) when given."""
+    budget spent: the distance, or ``spent()`` (an energy budget's Wh) when given; the panel marks
+    the ground steeper than ``max_slope`` degrees (the mission's slope limit)."""
 
-    def __init__(self, world, options, recorder: MetricsRecorder, budget: float, spent=None):
+    def __init__(self, world, options, recorder: MetricsRecorder, budget: float, spent=None,
+                 max_slope: float | None = None):
         self.world, self.options, self.recorder, self.budget, self.spent = world, options, recorder, budget, spent
-        self.film, self.rover = None, 0
+        self.film, self.rover, self.max_slope = None, 0, max_slope
 
     def on_rover(self, rover):
         self.rover = rover
@@ -412,7 +463,7 @@ class VideoRecorder(EpisodeObserver):
             self.film = EpisodeVideo(self.world.environment, self.options, self.recorder.metrics.xs,
                                      self.recorder.metrics.ys, (float(truth.min()), float(truth.max())),
                                      self.budget, image, np.array([[s["x"], s["y"]] for s in belief.samples]),
-                                     unit="m" if self.spent is None else "Wh")
+                                     unit="m" if self.spent is None else "Wh", max_slope=self.max_slope)
         else:
             spent = traveled if self.spent is None else self.spent()
             self.film.show_belief(image, belief.posterior.train_points, driven, spent, reading=reading,
@@ -538,7 +589,7 @@ class Mission:
         observers = [recorder, *self.extra_observers]
         if self.video is not None:
             spent = None if cycles.energy is None else (lambda: float(np.sum(cycles.share.usage(world))))
-            observers.append(VideoRecorder(world, self.video, recorder, config.budget, spent))
+            observers.append(VideoRecorder(world, self.video, recorder, config.budget, spent, config.max_slope))
         belief = Belief(config, cycles.domain, *(np.asarray(a).tolist() for a in seeds))
         log = MissionLog(belief, recorder, observers, world.positions, starts)
         stops = StopRules(rovers, config.min_segment_length, cycles.unit)
@@ -563,6 +614,11 @@ class Mission:
                         waiting.append(k)
                         log.waits += 1
                         continue
+                    if plan is NO_TRAVERSABLE_PLAN:
+                        stops.status[k] = (f"stopped: no plan found keeps within the {config.max_slope:g} degree "
+                                           f"slope limit from {np.round(world.positions[k], 2).tolist()} m; "
+                                           f"{stops.ended}")
+                        continue
                     for observer in observers:
                         observer.on_rover(k)
                         observer.on_plan(scorer, plan)
@@ -578,6 +634,9 @@ class Mission:
                 arrival = world.advance()
                 k, record = arrival.rover, in_flight.pop(arrival.rover)
                 record.update(step=plan_record(record["plan"], arrival, record["predicted"]), arrival=arrival.time)
+                if cycles.steep_ground(world):  # the footprint's steepest tilt along the path driven, degrees
+                    record["step"]["max_tilt_deg"] = float(tilt_degrees(polyline_tilts(
+                        cycles.terrain(world), HUSKY_FOOTPRINT, arrival.path).max()))
                 log.paths[k].append(arrival.position.tolist())
                 log.arrivals.append(arrival.position.tolist())
                 team_distance = float(np.sum(world.distances))

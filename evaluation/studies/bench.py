@@ -4,8 +4,9 @@
 * ``casadi_plan_cycle``: one ``de+casadi`` plan at N = 60 with 8 starts, and NLP builds;
 * ``team_plan_cycle``: a DE cycle at N = 60 with 3 teammates' fantasies and separation
   constraints, against a lone rover's on the same belief;
-* ``energy_plan_cycle``: a DE cycle at N = 60 with an energy budget (J per Wh), on the flat
-  and on a procedural terrain, against the distance budget's on the same belief;
+* ``energy_plan_cycle``: a DE cycle at N = 60 with an energy budget (J per Wh), on the flat,
+  on a procedural terrain and on the crater terrain within the slope limit, against the
+  distance budget's on the same belief;
 * ``fantasy_matmul``: the scoring's dominant product ``(P n, N) x (N, N)`` in GFLOP/s, beside a
   plain square numpy matmul on this machine;
 * ``gp_gradient``: the MAP loss + gradient, hand-written numpy against ``jax.jit(value_and_grad)``;
@@ -172,13 +173,17 @@ def bench_energy_plan_cycle(num_observations: int = 60, repeats: int = 21) -> di
     """A DE cycle at N = 60 with an energy budget (J per Wh; the energy model's segments, on the
     flat and on a procedural terrain's heights) against the same cycle with a distance budget
     (J per metre), on one belief with the same rng draws: medians and their ratios. The energy
-    model is the shipped fit; 5 of a 20 Wh budget spent, the rover facing +x."""
+    model is the shipped fit; 5 of a 20 Wh budget spent, the rover facing +x. ``energy_slope``:
+    the same on the crater terrain with the default slope limit (binding there), the rover 1.5 m
+    outside the richest crater's rim."""
     import numpy as np
 
     from planners import DEPlanner, PlanningProblem, TerrainGrid, TrajectoryScorer, make_objective
-    from rover_env.terrain import EXTENT, procedural_heights
+    from rover_env.terrain import EXTENT, crater_heights, crater_layout, procedural_heights
 
+    from ..core.config import DEFAULT_MAX_SLOPE_DEG
     from ..core.energy import calibrated_coefficients, energy_model
+    from ..core.mission import slope_limit
 
     field, posterior = _belief(num_observations)
     model = energy_model(calibrated_coefficients()[0], 2.0, 20.0)
@@ -187,6 +192,12 @@ def bench_energy_plan_cycle(num_observations: int = 60, repeats: int = 21) -> di
     problems = {"distance": PlanningProblem(domain, start, 50.0, 200.0),
                 "energy_flat": PlanningProblem(domain, start, 5.0, 20.0, energy=model, heading=0.0),
                 "energy_terrain": PlanningProblem(domain, start, 5.0, 20.0, energy=model, heading=0.0, terrain=ground)}
+    crater = crater_layout()[0]
+    near = np.array(crater.centre) + np.array([crater.radius + 1.5, 0.0])
+    problems["energy_slope"] = PlanningProblem(domain, near, 5.0, 20.0, energy=model, heading=0.0,
+                                               terrain=TerrainGrid(crater_heights(), (EXTENT, EXTENT)),
+                                               slope_limit=slope_limit(DEFAULT_MAX_SLOPE_DEG))
+    assert problems["energy_slope"].slope_binds
     out = {"num_observations": num_observations}
     for name, problem in problems.items():
         scorer = TrajectoryScorer.for_cycle(posterior, make_objective("aefe"), problem, posterior.best_observed_value)
@@ -194,7 +205,7 @@ def bench_energy_plan_cycle(num_observations: int = 60, repeats: int = 21) -> di
         plans = [DEPlanner().plan(scorer, np.random.default_rng(k)) for k in range(repeats)]
         out[f"{name}_median_s"] = float(np.median([plan.time_s for plan in plans]))
         out[f"{name}_per_path_us"] = float(np.median([1e6 * plan.time_s / plan.nfev for plan in plans]))
-    for name in ("energy_flat", "energy_terrain"):  # DE may stop earlier or later: per scored path too
+    for name in ("energy_flat", "energy_terrain", "energy_slope"):  # DE may stop earlier or later: per scored path too
         out[f"{name}_ratio"] = out[f"{name}_median_s"] / out["distance_median_s"]
         out[f"{name}_per_path_ratio"] = out[f"{name}_per_path_us"] / out["distance_per_path_us"]
     return out

@@ -59,7 +59,9 @@ def variant_label(results: list[dict]) -> str:
     from ..core.config import COMPONENT_PARAMS, ENERGY_DEFAULTS, TEAM_DEFAULTS, EpisodeConfig
 
     # a lone rover's record leaves the team out, a distance budget's the energy settings
-    default = {**TEAM_DEFAULTS, **ENERGY_DEFAULTS, **EpisodeConfig().to_dict()}
+    # (resolved, in the runs' world: the settings an unset value resolves to, its own ground, are defaults too)
+    world = results[0]["config"].get("world", "kinematic")
+    default = {**TEAM_DEFAULTS, **ENERGY_DEFAULTS, **EpisodeConfig(world=world).resolved().to_dict()}
     varying = {"objective", "seed", "planner", "world", *COMPONENT_PARAMS}  # the methods' own
     changed = {}
     for name in (f.name for f in fields(EpisodeConfig)):

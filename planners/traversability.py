@@ -1,0 +1,273 @@
+"""Traversability: the tilt a rover's footprint meets along a plan, and the slope limit.
+
+The rover stands on four wheel contacts at ``p +- a u +- b v``: ``p`` its position, ``u`` the
+unit heading, ``v`` its left, ``a`` half the wheelbase and ``b`` half the track
+(:class:`Footprint`). The least-squares plane through the four ground heights ``h`` there
+(front left, front right, rear left, rear right) has the slopes
+
+    tan(pitch) = (h_FL + h_FR - h_RL - h_RR) / (4 a)   (along the heading, up positive)
+    tan(roll)  = (h_FL + h_RL - h_FR - h_RR) / (4 b)   (across it, left side up positive)
+
+and the chassis tilts by ``atan(sqrt(tan(pitch)^2 + tan(roll)^2))``: on a plane of gradient
+``g``, ``|g|`` whatever the heading; on curved ground (a crater's rim) it depends on the
+heading, as a rover's does. A plan meets the :class:`SlopeLimit` when the footprint's tilt is
+at most ``max_slope_deg`` less :data:`PLANNING_MARGIN_DEG` at each of :data:`SLOPE_SAMPLES`
+points of every segment (its end included), the rover facing along the spline's tangent there;
+the margin covers the tilt between the check points and the rover's tracking error, so that
+the path it drives keeps within ``max_slope_deg``.
+
+Two allowances, so that a rover can always move: a rover whose start is already steeper than
+the limit (at its worst heading: it slid there, or was put there) may cross ground up to that
+start's tilt within :data:`ESCAPE_RADIUS` of it; and where the tangent nearly vanishes (a
+cusp, where the rover turns in place) the heading is the spline's last direction, which the
+sampling carries. Between samples the tilt is not checked. On the shipped crater terrain, of 1,500 random plans
+around its craters, a dense check (1,200 points a segment) of the segments whose 48 samples keep
+within 18 degrees finds at most 20.04 degrees on a first segment (the one driven, at most
+``L_max`` long; at 24 samples: 21.8, 10 of 1,139 above 20) and 19.2 on the longer later ones
+(``tests/test_traversability.py`` checks it); the default limit itself keeps a wider margin from
+where the MuJoCo rover slides or stalls (``docs/traversability.md``).
+
+The check costs nothing on ground that cannot break the limit: the footprint's ``tan(pitch)``
+and ``tan(roll)`` are each at most the terrain's steepest gradient
+(:attr:`~planners.energy.TerrainGrid.max_slope`), so the tilt's tangent is at most
+``sqrt(2)`` times it, and a terrain below ``tan(limit) / sqrt(2)`` is skipped
+(:meth:`SlopeLimit.binds`): the procedural dunes (12 degrees at most) never bind a 20 degree
+limit.
+
+Shapes: positions and directions ``(..., 2)`` metres; tilts ``(...)``; control points
+``(..., n + 1, 2)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .energy import TerrainGrid
+
+SLOPE_SAMPLES = 48  # footprint checks a segment, at s = 1/48 .. 1
+ESCAPE_RADIUS = 1.0  # m: around a start steeper than the limit, ground up to its tilt is allowed
+WORST_HEADINGS = 16  # headings in [0, pi) over which the worst tilt at a point is taken
+MIN_TANGENT = 1e-9  # m per unit parameter: a shorter tangent keeps the previous direction
+MAX_SLOPE_LIMIT_DEG = 90.0  # a limit of 90 degrees forbids nothing
+# Plans keep this far inside the limit at their check points: between them (48 a segment) the
+# tilt may rise by about a degree, and a MuJoCo rover drives some centimetres off its plan.
+PLANNING_MARGIN_DEG = 2.0
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """Where a rover touches the ground, relative to its position: wheel contacts at
+    ``+-half_length`` along the heading and ``+-half_width`` across it, metres."""
+
+    half_length: float
+    half_width: float
+
+    def __post_init__(self):
+        for name in ("half_length", "half_width"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"footprint {name} must be a finite number > 0 m, got {value!r}")
+
+
+@dataclass(frozen=True)
+class SlopeLimit:
+    """The steepest footprint tilt a plan may meet, degrees in ``(0, 90]`` (90: no limit), for
+    a rover of ``footprint``."""
+
+    max_slope_deg: float
+    footprint: Footprint
+
+    def __post_init__(self):
+        value = self.max_slope_deg
+        if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+                and 0.0 < value <= MAX_SLOPE_LIMIT_DEG):
+            raise ValueError(f"the slope limit must be a number of degrees in (0, {MAX_SLOPE_LIMIT_DEG:g}] "
+                             f"({MAX_SLOPE_LIMIT_DEG:g}: no limit), got {value!r}")
+
+    @property
+    def tan_limit(self) -> float:
+        """``tan`` of what a plan's check points may meet: the limit less
+        :data:`PLANNING_MARGIN_DEG` (inf at 90 degrees)."""
+        if self.max_slope_deg >= MAX_SLOPE_LIMIT_DEG:
+            return math.inf
+        return math.tan(math.radians(max(self.max_slope_deg - PLANNING_MARGIN_DEG, 0.5 * self.max_slope_deg)))
+
+    def binds(self, terrain: TerrainGrid | None) -> bool:
+        """Whether some plan on ``terrain`` could break the limit: ``sqrt(2)`` times its
+        steepest gradient is above ``tan(limit)`` (see the module docstring)."""
+        return terrain is not None and math.sqrt(2.0) * terrain.max_slope > self.tan_limit
+
+    def pitch_roll(self, terrain: TerrainGrid, positions, directions) -> tuple[np.ndarray, np.ndarray]:
+        """``(tan_pitch (...), tan_roll (...))`` of the footprint at ``positions (..., 2)`` m
+        facing ``directions (..., 2)`` (unit vectors), on ``terrain``."""
+        return footprint_pitch_roll(terrain, self.footprint, positions, directions)
+
+    def worst_tilt(self, terrain: TerrainGrid, positions) -> np.ndarray:
+        """``(...)`` the footprint's tangent of tilt at ``positions (..., 2)`` m at its worst
+        of :data:`WORST_HEADINGS` headings in ``[0, pi)`` (the tilt at ``theta + pi`` is the
+        same): the ground a rover cannot be sure to cross there."""
+        return worst_footprint_tilt(terrain, self.footprint, positions)
+
+
+def footprint_pitch_roll(terrain: TerrainGrid, footprint: Footprint, positions, directions):
+    """``(tan_pitch, tan_roll)`` of the plane through the four wheel contacts (module docstring)."""
+    positions, directions = np.asarray(positions, dtype=float), np.asarray(directions, dtype=float)
+    px, py, ux, uy = positions[..., 0], positions[..., 1], directions[..., 0], directions[..., 1]
+    a, b = footprint.half_length, footprint.half_width
+    ax, ay, lx, ly = a * ux, a * uy, -b * uy, b * ux  # half the wheelbase ahead, half the track to the left
+    fl = terrain.height_at_xy(px + ax + lx, py + ay + ly)
+    fr = terrain.height_at_xy(px + ax - lx, py + ay - ly)
+    rl = terrain.height_at_xy(px - ax + lx, py - ay + ly)
+    rr = terrain.height_at_xy(px - ax - lx, py - ay - ly)
+    return (fl + fr - rl - rr) / (4.0 * a), (fl + rl - fr - rr) / (4.0 * b)
+
+
+def worst_footprint_tilt(terrain: TerrainGrid, footprint: Footprint, positions) -> np.ndarray:
+    """``(...)`` the footprint's ``tan(tilt)`` at ``positions (..., 2)``, the worst of
+    :data:`WORST_HEADINGS` headings in ``[0, pi)``."""
+    positions = np.asarray(positions, dtype=float)
+    angles = np.arange(WORST_HEADINGS) * math.pi / WORST_HEADINGS
+    directions = np.stack([np.cos(angles), np.sin(angles)], axis=-1)  # (H, 2)
+    pitch, roll = footprint_pitch_roll(terrain, footprint, positions[..., None, :], directions)
+    return np.sqrt(pitch * pitch + roll * roll).max(axis=-1)
+
+
+_SAMPLE_BASES: dict = {}  # horizon -> (position rows, tangent rows)
+
+
+def slope_sample_bases(basis) -> tuple[np.ndarray, np.ndarray]:
+    """``(positions (n, S, n + 1), tangents (n, S, n + 1))``: rows mapping control points to
+    each segment's positions ``x(s)`` and tangents ``x'(s)`` at ``s = k / S``, ``k = 1..S``
+    (``S`` = :data:`SLOPE_SAMPLES`)."""
+    if basis.horizon not in _SAMPLE_BASES:
+        s = np.arange(1, SLOPE_SAMPLES + 1) / SLOPE_SAMPLES
+        positions = basis.position_basis(s)
+        powers = np.stack([np.ones_like(s), s, s * s], axis=1)  # (S, 3)
+        tangents = powers @ basis.velocity_coefficient_basis.reshape(basis.horizon, 3, -1)
+        for rows in (positions, tangents):
+            rows.setflags(write=False)
+        _SAMPLE_BASES[basis.horizon] = (positions, tangents)
+    return _SAMPLE_BASES[basis.horizon]
+
+
+def plan_samples(basis, control, heading: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``(positions (..., n S, 2), directions (..., n S, 2))``: the footprint's check points
+    along every segment of the splines through ``control (..., n + 1, 2)`` and the unit
+    headings there (the tangent's direction; where it is shorter than :data:`MIN_TANGENT`, the
+    direction before it, or ``heading`` rad, or +x, at the plan's start)."""
+    position_rows, tangent_rows = slope_sample_bases(basis)
+    control = np.asarray(control, dtype=float)
+    flat = lambda rows: (rows.reshape(-1, rows.shape[-1]) @ control)  # (..., n S, 2)
+    positions, tangents = flat(position_rows), flat(tangent_rows)
+    speed = np.hypot(tangents[..., 0], tangents[..., 1])
+    moving = speed >= MIN_TANGENT
+    directions = np.where(moving[..., None], tangents / np.where(moving, speed, 1.0)[..., None], np.nan)
+    if not moving.all():  # carry the last direction forward (rare: a cusp sampled exactly, a plan of one point)
+        first = np.array([1.0, 0.0]) if heading is None else np.array([math.cos(heading), math.sin(heading)])
+        last = np.broadcast_to(first, directions.shape[:-2] + (2,)).copy()
+        for k in range(directions.shape[-2]):
+            column = directions[..., k, :]
+            still = ~moving[..., k]
+            column[still] = last[still]
+            last = column
+    return positions, directions
+
+
+_TILT_BOUNDS: dict = {}  # (terrain fingerprint, footprint) -> (G_y - 1, G_x - 1) bounds, a few kept
+
+
+def tilt_bounds(terrain: TerrainGrid, footprint: Footprint) -> np.ndarray:
+    """``(G_y - 1, G_x - 1)``: for each cell of ``terrain``, a bound on ``tan`` of the footprint's
+    tilt at any point of the cell and any heading: ``sqrt(2)`` times the steepest gradient of
+    the bilinear surface within the footprint's reach (its half-diagonal) of the cell. The
+    wheels' pitch and roll differences span at most that reach, so each of ``tan(pitch)`` and
+    ``tan(roll)`` is at most that gradient. Cells whose bound keeps within the limit need no
+    check: the check's answer there is 0 exactly."""
+    key = (terrain.fingerprint, footprint)
+    if key not in _TILT_BOUNDS:
+        h, (dx, dy) = terrain.heights, terrain.spacing
+        gx, gy = np.diff(h, axis=1) / dx, np.diff(h, axis=0) / dy
+        steepest = np.max([np.hypot(gx[a:gx.shape[0] - 1 + a], gy[:, b:gy.shape[1] - 1 + b])
+                           for a in (0, 1) for b in (0, 1)], axis=0)  # (G_y - 1, G_x - 1): each cell's, at a corner
+        reach = math.hypot(footprint.half_length, footprint.half_width)
+        cells_x, cells_y = int(math.ceil(reach / dx)), int(math.ceil(reach / dy))
+        padded = np.pad(steepest, ((cells_y, cells_y), (cells_x, cells_x)), mode="edge")  # the ground is clamped beyond
+        bound = np.zeros_like(steepest)
+        for i in range(2 * cells_y + 1):  # the max over a box of cells holding the reach
+            for j in range(2 * cells_x + 1):
+                np.maximum(bound, padded[i:i + steepest.shape[0], j:j + steepest.shape[1]], out=bound)
+        bound *= math.sqrt(2.0)
+        bound.setflags(write=False)
+        if len(_TILT_BOUNDS) >= 4:
+            _TILT_BOUNDS.pop(next(iter(_TILT_BOUNDS)))
+        _TILT_BOUNDS[key] = bound
+    return _TILT_BOUNDS[key]
+
+
+def slope_excess(problem, basis, control) -> np.ndarray:
+    """``(...,)`` how far the plans through ``control (..., n + 1, 2)`` break ``problem``'s
+    slope limit: the sum over the check points of ``max(tan(tilt) - allowed, 0)`` (0: within
+    it), ``allowed`` the tangent of the limit less the margin, or within
+    :data:`ESCAPE_RADIUS` of a start steeper than the limit that start's worst tilt. Only the
+    check points in cells whose :func:`tilt_bounds` could exceed ``allowed`` are evaluated;
+    the others' terms are 0 exactly, so the sum is the same."""
+    limit, terrain = problem.slope_limit, problem.terrain
+    control = np.asarray(control, dtype=float)
+    position_rows, tangent_rows = slope_sample_bases(basis)
+    positions = position_rows.reshape(-1, position_rows.shape[-1]) @ control  # (..., n S, 2)
+    (x0, y0), (dx, dy) = terrain.origin, terrain.spacing
+    bounds = tilt_bounds(terrain, limit.footprint)
+    j = np.clip(np.floor((positions[..., 0] - x0) / dx), 0, bounds.shape[1] - 1).astype(int)
+    i = np.clip(np.floor((positions[..., 1] - y0) / dy), 0, bounds.shape[0] - 1).astype(int)
+    steep = bounds[i, j] > limit.tan_limit  # elsewhere the term is 0 exactly
+    excess = np.zeros(positions.shape[:-1])
+    if steep.any():
+        where = np.nonzero(steep)
+        some = positions[where]
+        rows = tangent_rows.reshape(-1, tangent_rows.shape[-1])[where[-1]]  # (m, n + 1): only the steep points'
+        tangents = np.einsum("mk,mkd->md", rows, control[where[:-1]] if control.ndim > 2 else control[None])
+        speed = np.hypot(tangents[:, 0], tangents[:, 1])
+        if np.all(speed >= MIN_TANGENT):
+            directions = tangents / speed[:, None]
+        else:  # a cusp sampled exactly: the direction before it, as plan_samples carries it
+            directions = plan_samples(basis, control, problem.heading)[1][where]
+        pitch, roll = limit.pitch_roll(terrain, some, directions)
+        allowed = np.full(len(some), limit.tan_limit)
+        if problem.start_tilt > limit.tan_limit:
+            near = np.hypot(some[:, 0] - problem.start[0], some[:, 1] - problem.start[1]) <= ESCAPE_RADIUS
+            allowed[near] = problem.start_tilt
+        excess[where] = np.maximum(np.sqrt(pitch * pitch + roll * roll) - allowed, 0.0)
+    return excess.sum(axis=-1)
+
+
+def polyline_tilts(terrain: TerrainGrid, footprint: Footprint, path, spacing: float = 0.05) -> np.ndarray:
+    """``(M,)`` the footprint's ``tan(tilt)`` every ``spacing`` m along the polyline ``path
+    (K, 2)`` m (each edge's ends included), facing along each edge: what a world checks a
+    driven path against. A path with no edge longer than 1 nm gives the worst tilt at its
+    point."""
+    path = np.asarray(path, dtype=float).reshape(-1, 2)
+    edges = np.diff(path, axis=0)
+    lengths = np.hypot(edges[:, 0], edges[:, 1])
+    keep = lengths > 1e-9
+    if not keep.any():
+        return worst_footprint_tilt(terrain, footprint, path[:1])
+    out = []
+    for start, edge, length in zip(path[:-1][keep], edges[keep], lengths[keep]):
+        t = np.linspace(0.0, 1.0, max(int(math.ceil(length / spacing)), 1) + 1)
+        pitch, roll = footprint_pitch_roll(terrain, footprint, start + t[:, None] * edge, edge / length)
+        out.append(np.sqrt(pitch * pitch + roll * roll))
+    return np.concatenate(out)
+
+
+def tilt_degrees(tangents) -> np.ndarray:
+    """Tilt angles in degrees from their tangents."""
+    return np.degrees(np.arctan(np.asarray(tangents, dtype=float)))
+
+
+__all__ = [
+    "ESCAPE_RADIUS", "Footprint", "SLOPE_SAMPLES", "SlopeLimit", "footprint_pitch_roll", "plan_samples",
+    "polyline_tilts", "slope_excess", "slope_sample_bases", "tilt_degrees", "worst_footprint_tilt",
+]

@@ -1,0 +1,95 @@
+"""Terrain in the missions: the crater terrain and its field, the slope limit held along every
+path driven (a lone rover and a team), the limit deciding plans, and a rover walled in by
+slopes stopping without breaking it. Kinematic world: the rover drives its plan exactly, so
+the driven path is the planned one."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from evaluation.core.config import DEFAULT_MAX_SLOPE_DEG, EpisodeConfig
+from evaluation.core.mission import run_episode
+from rover_env.terrain import (CRATER_FLOOR, cell_slopes_deg, crater_heights, crater_ice_bumps, crater_ice_field,
+                               crater_layout, grid_axes, start_slope_problem)
+
+
+def craters_config(**changes) -> EpisodeConfig:
+    settings = dict(objective="efe", world="kinematic", terrain="craters", field="crater-ice", budget_kind="energy",
+                    budget=6.0, seed=2)
+    return EpisodeConfig(**{**settings, **changes}).validate_with_field()
+
+
+def test_the_crater_terrain_is_one_layout_a_seed_with_walls_of_25_to_35_degrees():
+    assert np.array_equal(crater_heights(0), crater_heights(0))
+    assert not np.allclose(crater_heights(0), crater_heights(1))
+    heights = crater_heights()
+    slopes = cell_slopes_deg(heights)
+    xs, ys = grid_axes()
+    cx, cy = np.meshgrid(xs[:-1] + (xs[1] - xs[0]) / 2, ys[:-1] + (ys[1] - ys[0]) / 2)
+    for crater in crater_layout():
+        r = np.hypot(cx - crater.centre[0], cy - crater.centre[1]) / crater.radius
+        assert 25.0 <= slopes[(r > CRATER_FLOOR) & (r < 1.05)].max() <= 35.0  # the walls
+        bearing = np.arctan2(cy - crater.centre[1], cx - crater.centre[0]) - crater.breach
+        off_breach = np.abs(np.arctan2(np.sin(bearing), np.cos(bearing))) > 1.0
+        assert slopes[(r < 0.4) & off_breach].max() < 8.0  # the floor, where the breach's ramp does not reach
+        gx, gy = np.meshgrid(xs, ys)
+        around = np.hypot(gx - crater.centre[0], gy - crater.centre[1]) / crater.radius < 1.3
+        lowest = np.unravel_index(np.argmin(np.where(around, heights, np.inf)), heights.shape)
+        assert math.hypot(xs[lowest[1]] - crater.centre[0], ys[lowest[0]] - crater.centre[1]) < (CRATER_FLOOR + 0.1) * crater.radius  # the swells tilt the floor
+    assert start_slope_problem(heights, (10.0, 10.0)) is None  # the default start stands on the plain
+
+
+def test_the_ice_lies_in_the_crater_floors_its_maximum_in_the_first():
+    field, bumps = crater_ice_field(), crater_ice_bumps()
+    grid = np.stack(np.meshgrid(np.linspace(0, 20, 401), np.linspace(0, 20, 401)), axis=-1)
+    values = field(grid)
+    best = grid[np.unravel_index(np.argmax(values), values.shape)]
+    first = crater_layout()[0]
+    assert np.linalg.norm(best - np.array(first.centre)) < 0.1  # the bumps are 10 m apart: next to no pull
+    for crater, bump in zip(crater_layout(), bumps):
+        assert bump["center"] == list(crater.centre)
+
+
+@pytest.fixture(scope="module")
+def limited_and_free():
+    return run_episode(craters_config()), run_episode(craters_config(max_slope=90.0))
+
+
+def test_every_path_driven_keeps_the_limit_and_without_it_the_same_mission_breaks_it(limited_and_free):
+    limited, free = limited_and_free
+    tilts = [p["max_tilt_deg"] for p in limited["plans"]]
+    assert tilts and max(tilts) <= DEFAULT_MAX_SLOPE_DEG
+    assert all(p["feasible"] for p in limited["plans"])
+    assert max(p["max_tilt_deg"] for p in free["plans"]) > DEFAULT_MAX_SLOPE_DEG  # the limit decided something
+    assert limited["config"]["max_slope"] == DEFAULT_MAX_SLOPE_DEG and free["config"]["max_slope"] == 90.0
+
+
+def test_the_per_metre_arm_plans_metres_and_stops_at_the_battery():
+    result = run_episode(craters_config(plan_cost="distance", max_slope=90.0))
+    assert result["config"]["plan_cost"] == "distance" and result["energy"] <= 6.0 + 1e-12
+    assert result["status"] == "completed"
+    # it planned per metre: each plan's predicted energy is the polyline's, not the spline's
+    assert all(p["predicted_energy"] is not None for p in result["plans"])
+
+
+def test_a_team_keeps_the_limit_rover_by_rover():
+    result = run_episode(craters_config(rovers=2, budget=8.0, budget_sharing="per-rover"))
+    per_rover = {k: [] for k in range(2)}
+    for plan in result["plans"]:
+        per_rover[plan["rover"]].append(plan["max_tilt_deg"])
+    assert all(tilts and max(tilts) <= DEFAULT_MAX_SLOPE_DEG for tilts in per_rover.values())
+
+
+def test_a_rover_walled_in_by_slopes_stops_without_breaking_the_limit(tmp_path):
+    xs, ys = grid_axes()
+    radius = np.hypot(*(np.stack(np.meshgrid(xs, ys)) - 10.0))
+    np.save(tmp_path / "pit.npy", np.clip((radius - 1.5) * math.tan(math.radians(40.0)), 0.0, 1.5))  # 40 degree walls
+    config = EpisodeConfig(objective="aefe", terrain=str(tmp_path / "pit.npy"), budget=40.0, seed=1).validate_with_field()
+    result = run_episode(config)
+    assert result["status"].startswith("stopped")
+    assert max(p["max_tilt_deg"] for p in result["plans"]) <= DEFAULT_MAX_SLOPE_DEG
+    assert np.all(np.hypot(*(np.array(result["executed_path"]) - 10.0).T) < 1.5)  # never on the wall
+    assert result["path_length"] < 40.0
