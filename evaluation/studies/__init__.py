@@ -34,6 +34,12 @@ LISTED = {
                                              "ones"),
     "sensitivity": ("sensitivity", "aEFE, EFE, EI and MI x seeds under the paper's settings and under each open "
                                    "choice changed, one sweep a variant in OUT/<variant>"),
+    "slope_limits": ("slope-limits", "drive the MuJoCo Husky up, down and across 10-50 degree slopes and park on them: "
+                                     "where it slides, stalls or tips, beside the friction, servo and tipping limits "
+                                     "computed by hand"),
+    "terrain_energy": ("energy", "the energy study: aEFE and EFE on the crater terrain with one battery, EFE per metre "
+                                 "against EFE per Wh with and without the slope limit, kinematic and MuJoCo; writes "
+                                 "energy.md"),
 }
 NOT_STUDIES = ("base",)  # the package's modules that hold no study
 
