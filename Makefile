@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test sweep worlds planners horizons fleet sensitivity bench docs lock clean
+.PHONY: demo test sweep worlds planners horizons fleet energy sensitivity bench docs lock clean
 
 # The set-up installs the exact versions of requirements.lock (the dependencies and the test
 # extra), then rover-ipp itself without resolving anything more; redone when the lock or
@@ -52,6 +52,9 @@ horizons: $(STAMP)
 fleet: $(STAMP)
 	$(BIN)/rover-ipp fleet --seeds 20 --workers 2 --out results/fleet
 	$(BIN)/rover-ipp fleet --world mujoco --seeds 20 --workers 2 --out results/fleet-mujoco
+
+energy: $(STAMP)
+	$(BIN)/rover-ipp energy --seeds 20 --mujoco-seeds 10 --workers 2 --out results/energy
 
 sensitivity: $(STAMP)
 	$(BIN)/rover-ipp sensitivity --seeds 20 --workers 2 --out results/sensitivity

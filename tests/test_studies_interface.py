@@ -21,8 +21,9 @@ from evaluation.studies.base import Study
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "evaluation" / "studies"
-SHIPPED = {"bench", "botorch_check", "calibrate-energy", "calibrate-rover", "compare-planners", "fleet", "horizons", "sensitivity"}
-WITH_FOLDERS = ("compare-planners", "fleet", "horizons", "sensitivity")
+SHIPPED = {"bench", "botorch_check", "calibrate-energy", "calibrate-rover", "compare-planners", "energy", "fleet",
+           "horizons", "sensitivity", "slope-limits"}
+WITH_FOLDERS = ("compare-planners", "energy", "fleet", "horizons", "sensitivity")
 
 
 def modules_assigning_study() -> set[str]:
@@ -57,10 +58,12 @@ def test_every_module_holding_a_study_is_found_and_keeps_the_interface(by_name):
         assert bool(study.outputs) == (study.report is not None)  # a report writes its outputs
         with pytest.raises(dataclasses.FrozenInstanceError):
             study.name = "other"
-    assert {s.name for s in found if s.figure is None} == {"bench", "botorch_check", "calibrate-energy", "calibrate-rover", "compare-planners"}
+    assert {s.name for s in found if s.figure is None} == {"bench", "botorch_check", "calibrate-energy", "calibrate-rover",
+                                                          "compare-planners", "slope-limits"}
     assert {s.name for s in found if s.command is None} == {"botorch_check"}
     assert by_name["horizons"].modes == ("default", "equal-time")
     assert by_name["fleet"].modes == ("fantasies-on", "fantasies-off")
+    assert by_name["energy"].modes == ("kinematic", "mujoco")
 
 
 def test_a_study_declares_its_command_and_its_arguments_together():
@@ -82,7 +85,8 @@ def test_each_studys_configs_are_its_missions(by_name, tmp_path, monkeypatch):
     counts = {"fleet": by_name["fleet"].configs(seeds=1), "sensitivity": by_name["sensitivity"].configs(seeds=1),
               "compare-planners": by_name["compare-planners"].configs(),
               "horizons": by_name["horizons"].configs(seeds=1, replay_seeds=1),
-              "bench": by_name["bench"].configs(), "botorch_check": by_name["botorch_check"].configs()}
+              "bench": by_name["bench"].configs(), "botorch_check": by_name["botorch_check"].configs(),
+              "energy": by_name["energy"].configs(seeds=2, mujoco_seeds=1)}
     for name, configs in counts.items():
         assert isinstance(configs, list) and all(isinstance(c, EpisodeConfig) for c in configs), name
     assert {k: len(v) for k, v in counts.items()} == {
@@ -90,9 +94,13 @@ def test_each_studys_configs_are_its_missions(by_name, tmp_path, monkeypatch):
         "sensitivity": 4 * 10,  # the methods x the variants
         "compare-planners": 2 * 5,  # aEFE and EFE x 5 seeds
         "horizons": 2 * (2 * 3 * 4) + 2 * 4 * 2,  # the modes' missions, then the replayed DE episodes
-        "bench": 0, "botorch_check": 0}
+        "bench": 0, "botorch_check": 0,
+        "energy": 2 * 3 * (2 + 1)}  # aEFE and EFE x the three arms x the kinematic and the MuJoCo seeds
     assert {c.rovers for c in counts["fleet"]} == {1, 2, 4}
     assert {c.planner for c in counts["compare-planners"]} == {"de"}
+    arms = {(c.plan_cost, c.max_slope) for c in counts["energy"]}
+    assert arms == {("distance", 90.0), ("energy", 90.0), ("energy", 20.0)}
+    assert {(c.terrain, c.field, c.budget_kind) for c in counts["energy"]} == {("craters", "crater-ice", "energy")}
 
 
 def test_the_cli_lists_every_study_command_from_the_light_table_importing_none():
@@ -204,6 +212,7 @@ def fake_folders(root: Path) -> dict[str, Path]:
     (folders["horizons"] / "default" / "missions" / "aefe_de_kinematic_seed000_abc.json").write_text("{}")
     (folders["horizons"] / "equal-time" / "cycles-n2").mkdir(parents=True)
     (folders["fleet"] / "fantasies-off" / "missions").mkdir(parents=True)
+    (folders["energy"] / "mujoco" / "missions").mkdir(parents=True)
     folders["compare-planners"].mkdir()
     (folders["compare-planners"] / "replay_aefe_seed000_abc.json").write_text("{}")
     (folders["compare-planners"] / "summary.json").write_text("{}")

@@ -97,3 +97,54 @@ def test_dense_polyline_points_are_close_together_and_on_the_polyline():
     assert np.linalg.norm(np.diff(dense, axis=0), axis=1).max() <= 0.05 + 1e-12
     assert distance_to_polyline(dense, polyline).max() < 1e-12
     assert len(dense) == 1 + 20 + 1 + 8  # ceil(1 / 0.05), the repeat, ceil(0.37 / 0.05)
+
+
+def test_the_belief_panel_marks_the_forbidden_ground_in_red_and_leaves_the_rest():
+    from evaluation.reports.slope_map import slope_map
+    from evaluation.reports.video import BeliefPanel
+    from planners.energy import TerrainGrid
+    from rover_env.terrain import EXTENT, crater_heights
+
+    slope = slope_map(TerrainGrid(crater_heights(), (EXTENT, EXTENT)), 20.0, [[0.0, 20.0], [0.0, 20.0]])
+    axis = np.linspace(0.0, 20.0, 30)
+    images = []
+    for shown in (None, slope):
+        panel = BeliefPanel(axis, axis, (0.0, 1.0), 480, budget=10.0, slope=shown)
+        panel.update(np.zeros((30, 30)), np.empty((0, 2)), [np.empty((0, 2))], [np.empty((0, 2))], 0.0)
+        images.append((panel.frame(np.array([[10.0, 10.0]])).astype(int), panel.pixels, panel.title.get_text()))
+        panel.close()
+    (plain, pixels, plain_title), (marked, _, marked_title) = images
+    gx, gy = np.meshgrid(slope.xs, slope.ys)
+    inner = slope.forbidden.copy()  # forbidden points whose neighbours are too: off the outline's pixels
+    for shift in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+        inner &= np.roll(slope.forbidden, shift, axis=(0, 1))
+    rows, cols = pixels(np.stack([gx[inner], gy[inner]], axis=1)).T
+    # viridis' floor (68, 1, 84) under red (219, 20, 20) at alpha 0.45: red rises, green stays low
+    redder = marked[rows, cols, 0] - plain[rows, cols, 0]
+    assert np.median(redder) > 60
+    free = ~slope.forbidden
+    far = free.copy()  # free points at least 0.5 m from any forbidden one
+    for dx in range(-5, 6):
+        for dy in range(-5, 6):
+            far &= ~np.roll(slope.forbidden, (dy, dx), axis=(0, 1))
+    far[:5] = far[-5:] = far[:, :5] = far[:, -5:] = False
+    rows, cols = pixels(np.stack([gx[far], gy[far]], axis=1)).T
+    assert np.abs(marked[rows, cols] - plain[rows, cols]).max() <= 1
+    assert marked_title == plain_title + "\nred: steeper than 20°"
+
+
+def test_the_video_computes_the_forbidden_ground_from_the_worlds_own_terrain():
+    from evaluation.reports.slope_map import config_terrain, slope_map
+    from evaluation.reports.video import environment_slope_map
+    from rover_env.rover import load
+    from rover_env.terrain import crater_ice_field
+
+    env = load("explore", task_kwargs={"terrain": "craters", "field": crater_ice_field(), "random": 0})
+    env.reset()
+    axis = np.linspace(0.0, 20.0, 40)
+    shown = environment_slope_map(env, axis, axis, 25.0)
+    expected = slope_map(config_terrain({"terrain": "craters", "seed": 0}), 25.0, [[0.0, 20.0], [0.0, 20.0]])
+    # the heightfield holds float32 heights over [0, 2] m: tilts agree to well under a thousandth of a degree
+    np.testing.assert_allclose(shown.tilt_deg, expected.tilt_deg, atol=1e-4)
+    assert shown.limit_deg == 25.0 and shown.extent == (0.0, 20.0, 0.0, 20.0) and shown.any_forbidden
+    assert environment_slope_map(env, axis, axis).limit_deg == 20.0  # no limit given: the default one

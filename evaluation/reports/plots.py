@@ -6,7 +6,8 @@
   of a run and the fallback cycles); :func:`along_table`: RMSE and regret at 50, 100 and 150 m,
   each shown only where every pooled run reached that length (:func:`reach`);
 * :func:`run_figure`: one run like the paper's Figure 2 (truth, posterior mean, posterior std
-  with the path, the objective map, the sample order, the error curves);
+  with the path, the objective map, the sample order, the error curves), with the ground
+  steeper than the slope limit under the paths (:mod:`evaluation.reports.slope_map`);
 * :func:`world_table`: the same methods in the kinematic and the MuJoCo world side by side
   (map errors, what was driven, tracking error, slip), and what the physics changed.
 """
@@ -27,6 +28,7 @@ from planners import GPHyperparameters, GPPosterior, ObjectiveState, Standardisa
 
 from ..core.components import WORLDS, build_field, method_label, method_labels_in_order  # noqa: E402
 from ..core.config import COMPONENT_PARAMS, ENERGY_DEFAULTS, TEAM_DEFAULTS  # noqa: E402
+from .slope_map import draw_slope_map, result_slope_map, terrain_file_problem  # noqa: E402
 
 # The seed varies; the rest is in the label (a world's parameters with the world).
 GROUPING_EXCLUDES = ("seed", "objective", "planner", "world", "world_params")
@@ -44,7 +46,20 @@ def settings_of(result: dict) -> dict:
             settings.update({f"{COMPONENT_PARAMS[k][0]}.{name}": value for name, value in v.items()})
         elif k not in GROUPING_EXCLUDES:
             settings[k] = v
+    if settings.get("terrain") == _default_terrain(result["config"].get("world", "kinematic")):
+        del settings["terrain"]  # the world's own ground is the world's: a run on it is comparable across worlds
     return {**settings, "version": identity.get("version")}
+
+
+def _default_terrain(world: str) -> str | None:
+    """The ground the world called ``world`` stands on when ``terrain`` is unset (None for a
+    world not registered here)."""
+    from ..core.components import WORLDS
+
+    try:
+        return WORLDS.get(world).spec.default_terrain
+    except Exception:  # a plug-in's world not installed here: its results group by what they recorded
+        return None
 
 
 def _shown(name: str, value, result: dict) -> str:
@@ -341,7 +356,9 @@ def run_plot(result: dict, resolution: int = 100, x: str = "distance"):
     """One run like the paper's Figure 2, as a matplotlib Figure; ``resolution`` grid points a
     side for the field and belief panels (the field from ``config['field']`` as it is now:
     check it first with :func:`field_problem`); its errors against path length, or against the
-    energy drawn (``x = "energy"``)."""
+    energy drawn (``x = "energy"``). Where the terrain has ground steeper than the slope limit
+    (:func:`~evaluation.reports.slope_map.result_slope_map`), the posterior-std and the sample-order
+    (or team) panels show it in red under the paths, the latter with faint tilt contours."""
     config = result["config"]
     field = build_field(config["field"], config.get("field_params"))
     xs, ys, truth = field.grid(resolution)
@@ -354,6 +371,8 @@ def run_plot(result: dict, resolution: int = 100, x: str = "distance"):
     executed = np.array(result["executed_path"])
     extent = (xs[0], xs[-1], ys[0], ys[-1])
     team = result.get("team")
+    terrain_problem = terrain_file_problem(result)  # the slope map is drawn from the terrain as it is now
+    slope = None if terrain_problem else result_slope_map(result, [[xs[0], xs[-1]], [ys[0], ys[-1]]])
 
     fig, axes = plt.subplots(2, 4 if team else 3, figsize=(18.5 if team else 14, 8.4))
     panels = [(truth, "Ground truth f"), (mean, "Posterior mean"), (np.sqrt(var), "Posterior std")]
@@ -368,7 +387,9 @@ def run_plot(result: dict, resolution: int = 100, x: str = "distance"):
         axes[0, 2].plot(segment[:, 0], segment[:, 1], "w-", lw=0.8)
     axes[0, 2].plot(samples[~initial, 0], samples[~initial, 1], "r.", ms=3)
     axes[0, 2].plot(samples[initial, 0], samples[initial, 1], "c^", ms=6, label="Sobol seeds")
-    axes[0, 2].legend(fontsize=7, loc="upper right")
+    forbidden = draw_slope_map(axes[0, 2], slope, contours=False)
+    axes[0, 2].legend(handles=axes[0, 2].get_legend_handles_labels()[0] + ([forbidden] if forbidden else []),
+                      fontsize=7, loc="upper right")
 
     if config.get("objective"):
         objective = make_objective(config["objective"], config.get("objective_params"))
@@ -380,6 +401,7 @@ def run_plot(result: dict, resolution: int = 100, x: str = "distance"):
         axes[1, 0].set_title(f"{method_label({**config, 'planner': 'de', 'world': 'kinematic'})} objective (final belief)")
     else:
         axes[1, 0].set_title(f"{method_label({**config, 'world': 'kinematic'})}: no objective")
+    forbidden = draw_slope_map(axes[1, 1], slope)  # under the paths, with faint tilt contours
     if team:  # each rover's stops and path in its own colour
         for k, rover in enumerate(team["per_rover"]):
             colour = plt.cm.tab10(k % 10)
@@ -387,7 +409,8 @@ def run_plot(result: dict, resolution: int = 100, x: str = "distance"):
             axes[1, 1].plot(path_k[:, 0], path_k[:, 1], "-", color=colour, lw=0.9,
                             label=f"rover {k + 1}: {rover['distance']:.1f} m, {rover['samples']} readings")
             axes[1, 1].plot(path_k[0, 0], path_k[0, 1], "o", color=colour, ms=6)
-        axes[1, 1].legend(fontsize=7, loc="upper right")
+        axes[1, 1].legend(handles=axes[1, 1].get_legend_handles_labels()[0] + ([forbidden] if forbidden else []),
+                          fontsize=7, loc="upper right")
         axes[1, 1].set_title(f"The team's paths ({team['budget_sharing']} budget)")
     else:
         order = np.arange(len(samples))
@@ -395,6 +418,8 @@ def run_plot(result: dict, resolution: int = 100, x: str = "distance"):
         axes[1, 1].plot(executed[:, 0], executed[:, 1], "k-", lw=0.4, alpha=0.4)
         fig.colorbar(sc, ax=axes[1, 1], fraction=0.046, label="sample order")
         axes[1, 1].set_title("Sample order")
+        if forbidden:
+            axes[1, 1].legend(handles=[forbidden], fontsize=7, loc="upper right")
     axes[1, 1].set_xlim(extent[:2]), axes[1, 1].set_ylim(extent[2:])
     axes[1, 1].set_aspect("equal")
     key, _, axis_label = X_AXES[x]
@@ -418,8 +443,9 @@ def run_plot(result: dict, resolution: int = 100, x: str = "distance"):
         ax.set_xlabel("x [m]"), ax.set_ylabel("y [m]")
     who = f", {team['rovers']} rovers" if team else ""
     drawn = f", {result['energy']:.2f} Wh" if result.get("energy") is not None else ""
+    unmapped = f"\n(slope map not drawn: terrain {config['terrain']}: {terrain_problem})" if terrain_problem else ""
     fig.suptitle(f"{method_label(config)}{who}, seed {config['seed']}: {len(samples)} samples, "
-                 f"{result['path_length']:.1f} m{drawn}")
+                 f"{result['path_length']:.1f} m{drawn}{unmapped}")
     fig.tight_layout()
     return fig
 

@@ -5,7 +5,9 @@ camera, the trail, the readings, the planned path in orange) and, to its right, 
 the GP posterior mean over the domain, the readings, the planned path through the via-points
 (the fantasy path), the driven trail, the rover, and a bar of the budget spent. A team's video
 draws every rover, its trail and its fantasy path in the rover's colour, in both views, over
-the one shared belief; its default camera is the top-down one, which sees the whole team. The panel is
+the one shared belief; its default camera is the top-down one, which sees the whole team. Ground
+steeper than the slope limit (:mod:`evaluation.reports.slope_map`, computed once an episode) is
+red under the paths, as in the run figure. The panel is
 drawn by matplotlib once per reading; between readings only the rover and the newest trail are
 stamped onto it, so a frame costs little more than the 3-D render.
 """
@@ -76,10 +78,13 @@ class BeliefPanel:
         grid_x, grid_y: ``(R,)`` axes of the mean grid, metres; value_range: colour limits.
         rovers: how many rovers' trails, plans and markers; one rover's are white, orange and
             red, a team's in each rover's colour (:data:`rover_env.fleet.ROVER_COLOURS`).
+        slope: the forbidden ground (:class:`~evaluation.reports.slope_map.SlopeMap`, or None),
+            drawn once in red under the paths and named in the title's second line; nothing
+            where it has none.
     """
 
     def __init__(self, grid_x: np.ndarray, grid_y: np.ndarray, value_range: tuple[float, float],
-                 size: int, budget: float, rovers: int = 1, unit: str = "m"):
+                 size: int, budget: float, rovers: int = 1, unit: str = "m", slope=None):
         import matplotlib  # the panel's drawing loads matplotlib (Agg), not the video options
 
         matplotlib.use("Agg")
@@ -111,6 +116,10 @@ class BeliefPanel:
         self.axes.set_xlabel("x [m]", fontsize=7, labelpad=1)
         self.axes.set_ylabel("y [m]", fontsize=7, labelpad=1)
         self.title = self.axes.set_title("", fontsize=8)
+        from .slope_map import draw_slope_map
+
+        forbidden = draw_slope_map(self.axes, slope, contours=False)
+        self._slope_note = "" if forbidden is None else f"\nred: {forbidden.get_label()}"
         self.bar_axes = self.figure.add_axes((0.11, 0.025, 0.78, 0.025))
         self.bar_axes.set_xlim(0.0, 1.0)
         self.bar_axes.set_xticks([]), self.bar_axes.set_yticks([])
@@ -130,7 +139,8 @@ class BeliefPanel:
                 line.set_data(trail[:, 0], trail[:, 1])
         self.bar.set_width(min(traveled / self.budget, 1.0))
         team = "" if len(plans) == 1 else f"{len(plans)} rovers, "
-        self.title.set_text(f"GP mean: {team}{len(samples)} readings, {traveled:.1f} / {self.budget:.0f} {self.unit}")
+        self.title.set_text(f"GP mean: {team}{len(samples)} readings, {traveled:.1f} / {self.budget:.0f} {self.unit}"
+                            f"{self._slope_note}")
         self.figure.canvas.draw()
         rgba = np.asarray(self.figure.canvas.buffer_rgba())
         self._base = np.ascontiguousarray(rgba[: self.size, : self.size, :3])
@@ -178,21 +188,42 @@ def _stamp(image: np.ndarray, pixels: np.ndarray, radius: int, color) -> None:
             image[r[inside], c[inside]] = color
 
 
+def environment_slope_map(env, grid_x, grid_y, max_slope: float | None = None):
+    """The :class:`~evaluation.reports.slope_map.SlopeMap` of a MuJoCo environment's ground
+    (``env.physics.terrain_grid()``) over the panel's grid ``grid_x (R,)``, ``grid_y (R,)`` m,
+    for a limit of ``max_slope`` degrees (None: the default limit, as the run's config has it
+    unless set), or None on flat ground or a physics without a terrain."""
+    from planners.energy import TerrainGrid
+
+    from ..core.config import DEFAULT_MAX_SLOPE_DEG
+    from .slope_map import slope_map
+
+    terrain_grid = getattr(env.physics, "terrain_grid", None)
+    if not callable(terrain_grid):
+        return None
+    heights, extent = terrain_grid()
+    domain = [[float(grid_x[0]), float(grid_x[-1])], [float(grid_y[0]), float(grid_y[-1])]]
+    return slope_map(TerrainGrid(heights, extent), DEFAULT_MAX_SLOPE_DEG if max_slope is None else max_slope, domain)
+
+
 class EpisodeVideo:
     """Films one MuJoCo ``explore`` episode, or a ``fleet_explore`` team's mission, with the
     live belief (see the module docstring).
 
     Built after the first fit (``mean (R, R)`` on the ``grid_y x grid_x`` grid, the seed
-    readings ``samples (N0, 2)``); then the episode calls :meth:`show_plan` after each planning
-    cycle and :meth:`show_belief` after each reading, each naming its rover (0 alone), and each
-    redraws the belief panel.
+    readings ``samples (N0, 2)``; ``max_slope`` the run's slope limit, degrees, whose forbidden
+    ground the panel shows, computed here once: None, the default limit); then the episode
+    calls :meth:`show_plan` after each planning cycle and :meth:`show_belief` after each
+    reading, each naming its rover (0 alone), and each redraws the belief panel.
     """
 
     def __init__(self, env, options: VideoOptions, grid_x, grid_y, value_range, budget: float,
-                 mean: np.ndarray, samples: np.ndarray, unit: str = "m"):
+                 mean: np.ndarray, samples: np.ndarray, unit: str = "m", max_slope: float | None = None):
         self.options = options
         starts = env.physics.positions()
-        self.panel = BeliefPanel(grid_x, grid_y, value_range, options.height, budget, rovers=len(starts), unit=unit)
+        slope = environment_slope_map(env, grid_x, grid_y, max_slope)  # once an episode: the ground does not move
+        self.panel = BeliefPanel(grid_x, grid_y, value_range, options.height, budget, rovers=len(starts), unit=unit,
+                                 slope=slope)
         self._mean, self._samples = mean, np.asarray(samples, dtype=float)
         self._plans = [np.empty((0, 2)) for _ in starts]
         self._trails: list[list[np.ndarray]] = [[start] for start in starts]
@@ -267,4 +298,4 @@ class EpisodeVideo:
             self.panel.close()
 
 
-__all__ = ["BeliefPanel", "EpisodeVideo", "VIDEO_CAMERAS", "VIDEO_FPS", "VideoOptions"]
+__all__ = ["BeliefPanel", "EpisodeVideo", "environment_slope_map", "VIDEO_CAMERAS", "VIDEO_FPS", "VideoOptions"]
