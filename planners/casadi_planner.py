@@ -54,7 +54,7 @@ from .paths import NEWTON_STEPS, SplineBasis, straight_plan
 from .registry import Param
 from .result import PLANNERS, PlanResult
 from .trajectory import TrajectoryScorer, shrink_to_feasible
-from .traversability import Footprint, slope_sample_bases
+from .traversability import MIN_TANGENT, Footprint, slope_sample_bases
 
 PAD = 32
 FAR = 1e3  # padded inputs, in lengthscale units: exp(-0.5 * FAR^2) == 0
@@ -325,7 +325,7 @@ class CasadiTrajectory:
         position_rows, tangent_rows = slope_sample_bases(self.basis)
         rows = lambda basis_rows: ca.mtimes(ca.DM(basis_rows.reshape(-1, basis_rows.shape[-1])), control)
         points, tangents = rows(position_rows), rows(tangent_rows)  # (n S, 2)
-        speed = ca.sqrt(tangents[:, 0] ** 2 + tangents[:, 1] ** 2)
+        speed = ca.sqrt(ca.fmax(tangents[:, 0] ** 2 + tangents[:, 1] ** 2, MIN_TANGENT**2))  # no NaN at a cusp
         ux, uy = tangents[:, 0] / speed, tangents[:, 1] / speed
         a, b = self.footprint.half_length, self.footprint.half_width
         heights = []

@@ -91,12 +91,14 @@ class CoveragePlanner:
         step = problem.first_segment_reach  # min(L_max, B - l), in metres with an energy budget too
         segment = self._route_piece(self._cursor, self._cursor + step)
         segment[0] = problem.start  # start from where the rover really is
-        self._cursor += step
         feasible, message = True, "lawnmower"
         if problem.slope_binds:
+            whole = polyline_length(segment)
             segment, feasible = traversable_prefix(problem, segment)
+            step -= whole - polyline_length(segment)  # the route resumes where the rover stops short
             if not feasible:
                 message = "lawnmower: its route meets ground steeper than the slope limit"
+        self._cursor += step
         return PlanResult(
             via_points=segment[[-1]].repeat(problem.horizon, axis=0),
             first_segment=_as_waypoints(segment, problem.segment_samples),
@@ -122,21 +124,19 @@ def traversable_prefix(problem, segment: np.ndarray) -> tuple[np.ndarray, bool]:
     (every 5 cm) where the footprint's tilt, facing along it, breaks ``problem``'s slope limit
     (the start's own tilt allowed within the escape radius, as for every plan), and whether
     that prefix is at least ``delta`` long (a step worth driving)."""
-    from .traversability import ESCAPE_RADIUS, footprint_pitch_roll
+    from .traversability import footprint_tilt
 
-    limit, terrain = problem.slope_limit, problem.terrain
-    dense = resample_polyline(segment, max(int(np.ceil(polyline_length(segment) / 0.05)), 1) + 1)
+    limit = problem.slope_limit
+    length = polyline_length(segment)
+    dense = densify_polyline(segment, max(int(np.ceil(length / 0.05)) + 1, len(segment)))  # its corners kept
     edges = np.diff(dense, axis=0)
     lengths = np.linalg.norm(edges, axis=1)
     if not np.any(lengths > 1e-9):
         return dense[:1].repeat(2, axis=0), False
-    directions = np.vstack([edges, edges[-1:]]) / np.maximum(np.append(lengths, lengths[-1]), 1e-300)[:, None]
-    pitch, roll = footprint_pitch_roll(terrain, limit.footprint, dense, directions)  # each point faces its next edge
-    tilts = np.hypot(pitch, roll)
-    allowed = np.full(len(dense), limit.tan_limit)
-    if problem.start_tilt > limit.tan_limit:
-        allowed[np.linalg.norm(dense - problem.start, axis=1) <= ESCAPE_RADIUS] = problem.start_tilt
-    bad = np.flatnonzero(tilts > allowed)
+    lengths = np.maximum(lengths, 1e-300)
+    directions = np.vstack([edges, edges[-1:]]) / np.append(lengths, lengths[-1])[:, None]  # each point faces its next edge
+    tilts = footprint_tilt(problem.terrain, limit.footprint, dense, directions)
+    bad = np.flatnonzero(tilts > limit.allowed(problem, dense))
     if len(bad) == 0:
         return segment, True
     prefix = dense[: max(int(bad[0]), 1)]

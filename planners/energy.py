@@ -150,14 +150,22 @@ class TerrainGrid:
                 + flat[corner + cols] * (1 - fu) * fv + flat[corner + cols + 1] * fu * fv)
 
     @cached_property
-    def max_slope(self) -> float:
-        """The steepest gradient ``|grad h|`` of the bilinear surface (m per m): its Lipschitz
-        constant, so ``|h(a) - h(b)| <= max_slope |a - b|``. Within a cell the gradient is
-        affine in each coordinate, so its largest norm is at a corner."""
+    def cell_steepest(self) -> np.ndarray:
+        """``(G_y - 1, G_x - 1)``: each cell's steepest gradient ``|grad h|`` of the bilinear
+        surface (m per m). Within a cell the gradient is affine in each coordinate, so its
+        largest norm is at a corner: one x-edge and one y-edge difference."""
         h, (dx, dy) = self.heights, self.spacing
         gx, gy = np.diff(h, axis=1) / dx, np.diff(h, axis=0) / dy  # (G_y, G_x - 1), (G_y - 1, G_x)
-        corners = [np.hypot(gx[a:gx.shape[0] - 1 + a], gy[:, b:gy.shape[1] - 1 + b]) for a in (0, 1) for b in (0, 1)]
-        return float(max(c.max() for c in corners))
+        steepest = np.max([np.hypot(gx[a:gx.shape[0] - 1 + a], gy[:, b:gy.shape[1] - 1 + b])
+                           for a in (0, 1) for b in (0, 1)], axis=0)
+        steepest.setflags(write=False)
+        return steepest
+
+    @cached_property
+    def max_slope(self) -> float:
+        """The steepest gradient ``|grad h|`` of the bilinear surface (m per m): its Lipschitz
+        constant, so ``|h(a) - h(b)| <= max_slope |a - b|`` (the largest :attr:`cell_steepest`)."""
+        return float(self.cell_steepest.max())
 
     @cached_property
     def fingerprint(self) -> tuple:

@@ -55,6 +55,10 @@ MAX_SLOPE_LIMIT_DEG = 90.0  # a limit of 90 degrees forbids nothing
 # Plans keep this far inside the limit at their check points: between them (48 a segment) the
 # tilt may rise by about a degree, and a MuJoCo rover drives some centimetres off its plan.
 PLANNING_MARGIN_DEG = 2.0
+# m: the first segment is checked on a lane this far to either side of the spline too. A MuJoCo
+# rover tracking a segment leaves it sideways by 0.16 m (median of the steps' largest
+# cross-track errors in the energy study), 0.36 m (p90), 0.43 m (p95).
+TRACKING_CLEARANCE = 0.4
 
 
 @dataclass(frozen=True)
@@ -90,7 +94,7 @@ class SlopeLimit:
     @property
     def tan_limit(self) -> float:
         """``tan`` of what a plan's check points may meet: the limit less
-        :data:`PLANNING_MARGIN_DEG` (inf at 90 degrees)."""
+        :data:`PLANNING_MARGIN_DEG`, or half the limit under 4 degrees (inf at 90 degrees)."""
         if self.max_slope_deg >= MAX_SLOPE_LIMIT_DEG:
             return math.inf
         return math.tan(math.radians(max(self.max_slope_deg - PLANNING_MARGIN_DEG, 0.5 * self.max_slope_deg)))
@@ -104,6 +108,17 @@ class SlopeLimit:
         """``(tan_pitch (...), tan_roll (...))`` of the footprint at ``positions (..., 2)`` m
         facing ``directions (..., 2)`` (unit vectors), on ``terrain``."""
         return footprint_pitch_roll(terrain, self.footprint, positions, directions)
+
+    def allowed(self, problem, points) -> np.ndarray:
+        """``(...)`` the ``tan(tilt)`` a plan of ``problem`` may meet at ``points (..., 2)``:
+        :attr:`tan_limit`, or within :data:`ESCAPE_RADIUS` of a start steeper than that, the
+        start's worst tilt (so a rover can always leave where it stands)."""
+        points = np.asarray(points, dtype=float)
+        allowed = np.full(points.shape[:-1], self.tan_limit)
+        if problem.start_tilt > self.tan_limit:
+            near = np.hypot(points[..., 0] - problem.start[0], points[..., 1] - problem.start[1]) <= ESCAPE_RADIUS
+            allowed[near] = problem.start_tilt
+        return allowed
 
     def worst_tilt(self, terrain: TerrainGrid, positions) -> np.ndarray:
         """``(...)`` the footprint's tangent of tilt at ``positions (..., 2)`` m at its worst
@@ -125,14 +140,20 @@ def footprint_pitch_roll(terrain: TerrainGrid, footprint: Footprint, positions, 
     return (fl + fr - rl - rr) / (4.0 * a), (fl + rl - fr - rr) / (4.0 * b)
 
 
+def footprint_tilt(terrain: TerrainGrid, footprint: Footprint, positions, directions) -> np.ndarray:
+    """``(...)`` the footprint's ``tan(tilt) = sqrt(tan^2 pitch + tan^2 roll)``
+    (:func:`footprint_pitch_roll`)."""
+    pitch, roll = footprint_pitch_roll(terrain, footprint, positions, directions)
+    return np.sqrt(pitch * pitch + roll * roll)
+
+
 def worst_footprint_tilt(terrain: TerrainGrid, footprint: Footprint, positions) -> np.ndarray:
     """``(...)`` the footprint's ``tan(tilt)`` at ``positions (..., 2)``, the worst of
     :data:`WORST_HEADINGS` headings in ``[0, pi)``."""
     positions = np.asarray(positions, dtype=float)
     angles = np.arange(WORST_HEADINGS) * math.pi / WORST_HEADINGS
     directions = np.stack([np.cos(angles), np.sin(angles)], axis=-1)  # (H, 2)
-    pitch, roll = footprint_pitch_roll(terrain, footprint, positions[..., None, :], directions)
-    return np.sqrt(pitch * pitch + roll * roll).max(axis=-1)
+    return footprint_tilt(terrain, footprint, positions[..., None, :], directions).max(axis=-1)
 
 
 _SAMPLE_BASES: dict = {}  # horizon -> (position rows, tangent rows)
@@ -188,10 +209,7 @@ def tilt_bounds(terrain: TerrainGrid, footprint: Footprint) -> np.ndarray:
     check: the check's answer there is 0 exactly."""
     key = (terrain.fingerprint, footprint)
     if key not in _TILT_BOUNDS:
-        h, (dx, dy) = terrain.heights, terrain.spacing
-        gx, gy = np.diff(h, axis=1) / dx, np.diff(h, axis=0) / dy
-        steepest = np.max([np.hypot(gx[a:gx.shape[0] - 1 + a], gy[:, b:gy.shape[1] - 1 + b])
-                           for a in (0, 1) for b in (0, 1)], axis=0)  # (G_y - 1, G_x - 1): each cell's, at a corner
+        steepest, (dx, dy) = terrain.cell_steepest, terrain.spacing  # (G_y - 1, G_x - 1): each cell's, at a corner
         reach = math.hypot(footprint.half_length, footprint.half_width)
         cells_x, cells_y = int(math.ceil(reach / dx)), int(math.ceil(reach / dy))
         padded = np.pad(steepest, ((cells_y, cells_y), (cells_x, cells_x)), mode="edge")  # the ground is clamped beyond
@@ -210,37 +228,59 @@ def tilt_bounds(terrain: TerrainGrid, footprint: Footprint) -> np.ndarray:
 def slope_excess(problem, basis, control) -> np.ndarray:
     """``(...,)`` how far the plans through ``control (..., n + 1, 2)`` break ``problem``'s
     slope limit: the sum over the check points of ``max(tan(tilt) - allowed, 0)`` (0: within
-    it), ``allowed`` the tangent of the limit less the margin, or within
-    :data:`ESCAPE_RADIUS` of a start steeper than the limit that start's worst tilt. Only the
-    check points in cells whose :func:`tilt_bounds` could exceed ``allowed`` are evaluated;
-    the others' terms are 0 exactly, so the sum is the same."""
-    limit, terrain = problem.slope_limit, problem.terrain
+    it; :meth:`SlopeLimit.allowed`). The check points: :data:`SLOPE_SAMPLES` a segment on the
+    spline, and on the first segment (the one the rover drives next) the same points shifted
+    :data:`TRACKING_CLEARANCE` m to either side, facing the same way: the lane a MuJoCo rover
+    keeps to while it tracks the segment. Only the points in cells whose :func:`tilt_bounds`
+    could exceed the limit are evaluated; the others' terms are 0 exactly (the sum equals the
+    full check's up to rounding)."""
     control = np.asarray(control, dtype=float)
     position_rows, tangent_rows = slope_sample_bases(basis)
     positions = position_rows.reshape(-1, position_rows.shape[-1]) @ control  # (..., n S, 2)
-    (x0, y0), (dx, dy) = terrain.origin, terrain.spacing
-    bounds = tilt_bounds(terrain, limit.footprint)
-    j = np.clip(np.floor((positions[..., 0] - x0) / dx), 0, bounds.shape[1] - 1).astype(int)
-    i = np.clip(np.floor((positions[..., 1] - y0) / dy), 0, bounds.shape[0] - 1).astype(int)
-    steep = bounds[i, j] > limit.tan_limit  # elsewhere the term is 0 exactly
-    excess = np.zeros(positions.shape[:-1])
-    if steep.any():
-        where = np.nonzero(steep)
-        some = positions[where]
-        rows = tangent_rows.reshape(-1, tangent_rows.shape[-1])[where[-1]]  # (m, n + 1): only the steep points'
+    first = tangent_rows[0] @ control  # (..., S, 2): the first segment's tangents
+    speed = np.hypot(first[..., 0], first[..., 1])
+    if np.all(speed >= MIN_TANGENT):
+        ahead = first / speed[..., None]
+    else:  # a cusp sampled exactly: the direction before it, as plan_samples carries it
+        ahead = plan_samples(basis, control, problem.heading)[1][..., :SLOPE_SAMPLES, :]
+    side = TRACKING_CLEARANCE * np.stack([-ahead[..., 1], ahead[..., 0]], axis=-1)
+    lane = positions[..., :SLOPE_SAMPLES, :]
+    excess = _excess_at(problem, np.concatenate([lane + side, lane - side], axis=-2),
+                        lambda where: np.concatenate([ahead, ahead], axis=-2)[where], lane=True).sum(axis=-1)
+
+    def directions(where):
+        rows = tangent_rows.reshape(-1, tangent_rows.shape[-1])[where[-1]]  # (m, n + 1): only those points'
         tangents = np.einsum("mk,mkd->md", rows, control[where[:-1]] if control.ndim > 2 else control[None])
         speed = np.hypot(tangents[:, 0], tangents[:, 1])
         if np.all(speed >= MIN_TANGENT):
-            directions = tangents / speed[:, None]
-        else:  # a cusp sampled exactly: the direction before it, as plan_samples carries it
-            directions = plan_samples(basis, control, problem.heading)[1][where]
-        pitch, roll = limit.pitch_roll(terrain, some, directions)
-        allowed = np.full(len(some), limit.tan_limit)
-        if problem.start_tilt > limit.tan_limit:
-            near = np.hypot(some[:, 0] - problem.start[0], some[:, 1] - problem.start[1]) <= ESCAPE_RADIUS
-            allowed[near] = problem.start_tilt
-        excess[where] = np.maximum(np.sqrt(pitch * pitch + roll * roll) - allowed, 0.0)
-    return excess.sum(axis=-1)
+            return tangents / speed[:, None]
+        return plan_samples(basis, control, problem.heading)[1][where]
+
+    return excess + _excess_at(problem, positions, directions).sum(axis=-1)
+
+
+def _excess_at(problem, points: np.ndarray, directions_at, lane: bool = False) -> np.ndarray:
+    """``(..., M)``: ``max(tan(tilt) - allowed, 0)`` at ``points (..., M, 2)``, the footprint
+    facing ``directions_at(where)`` (the unit directions of the points ``points[where]``, asked
+    only for those in cells that :func:`tilt_bounds` cannot clear; elsewhere 0). ``lane``: the
+    points beside the first segment, which a rover leaving a steep start need not keep to
+    within the escape radius (the spline itself keeps to the start's tilt there)."""
+    limit, terrain = problem.slope_limit, problem.terrain
+    (x0, y0), (dx, dy) = terrain.origin, terrain.spacing
+    bounds = tilt_bounds(terrain, limit.footprint)
+    j = np.clip(np.floor((points[..., 0] - x0) / dx), 0, bounds.shape[1] - 1).astype(int)
+    i = np.clip(np.floor((points[..., 1] - y0) / dy), 0, bounds.shape[0] - 1).astype(int)
+    steep = bounds[i, j] > limit.tan_limit
+    excess = np.zeros(points.shape[:-1])
+    if steep.any():
+        where = np.nonzero(steep)
+        some = points[where]
+        tilt = footprint_tilt(terrain, limit.footprint, some, directions_at(where))
+        allowed = limit.allowed(problem, some)
+        if lane and problem.start_tilt > limit.tan_limit:
+            allowed[allowed > limit.tan_limit] = np.inf
+        excess[where] = np.maximum(tilt - allowed, 0.0)
+    return excess
 
 
 def polyline_tilts(terrain: TerrainGrid, footprint: Footprint, path, spacing: float = 0.05) -> np.ndarray:
@@ -257,8 +297,7 @@ def polyline_tilts(terrain: TerrainGrid, footprint: Footprint, path, spacing: fl
     out = []
     for start, edge, length in zip(path[:-1][keep], edges[keep], lengths[keep]):
         t = np.linspace(0.0, 1.0, max(int(math.ceil(length / spacing)), 1) + 1)
-        pitch, roll = footprint_pitch_roll(terrain, footprint, start + t[:, None] * edge, edge / length)
-        out.append(np.sqrt(pitch * pitch + roll * roll))
+        out.append(footprint_tilt(terrain, footprint, start + t[:, None] * edge, edge / length))
     return np.concatenate(out)
 
 
@@ -268,6 +307,7 @@ def tilt_degrees(tangents) -> np.ndarray:
 
 
 __all__ = [
-    "ESCAPE_RADIUS", "Footprint", "SLOPE_SAMPLES", "SlopeLimit", "footprint_pitch_roll", "plan_samples",
+    "ESCAPE_RADIUS", "Footprint", "SLOPE_SAMPLES", "SlopeLimit", "TRACKING_CLEARANCE", "footprint_pitch_roll",
+    "footprint_tilt", "plan_samples",
     "polyline_tilts", "slope_excess", "slope_sample_bases", "tilt_degrees", "worst_footprint_tilt",
 ]

@@ -52,6 +52,7 @@ BAD_RUNS = [
     (["--plan-cost", "joules"], "unknown --plan-cost 'joules'; allowed: distance, energy"),
     (["--world", "mujoco", "--terrain", "hills.npy"], "terrain hills.npy: cannot read it"),
     (["--world", "mujoco", "--terrain", "{grid}"], "128 x 128 heights in [0, 2.0] m"),
+    (["--terrain", "{grid}"], "its shape is (5,); expected 'procedural', 'craters', 'flat' or a .npy file"),
     (["--video", "{out}/v.mp4"], "--video: the kinematic world cannot be filmed"),
     (["--world", "mujoco", "--video", "{out}/v.mp4", "--camera", "overhead"], "unknown camera 'overhead'"),
     (["--world", "mujoco", "--video", "{out}/v.mp4", "--timelapse", "0"], "timelapse must be an integer >= 1"),

@@ -5,6 +5,7 @@ the driven path is the planned one."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -89,7 +90,48 @@ def test_a_rover_walled_in_by_slopes_stops_without_breaking_the_limit(tmp_path):
     np.save(tmp_path / "pit.npy", np.clip((radius - 1.5) * math.tan(math.radians(40.0)), 0.0, 1.5))  # 40 degree walls
     config = EpisodeConfig(objective="aefe", terrain=str(tmp_path / "pit.npy"), budget=40.0, seed=1).validate_with_field()
     result = run_episode(config)
-    assert result["status"].startswith("stopped")
     assert max(p["max_tilt_deg"] for p in result["plans"]) <= DEFAULT_MAX_SLOPE_DEG
+    assert all(p["feasible"] for p in result["plans"])
     assert np.all(np.hypot(*(np.array(result["executed_path"]) - 10.0).T) < 1.5)  # never on the wall
-    assert result["path_length"] < 40.0
+    free = run_episode(dataclasses.replace(config, max_slope=90.0))  # without the limit it climbs out
+    assert np.hypot(*(np.array(free["executed_path"]) - 10.0).T).max() > 2.0
+
+
+class StraightDownTheWall:
+    """A planner (a plug-in, registered for the test) that plans the straight line toward the
+    richest crater's floor every cycle, reporting it as scored: its plan breaks the limit once
+    the rover stands at the wall."""
+
+    def __init__(self):
+        self.calls = 0
+
+    def plan(self, scorer, rng):
+        from planners import PlanResult
+        from planners.paths import straight_plan
+
+        self.calls += 1
+        problem = scorer.problem
+        via_points = straight_plan(problem, np.array(crater_layout()[0].centre), scorer.basis)
+        control = scorer.basis.control_points(problem.start, via_points)
+        scores = scorer.score(via_points[None])
+        return PlanResult(via_points, scorer.basis.sample_segment(control, 0, problem.segment_samples),
+                          float(scores.values[0]), bool(scores.feasible[0]), 1, 0.0, "straight")
+
+
+def test_a_rover_whose_planner_finds_only_slope_breaking_plans_stops_and_never_drives_one():
+    from planners import PLANNERS
+
+    made = []
+    PLANNERS.register("wallward", factory=lambda: made.append(StraightDownTheWall()) or made[-1])
+    try:
+        crater = crater_layout()[0]
+        bearing = crater.breach + math.pi  # toward the steep wall, opposite the breach
+        start = np.array(crater.centre) + (crater.radius + 1.2) * np.array([math.cos(bearing), math.sin(bearing)])
+        result = run_episode(EpisodeConfig(objective="aefe", planner="wallward", terrain="craters", field="crater-ice",
+                                           start=tuple(start), budget=30.0, seed=0).validate_with_field())
+    finally:
+        PLANNERS._components.pop("wallward")
+    assert result["status"].startswith("stopped: no plan found keeps within the 20 degree slope limit")
+    assert all(p["feasible"] for p in result["plans"])  # the breaking plans were refused, not driven
+    assert max((p["max_tilt_deg"] for p in result["plans"]), default=0.0) <= DEFAULT_MAX_SLOPE_DEG
+    assert made[0].calls == len(result["plans"]) + 3  # the driven plans, then three refused searches

@@ -14,7 +14,7 @@ from planners import PlanningProblem, SplineBasis, TrajectoryScorer, fit_gp, mak
 from planners.energy import TerrainGrid
 from planners.paths import FEASIBILITY_TOLERANCE, constraint_violation
 from planners.traversability import (ESCAPE_RADIUS, MAX_SLOPE_LIMIT_DEG, PLANNING_MARGIN_DEG, SLOPE_SAMPLES,
-                                     Footprint, SlopeLimit, footprint_pitch_roll, slope_excess, worst_footprint_tilt)
+                                     TRACKING_CLEARANCE, Footprint, SlopeLimit, footprint_pitch_roll, slope_excess, worst_footprint_tilt)
 from rover_env.skid_steer import TRACK, WHEELBASE
 from rover_env.terrain import EXTENT, crater_heights, crater_ice_field, crater_layout, procedural_heights, ramp_heights
 
@@ -41,9 +41,9 @@ def wheel_heights_tilt(terrain: TerrainGrid, position, direction) -> float:
 
 
 def dense_max_tilt(terrain: TerrainGrid, basis: SplineBasis, control: np.ndarray, segments=None,
-                   points: int = 1200) -> float:
+                   points: int = 1200, shift: float = 0.0) -> float:
     """The footprint's steepest tilt, degrees, at ``points`` parameters a segment, facing the
-    spline's tangent (its velocity polynomial evaluated afresh)."""
+    spline's tangent (its velocity polynomial evaluated afresh), ``shift`` m to its left."""
     s = np.linspace(0.0, 1.0, points + 1)[1:]
     worst = 0.0
     for i in range(basis.horizon) if segments is None else segments:
@@ -51,6 +51,7 @@ def dense_max_tilt(terrain: TerrainGrid, basis: SplineBasis, control: np.ndarray
         b0, b1, b2 = basis.velocity_coefficients(control)[i]
         tangents = b0 + np.outer(s, b1) + np.outer(s * s, b2)
         directions = tangents / np.linalg.norm(tangents, axis=1, keepdims=True)
+        positions = positions + shift * np.stack([-directions[:, 1], directions[:, 0]], axis=1)
         pitch, roll = footprint_pitch_roll(terrain, FOOTPRINT, positions, directions)
         worst = max(worst, float(np.degrees(np.arctan(np.hypot(pitch, roll))).max()))
     return worst
@@ -115,10 +116,11 @@ def random_plans(rng, count: int) -> list[tuple[np.ndarray, np.ndarray]]:
 
 
 def test_the_planners_check_is_the_rule_at_its_samples_and_holds_densely_between_them(craters):
-    """Brute force: each plan's tilt at the rule's own parameters (s = k / 48, facing the
-    tangent) from the least-squares plane through its wheels decides whether the slope check
-    passes it, exactly; and every plan it passes keeps its first segment (the one driven)
-    within the limit at 1,200 points."""
+    """Brute force: each plan's tilt, from the least-squares plane through its wheels, at the
+    rule's own points (s = k / 48 on every segment, facing the tangent, and on the first
+    segment the lane 0.4 m to either side) decides whether the slope check passes it, exactly;
+    and every plan it passes keeps its first segment (the one driven) within the limit at 1,200
+    points, on the spline and on its lane."""
     basis, rng = SplineBasis(3), np.random.default_rng(11)
     s = np.arange(1, SLOPE_SAMPLES + 1) / SLOPE_SAMPLES
     allowed = LIMIT.max_slope_deg - PLANNING_MARGIN_DEG
@@ -128,14 +130,19 @@ def test_the_planners_check_is_the_rule_at_its_samples_and_holds_densely_between
         if problem.start_tilt > LIMIT.tan_limit:
             continue  # the escape allowance: tested on its own below
         control = basis.control_points(start, via_points)
-        coefficients = basis.velocity_coefficients(control)
-        tilts = [wheel_heights_tilt(craters, position, b0 + sk * b1 + sk * sk * b2)
-                 for (b0, b1, b2), rows in zip(coefficients, basis.position_basis(s))
-                 for sk, position in zip(s, rows @ control)]
+        tilts = []
+        for segment, ((b0, b1, b2), rows) in enumerate(zip(basis.velocity_coefficients(control), basis.position_basis(s))):
+            for sk, position in zip(s, rows @ control):
+                tangent = b0 + sk * b1 + sk * sk * b2
+                left = np.array([-tangent[1], tangent[0]]) / np.linalg.norm(tangent)
+                shifts = (0.0, TRACKING_CLEARANCE, -TRACKING_CLEARANCE) if segment == 0 else (0.0,)
+                tilts += [wheel_heights_tilt(craters, position + shift * left, tangent) for shift in shifts]
         if float(slope_excess(problem, basis, control)) == 0.0:
             passed += 1
             assert max(tilts) <= allowed + 1e-9
-            assert dense_max_tilt(craters, basis, control, segments=[0]) <= LIMIT.max_slope_deg + 0.1
+            assert dense_max_tilt(craters, basis, control, segments=[0]) <= LIMIT.max_slope_deg
+            for shift in (TRACKING_CLEARANCE, -TRACKING_CLEARANCE):
+                assert dense_max_tilt(craters, basis, control, segments=[0], shift=shift) <= LIMIT.max_slope_deg
         else:
             refused += 1
             assert max(tilts) > allowed - 1e-9

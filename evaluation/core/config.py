@@ -532,7 +532,7 @@ class EpisodeConfig:
         starts = (self.team_starts(field.domain) if self.rovers > 1 or self.starts is not None
                   else np.asarray([field.domain.mean(axis=1) if self.start is None else self.start], dtype=float))
         if self.terrain not in ("procedural", "flat"):  # craters or a file: the dunes are at most 12 degrees
-            heights = terrain_heights(self.terrain, np.random.RandomState(self.seed))
+            heights = terrain_heights(self.terrain, np.random.RandomState(0))  # craters or a file: no draw
             for k, start in enumerate(starts):
                 problem = start_slope_problem(heights, start, "the start" if len(starts) == 1 else f"rover {k + 1}'s start")
                 if problem is not None:
@@ -652,8 +652,8 @@ class EpisodeConfig:
     @property
     def run_name(self) -> str:
         """``<objective>_<planner>_<world>_seed<S>`` (``<planner>_<world>_seed<S>`` for a planner
-        that scores no objective); a terrain other than the procedural one is named after the
-        world (``mujoco-flat``, ``mujoco-<file stem>``)."""
+        that scores no objective); a terrain other than the world's own is named after the
+        world (``mujoco-flat``, ``kinematic-craters``, ``mujoco-<file stem>``)."""
         world, config = self.world, self.resolved()
         if config.terrain != WORLDS.get(self.world).spec.default_terrain:
             world += "-" + Path(config.terrain).stem.replace("_", "-")

@@ -43,7 +43,8 @@ import numpy as np
 
 from planners import PlanningProblem, SplineBasis, TrajectoryScorer, fit_gp, make_objective, make_planner
 from planners.energy import ENERGY_RESERVE, TerrainGrid
-from planners.traversability import MAX_SLOPE_LIMIT_DEG, Footprint, SlopeLimit, polyline_tilts, tilt_degrees
+from planners.traversability import (MAX_SLOPE_LIMIT_DEG, Footprint, SlopeLimit, polyline_tilts, slope_excess,
+                                     tilt_degrees)
 from planners.objectives import OutputCheck
 from planners.paths import polyline_length
 from rover_env.contract import BudgetShare, contract_methods
@@ -62,6 +63,9 @@ IDLE_FRACTION = 0.1  # J floors every segment at delta, so it cannot tell apart 
 MAX_HELD_STEPS = 20  # steps in a row that end stuck or timed out
 HUSKY_FOOTPRINT = Footprint(WHEELBASE / 2, TRACK / 2)  # m: the wheel contacts about the rover's centre
 NO_TRAVERSABLE_PLAN = "no traversable plan"  # PlanningCycles.plan: the slope limit rules out every plan found
+# Searches a cycle may run before a rover whose every plan breaks the slope limit stops: the
+# planners are random and the forbidden ground is not convex, so one failed search is not proof.
+SLOPE_ATTEMPTS = 3
 DRIVEN_PATH_SPACING = 0.2  # m between the driven-path points kept in the results
 
 
@@ -240,11 +244,12 @@ class PlanningCycles:
 
     def steep_ground(self, world) -> bool:
         """Whether the world's ground can break the default slope limit
-        (:data:`~evaluation.core.config.DEFAULT_MAX_SLOPE_DEG`), whatever this mission's: then
+        (:data:`~evaluation.core.config.DEFAULT_MAX_SLOPE_DEG`) or this mission's, the smaller: then
         each step records the footprint's steepest tilt along its driven path (``max_tilt_deg``);
         on the dunes and the flat no path can, and the results are what they were."""
         if self._steep is None:
-            self._steep = slope_limit(DEFAULT_MAX_SLOPE_DEG).binds(self.terrain(world))
+            shown = slope_limit(min(DEFAULT_MAX_SLOPE_DEG, self.config.max_slope))
+            self._steep = shown.binds(self.terrain(world))
         return self._steep
 
     def scorer(self, belief: "Belief", world, k: int) -> TrajectoryScorer:
@@ -267,7 +272,7 @@ class PlanningCycles:
             config.max_segment_length, config.horizon, config.min_segment_length, config.search_box,
             world.segment_samples, teammate_segments=driving + parked, separation=SEPARATION,
             energy=self.energy if self.plans_energy else None,
-            heading=float(world.headings[k]) if hasattr(world, "headings") else None,  # an energy world's
+            heading=float(world.headings[k]) if hasattr(world, "headings") else None,  # a plug-in's may have none
             terrain=self.terrain(world), slope_limit=self.slope_limit)
         posterior = belief.posterior
         if driving and config.team_fantasies == "on":
@@ -286,14 +291,22 @@ class PlanningCycles:
 
     def plan(self, scorer: TrajectoryScorer, rng: np.random.Generator):
         """The plan of this cycle; None when a teammate's segment rules out every plan the
-        planner found (the rover then waits for the next teammate to stop); :data:`NO_TRAVERSABLE_PLAN`
-        when the slope limit rules it out (the rover then stops: the ground around it is too steep
-        for any plan the planner found)."""
-        plan = self.planner.plan(scorer, rng)
-        if not plan.feasible and scorer.problem.teammate_segments and _clear_alone(scorer, plan):
-            return None
-        if not plan.feasible and scorer.problem.slope_binds and _clear_of_slopes(scorer, plan):
+        planner found (the rover then waits for the next teammate to stop);
+        :data:`NO_TRAVERSABLE_PLAN` when :data:`SLOPE_ATTEMPTS` searches in a row each end on a
+        plan that breaks the slope limit and no teammate is in the way (the rover then stops:
+        the ground around it is too steep for any plan the planner finds). A plan that breaks
+        the slope limit is never returned."""
+        problem = scorer.problem
+        for attempt in range(SLOPE_ATTEMPTS):
+            plan = self.planner.plan(scorer, rng)
+            if plan.feasible or not problem.slope_binds or not _breaks_slopes(scorer, plan):
+                break
+        else:  # every search ended on a plan that breaks the slope limit
+            if problem.teammate_segments and _clear_alone(scorer, plan, slope_limit=None):
+                return None  # a teammate's segment may yet move out of the way: wait
             return NO_TRAVERSABLE_PLAN
+        if not plan.feasible and problem.teammate_segments and _clear_alone(scorer, plan):
+            return None
         return plan
 
     def predicted_energy(self, scorer: TrajectoryScorer, plan) -> float | None:
@@ -319,16 +332,16 @@ def slope_limit(max_slope_deg: float) -> SlopeLimit | None:
     return SlopeLimit(float(max_slope_deg), HUSKY_FOOTPRINT)
 
 
-def _clear_of_slopes(scorer: TrajectoryScorer, plan) -> bool:
-    """Whether ``plan``, infeasible, would be feasible without the slope limit."""
-    free = dataclasses.replace(scorer.problem, slope_limit=None)
-    return bool(dataclasses.replace(scorer, problem=free).score(plan.via_points[None]).feasible[0])
+def _breaks_slopes(scorer: TrajectoryScorer, plan) -> bool:
+    """Whether ``plan`` breaks its problem's slope limit (whatever else it breaks)."""
+    control = scorer.basis.control_points(scorer.problem.start, plan.via_points)
+    return bool(slope_excess(scorer.problem, scorer.basis, control) > 0.0)
 
 
-def _clear_alone(scorer: TrajectoryScorer, plan) -> bool:
-    """Whether ``plan``, infeasible, would be feasible without its teammates' segments: the
-    separation alone rules it out."""
-    alone = dataclasses.replace(scorer.problem, teammate_segments=())
+def _clear_alone(scorer: TrajectoryScorer, plan, **without) -> bool:
+    """Whether ``plan``, infeasible, would be feasible without its teammates' segments (and
+    the problem's fields in ``without``, e.g. ``slope_limit=None``)."""
+    alone = dataclasses.replace(scorer.problem, teammate_segments=(), **without)
     return bool(dataclasses.replace(scorer, problem=alone).score(plan.via_points[None]).feasible[0])
 
 

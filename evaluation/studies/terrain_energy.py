@@ -263,3 +263,50 @@ def command(args) -> int:
 
 STUDY = Study(*LISTED["terrain_energy"], configs=study_configs, run=run_study, report=energy_report, figure=_figure,
               outputs=("energy.md", "energy.png"), modes=WORLDS, add_arguments=add_arguments, command=command)
+
+
+def terrain_figure():
+    """The study's ground (a matplotlib Figure): the ``craters`` heights, the ground the default
+    slope limit forbids, and the ``crater-ice`` field's contours, each crater's breach marked."""
+    import math
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from planners.energy import TerrainGrid
+    from rover_env.terrain import EXTENT, crater_heights, crater_ice_field, crater_layout, height_at
+
+    from ..core.config import DEFAULT_MAX_SLOPE_DEG
+    from ..reports.slope_map import draw_slope_map, slope_map
+
+    domain = np.array([[0.0, 20.0], [0.0, 20.0]])
+    heights = crater_heights()
+    grid = np.stack(np.meshgrid(np.linspace(0, 20, 201), np.linspace(0, 20, 201)), axis=-1)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.8))
+    image = axes[0].imshow(height_at(heights, grid), origin="lower", extent=(0, 20, 0, 20), cmap="copper")
+    fig.colorbar(image, ax=axes[0], label="height [m]")
+    draw_slope_map(axes[0], slope_map(TerrainGrid(heights, (EXTENT, EXTENT)), DEFAULT_MAX_SLOPE_DEG, domain),
+                   contours=False)
+    for crater in crater_layout():
+        tip = np.array(crater.centre) + 1.15 * crater.radius * np.array([math.cos(crater.breach), math.sin(crater.breach)])
+        axes[0].annotate("", tip, crater.centre, arrowprops={"arrowstyle": "->", "color": "w"})
+    axes[0].set_title(f"craters: steeper than {DEFAULT_MAX_SLOPE_DEG:g}° (red), breaches (arrows)")
+    field = axes[1].imshow(crater_ice_field()(grid), origin="lower", extent=(0, 20, 0, 20), cmap="viridis")
+    fig.colorbar(field, ax=axes[1], label="crater-ice (standardised)")
+    draw_slope_map(axes[1], slope_map(TerrainGrid(heights, (EXTENT, EXTENT)), DEFAULT_MAX_SLOPE_DEG, domain),
+                   contours=False)
+    axes[1].set_title("the crater-ice field: the ice in the floors")
+    for ax in axes:
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+    fig.tight_layout()
+    return fig
+
+
+if __name__ == "__main__":  # python -m evaluation.studies.terrain_energy docs/craters.png
+    import sys
+
+    terrain_figure().savefig(sys.argv[1], dpi=110)
