@@ -164,7 +164,7 @@ class EpisodeConfig:
     world: str = "kinematic"
     seed: int = setting(0, "episode seed", flag=None, ge=0)
     terrain: str | None = setting(None, "the ground: procedural (dunes drawn from the seed), craters (crater walls of "
-                                  "25-35 degrees, the crater-ice field's), flat or a .npy file of 128 x 128 heights "
+                                  "29-35 degrees, the crater-ice field's), flat or a .npy file of 128 x 128 heights "
                                   "in metres; unset: the world's own (mujoco: procedural, kinematic: flat)",
                                   world=True)
     budget: float = setting(200.0, f"the budget B: m of travel (more than {BUDGET_DIAGONALS} diagonals of the "

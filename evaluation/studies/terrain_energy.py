@@ -113,13 +113,12 @@ def mission_figures(result: dict, limit_deg: float) -> dict:
 
 
 def metric_at_energy(result: dict, metric: str, energy: float) -> float:
-    """``metric`` (``rmse`` or ``simple_regret``) once the mission had spent ``energy`` Wh (its
-    last value at or before it), NaN if it ended before."""
+    """``metric`` (``rmse`` or ``simple_regret``) once the mission had spent ``energy`` Wh: its
+    last value at or before it. A mission that ended before (its battery spent to within a
+    step's floor, or a rover stopped) keeps its last map: the value carries on."""
     import numpy as np
 
     spent = np.asarray(result["metrics"]["energy"], dtype=float)
-    if spent[-1] < energy - 1e-9 and result["energy"] < energy - 1e-9:
-        return float("nan")
     k = int(np.searchsorted(spent, energy, side="right")) - 1
     return float(result["metrics"][metric][max(k, 0)])
 
@@ -156,11 +155,15 @@ def energy_report(out: Path, seeds: int | None = None) -> str:
     lines = ["# Energy and terrain: EFE per metre against EFE per Wh, on craters", "",
              f"One battery of {budget:g} Wh for every arm (an energy budget: the world stops the rover when it is "
              "spent), the `craters` terrain and the `crater-ice` field (its maxima in the crater floors, behind walls "
-             f"of 25-35 degrees with one gentle breach each). Arms: **per-metre** (today's planner: EFE per metre, "
+             f"of 29-35 degrees with one gentle breach each). Arms: **per-metre** (today's planner: EFE per metre, "
              "planning the metres the energy left drives on the flat, no slope limit), **per-Wh** (EFE per Wh of the "
              f"calibrated energy model, no slope limit), **per-Wh, slope limit** (the same within {limit:g} degrees). "
+             "The per-metre arm plans without the per-Wh arms' 10% reserve on the predicted energy: it predicts none. "
              "Mean ± SEM over seeds; a violation is a step whose driven path's footprint tilt passed "
-             f"{limit:g} degrees; stalls are steps that ended stuck or timed out.", ""]
+             f"{limit:g} degrees; stalls are steps that ended stuck or timed out; the model error is the energy "
+             "model's relative error on each step's energy (drive and reading) against what the world measured: in the "
+             "kinematic world the model is the world's energy, so only the spline against the polyline driven "
+             "differs there.", ""]
     for world, cells in groups.items():
         at = [budget * f for f in FRACTIONS]
         lines += [f"## {world}", "",
