@@ -68,12 +68,31 @@ def test_every_path_driven_keeps_the_limit_and_without_it_the_same_mission_break
     assert limited["config"]["max_slope"] == DEFAULT_MAX_SLOPE_DEG and free["config"]["max_slope"] == 90.0
 
 
-def test_the_per_metre_arm_plans_metres_and_stops_at_the_battery():
+def test_the_per_metre_arm_plans_the_metres_its_energy_left_drives_and_stops_at_the_battery():
+    from evaluation.core.components import WORLDS
+    from evaluation.core.mission import Belief, PlanningCycles, budget_share
+
     result = run_episode(craters_config(plan_cost="distance", max_slope=90.0))
     assert result["config"]["plan_cost"] == "distance" and result["energy"] <= 6.0 + 1e-12
     assert result["status"] == "completed"
-    # it planned per metre: each plan's predicted energy is the polyline's, not the spline's
-    assert all(p["predicted_energy"] is not None for p in result["plans"])
+    # one cycle by hand, after a step: the problem is in metres, driven and to come
+    for plan_cost in ("distance", "energy"):
+        config = craters_config(plan_cost=plan_cost)
+        field = crater_ice_field()
+        world = WORLDS.get("kinematic").factory(field, 0, starts=np.array([[10.0, 10.0]]), budget=budget_share(config),
+                                                 **config.world_settings(), **config.energy_settings())
+        points, values = world.reset()
+        cycles = PlanningCycles(config, field.domain)
+        world.commit(0, np.array([[10.0, 10.0], [12.0, 11.0]]))
+        world.advance()
+        problem = cycles.scorer(Belief(config, field.domain, points.tolist(), values.tolist()), world, 0).problem
+        left = 6.0 - float(world.energies[0])
+        if plan_cost == "distance":
+            assert problem.energy is None and problem.traveled == pytest.approx(math.hypot(2.0, 1.0))
+            model = config.energy()
+            assert problem.remaining == pytest.approx(left / model.floor(5.0) * 5.0, rel=1e-12)
+        else:
+            assert problem.energy == config.energy() and problem.remaining == pytest.approx(left, rel=1e-12)
 
 
 def test_a_team_keeps_the_limit_rover_by_rover():

@@ -195,11 +195,14 @@ def test_every_planner_refuses_slope_breaking_plans(rim_cycle, craters, planner,
     free = TrajectoryScorer.for_cycle(posterior, objective, problem_on(craters, problem.start, limit=None,
                                                                        heading=problem.heading), best, basis=basis)
     plan = make_planner(planner, params).plan(scorer, np.random.default_rng(2))
-    if planner == "coverage":  # a polyline: checked every 5 cm along it, facing along it
-        path = plan.first_segment
-        tilts = [wheel_heights_tilt(craters, a + t * (b - a), b - a) for a, b in zip(path[:-1], path[1:])
-                 if np.linalg.norm(b - a) > 1e-9 for t in np.linspace(0, 1, 6)]
-        assert max(tilts, default=0.0) <= LIMIT.max_slope_deg
+    if planner == "coverage":  # a polyline: checked along it, facing along it
+        def steepest(path):
+            return max((wheel_heights_tilt(craters, a + t * (b - a), b - a) for a, b in zip(path[:-1], path[1:])
+                        if np.linalg.norm(b - a) > 1e-9 for t in np.linspace(0, 1, 6)), default=0.0)
+
+        assert steepest(plan.first_segment) <= LIMIT.max_slope_deg
+        unlimited = make_planner(planner, params).plan(free, np.random.default_rng(2))
+        assert steepest(unlimited.first_segment) > LIMIT.max_slope_deg  # its route runs up the wall
         return
     assert plan.feasible
     control = basis.control_points(problem.start, plan.via_points)
@@ -218,6 +221,7 @@ def test_casadi_slope_rows_and_their_derivatives_are_numpys(rim_cycle):
     model = CasadiPlanner().model(basis, posterior.num_observations, scorer.objective, scorer.state, problem)
     params = model.parameters(scorer)
     assert model.num_slope_rows == 3 * SLOPE_SAMPLES
+    assert params[-1] == max(LIMIT.tan_limit, problem.start_tilt) ** 2  # what each row allows
     rng = np.random.default_rng(5)
 
     def numpy_tilt2(flat):
