@@ -130,13 +130,13 @@ class SlopeLimit:
 def footprint_pitch_roll(terrain: TerrainGrid, footprint: Footprint, positions, directions):
     """``(tan_pitch, tan_roll)`` of the plane through the four wheel contacts (module docstring)."""
     positions, directions = np.asarray(positions, dtype=float), np.asarray(directions, dtype=float)
+    positions, directions = np.broadcast_arrays(positions, directions)
     px, py, ux, uy = positions[..., 0], positions[..., 1], directions[..., 0], directions[..., 1]
     a, b = footprint.half_length, footprint.half_width
     ax, ay, lx, ly = a * ux, a * uy, -b * uy, b * ux  # half the wheelbase ahead, half the track to the left
-    fl = terrain.height_at_xy(px + ax + lx, py + ay + ly)
-    fr = terrain.height_at_xy(px + ax - lx, py + ay - ly)
-    rl = terrain.height_at_xy(px - ax + lx, py - ay + ly)
-    rr = terrain.height_at_xy(px - ax - lx, py - ay - ly)
+    x = np.stack([px + ax + lx, px + ax - lx, px - ax + lx, px - ax - lx])  # FL FR RL RR: one lookup for all four
+    y = np.stack([py + ay + ly, py + ay - ly, py - ay + ly, py - ay - ly])
+    fl, fr, rl, rr = terrain.height_at_xy(x, y)
     return (fl + fr - rl - rr) / (4.0 * a), (fl + rl - fr - rr) / (4.0 * b)
 
 
@@ -156,7 +156,7 @@ def worst_footprint_tilt(terrain: TerrainGrid, footprint: Footprint, positions) 
     return footprint_tilt(terrain, footprint, positions[..., None, :], directions).max(axis=-1)
 
 
-_SAMPLE_BASES: dict = {}  # horizon -> (position rows, tangent rows)
+_SAMPLE_BASES: dict = {}  # horizon -> (position rows, tangent rows); ("stacked", horizon) -> both in one
 
 
 def slope_sample_bases(basis) -> tuple[np.ndarray, np.ndarray]:
@@ -202,22 +202,41 @@ _TILT_BOUNDS: dict = {}  # (terrain fingerprint, footprint) -> (G_y - 1, G_x - 1
 
 def tilt_bounds(terrain: TerrainGrid, footprint: Footprint) -> np.ndarray:
     """``(G_y - 1, G_x - 1)``: for each cell of ``terrain``, a bound on ``tan`` of the footprint's
-    tilt at any point of the cell and any heading: ``sqrt(2)`` times the steepest gradient of
-    the bilinear surface within the footprint's reach (its half-diagonal) of the cell. The
-    wheels' pitch and roll differences span at most that reach, so each of ``tan(pitch)`` and
-    ``tan(roll)`` is at most that gradient. Cells whose bound keeps within the limit need no
-    check: the check's answer there is 0 exactly."""
+    tilt at any point of the cell and any heading. ``tan(pitch) = u . g1`` and ``tan(roll) = v .
+    g2``, ``g1`` and ``g2`` means of the surface's gradient along the wheels' lines, so both lie
+    in the set of gradients within the footprint's reach (its half-diagonal) of the cell. The
+    bilinear surface's gradient there lies in the box of its x-edge and y-edge differences over
+    the cells of that reach; with ``c`` the box's centre and ``d`` its half-diagonal,
+    ``tan(tilt)^2 <= (|u . c| + d)^2 + (|v . c| + d)^2 <= (|c| + sqrt(2) d)^2``. The bound is the
+    smaller of ``|c| + sqrt(2) d`` and ``sqrt(2)`` times the steepest gradient there (both hold;
+    the first is the gradient itself on a plane). Beyond the grid the ground is clamped: its
+    gradient there has a zero component, which the edge cells' boxes take in. Cells whose bound
+    keeps within the limit need no check: the check's answer there is 0 exactly."""
     key = (terrain.fingerprint, footprint)
     if key not in _TILT_BOUNDS:
-        steepest, (dx, dy) = terrain.cell_steepest, terrain.spacing  # (G_y - 1, G_x - 1): each cell's, at a corner
+        h, (dx, dy) = terrain.heights, terrain.spacing
+        gx, gy = np.diff(h, axis=1) / dx, np.diff(h, axis=0) / dy  # a cell's x-edges are rows i, i + 1 of gx
+        ranges = [np.minimum(gx[:-1], gx[1:]), np.maximum(gx[:-1], gx[1:]),
+                  np.minimum(gy[:, :-1], gy[:, 1:]), np.maximum(gy[:, :-1], gy[:, 1:]), terrain.cell_steepest]
         reach = math.hypot(footprint.half_length, footprint.half_width)
         cells_x, cells_y = int(math.ceil(reach / dx)), int(math.ceil(reach / dy))
-        padded = np.pad(steepest, ((cells_y, cells_y), (cells_x, cells_x)), mode="edge")  # the ground is clamped beyond
-        bound = np.zeros_like(steepest)
-        for i in range(2 * cells_y + 1):  # the max over a box of cells holding the reach
-            for j in range(2 * cells_x + 1):
-                np.maximum(bound, padded[i:i + steepest.shape[0], j:j + steepest.shape[1]], out=bound)
-        bound *= math.sqrt(2.0)
+        shape = ranges[0].shape
+        filtered = []
+        for k, values in enumerate(ranges):
+            padded = np.pad(values, ((cells_y, cells_y), (cells_x, cells_x)), mode="edge")
+            ring = np.ones(padded.shape, dtype=bool)
+            ring[cells_y:cells_y + shape[0], cells_x:cells_x + shape[1]] = False
+            pick = np.minimum if k in (0, 2) else np.maximum
+            padded[ring] = pick(padded[ring], 0.0)  # the clamped ground beyond: a component 0
+            out = padded[:shape[0], :shape[1]].copy()
+            for i in range(2 * cells_y + 1):  # over a box of cells holding the reach
+                for j in range(2 * cells_x + 1):
+                    pick(out, padded[i:i + shape[0], j:j + shape[1]], out=out)
+            filtered.append(out)
+        gx_lo, gx_hi, gy_lo, gy_hi, steepest = filtered
+        centre = np.hypot(0.5 * (gx_lo + gx_hi), 0.5 * (gy_lo + gy_hi))
+        spread = 0.5 * np.hypot(gx_hi - gx_lo, gy_hi - gy_lo)
+        bound = np.minimum(centre + math.sqrt(2.0) * spread, math.sqrt(2.0) * steepest)
         bound.setflags(write=False)
         if len(_TILT_BOUNDS) >= 4:
             _TILT_BOUNDS.pop(next(iter(_TILT_BOUNDS)))
@@ -231,56 +250,71 @@ def slope_excess(problem, basis, control) -> np.ndarray:
     it; :meth:`SlopeLimit.allowed`). The check points: :data:`SLOPE_SAMPLES` a segment on the
     spline, and on the first segment (the one the rover drives next) the same points shifted
     :data:`TRACKING_CLEARANCE` m to either side, facing the same way: the lane a MuJoCo rover
-    keeps to while it tracks the segment. Only the points in cells whose :func:`tilt_bounds`
-    could exceed the limit are evaluated; the others' terms are 0 exactly (the sum equals the
-    full check's up to rounding)."""
-    control = np.asarray(control, dtype=float)
-    position_rows, tangent_rows = slope_sample_bases(basis)
-    positions = position_rows.reshape(-1, position_rows.shape[-1]) @ control  # (..., n S, 2)
-    first = tangent_rows[0] @ control  # (..., S, 2): the first segment's tangents
-    speed = np.hypot(first[..., 0], first[..., 1])
-    if np.all(speed >= MIN_TANGENT):
-        ahead = first / speed[..., None]
-    else:  # a cusp sampled exactly: the direction before it, as plan_samples carries it
-        ahead = plan_samples(basis, control, problem.heading)[1][..., :SLOPE_SAMPLES, :]
-    side = TRACKING_CLEARANCE * np.stack([-ahead[..., 1], ahead[..., 0]], axis=-1)
-    lane = positions[..., :SLOPE_SAMPLES, :]
-    excess = _excess_at(problem, np.concatenate([lane + side, lane - side], axis=-2),
-                        lambda where: np.concatenate([ahead, ahead], axis=-2)[where], lane=True).sum(axis=-1)
-
-    def directions(where):
-        rows = tangent_rows.reshape(-1, tangent_rows.shape[-1])[where[-1]]  # (m, n + 1): only those points'
-        tangents = np.einsum("mk,mkd->md", rows, control[where[:-1]] if control.ndim > 2 else control[None])
-        speed = np.hypot(tangents[:, 0], tangents[:, 1])
-        if np.all(speed >= MIN_TANGENT):
-            return tangents / speed[:, None]
-        return plan_samples(basis, control, problem.heading)[1][where]
-
-    return excess + _excess_at(problem, positions, directions).sum(axis=-1)
-
-
-def _excess_at(problem, points: np.ndarray, directions_at, lane: bool = False) -> np.ndarray:
-    """``(..., M)``: ``max(tan(tilt) - allowed, 0)`` at ``points (..., M, 2)``, the footprint
-    facing ``directions_at(where)`` (the unit directions of the points ``points[where]``, asked
-    only for those in cells that :func:`tilt_bounds` cannot clear; elsewhere 0). ``lane``: the
-    points beside the first segment, which a rover leaving a steep start need not keep to
-    within the escape radius (the spline itself keeps to the start's tilt there)."""
+    keeps to while it tracks the segment (which a rover leaving a steep start need not keep to
+    within the escape radius). Only the points in cells whose :func:`tilt_bounds` could
+    exceed the limit are evaluated; the others' terms are 0 exactly (the sum equals the full
+    check's up to rounding)."""
     limit, terrain = problem.slope_limit, problem.terrain
+    control = np.asarray(control, dtype=float)
+    rows = _stacked_rows(basis)  # the positions of every segment, then the first segment's tangents
+    both = rows @ control  # (..., n S + S, 2)
+    count = both.shape[-2] - SLOPE_SAMPLES
+    positions, first = both[..., :count, :], both[..., count:, :]
+    speed = np.sqrt(np.einsum("...i,...i->...", first, first))
+    cusp = not np.all(speed >= MIN_TANGENT)
+    if cusp:  # a cusp sampled exactly: the direction before it, as plan_samples carries it
+        carried = plan_samples(basis, control, problem.heading)[1]
+        first = carried[..., :SLOPE_SAMPLES, :]
+    else:
+        first = first / speed[..., None]
+    side = TRACKING_CLEARANCE * np.stack([-first[..., 1], first[..., 0]], axis=-1)
+    lane = positions[..., :SLOPE_SAMPLES, :]
+    points = np.concatenate([positions, lane + side, lane - side], axis=-2)  # (..., n S + 2 S, 2)
     (x0, y0), (dx, dy) = terrain.origin, terrain.spacing
     bounds = tilt_bounds(terrain, limit.footprint)
-    j = np.clip(np.floor((points[..., 0] - x0) / dx), 0, bounds.shape[1] - 1).astype(int)
-    i = np.clip(np.floor((points[..., 1] - y0) / dy), 0, bounds.shape[0] - 1).astype(int)
-    steep = bounds[i, j] > limit.tan_limit
+    rows_, cols_ = bounds.shape
+    j = np.clip((points[..., 0] - x0) * (1.0 / dx), 0.0, cols_ - 1).astype(np.intp)  # floor: non-negative
+    i = np.clip((points[..., 1] - y0) * (1.0 / dy), 0.0, rows_ - 1).astype(np.intp)
+    steep = bounds.ravel()[i * cols_ + j] > limit.tan_limit
     excess = np.zeros(points.shape[:-1])
     if steep.any():
         where = np.nonzero(steep)
         some = points[where]
-        tilt = footprint_tilt(terrain, limit.footprint, some, directions_at(where))
+        column = where[-1]
+        directions = np.empty_like(some)
+        on_lane = column >= count
+        if on_lane.any():  # a lane point faces as its spline point does
+            batch = tuple(w[on_lane] for w in where[:-1])
+            directions[on_lane] = first[batch + ((column[on_lane] - count) % SLOPE_SAMPLES,)]
+        spline = ~on_lane
+        if spline.any():
+            spline_where = tuple(w[spline] for w in where)
+            if cusp:
+                directions[spline] = carried[spline_where]
+            else:
+                tangent_rows = slope_sample_bases(basis)[1]
+                picked = tangent_rows.reshape(-1, tangent_rows.shape[-1])[spline_where[-1]]
+                tangents = np.einsum("mk,mkd->md", picked,
+                                     control[spline_where[:-1]] if control.ndim > 2 else control[None])
+                directions[spline] = tangents / np.sqrt(np.einsum("md,md->m", tangents, tangents))[:, None]
+        tilt = footprint_tilt(terrain, limit.footprint, some, directions)
         allowed = limit.allowed(problem, some)
-        if lane and problem.start_tilt > limit.tan_limit:
-            allowed[allowed > limit.tan_limit] = np.inf
+        if problem.start_tilt > limit.tan_limit:  # leaving a steep start: the lane is not held near it
+            allowed[on_lane & (allowed > limit.tan_limit)] = np.inf
         excess[where] = np.maximum(tilt - allowed, 0.0)
-    return excess
+    return excess.sum(axis=-1)
+
+
+def _stacked_rows(basis) -> np.ndarray:
+    """``(n S + S, n + 1)``: :func:`slope_sample_bases`' position rows, then the first
+    segment's tangent rows."""
+    key = ("stacked", basis.horizon)
+    if key not in _SAMPLE_BASES:
+        positions, tangents = slope_sample_bases(basis)
+        rows = np.concatenate([positions.reshape(-1, positions.shape[-1]), tangents[0]])
+        rows.setflags(write=False)
+        _SAMPLE_BASES[key] = rows
+    return _SAMPLE_BASES[key]
 
 
 def polyline_tilts(terrain: TerrainGrid, footprint: Footprint, path, spacing: float = 0.05) -> np.ndarray:

@@ -175,7 +175,8 @@ def bench_energy_plan_cycle(num_observations: int = 60, repeats: int = 21) -> di
     (J per metre), on one belief with the same rng draws: medians and their ratios. The energy
     model is the shipped fit; 5 of a 20 Wh budget spent, the rover facing +x. ``energy_slope``:
     the same on the crater terrain with the default slope limit (binding there), the rover 1.5 m
-    outside the richest crater's rim."""
+    outside the richest crater's rim; ``energy_slope_plain``: at the domain's centre, on the
+    plain between the craters."""
     import numpy as np
 
     from planners import DEPlanner, PlanningProblem, TerrainGrid, TrajectoryScorer, make_objective
@@ -194,18 +195,25 @@ def bench_energy_plan_cycle(num_observations: int = 60, repeats: int = 21) -> di
                 "energy_terrain": PlanningProblem(domain, start, 5.0, 20.0, energy=model, heading=0.0, terrain=ground)}
     crater = crater_layout()[0]
     near = np.array(crater.centre) + np.array([crater.radius + 1.5, 0.0])
-    problems["energy_slope"] = PlanningProblem(domain, near, 5.0, 20.0, energy=model, heading=0.0,
-                                               terrain=TerrainGrid(crater_heights(), (EXTENT, EXTENT)),
+    craters = TerrainGrid(crater_heights(), (EXTENT, EXTENT))
+    problems["energy_slope"] = PlanningProblem(domain, near, 5.0, 20.0, energy=model, heading=0.0, terrain=craters,
                                                slope_limit=slope_limit(DEFAULT_MAX_SLOPE_DEG))
+    problems["energy_slope_plain"] = PlanningProblem(domain, start, 5.0, 20.0, energy=model, heading=0.0,
+                                                     terrain=craters, slope_limit=slope_limit(DEFAULT_MAX_SLOPE_DEG))
     assert problems["energy_slope"].slope_binds
     out = {"num_observations": num_observations}
-    for name, problem in problems.items():
-        scorer = TrajectoryScorer.for_cycle(posterior, make_objective("aefe"), problem, posterior.best_observed_value)
+    scorers = {name: TrajectoryScorer.for_cycle(posterior, make_objective("aefe"), problem,
+                                                posterior.best_observed_value) for name, problem in problems.items()}
+    for scorer in scorers.values():
         DEPlanner().plan(scorer, np.random.default_rng(0))
-        plans = [DEPlanner().plan(scorer, np.random.default_rng(k)) for k in range(repeats)]
-        out[f"{name}_median_s"] = float(np.median([plan.time_s for plan in plans]))
-        out[f"{name}_per_path_us"] = float(np.median([1e6 * plan.time_s / plan.nfev for plan in plans]))
-    for name in ("energy_flat", "energy_terrain", "energy_slope"):  # DE may stop earlier or later: per scored path too
+    plans = {name: [] for name in problems}
+    for k in range(repeats):  # interleaved, so that a busy spell of the machine falls on every case alike
+        for name, scorer in scorers.items():
+            plans[name].append(DEPlanner().plan(scorer, np.random.default_rng(k)))
+    for name, cycles in plans.items():
+        out[f"{name}_median_s"] = float(np.median([plan.time_s for plan in cycles]))
+        out[f"{name}_per_path_us"] = float(np.median([1e6 * plan.time_s / plan.nfev for plan in cycles]))
+    for name in ("energy_flat", "energy_terrain", "energy_slope", "energy_slope_plain"):  # per scored path too
         out[f"{name}_ratio"] = out[f"{name}_median_s"] / out["distance_median_s"]
         out[f"{name}_per_path_ratio"] = out[f"{name}_per_path_us"] / out["distance_per_path_us"]
     return out
