@@ -153,8 +153,10 @@ def test_world_sensitivity_horizon_and_fleet_tables_blank_what_no_run_reached(ru
     results = results_in(out)
     kinematic = [r for r in results if r["config"]["objective"] == "aefe"]
     physics = copy.deepcopy(kinematic)  # the same runs, said to be another world's: only the labels differ
-    for r in physics:
+    for r in physics:  # on its own ground, as each world's runs are
         r["config"]["world"] = "mujoco"
+        for config in (r["config"], r["identity"]["config"]):
+            config["terrain"] = "procedural"
     worlds = world_table(kinematic + physics)
     assert "| RMSE at 100 m | — (0/2 reached) | — (0/2 reached) | — |" in worlds
     assert "| fallbacks (cycles a run) |" in worlds

@@ -98,15 +98,18 @@ def test_on_the_craters_the_walls_are_forbidden_and_the_floors_and_breaches_are_
     r, bearing = polar(craters, crater)
     near = r <= 1.2
     forbidden = craters.forbidden & near
-    # The inner wall's ground slope tan(wall) (r / R)^3 reaches 25-31 degrees at the rim; the
-    # footprint, 0.38 m each way, averages it, so its tilt peaks inside the rim (at about 0.9 R)
-    # and the forbidden ground is a band of the wall's inner side.
-    wall = (r >= 0.8) & (r <= 1.0) & (np.abs(bearing) > 2 * 0.5)
-    assert (craters.forbidden & wall).sum() * (craters.xs[1] - craters.xs[0]) ** 2 > 1.0  # m^2 (1.15-3.8 m^2)
-    assert r[forbidden].min() > 0.7 and r[forbidden].max() < 1.05
+    # The wall falls as a smoothstep from the rim (r = R) to the floor (0.55 R), steepest half way
+    # (26-31 degrees by design); the footprint, 0.38 m each way, averages it, so the forbidden
+    # ground is a band of the wall about its middle, closed all round but for the breach.
+    wall = (r >= 0.65) & (r <= 0.9) & (np.abs(bearing) > 2 * 0.5)
+    assert (craters.forbidden & wall).sum() * (craters.xs[1] - craters.xs[0]) ** 2 > 3.0  # m^2
+    assert r[forbidden].min() > 0.55 and r[forbidden].max() < 1.05
+    for off_breach in np.linspace(1.2, 2 * np.pi - 1.2, 24):  # every bearing off the breach crosses forbidden ground
+        ray = near & (np.abs(np.angle(np.exp(1j * (bearing - off_breach)))) < 0.05)
+        assert craters.forbidden[ray].any()
     assert not craters.forbidden[near & (r <= 0.5)].any()  # the floor, where the ice is
     assert not craters.forbidden[near & (np.abs(bearing) <= 0.25)].any()  # the breach: the way in
-    assert craters.tilt_deg[near & (r <= 0.5)].max() < 15.0
+    assert craters.tilt_deg[near & (r <= 0.5)].max() < 18.0  # within the planners' limit less its margin
 
 
 def test_on_the_craters_only_the_walls_are_forbidden(craters):
