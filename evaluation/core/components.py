@@ -47,17 +47,26 @@ def kinematic_world(field, seed, *, starts, budget, num_initial, sensor_noise_st
     """The rovers move exactly along the waypoints: no physics; the speed model's clock (and
     each reading's ``reading_time``); the energy model's energy, climbing ``terrain`` (flat
     unless set: the MuJoCo world's terrains, drawn from the same seed)."""
+    from rover_env.fleet import KinematicFleet
+
+    return KinematicFleet(field, starts, budget=budget, num_initial=num_initial, sensor_noise_std=sensor_noise_std,
+                          min_step_length=min_step_length, seed=seed, energy_model=energy_model,
+                          reading_time=reading_time, reading_power=reading_power, ground=terrain_grid_of(terrain, seed))
+
+
+def terrain_grid_of(spec, seed: int):
+    """The ground ``spec`` names (``procedural``, drawn from the world's ``seed`` as the MuJoCo
+    task draws it; ``craters``; a ``.npy`` file) as the planners'
+    :class:`~planners.energy.TerrainGrid` on :data:`rover_env.terrain.EXTENT`, or None for
+    ``flat``."""
     import numpy as np
 
     from planners.energy import TerrainGrid
-    from rover_env.fleet import KinematicFleet
     from rover_env.terrain import EXTENT, terrain_heights
 
-    ground = None if terrain == "flat" else TerrainGrid(terrain_heights(terrain, np.random.RandomState(seed)),
-                                                         (EXTENT, EXTENT))
-    return KinematicFleet(field, starts, budget=budget, num_initial=num_initial, sensor_noise_std=sensor_noise_std,
-                          min_step_length=min_step_length, seed=seed, energy_model=energy_model,
-                          reading_time=reading_time, reading_power=reading_power, ground=ground)
+    if spec is None or spec == "flat":
+        return None
+    return TerrainGrid(terrain_heights(spec, np.random.RandomState(seed)), (EXTENT, EXTENT))
 
 
 @WORLDS.register("mujoco", label="MuJoCo", max_rovers=MAX_ROVERS, terrain=True, filmable=True,

@@ -103,15 +103,10 @@ def config_terrain(config: dict) -> TerrainGrid | None:
     a ``.npy`` file; on ``rover_env.terrain.EXTENT`` both ways), or None: flat, or a config
     without a terrain (an older version's). A terrain file that cannot be read raises
     TerrainError (one line)."""
-    from rover_env.terrain import EXTENT, terrain_heights
-
+    from ..core.components import terrain_grid_of
     from ..core.mission import episode_seeds
 
-    spec = config.get("terrain")
-    if spec is None or spec == "flat":
-        return None
-    heights = terrain_heights(spec, np.random.RandomState(episode_seeds(config["seed"])[0]))
-    return TerrainGrid(heights, (EXTENT, EXTENT))
+    return terrain_grid_of(config.get("terrain"), episode_seeds(config["seed"])[0])
 
 
 def terrain_file_problem(result: dict) -> str | None:
