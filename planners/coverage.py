@@ -120,28 +120,24 @@ class CoveragePlanner:
 
 
 def traversable_prefix(problem, segment: np.ndarray) -> tuple[np.ndarray, bool]:
-    """``(prefix (M, 2), feasible)``: the polyline ``segment (K, 2)`` m up to the first point
-    (every 5 cm) where the footprint's tilt, facing along it, breaks ``problem``'s slope limit
-    (the start's own tilt allowed within the escape radius, as for every plan), and whether
-    that prefix is at least ``delta`` long (a step worth driving)."""
-    from .traversability import footprint_tilt
+    """``(prefix (M, 2), feasible)``: the polyline ``segment (K, 2)`` m up to the first of its
+    :func:`~planners.traversability.polyline_samples` (every 5 cm, facing along it, as a driven
+    path is checked) where the footprint's tilt breaks ``problem``'s slope limit (the start's
+    own tilt allowed within the escape radius, as for every plan), and whether that prefix is
+    at least ``delta`` long (a step worth driving)."""
+    from .traversability import footprint_tilt, polyline_samples
 
     limit = problem.slope_limit
-    length = polyline_length(segment)
-    dense = densify_polyline(segment, max(int(np.ceil(length / 0.05)) + 1, len(segment)))  # its corners kept
-    edges = np.diff(dense, axis=0)
-    lengths = np.linalg.norm(edges, axis=1)
-    if not np.any(lengths > 1e-9):
-        return dense[:1].repeat(2, axis=0), False
-    lengths = np.maximum(lengths, 1e-300)
-    directions = np.vstack([edges, edges[-1:]]) / np.append(lengths, lengths[-1])[:, None]  # each point faces its next edge
-    tilts = footprint_tilt(problem.terrain, limit.footprint, dense, directions)
-    bad = np.flatnonzero(tilts > limit.allowed(problem, dense))
+    points, directions = polyline_samples(segment)
+    if len(points) == 0:
+        return np.asarray(segment, dtype=float)[:1].repeat(2, axis=0), False
+    bad = np.flatnonzero(footprint_tilt(problem.terrain, limit.footprint, points, directions)
+                         > limit.allowed(problem, points))
     if len(bad) == 0:
         return segment, True
-    prefix = dense[: max(int(bad[0]), 1)]
+    prefix = points[: max(int(bad[0]), 1)]
     if len(prefix) < 2:
-        prefix = dense[:1].repeat(2, axis=0)
+        prefix = points[:1].repeat(2, axis=0)
     return prefix, polyline_length(prefix) >= problem.min_segment_length
 
 

@@ -362,10 +362,7 @@ def tangent_sample_basis(basis) -> np.ndarray:
     tangents ``x'(s) = b_0 + b_1 s + b_2 s^2`` at ``s = k / TURNING_INTERVALS``."""
     key = ("tangent", basis.horizon)
     if key not in _SAMPLE_BASES:
-        s = np.linspace(0.0, 1.0, TURNING_INTERVALS + 1)
-        powers = np.stack([np.ones_like(s), s, s * s], axis=1)  # (K + 1, 3)
-        coefficients = basis.velocity_coefficient_basis.reshape(basis.horizon, 3, -1)
-        _SAMPLE_BASES[key] = _read_only(powers @ coefficients)
+        _SAMPLE_BASES[key] = _read_only(basis.velocity_basis(np.linspace(0.0, 1.0, TURNING_INTERVALS + 1)))
     return _SAMPLE_BASES[key]
 
 

@@ -255,6 +255,13 @@ class SplineBasis:
             basis[i] += ((s**3 - s) / 6.0)[:, None] * g[i + 1]
         return basis
 
+    def velocity_basis(self, params: np.ndarray) -> np.ndarray:
+        """``(n, S, n + 1)``: rows mapping control points to ``x'(i, s)`` at ``params: (S,)``
+        (``b_0 + b_1 s + b_2 s^2``, :attr:`velocity_coefficient_basis`)."""
+        s = np.asarray(params, dtype=float)
+        powers = np.stack([np.ones_like(s), s, s * s], axis=1)  # (S, 3)
+        return powers @ self.velocity_coefficient_basis.reshape(self.horizon, 3, -1)
+
     @cached_property
     def velocity_coefficient_basis(self) -> np.ndarray:
         """``(n * 3, n + 1)``: rows giving ``b_0, b_1, b_2`` of ``x'(i, s) = b_0 + b_1 s + b_2 s^2``.

@@ -27,10 +27,9 @@ within 18 degrees finds at most 20.04 degrees on a first segment (the one driven
 (``tests/test_traversability.py`` checks it); the default limit itself keeps a wider margin from
 where the MuJoCo rover slides or stalls (``docs/traversability.md``).
 
-The check costs nothing on ground that cannot break the limit: the footprint's ``tan(pitch)``
-and ``tan(roll)`` are each at most the terrain's steepest gradient
-(:attr:`~planners.energy.TerrainGrid.max_slope`), so the tilt's tangent is at most
-``sqrt(2)`` times it, and a terrain below ``tan(limit) / sqrt(2)`` is skipped
+The check costs nothing on ground that cannot break the limit: :func:`tilt_bounds` bounds the
+footprint's tilt in each cell at any heading, only the check points in cells whose bound passes
+the limit are evaluated, and a terrain none of whose cells does is skipped whole
 (:meth:`SlopeLimit.binds`): the procedural dunes (12 degrees at most) never bind a 20 degree
 limit.
 
@@ -100,14 +99,9 @@ class SlopeLimit:
         return math.tan(math.radians(max(self.max_slope_deg - PLANNING_MARGIN_DEG, 0.5 * self.max_slope_deg)))
 
     def binds(self, terrain: TerrainGrid | None) -> bool:
-        """Whether some plan on ``terrain`` could break the limit: ``sqrt(2)`` times its
-        steepest gradient is above ``tan(limit)`` (see the module docstring)."""
-        return terrain is not None and math.sqrt(2.0) * terrain.max_slope > self.tan_limit
-
-    def pitch_roll(self, terrain: TerrainGrid, positions, directions) -> tuple[np.ndarray, np.ndarray]:
-        """``(tan_pitch (...), tan_roll (...))`` of the footprint at ``positions (..., 2)`` m
-        facing ``directions (..., 2)`` (unit vectors), on ``terrain``."""
-        return footprint_pitch_roll(terrain, self.footprint, positions, directions)
+        """Whether some plan on ``terrain`` could break the limit: some cell's
+        :func:`tilt_bounds` is above ``tan(limit)`` (see the module docstring)."""
+        return terrain is not None and float(tilt_bounds(terrain, self.footprint).max()) > self.tan_limit
 
     def allowed(self, problem, points) -> np.ndarray:
         """``(...)`` the ``tan(tilt)`` a plan of ``problem`` may meet at ``points (..., 2)``:
@@ -165,9 +159,7 @@ def slope_sample_bases(basis) -> tuple[np.ndarray, np.ndarray]:
     (``S`` = :data:`SLOPE_SAMPLES`)."""
     if basis.horizon not in _SAMPLE_BASES:
         s = np.arange(1, SLOPE_SAMPLES + 1) / SLOPE_SAMPLES
-        positions = basis.position_basis(s)
-        powers = np.stack([np.ones_like(s), s, s * s], axis=1)  # (S, 3)
-        tangents = powers @ basis.velocity_coefficient_basis.reshape(basis.horizon, 3, -1)
+        positions, tangents = basis.position_basis(s), basis.velocity_basis(s)
         for rows in (positions, tangents):
             rows.setflags(write=False)
         _SAMPLE_BASES[basis.horizon] = (positions, tangents)
@@ -317,22 +309,33 @@ def _stacked_rows(basis) -> np.ndarray:
     return _SAMPLE_BASES[key]
 
 
-def polyline_tilts(terrain: TerrainGrid, footprint: Footprint, path, spacing: float = 0.05) -> np.ndarray:
-    """``(M,)`` the footprint's ``tan(tilt)`` every ``spacing`` m along the polyline ``path
-    (K, 2)`` m (each edge's ends included), facing along each edge: what a world checks a
-    driven path against. A path with no edge longer than 1 nm gives the worst tilt at its
-    point."""
+def polyline_samples(path, spacing: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """``(points (M, 2), directions (M, 2))``: points every ``spacing`` m or less along each edge
+    of the polyline ``path (K, 2)`` m longer than 1 nm, its ends included (a vertex comes once
+    for each edge it ends, facing along it), and the unit direction of the edge each lies on;
+    both empty for a path with no such edge. The ``t`` of an edge of ``m`` pieces are ``k (1 / m)``
+    and 1, as ``np.linspace(0, 1, m + 1)`` computes them."""
     path = np.asarray(path, dtype=float).reshape(-1, 2)
     edges = np.diff(path, axis=0)
     lengths = np.hypot(edges[:, 0], edges[:, 1])
     keep = lengths > 1e-9
-    if not keep.any():
-        return worst_footprint_tilt(terrain, footprint, path[:1])
-    out = []
-    for start, edge, length in zip(path[:-1][keep], edges[keep], lengths[keep]):
-        t = np.linspace(0.0, 1.0, max(int(math.ceil(length / spacing)), 1) + 1)
-        out.append(footprint_tilt(terrain, footprint, start + t[:, None] * edge, edge / length))
-    return np.concatenate(out)
+    starts, edges, lengths = path[:-1][keep], edges[keep], lengths[keep]
+    pieces = np.maximum(np.ceil(lengths / spacing), 1).astype(int)
+    edge_of = np.repeat(np.arange(len(edges)), pieces + 1)
+    k = np.arange(len(edge_of)) - np.repeat(np.cumsum(pieces + 1) - (pieces + 1), pieces + 1)
+    t = k * (1.0 / pieces)[edge_of]
+    t[k == pieces[edge_of]] = 1.0
+    return starts[edge_of] + t[:, None] * edges[edge_of], (edges / lengths[:, None])[edge_of]
+
+
+def polyline_tilts(terrain: TerrainGrid, footprint: Footprint, path, spacing: float = 0.05) -> np.ndarray:
+    """``(M,)`` the footprint's ``tan(tilt)`` at the :func:`polyline_samples` of the polyline
+    ``path (K, 2)`` m, facing along each edge: what a driven path is checked against. A path
+    with no edge longer than 1 nm gives the worst tilt at its point."""
+    points, directions = polyline_samples(path, spacing)
+    if len(points) == 0:
+        return worst_footprint_tilt(terrain, footprint, np.asarray(path, dtype=float).reshape(-1, 2)[:1])
+    return footprint_tilt(terrain, footprint, points, directions)
 
 
 def tilt_degrees(tangents) -> np.ndarray:
@@ -343,5 +346,5 @@ def tilt_degrees(tangents) -> np.ndarray:
 __all__ = [
     "ESCAPE_RADIUS", "Footprint", "SLOPE_SAMPLES", "SlopeLimit", "TRACKING_CLEARANCE", "footprint_pitch_roll",
     "footprint_tilt", "plan_samples",
-    "polyline_tilts", "slope_excess", "slope_sample_bases", "tilt_degrees", "worst_footprint_tilt",
+    "polyline_samples", "polyline_tilts", "slope_excess", "slope_sample_bases", "tilt_degrees", "worst_footprint_tilt",
 ]

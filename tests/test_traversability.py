@@ -229,7 +229,7 @@ def test_casadi_slope_rows_and_their_derivatives_are_numpys(rim_cycle):
 
         control = basis.control_points(problem.start, flat.reshape(3, 2))
         positions, directions = plan_samples(basis, control)
-        pitch, roll = LIMIT.pitch_roll(problem.terrain, positions, directions)
+        pitch, roll = footprint_pitch_roll(problem.terrain, FOOTPRINT, positions, directions)
         return pitch**2 + roll**2
 
     import casadi as ca
