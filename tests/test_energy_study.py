@@ -56,6 +56,8 @@ def test_a_metric_at_an_energy_is_its_last_value_then_and_carries_on_after_the_e
     assert metric_at_energy(run, "rmse", spent[k]) == rmse[k]
     assert metric_at_energy(run, "rmse", spent[k] + 1e-12) == rmse[k]
     assert metric_at_energy(run, "rmse", 1e3) == rmse[-1]
+    grid = np.linspace(0.0, 4.0, 9)  # the figure's form: an array of energies at once
+    assert metric_at_energy(run, "rmse", grid).tolist() == [metric_at_energy(run, "rmse", e) for e in grid]
     figures = mission_figures(run, 20.0)
     assert figures["violations"] == sum(p.get("max_tilt_deg", 0.0) > 20.0 for p in run["plans"])
 

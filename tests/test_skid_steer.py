@@ -45,15 +45,21 @@ def test_the_estimator_recovers_a_closed_form_drive(left, right, chi):
         assert measured == pytest.approx(chi, rel=1e-9)
 
 
-def test_the_track_is_the_models_wheel_spacing():
+def wheel_positions() -> dict:
+    """``name -> (3,)`` each wheel body's position in the chassis frame, m, from the MJCF."""
     from rover_env.rover import read_model
 
     physics = read_model()
     try:
-        left, right = (physics.model.body(f"front_{side}_wheel").pos[1] for side in ("left", "right"))
+        return {f"{end}_{side}": physics.model.body(f"{end}_{side}_wheel").pos.copy()
+                for end in ("front", "rear") for side in ("left", "right")}
     finally:
         physics.free()
-    assert TRACK == pytest.approx(left - right, abs=1e-4)
+
+
+def test_the_track_is_the_models_wheel_spacing():
+    wheels = wheel_positions()
+    assert TRACK == pytest.approx(wheels["front_left"][1] - wheels["front_right"][1], abs=1e-4)
 
 
 def test_rim_speeds_turn_an_ideal_drive_on_the_radius_asked():
@@ -88,13 +94,8 @@ def test_the_fitted_track_is_least_squares_and_exact_for_one_chi():
 
 
 def test_the_isotropic_estimate_uses_the_models_own_wheelbase_and_track():
-    from rover_env.rover import read_model
-
-    physics = read_model()
-    try:
-        front, rear = (physics.model.body(f"{end}_left_wheel").pos[0] for end in ("front", "rear"))
-    finally:
-        physics.free()
+    wheels = wheel_positions()
+    front, rear = wheels["front_left"][0], wheels["rear_left"][0]
     assert WHEELBASE == pytest.approx(front - rear, abs=1e-4)
     assert PUBLISHED["chi_isotropic_coulomb"] == pytest.approx(1.0 + ((front - rear) / TRACK) ** 2, rel=1e-3)
 

@@ -693,6 +693,21 @@ def parse_starts(text) -> np.ndarray:
     return starts
 
 
+def recorded_file_problem(result: dict, name: str) -> str | None:
+    """Why the input file a result's setting ``name`` (``field``, ``terrain``) names cannot be
+    trusted now, in a few words (``"no such file"``, ``"its content changed since the run"``,
+    ``"the run recorded no sha256 of it"``), or None if its content still has the sha256 the
+    run's identity recorded. A figure drawn from the file as it is now needs this check."""
+    recorded = ((result.get("identity") or {}).get("config") or {}).get(name)
+    if not isinstance(recorded, dict) or not isinstance(recorded.get("sha256"), str):
+        return "the run recorded no sha256 of it"
+    try:
+        now = file_sha256(result["config"][name], name)
+    except Exception as err:  # ConfigError: one line naming the file and why
+        return str(err).split(": ", 1)[-1]
+    return None if now == recorded["sha256"] else "its content changed since the run (its sha256 differs)"
+
+
 def file_sha256(path, what: str = "file", error=None) -> str:
     """sha256 of a file's contents, hex; ``error`` (default ConfigError) with one line naming
     ``what`` and ``path`` if it cannot be read."""

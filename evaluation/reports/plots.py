@@ -314,19 +314,9 @@ def field_problem(result: dict) -> str | None:
     recorded sha256 (or the field is a registered one, built from its name: no file). The
     single-run figure draws the field, so it needs this check; the tables do not."""
     from ..core.components import is_field_file
-    from ..core.config import file_sha256
+    from ..core.config import recorded_file_problem
 
-    spec = result["config"].get("field")
-    if not is_field_file(spec):
-        return None
-    recorded = ((result.get("identity") or {}).get("config") or {}).get("field")
-    if not isinstance(recorded, dict) or not isinstance(recorded.get("sha256"), str):
-        return "the run recorded no sha256 of it"
-    try:
-        now = file_sha256(spec, "field")
-    except Exception as err:  # ConfigError: one line naming the file and why
-        return str(err).split(": ", 1)[-1]
-    return None if now == recorded["sha256"] else "its content changed since the run (its sha256 differs)"
+    return recorded_file_problem(result, "field") if is_field_file(result["config"].get("field")) else None
 
 
 def older_version(result: dict) -> str | None:

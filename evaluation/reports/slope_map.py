@@ -115,19 +115,10 @@ def terrain_file_problem(result: dict) -> str | None:
     sha256): the slope map is drawn from it, as the field is (``plots.field_problem``)."""
     from rover_env.terrain import TERRAIN_KINDS
 
-    from ..core.config import file_sha256
+    from ..core.config import recorded_file_problem
 
     spec = result["config"].get("terrain")
-    if spec is None or spec in TERRAIN_KINDS:
-        return None
-    recorded = ((result.get("identity") or {}).get("config") or {}).get("terrain")
-    if not isinstance(recorded, dict) or not isinstance(recorded.get("sha256"), str):
-        return "the run recorded no sha256 of it"
-    try:
-        now = file_sha256(spec, "terrain")
-    except Exception as err:  # ConfigError: one line naming the file and why
-        return str(err).split(": ", 1)[-1]
-    return None if now == recorded["sha256"] else "its content changed since the run (its sha256 differs)"
+    return None if spec is None or spec in TERRAIN_KINDS else recorded_file_problem(result, "terrain")
 
 
 def result_slope_map(result: dict, domain, resolution: int = SLOPE_MAP_RESOLUTION) -> SlopeMap | None:

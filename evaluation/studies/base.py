@@ -167,6 +167,47 @@ def check_study_arguments(args, counts=("seeds", "workers")) -> None:
     EpisodeConfig(budget=args.budget).validate()
 
 
+def measurement_study(measure, table, shipped_file, keeps: str):
+    """``(run, add_arguments, command)`` of a study that measures the rover and may keep the
+    measurement as a file the package ships (``calibrate-rover``, ``slope-limits``):
+    ``measure``, ``"module:function"`` whose ``function() -> dict`` (JSON-ready) measures,
+    ``table(measurement) -> str`` (markdown), ``shipped_file``, ``"module:NAME"`` of the shipped
+    file's path (both imported when the study runs, so that loading a study's module imports
+    nothing heavy), and what ``--write`` keeps it as (its help). The command prints the table and
+    the JSON, writes the JSON to ``--out`` if given and, with ``--write``, to the shipped file;
+    a ``--out`` folder it cannot write is refused before anything is measured."""
+    def named(spec: str):
+        import importlib
+
+        module, _, name = spec.partition(":")
+        return getattr(importlib.import_module(module), name)
+
+    def run(out: Path | None = None, write: bool = False, report=print) -> int:
+        import json
+
+        from ..runs.results_io import write_json_atomic
+
+        measurement = named(measure)()
+        report(table(measurement))
+        report(json.dumps(measurement, indent=2))
+        for path in ([out] if out is not None else []) + ([Path(named(shipped_file))] if write else []):
+            write_json_atomic(path, measurement)
+        return 0
+
+    def add_arguments(parser) -> None:
+        parser.add_argument("--out", type=Path, default=None, help="also write the JSON here")
+        parser.add_argument("--write", action="store_true", help=f"keep it as {keeps}")
+
+    def command(args) -> int:
+        from ..runs.results_io import ensure_writable_dir
+
+        if args.out is not None:
+            ensure_writable_dir(args.out.parent, flag="--out's folder")
+        return run(args.out, args.write)
+
+    return run, add_arguments, command
+
+
 def study_folder(out: Path) -> None:
     """A study writes into folders below ``out``: check ``out`` itself first, so a refusal
     names what the user gave (OutputError)."""

@@ -8,10 +8,9 @@ heading controller takes its effective track; ``--out FILE`` writes the JSON els
 
 from __future__ import annotations
 
-from pathlib import Path
 
 from . import LISTED
-from .base import Study, no_configs
+from .base import Study, measurement_study, no_configs
 
 
 def table(calibration: dict) -> str:
@@ -52,36 +51,10 @@ def table(calibration: dict) -> str:
     return "\n".join(lines)
 
 
-def run_study(out: Path | None = None, write: bool = False, report=print) -> int:
-    """Measure, print the table and the JSON; write it to ``out`` and, with ``write``, to the
-    shipped file. Returns 0."""
-    import json
-
-    from rover_env.skid_steer import CALIBRATION_FILE, calibrate_rover
-
-    from ..runs.results_io import write_json_atomic
-
-    calibration = calibrate_rover()
-    report(table(calibration))
-    report(json.dumps(calibration, indent=2))
-    for path in ([out] if out is not None else []) + ([CALIBRATION_FILE] if write else []):
-        write_json_atomic(path, calibration)
-    return 0
-
-
-def add_arguments(parser) -> None:
-    parser.add_argument("--out", type=Path, default=None, help="also write the JSON here")
-    parser.add_argument("--write", action="store_true",
-                        help="keep it as the package's calibration (assets/husky_calibration.json), which the "
-                             "heading controller steers with")
-
-
-def command(args) -> int:
-    from ..runs.results_io import ensure_writable_dir
-
-    if args.out is not None:
-        ensure_writable_dir(args.out.parent, flag="--out's folder")
-    return run_study(args.out, args.write)
+run_study, add_arguments, command = measurement_study(
+    "rover_env.skid_steer:calibrate_rover", table, "rover_env.skid_steer:CALIBRATION_FILE",
+    "the package's calibration (assets/husky_calibration.json), which the heading "
+    "controller steers with")
 
 
 STUDY = Study(*LISTED["rover_calibration"], configs=no_configs, run=run_study, report=None, figure=None,

@@ -10,10 +10,9 @@ figure of ``docs/traversability.md``).
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 from . import LISTED
-from .base import Study, no_configs
+from .base import Study, measurement_study, no_configs
 
 # direction -> (its column's title, the record's rate shown as its fall-line loss, its label)
 COLUMNS = {"up": ("up the slope", "slip_rate", "slip"), "down": ("down it", "slip_rate", "skid"),
@@ -115,36 +114,10 @@ def figure(limits: dict):
     return fig
 
 
-def run_study(out: Path | None = None, write: bool = False, report=print) -> int:
-    """Measure, print the table and the JSON; write it to ``out`` and, with ``write``, to the
-    shipped file. Returns 0."""
-    import json
-
-    from rover_env.skid_steer import SLOPES_FILE, slope_limits
-
-    from ..runs.results_io import write_json_atomic
-
-    limits = slope_limits()
-    report(table(limits))
-    report(json.dumps(limits, indent=2))
-    for path in ([out] if out is not None else []) + ([SLOPES_FILE] if write else []):
-        write_json_atomic(path, limits)
-    return 0
-
-
-def add_arguments(parser) -> None:
-    parser.add_argument("--out", type=Path, default=None, help="also write the JSON here")
-    parser.add_argument("--write", action="store_true",
-                        help="keep it as the package's slope measurement (assets/husky_slopes.json), on which the "
-                             "planners' slope limit rests")
-
-
-def command(args) -> int:
-    from ..runs.results_io import ensure_writable_dir
-
-    if args.out is not None:
-        ensure_writable_dir(args.out.parent, flag="--out's folder")
-    return run_study(args.out, args.write)
+run_study, add_arguments, command = measurement_study(
+    "rover_env.skid_steer:slope_limits", table, "rover_env.skid_steer:SLOPES_FILE",
+    "the package's slope measurement (assets/husky_slopes.json), on which the planners' "
+    "slope limit rests")
 
 
 STUDY = Study(*LISTED["slope_limits"], configs=no_configs, run=run_study, report=None, figure=None,

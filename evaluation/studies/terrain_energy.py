@@ -112,15 +112,17 @@ def mission_figures(result: dict, limit_deg: float) -> dict:
             "errors": errors}
 
 
-def metric_at_energy(result: dict, metric: str, energy: float) -> float:
-    """``metric`` (``rmse`` or ``simple_regret``) once the mission had spent ``energy`` Wh: its
-    last value at or before it. A mission that ended before (its battery spent to within a
-    step's floor, or a rover stopped) keeps its last map: the value carries on."""
+def metric_at_energy(result: dict, metric: str, energy):
+    """``metric`` (``rmse`` or ``simple_regret``) once the mission had spent ``energy`` Wh (a
+    number, or an array of them: then an array): its last value at or before it. A mission
+    that ended before (its battery spent to within a step's floor, or a rover stopped) keeps
+    its last map: the value carries on."""
     import numpy as np
 
     spent = np.asarray(result["metrics"]["energy"], dtype=float)
-    k = int(np.searchsorted(spent, energy, side="right")) - 1
-    return float(result["metrics"][metric][max(k, 0)])
+    k = np.maximum(np.searchsorted(spent, energy, side="right") - 1, 0)
+    values = np.asarray(result["metrics"][metric], dtype=float)[k]
+    return float(values) if np.ndim(values) == 0 else values
 
 
 def _groups(out: Path, seeds: int | None) -> dict:
@@ -224,7 +226,7 @@ def _figure(groups: dict):
         grid = np.linspace(0.0, budget, 121)
         for (method, arm), runs in sorted(cells.items()):
             for col, metric in enumerate(("rmse", "simple_regret")):
-                values = np.array([[metric_at_energy(r, metric, e) for e in grid] for r in runs])
+                values = np.array([metric_at_energy(r, metric, grid) for r in runs])
                 mean, sem = mean_sem(values)
                 axes[row, col].plot(grid, mean, styles[method], color=colours[arm],
                                     label=f"{'aEFE' if method == 'aefe' else 'EFE'}, {arm} (n={len(runs)})")
