@@ -21,7 +21,7 @@ from evaluation.studies.base import Study
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "evaluation" / "studies"
-SHIPPED = {"bench", "botorch_check", "calibrate-energy", "calibrate-rover", "compare-planners", "energy", "fleet",
+SHIPPED = {"bench", "benchmark", "botorch_check", "calibrate-energy", "calibrate-rover", "compare-planners", "energy", "fleet",
            "horizons", "sensitivity", "slope-limits"}
 WITH_FOLDERS = ("compare-planners", "energy", "fleet", "horizons", "sensitivity")
 
@@ -64,6 +64,7 @@ def test_every_module_holding_a_study_is_found_and_keeps_the_interface(by_name):
     assert by_name["horizons"].modes == ("default", "equal-time")
     assert by_name["fleet"].modes == ("fantasies-on", "fantasies-off")
     assert by_name["energy"].modes == ("kinematic", "mujoco")
+    assert by_name["benchmark"].modes == ("paper", "tuning", "tuned", "teams")
 
 
 def test_a_study_declares_its_command_and_its_arguments_together():
@@ -86,7 +87,8 @@ def test_each_studys_configs_are_its_missions(by_name, tmp_path, monkeypatch):
               "compare-planners": by_name["compare-planners"].configs(),
               "horizons": by_name["horizons"].configs(seeds=1, replay_seeds=1),
               "bench": by_name["bench"].configs(), "botorch_check": by_name["botorch_check"].configs(),
-              "energy": by_name["energy"].configs(seeds=2, mujoco_seeds=1)}
+              "energy": by_name["energy"].configs(seeds=2, mujoco_seeds=1),
+              "benchmark": by_name["benchmark"].configs(seeds=1)}
     for name, configs in counts.items():
         assert isinstance(configs, list) and all(isinstance(c, EpisodeConfig) for c in configs), name
     assert {k: len(v) for k, v in counts.items()} == {
@@ -95,7 +97,9 @@ def test_each_studys_configs_are_its_missions(by_name, tmp_path, monkeypatch):
         "compare-planners": 2 * 5,  # aEFE and EFE x 5 seeds
         "horizons": 2 * (2 * 3 * 4) + 2 * 4 * 2,  # the modes' missions, then the replayed DE episodes
         "bench": 0, "botorch_check": 0,
-        "energy": 2 * 3 * (2 + 1)}  # aEFE and EFE x the three arms x the kinematic and the MuJoCo seeds
+        "energy": 2 * 3 * (2 + 1),  # aEFE and EFE x the three arms x the kinematic and the MuJoCo seeds
+        # 7 methods x 20 test fields x 1 seed; (17 aEFE + 7 EFE settings) x 20 train fields x 2 seeds; 4 teams x 20 x 3
+        "benchmark": 7 * 20 + (17 + 7) * 20 * 2 + 4 * 20 * 3}
     assert {c.rovers for c in counts["fleet"]} == {1, 2, 4}
     assert {c.planner for c in counts["compare-planners"]} == {"de"}
     arms = {(c.plan_cost, c.max_slope) for c in counts["energy"]}

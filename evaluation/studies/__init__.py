@@ -19,6 +19,9 @@ from __future__ import annotations
 # listed (it works; its row here only spares that import).
 LISTED = {
     "bench": ("bench", "speed figures as JSON (medians)"),
+    "benchmark": ("benchmark", "every method on the field suite's held-out fields (and the tuning of aEFE and EFE "
+                               "on its train fields, and teams): normalised scores, ranks with bootstrap intervals, "
+                               "the Pareto front and the claims audit; writes benchmark.md"),
     "botorch_check": None,
     "compare": ("compare-planners", "DE, casadi and de+casadi on the identical beliefs of DE episodes' planning "
                                     "cycles"),

@@ -1,11 +1,52 @@
 """The field-suite benchmark: every method on many fields, with a held-out split.
 
-Draft: the configurations.
+``rover-ipp benchmark`` runs, on the fields of a versioned suite (:mod:`evaluation.suite`;
+every file checked against its manifest first, a changed one refused), up to four parts, each
+one resumable sweep (local processes or Dask) into ``OUT/<part>/missions``:
+
+* ``paper``: methods x planners x fields of ``--split`` x seeds, at the paper's settings
+  (defaults: the 7 methods, DE, the test half, 5 seeds);
+* ``tuning``: aEFE's schedule at :data:`AEFE_SEARCH` settings of a scrambled Sobol design
+  over :data:`AEFE_BOX` plus the paper's, and EFE at the temperatures :data:`EFE_TAU2` plus the
+  paper's 7, on the **train** half, ``--tune-seeds`` seeds each;
+* ``tuned``: aEFE and EFE at the tuning's best settings (lowest mean score on the train half)
+  on ``--split`` x seeds;
+* ``teams``: aEFE with 2 and 4 rovers, teammates' fantasies on and off, on ``--split`` x
+  ``--team-seeds`` seeds (the lone rover is the ``paper`` part's aEFE).
+
+Scores are normalised per field (the manifest's statistics on the metrics grid): map error
+``RMSE / std(f)`` and ``regret / (max f - min f)``, at :data:`CHECKPOINTS` m of path (a mission
+that ended early keeps its last map); the combined score is their mean. :func:`benchmark_report`
+writes ``benchmark.md`` and ``benchmark.png``: mean ranks with bootstrap 95% intervals (over
+fields), how often each method is on the (RMSE, regret) Pareto front, the claims audit (each
+claim's share of fields, Wilson 95% interval), the tuning and the teams. ``OUT/benchmark.json``
+records what was asked (suite, split, seeds, methods, planners, parts), so that ``rover-ipp
+plot OUT`` reports what ran. The study's interface is :data:`STUDY`; this module imports only
+the standard library and light modules when it loads.
 """
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
+from . import LISTED
+from .base import Study, add_study_arguments, check_study_arguments, comma_list, out_dir, study_folder
+
 METHODS = ("aefe", "efe", "ei", "ucb", "mi", "var", "coverage")
+PARTS = ("paper", "tuning", "tuned", "teams")
+CHECKPOINTS = (50.0, 100.0, 150.0, 200.0)  # m of path (a team's distance for a team)
+TUNE_SEEDS = 2
+TEAM_SEEDS = 3
+TEAM_SIZES = (2, 4)
+BOOTSTRAP_REPLICATES = 2000
+BOOTSTRAP_SEED = 0
+# aEFE's search box: name -> (low, high, scale); the paper's values are 20, 0.6, 0.4, 10, 0.1
+AEFE_BOX = {"tau2_max": (2.0, 100.0, "log"), "tau2_min": (0.05, 5.0, "log"), "p0": (0.1, 0.9, "linear"),
+            "k": (2.0, 40.0, "log"), "kappa": (0.0, 0.5, "linear")}
+AEFE_SEARCH = 16  # Sobol settings (seed 0), besides the paper's
+EFE_TAU2 = (0.5, 1.0, 2.0, 4.0, 14.0, 28.0)  # besides the paper's 7
+SETTINGS_FILE = "benchmark.json"
 
 
 def method_settings(method: str, planner: str = "de") -> dict:
@@ -17,23 +58,472 @@ def method_settings(method: str, planner: str = "de") -> dict:
     return {"objective": method, "planner": planner}
 
 
-def paper_configs(split: str = "test", seeds: int = 5, methods=METHODS, planners=("de",), version: str = "v1"):
-    """Every method (at the paper's settings) x planner x field of ``split`` x seed, the
-    longest-running method (UCB) first so that a pool's last runs are short ones."""
-    from ..core.config import EpisodeConfig
-    from ..suite import load_suite
+def suite_fields(version: str, split: str, only=None) -> tuple:
+    """The fields of ``split`` in suite ``version`` (every file checked), only those of the ids
+    ``only`` when given; SuiteError (one line) for an unknown id or an empty selection."""
+    from ..suite import SuiteError, load_suite
 
-    fields = load_suite(version).select(split)
-    order = sorted(methods, key=lambda m: m != "ucb")
+    suite = load_suite(version)
+    fields = suite.select(split)
+    if only:
+        known = [f.id for f in suite.fields]
+        for ident in only:
+            if ident not in known:
+                raise SuiteError(f"unknown field {ident!r} of suite {version}; allowed: {', '.join(known)}")
+        fields = tuple(f for f in fields if f.id in only)
+        if not fields:
+            raise SuiteError(f"none of the fields {', '.join(only)} is in the {split} half of suite {version}")
+    return fields
+
+
+def _runs_on(fields, seeds: int, budget: float, **settings) -> list:
+    from ..core.config import EpisodeConfig
+
+    return [EpisodeConfig(seed=seed, budget=budget, **settings, **field.settings())
+            for field in fields for seed in range(seeds)]
+
+
+def paper_configs(split: str = "test", seeds: int = 5, methods=METHODS, planners=("de",), version: str = "v1",
+                  budget: float = 200.0, only=None) -> list:
+    """Every method (at the paper's settings) x planner x field of ``split`` (of ``only``, if
+    given) x seed, the longest-running method (UCB) first so that a pool's last runs are short ones."""
+    fields = suite_fields(version, split, only)
     configs, seen = [], set()
-    for method in order:
+    for method in sorted(methods, key=lambda m: m != "ucb"):
         for planner in planners:
             settings = method_settings(method, planner)
-            key = tuple(sorted(settings.items()))
-            if key in seen:
-                continue
-            seen.add(key)
-            for field in fields:
-                for seed in range(seeds):
-                    configs.append(EpisodeConfig(seed=seed, **settings, **field.settings()))
+            if tuple(settings.items()) not in seen:
+                seen.add(tuple(settings.items()))
+                configs += _runs_on(fields, seeds, budget, **settings)
     return configs
+
+
+def aefe_search() -> list[dict]:
+    """The tuning's aEFE settings: the paper's (``{}``) then :data:`AEFE_SEARCH` points of a
+    scrambled Sobol design (seed 0) over :data:`AEFE_BOX`, each value to 4 significant digits."""
+    import numpy as np
+    import scipy.stats
+
+    unit = scipy.stats.qmc.Sobol(len(AEFE_BOX), scramble=True, rng=0).random(AEFE_SEARCH)
+    out = [{}]
+    for row in unit:
+        setting = {}
+        for u, (name, (low, high, scale)) in zip(row, AEFE_BOX.items()):
+            value = np.exp(np.log(low) + u * np.log(high / low)) if scale == "log" else low + u * (high - low)
+            setting[name] = float(f"{value:.4g}")
+        out.append(setting)
+    return out
+
+
+def efe_search() -> list[dict]:
+    """The tuning's EFE settings: the paper's (``{}``) then each temperature of :data:`EFE_TAU2`."""
+    return [{}] + [{"tau2": t} for t in EFE_TAU2]
+
+
+def tuning_configs(seeds: int = TUNE_SEEDS, version: str = "v1", budget: float = 200.0, only=None) -> list:
+    """aEFE at :func:`aefe_search`'s settings and EFE at :func:`efe_search`'s, DE, on the train
+    half (its fields among ``only``, if given) x ``seeds`` seeds."""
+    fields = suite_fields(version, "train", only)
+    configs = []
+    for objective, search in (("aefe", aefe_search()), ("efe", efe_search())):
+        for params in search:
+            configs += _runs_on(fields, seeds, budget, objective=objective, objective_params=params)
+    return configs
+
+
+def tuned_configs(tuned: dict, split: str = "test", seeds: int = 5, version: str = "v1",
+                  budget: float = 200.0, only=None) -> list:
+    """aEFE and EFE at ``tuned`` (objective -> parameters) on ``split`` (``only``) x ``seeds``."""
+    fields = suite_fields(version, split, only)
+    return [c for objective, params in tuned.items()
+            for c in _runs_on(fields, seeds, budget, objective=objective, objective_params=params)]
+
+
+def team_configs(split: str = "test", seeds: int = TEAM_SEEDS, version: str = "v1", budget: float = 200.0,
+                 only=None) -> list:
+    """aEFE with :data:`TEAM_SIZES` rovers, teammates' fantasies on and off, on ``split``
+    (``only``) x ``seeds``."""
+    fields = suite_fields(version, split, only)
+    return [c for rovers in TEAM_SIZES for fantasies in ("on", "off")
+            for c in _runs_on(fields, seeds, budget, objective="aefe", rovers=rovers, team_fantasies=fantasies)]
+
+
+# ---- scores ---------------------------------------------------------------------------------
+
+def _params_of(config: dict) -> dict:
+    return dict(config.get("objective_params") or {})
+
+
+def arm_of(config: dict, part: str) -> str:
+    """The row a run belongs to: its method (``paper``), its objective and changed parameters
+    (``tuning``, ``tuned``: ``aefe`` for the paper's, ``aefe tau2_max=31.2 ...``), its team
+    (``teams``: ``aefe K=2 fantasies on``)."""
+    from ..core.components import method_of
+    from ..core.config import EpisodeConfig
+
+    method = method_of(config)
+    if part in ("tuning", "tuned"):
+        defaults = _default_params(config["objective"])
+        changed = {k: v for k, v in _params_of(config).items() if defaults.get(k) != v}
+        return " ".join([method, *(f"{k}={v:g}" for k, v in changed.items())])
+    if part == "teams":
+        return f"{method} K={config.get('rovers', 1)} fantasies {config.get('team_fantasies', EpisodeConfig().team_fantasies)}"
+    planner = config.get("planner", "de")
+    return method if planner in ("de", method) else f"{method} ({planner})"
+
+
+def _default_params(objective: str) -> dict:
+    from planners import OBJECTIVES
+
+    return OBJECTIVES.get(objective).resolve({})
+
+
+def run_scores(result: dict, field) -> dict:
+    """A run's normalised scores at :data:`CHECKPOINTS`: ``rmse``, ``regret`` and their mean
+    ``score``, each ``(len(CHECKPOINTS),)``; a checkpoint beyond where a mission that ended
+    early stopped keeps its last map (it will not read again), and ``ended_early`` says so."""
+    import numpy as np
+
+    from ..reports.plots import X_AXES
+
+    lengths = np.asarray(result["metrics"][X_AXES["distance"][0]], dtype=float)
+    index = np.clip(np.searchsorted(lengths, np.array(CHECKPOINTS), side="right") - 1, 0, len(lengths) - 1)
+    rmse = np.asarray(result["metrics"]["rmse"], dtype=float)[index] / field.std
+    regret = np.asarray(result["metrics"]["simple_regret"], dtype=float)[index] / field.range
+    return {"rmse": rmse, "regret": regret, "score": 0.5 * (rmse + regret),
+            "ended_early": not str(result.get("status", "")).startswith("completed")}
+
+
+def part_scores(results: list[dict], suite, part: str) -> dict:
+    """``arm -> field id -> seed -> run_scores`` of a part's results. Each result is matched to
+    the suite by its identity's field sha256 (and terrain's): a run on a field the suite does
+    not hold, or on another ground than the field's, is a ValueError (one line)."""
+    by_sha = suite.by_sha256()
+    out: dict = {}
+    for r in results:
+        recorded = (r.get("identity") or {}).get("config") or {}
+        sha = (recorded.get("field") or {}).get("sha256") if isinstance(recorded.get("field"), dict) else None
+        field = by_sha.get(sha)
+        if field is None:
+            raise ValueError(f"{part}: a run ({r['config'].get('field')}, seed {r['config']['seed']}) is not on a field "
+                             f"of field suite {suite.version} (its field file's sha256 is not in the manifest)")
+        terrain = recorded.get("terrain")
+        from ..suite import file_sha256
+        want = None if field.terrain is None else file_sha256(field.terrain)
+        got = terrain.get("sha256") if isinstance(terrain, dict) else None
+        if want != got:
+            raise ValueError(f"{part}: a run on {field.id} (seed {r['config']['seed']}) drove on other ground than "
+                             f"the suite gives that field")
+        arm = arm_of(r["config"], part)
+        out.setdefault(arm, {}).setdefault(field.id, {})[r["config"]["seed"]] = run_scores(r, field)
+    return out
+
+
+def complete_cells(scores: dict, arms) -> list[tuple[str, int]]:
+    """The (field, seed) cells every arm of ``arms`` ran, sorted."""
+    cells = None
+    for arm in arms:
+        have = {(f, s) for f, seeds in scores.get(arm, {}).items() for s in seeds}
+        cells = have if cells is None else cells & have
+    return sorted(cells or ())
+
+
+def per_field(scores: dict, arms, key: str, checkpoint: int, cells) -> tuple[list[str], "np.ndarray"]:  # noqa: F821
+    """``(field ids, (fields, arms) array)``: each arm's seed-mean of ``key`` at ``checkpoint``
+    over the complete ``cells``."""
+    import numpy as np
+
+    fields = sorted({f for f, _ in cells})
+    table = np.array([[np.mean([scores[arm][f][s][key][checkpoint] for g, s in cells if g == f]) for arm in arms]
+                      for f in fields])
+    return fields, table.reshape(len(fields), len(arms))
+
+
+def field_ranks(scores: dict, arms, key: str, checkpoint: int, cells) -> "np.ndarray":  # noqa: F821
+    """``(fields, arms)``: each arm's rank (1 best, ties averaged) by ``key`` at ``checkpoint``
+    in each (field, seed) cell, averaged over the field's seeds."""
+    import numpy as np
+    import scipy.stats
+
+    fields = sorted({f for f, _ in cells})
+    out = np.zeros((len(fields), len(arms)))
+    for i, f in enumerate(fields):
+        seeds = [s for g, s in cells if g == f]
+        ranks = [scipy.stats.rankdata([scores[arm][f][s][key][checkpoint] for arm in arms]) for s in seeds]
+        out[i] = np.mean(ranks, axis=0)
+    return out
+
+
+def bootstrap_interval(per_field_values: "np.ndarray", replicates: int = BOOTSTRAP_REPLICATES,  # noqa: F821
+                       seed: int = BOOTSTRAP_SEED) -> tuple["np.ndarray", "np.ndarray"]:  # noqa: F821
+    """The 2.5% and 97.5% percentiles of the mean over fields (axis 0) of ``(fields, ...)``
+    values, resampling fields with replacement (``replicates`` times, a fixed seed)."""
+    import numpy as np
+
+    values = np.asarray(per_field_values, dtype=float)
+    random = np.random.default_rng(seed)
+    picks = random.integers(0, len(values), size=(replicates, len(values)))
+    means = values[picks].mean(axis=1)
+    return np.percentile(means, 2.5, axis=0), np.percentile(means, 97.5, axis=0)
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """The Wilson score 95% interval of a share ``successes / trials``."""
+    if trials == 0:
+        return float("nan"), float("nan")
+    p = successes / trials
+    centre = (p + z * z / (2 * trials)) / (1 + z * z / trials)
+    half = z * (p * (1 - p) / trials + z * z / (4 * trials * trials)) ** 0.5 / (1 + z * z / trials)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def pareto_front(points: "np.ndarray") -> "np.ndarray":  # noqa: F821
+    """``(arms,)`` bools: which of ``points: (arms, 2)`` (lower is better in both) no other
+    point dominates (as good in both and better in one)."""
+    import numpy as np
+
+    points = np.asarray(points, dtype=float)
+    le = np.all(points[None, :, :] <= points[:, None, :], axis=2)  # [i, j]: j as good as i in both
+    lt = np.any(points[None, :, :] < points[:, None, :], axis=2)
+    dominated = (le & lt).any(axis=1)
+    return ~dominated
+
+
+def _median_split(values: "np.ndarray") -> tuple["np.ndarray", "np.ndarray"]:  # noqa: F821
+    """``(below, above)``: each arm's value below / above the arms' median (per field, axis 1)."""
+    import numpy as np
+
+    median = np.median(values, axis=1, keepdims=True)
+    return values < median, values > median
+
+
+def paper_claims(arms: list[str], rmse: "np.ndarray", regret: "np.ndarray") -> dict:  # noqa: F821
+    """Each claim -> ``(fields,)`` bools, from the per-field seed means ``(fields, arms)`` of
+    the final normalised RMSE and regret. The paper's claims (its comparison section and
+    abstract) and those of this project's comparison study (``docs/studies.md``), each made
+    testable on one field as written in :data:`CLAIMS`."""
+    import numpy as np
+
+    col = {a: k for k, a in enumerate(arms)}
+    front = np.array([pareto_front(np.stack([rmse[i], regret[i]], axis=1)) for i in range(len(rmse))])
+    low_rmse, high_rmse = _median_split(rmse)
+    low_regret, high_regret = _median_split(regret)
+    score = 0.5 * (rmse + regret)
+    c = lambda name: col[name]  # noqa: E731
+    out = {}
+    if {"aefe", "efe"} <= col.keys():
+        out["aEFE is on the Pareto front"] = front[:, c("aefe")]
+        out["aEFE is the only method on the Pareto front"] = front[:, c("aefe")] & (front.sum(axis=1) == 1)
+        out["aEFE maps better than EFE at the end of the budget"] = rmse[:, c("aefe")] < rmse[:, c("efe")]
+        out["aEFE's final regret is lower than EFE's"] = regret[:, c("aefe")] < regret[:, c("efe")]
+    if {"ei", "ucb"} <= col.keys():
+        out["EI and UCB: good at finding the maximum, poor maps"] = np.all(
+            [low_regret[:, c(m)] & high_rmse[:, c(m)] for m in ("ei", "ucb")], axis=0)
+    if {"mi", "var"} <= col.keys():
+        out["MI and VAR: good maps, poor at finding the maximum"] = np.all(
+            [low_rmse[:, c(m)] & high_regret[:, c(m)] for m in ("mi", "var")], axis=0)
+    if "coverage" in col:
+        out["Coverage fails at both"] = high_rmse[:, c("coverage")] & high_regret[:, c("coverage")]
+    if {"aefe", "mi", "var"} <= col.keys():
+        out["aEFE outperforms the information-theoretic baselines (MI, VAR)"] = (
+            (score[:, c("aefe")] < score[:, c("mi")]) & (score[:, c("aefe")] < score[:, c("var")]))
+    if "mi" in col:
+        out["MI maps best (ours)"] = rmse.argmin(axis=1) == c("mi")
+    if "efe" in col:
+        out["EFE finds the maximum best (ours)"] = regret.argmin(axis=1) == c("efe")
+    if "ucb" in col:
+        out["UCB maps worst (ours)"] = rmse.argmax(axis=1) == c("ucb")
+    return out
+
+
+CLAIMS = {
+    "aEFE is on the Pareto front": "no other method has both a lower final RMSE and a lower final regret",
+    "aEFE is the only method on the Pareto front": "the paper: aEFE is the only method that jointly minimised both",
+    "aEFE maps better than EFE at the end of the budget": "final RMSE, aEFE below EFE",
+    "aEFE's final regret is lower than EFE's": "final regret, aEFE below EFE",
+    "EI and UCB: good at finding the maximum, poor maps": "both below the methods' median regret and above their "
+                                                         "median RMSE",
+    "MI and VAR: good maps, poor at finding the maximum": "both below the median RMSE and above the median regret",
+    "Coverage fails at both": "above the median in both",
+    "aEFE outperforms the information-theoretic baselines (MI, VAR)": "the abstract; aEFE's combined score below "
+                                                                      "MI's and VAR's",
+    "MI maps best (ours)": "docs/studies.md, the paper's field: MI's final RMSE the lowest of the methods",
+    "EFE finds the maximum best (ours)": "docs/studies.md: EFE's final regret the lowest",
+    "UCB maps worst (ours)": "docs/studies.md: UCB's final RMSE the highest",
+}
+
+
+# ---- the study ------------------------------------------------------------------------------
+
+def _settings(out: Path) -> dict:
+    path = Path(out) / SETTINGS_FILE
+    if not path.is_file():
+        return {"suite": "v1", "split": "test", "seeds": 5, "tune_seeds": TUNE_SEEDS, "team_seeds": TEAM_SEEDS,
+                "methods": list(METHODS), "planners": ["de"], "parts": list(PARTS), "budget": 200.0}
+    return json.loads(path.read_text())
+
+
+def _share_results(configs: list, source: Path, target: Path) -> int:
+    """Copy into ``target`` the finished results of ``configs`` that ``source`` holds (the same
+    run in two parts, e.g. the paper's aEFE on the train half in ``tuning``); returns how many."""
+    import shutil
+
+    from ..runs.sweep import is_finished, result_path
+
+    copied = 0
+    if not source.is_dir():
+        return 0
+    target.mkdir(parents=True, exist_ok=True)
+    for config in configs:
+        run_hash = config.run_hash()
+        if is_finished(source, config, run_hash) and not is_finished(target, config, run_hash):
+            shutil.copyfile(result_path(source, config, run_hash), result_path(target, config, run_hash))
+            copied += 1
+    return copied
+
+
+def tuned_settings(tuning: dict) -> dict:
+    """objective -> the parameters (changed from the defaults) of its lowest mean final
+    combined score over the train half's (field, seed) cells that every setting ran."""
+    import numpy as np
+
+    out = {}
+    for objective in ("aefe", "efe"):
+        arms = [a for a in tuning if a.split(" ")[0] == objective]
+        cells = complete_cells(tuning, arms)
+        if not arms or not cells:
+            continue
+        means = [np.mean([tuning[a][f][s]["score"][-1] for f, s in cells]) for a in arms]
+        best = arms[int(np.argmin(means))]
+        out[objective] = {k: float(v) for k, v in (kv.split("=") for kv in best.split(" ")[1:])}
+    return out
+
+
+def run_study(out: Path, seeds: int = 5, split: str = "test", methods=METHODS, planners=("de",), parts=PARTS,
+              version: str = "v1", tune_seeds: int = TUNE_SEEDS, team_seeds: int = TEAM_SEEDS, budget: float = 200.0,
+              workers: int = 2, executor: str = "local", scheduler: str | None = None, show_progress: bool = True,
+              report=print, fields=None) -> int:
+    """Every part of ``parts`` into ``out/<part>/missions`` (resuming), on the fields of
+    ``split`` (those of the ids ``fields`` only, if given); returns the failures. ``tuned``
+    needs ``tuning``'s results (run before it, here or earlier). The settings asked for are
+    written to ``out/benchmark.json`` first, for the report."""
+    from ..runs.results_io import scan_results, write_json_atomic
+    from ..runs.sweep import run_sweep
+    from ..suite import load_suite
+
+    load_suite(version)  # every file checked against the manifest before anything runs
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / SETTINGS_FILE, {"suite": version, "split": split, "seeds": seeds, "tune_seeds": tune_seeds,
+                                            "team_seeds": team_seeds, "methods": list(methods),
+                                            "planners": list(planners), "parts": list(parts), "budget": budget,
+                                            "fields": list(fields) if fields else None})
+    failed = 0
+
+    def sweep(part: str, configs: list) -> None:
+        nonlocal failed
+        shared = sum(_share_results(configs, out / other / "missions", out / part / "missions")
+                     for other in PARTS if other != part)
+        summary = run_sweep(configs, out / part / "missions", workers=workers, show_progress=show_progress,
+                            executor=executor, scheduler=scheduler)
+        failed += len(summary.failed)
+        report(f"benchmark {part}: {len(summary.ran)} ran, {len(summary.skipped)} already finished"
+               f"{f' ({shared} of them from another part)' if shared else ''}, {len(summary.failed)} failed")
+
+    if "paper" in parts:
+        sweep("paper", paper_configs(split, seeds, methods, planners, version, budget, fields))
+    if "tuning" in parts:
+        sweep("tuning", tuning_configs(tune_seeds, version, budget, fields))
+    if "tuned" in parts:
+        folder = out / "tuning" / "missions"
+        tuning = part_scores([r for _, r in scan_results(folder)[0]], load_suite(version), "tuning") \
+            if folder.is_dir() else {}
+        tuned = tuned_settings(tuning)
+        if not tuned:
+            raise ValueError(f"the tuned part needs the tuning part's results in {folder}; run --parts tuning first")
+        sweep("tuned", tuned_configs(tuned, split, seeds, version, budget, fields))
+    if "teams" in parts:
+        sweep("teams", team_configs(split, team_seeds, version, budget, fields))
+    return failed
+
+
+def add_arguments(parser) -> None:
+    """``rover-ipp benchmark``'s flags."""
+    from ..runs.sweep import EXECUTORS
+
+    add_study_arguments(parser, Path("results/benchmark"), "the travel budget B, m")
+    parser.set_defaults(seeds=5)
+    parser.add_argument("--suite", default="v1", help="the field suite (default %(default)s)")
+    parser.add_argument("--split", default="test", help="the fields: train, test or all (default %(default)s)")
+    parser.add_argument("--fields", default=None, help="a comma list of the suite's field ids (e.g. bumps-02,"
+                        "ridges-04): only those of the split (default: every field of the split)")
+    parser.add_argument("--methods", default="all", help="'all' or a comma list of " + ", ".join(METHODS)
+                        + " (default all)")
+    parser.add_argument("--planners", default="de", help="comma list of planners for the methods that take one: "
+                        "de, casadi, de+casadi (default %(default)s)")
+    parser.add_argument("--parts", default="all", help="'all' or a comma list of " + ", ".join(PARTS)
+                        + " (default all)")
+    parser.add_argument("--tune-seeds", type=int, default=TUNE_SEEDS, help="seeds a tuning setting, train half "
+                        "(default %(default)s)")
+    parser.add_argument("--team-seeds", type=int, default=TEAM_SEEDS, help="seeds a team arm (default %(default)s)")
+    parser.add_argument("--executor", default="local", choices=EXECUTORS, help="local processes or dask "
+                        "(default %(default)s)")
+    parser.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (with --executor "
+                        "dask; default: start a local cluster)")
+
+
+def command(args) -> int:
+    """``rover-ipp benchmark``: the input and the suite checked, the parts run (resuming), the report."""
+    from ..core.config import ConfigError
+    from ..suite import SPLITS
+
+    if args.seeds is None:
+        args.seeds = 5
+    check_study_arguments(args, counts=("seeds", "workers", "tune_seeds", "team_seeds"))
+    if args.split not in SPLITS:
+        raise ConfigError(f"--split must be one of {', '.join(SPLITS)}, got {args.split!r}")
+    methods = comma_list(args.methods, METHODS, "method")
+    planners = comma_list(args.planners, ("de", "casadi", "de+casadi"), "planner")
+    parts = comma_list(args.parts, PARTS, "part")
+    if args.scheduler is not None and args.executor != "dask":
+        raise ConfigError("--scheduler needs --executor dask")
+    only = None if args.fields is None else [v.strip() for v in args.fields.split(",") if v.strip()]
+    suite_fields(args.suite, args.split, only)
+    if "tuning" in parts and only:
+        suite_fields(args.suite, "train", only)
+    study_folder(args.out)
+    try:
+        failed = run_study(args.out, args.seeds, args.split, methods, planners, parts, args.suite, args.tune_seeds,
+                           args.team_seeds, args.budget, args.workers, args.executor, args.scheduler,
+                           not args.no_progress, fields=only)
+        print(benchmark_report(args.out), end="")
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
+    print(f"benchmark -> {STUDY.written(args.out)}")
+    return 1 if failed else 0
+
+
+def study_configs(seeds: int = 5, split: str = "test", version: str = "v1", budget: float = 200.0) -> list:
+    """The study's missions that need no earlier results: the paper part, the tuning and the teams."""
+    return (paper_configs(split, seeds, version=version, budget=budget) + tuning_configs(version=version, budget=budget)
+            + team_configs(split, version=version, budget=budget))
+
+
+def benchmark_report(out: Path, seeds: int | None = None) -> str:
+    """``benchmark.md`` (returned) and ``benchmark.png`` from a benchmark folder
+    (:func:`evaluation.reports.benchmark.write_report`)."""
+    from ..reports.benchmark import write_report
+
+    return write_report(Path(out))
+
+
+def benchmark_figure(out: Path):
+    """The report's figure (a matplotlib Figure) from a benchmark folder."""
+    from ..reports.benchmark import read_benchmark, report_figure
+
+    return report_figure(read_benchmark(Path(out)))
+
+
+STUDY = Study(*LISTED["benchmark"], configs=study_configs, run=run_study, report=benchmark_report,
+              figure=benchmark_figure, outputs=("benchmark.md", "benchmark.png"), modes=PARTS,
+              add_arguments=add_arguments, command=command)

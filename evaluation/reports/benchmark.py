@@ -1,0 +1,319 @@
+"""The benchmark's report: ``benchmark.md`` and ``benchmark.png`` from a benchmark folder.
+
+:func:`read_benchmark` reads the folder's parts and matches every run to the suite
+(:func:`evaluation.studies.benchmark.part_scores`); :func:`report_text` and
+:func:`report_figure` draw from what it read; :func:`write_report` writes both. The statistics
+(normalised scores, ranks, bootstrap and Wilson intervals, the Pareto front, the claims) are
+:mod:`evaluation.studies.benchmark`'s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..studies import benchmark as bm
+
+FAMILY_ORDER = ("gp-prior", "bumps", "ridges", "crater-floors")
+
+
+@dataclass
+class BenchmarkData:
+    settings: dict
+    suite: object
+    fields: tuple  # the split's SuiteFields
+    parts: dict  # part -> arm -> field -> seed -> scores
+    results: list  # every result read (for provenance)
+
+
+def read_benchmark(out: Path) -> BenchmarkData:
+    """The folder's settings (``benchmark.json``), suite and scores of every part present;
+    ValueError (one line) if a run is not on a field of the suite, or a file of the suite changed."""
+    from ..runs.results_io import scan_results
+    from ..suite import load_suite
+
+    settings = bm._settings(out)
+    suite = load_suite(settings["suite"])
+    fields = suite.select(settings["split"])
+    ids = {f.id for f in fields}
+    train = {f.id for f in suite.select("train")}
+    parts, results = {}, []
+    for part in bm.PARTS:
+        folder = Path(out) / part / "missions"
+        if not folder.is_dir():
+            continue
+        runs = [r for _, r in scan_results(folder)[0]]
+        results += runs
+        scores = bm.part_scores(runs, suite, part)
+        keep = train if part == "tuning" else ids
+        parts[part] = {arm: {f: seeds for f, seeds in by_field.items() if f in keep} for arm, by_field in scores.items()}
+        parts[part] = {arm: v for arm, v in parts[part].items() if v}
+    if not parts:
+        raise ValueError(f"{out} holds no benchmark missions (no {', '.join(p + '/missions' for p in bm.PARTS)})")
+    return BenchmarkData(settings, suite, fields, parts, results)
+
+
+def _label(arm: str) -> str:
+    from planners import OBJECTIVES, PLANNERS
+
+    head, _, rest = arm.partition(" ")
+    registry = OBJECTIVES if head in OBJECTIVES.names() else PLANNERS
+    return (registry.label(head) + (" " + rest if rest else "")).strip()
+
+
+def _cell(mean: float, low: float, high: float, fmt: str = "{:.2f}") -> str:
+    return f"{fmt.format(mean)} [{fmt.format(low)}, {fmt.format(high)}]"
+
+
+def _share_cell(hits: int, n: int) -> str:
+    low, high = bm.wilson_interval(hits, n)
+    return f"{hits}/{n} = {hits / n:.0%} [{low:.0%}, {high:.0%}]" if n else "-"
+
+
+def leaderboard(data: BenchmarkData) -> dict:
+    """The paper part's tables as numbers: per checkpoint, the arms' per-field mean ranks and
+    seed-mean scores, the Pareto fronts, over the (field, seed) cells every arm ran."""
+    scores = data.parts.get("paper", {})
+    arms = [a for a in (bm.METHODS if not scores else sorted(scores, key=_order)) if a in scores]
+    cells = bm.complete_cells(scores, arms)
+    out = {"arms": arms, "cells": cells, "by_checkpoint": []}
+    if not cells:
+        return out
+    for c in range(len(bm.CHECKPOINTS)):
+        fields, rmse = bm.per_field(scores, arms, "rmse", c, cells)
+        _, regret = bm.per_field(scores, arms, "regret", c, cells)
+        _, combined = bm.per_field(scores, arms, "score", c, cells)
+        fronts = np.array([bm.pareto_front(np.stack([rmse[i], regret[i]], axis=1)) for i in range(len(fields))])
+        out["by_checkpoint"].append({
+            "fields": fields, "rmse": rmse, "regret": regret, "score": combined, "front": fronts,
+            "rank_rmse": bm.field_ranks(scores, arms, "rmse", c, cells),
+            "rank_regret": bm.field_ranks(scores, arms, "regret", c, cells),
+            "rank_score": bm.field_ranks(scores, arms, "score", c, cells)})
+    return out
+
+
+def _order(arm: str) -> int:
+    head = arm.split(" ")[0]
+    return bm.METHODS.index(head) if head in bm.METHODS else len(bm.METHODS)
+
+
+def _mean_ci(values: np.ndarray) -> tuple:
+    low, high = bm.bootstrap_interval(values)
+    return values.mean(axis=0), low, high
+
+
+def report_text(data: BenchmarkData) -> str:
+    """The report's markdown."""
+    s = data.settings
+    board = leaderboard(data)
+    family_of = {f.id: f.family for f in data.suite.fields}
+    lines = [f"# Benchmark: field suite {s['suite']}, {s['split']} fields", "",
+             f"What ran: parts {', '.join(p for p in bm.PARTS if p in data.parts)}; budget {s['budget']:g} m; "
+             f"the kinematic world; every field file matched to the suite's manifest by its sha256. "
+             "Scores are normalised per field: map error = RMSE / std(f), regret = simple regret / (max f − min f), "
+             "on the metrics' 100 x 100 grid; the combined score is their mean (lower is better). A mission that "
+             "ended early keeps its last map. Mean ranks (1 = best of the methods, ties averaged) are over "
+             "(field, seed) cells, then fields; their intervals are bootstrap 95% intervals over fields "
+             f"({bm.BOOTSTRAP_REPLICATES} replicates, seed {bm.BOOTSTRAP_SEED}); shares of fields carry Wilson 95% "
+             "intervals.", ""]
+    arms = board["arms"]
+    if board["cells"]:
+        final = board["by_checkpoint"][-1]
+        n_fields, n_cells = len(final["fields"]), len(board["cells"])
+        lines += [f"## Leaderboard at {bm.CHECKPOINTS[-1]:g} m ({n_fields} fields x {n_cells // n_fields} seeds, "
+                  "the paper's settings, DE)", "",
+                  "| method | map error (mean over fields) | regret | combined | mean rank, map | mean rank, regret "
+                  "| mean rank, combined | on the Pareto front |", "|---|---|---|---|---|---|---|---|"]
+        ranks = {k: _mean_ci(final[k]) for k in ("rank_rmse", "rank_regret", "rank_score")}
+        for j, arm in enumerate(arms):
+            cells = [f"{final[k][:, j].mean():.3f}" for k in ("rmse", "regret", "score")]
+            cells += [_cell(ranks[k][0][j], ranks[k][1][j], ranks[k][2][j]) for k in ranks]
+            cells.append(_share_cell(int(final["front"][:, j].sum()), n_fields))
+            lines.append(f"| {_label(arm)} | " + " | ".join(cells) + " |")
+        lines += ["", "### Along the budget: mean rank by the combined score, and the share of fields on the "
+                  "Pareto front", "",
+                  "| method | " + " | ".join(f"rank at {c:g} m" for c in bm.CHECKPOINTS) + " | "
+                  + " | ".join(f"front at {c:g} m" for c in bm.CHECKPOINTS) + " |",
+                  "|---|" + "---|" * (2 * len(bm.CHECKPOINTS))]
+        for j, arm in enumerate(arms):
+            rank_cells = []
+            for by in board["by_checkpoint"]:
+                mean, low, high = _mean_ci(by["rank_score"])
+                rank_cells.append(_cell(mean[j], low[j], high[j], "{:.1f}"))
+            front_cells = [f"{by['front'][:, j].mean():.0%}" for by in board["by_checkpoint"]]
+            lines.append(f"| {_label(arm)} | " + " | ".join(rank_cells + front_cells) + " |")
+        families = [f for f in FAMILY_ORDER if any(family_of[g] == f for g in final["fields"])]
+        lines += ["", "### By family: combined score at the end (mean over the family's fields)", "",
+                  "| method | " + " | ".join(f"{f} ({sum(family_of[g] == f for g in final['fields'])})"
+                                            for f in families) + " |", "|---|" + "---|" * len(families)]
+        for j, arm in enumerate(arms):
+            lines.append(f"| {_label(arm)} | " + " | ".join(
+                f"{np.mean([final['score'][i, j] for i, g in enumerate(final['fields']) if family_of[g] == f]):.3f}"
+                for f in families) + " |")
+        lines += ["", *claims_lines(final, arms)]
+    lines += tuning_lines(data, board)
+    lines += team_lines(data)
+    return "\n".join(lines) + "\n"
+
+
+def claims_lines(final: dict, arms: list[str]) -> list[str]:
+    claims = bm.paper_claims(arms, final["rmse"], final["regret"])
+    out = [f"## Claims audit (at {bm.CHECKPOINTS[-1]:g} m, seed means per field)", "",
+           "| claim | tested as | holds on |", "|---|---|---|"]
+    for name, holds in claims.items():
+        out.append(f"| {name} | {bm.CLAIMS[name]} | {_share_cell(int(holds.sum()), len(holds))} |")
+    out.append("")
+    return out
+
+
+def tuning_lines(data: BenchmarkData, board: dict) -> list[str]:
+    tuning = data.parts.get("tuning")
+    if not tuning:
+        return []
+    out = ["## Easy to tune? aEFE's schedule and EFE's temperature, tuned on the train half", ""]
+    tuned = bm.tuned_settings(tuning)
+    for objective in ("aefe", "efe"):
+        arms = [a for a in tuning if a.split(" ")[0] == objective]
+        cells = bm.complete_cells(tuning, arms)
+        if not cells:
+            continue
+        fields, table = bm.per_field(tuning, arms, "score", -1, cells)
+        means = table.mean(axis=0)
+        order = np.argsort(means)
+        n_seeds = len(cells) // len(fields)
+        out += [f"### {_label(objective)}: {len(arms)} settings x {len(fields)} train fields x {n_seeds} seeds", "",
+                "| setting | combined score at the end, mean over fields ± SEM | rank |", "|---|---|---|"]
+        sem = np.array([_sem(table[:, k]) for k in range(len(arms))])
+        for rank, k in enumerate(order, 1):
+            name = arms[k] if arms[k] != objective else f"{objective} (the paper's)"
+            out.append(f"| {name} | {means[k]:.3f} ± {sem[k]:.3f} | {rank} |")
+        best = int(order[0])
+        loss = table[:, best] - table.min(axis=1)
+        low, high = bm.bootstrap_interval(loss)
+        spread = means[order[-1]] - means[best]
+        out += ["", f"Tuned: {_params_text(tuned.get(objective, {}))}. Across the {len(arms)} settings the mean "
+                f"score spans {spread:.3f}. Picking each train field's own best setting instead would gain "
+                f"{loss.mean():.3f} [{low:.3f}, {high:.3f}] on average (an optimistic bound: the best of "
+                f"{len(arms)} on {n_seeds} seeds); the tuned setting is the best one on "
+                f"{int((table.argmin(axis=1) == best).sum())} of {len(fields)} fields.", ""]
+    tuned_scores = data.parts.get("tuned", {})
+    paper = data.parts.get("paper", {})
+    if tuned_scores and paper:
+        out += ["### Tuned against the paper's settings, on the held-out fields", "",
+                "| method | paper's settings | tuned | tuned − paper, paired [95% CI] | fields where tuned is better |",
+                "|---|---|---|---|---|"]
+        for arm in sorted(tuned_scores, key=_order):
+            objective = arm.split(" ")[0]
+            if objective not in paper:
+                continue
+            both = {objective: paper[objective], arm: tuned_scores[arm]}
+            cells = bm.complete_cells(both, [objective, arm])
+            if not cells:
+                continue
+            _, table = bm.per_field(both, [objective, arm], "score", -1, cells)
+            diff = table[:, 1] - table[:, 0]
+            low, high = bm.bootstrap_interval(diff)
+            out.append(f"| {_label(objective)} | {table[:, 0].mean():.3f} | {table[:, 1].mean():.3f} | "
+                       f"{diff.mean():+.3f} [{low:+.3f}, {high:+.3f}] | {_share_cell(int((diff < 0).sum()), len(diff))} |")
+        if board["cells"]:
+            final = board["by_checkpoint"][-1]
+            others = ", ".join(f"{_label(a)} {final['score'][:, j].mean():.3f}" for j, a in enumerate(board["arms"])
+                               if a not in ("aefe", "efe"))
+            out += ["", f"The baselines' combined scores on the same fields: {others}.", ""]
+    return out
+
+
+def _sem(values: np.ndarray) -> float:
+    """The standard error of the mean of ``values`` (0 for a single value)."""
+    return float(values.std(ddof=1) / np.sqrt(len(values))) if len(values) > 1 else 0.0
+
+
+def _params_text(params: dict) -> str:
+    return ", ".join(f"{k} = {v:g}" for k, v in params.items()) if params else "the paper's settings"
+
+
+def team_lines(data: BenchmarkData) -> list[str]:
+    teams = data.parts.get("teams")
+    if not teams:
+        return []
+    lone = data.parts.get("paper", {}).get("aefe")
+    arms = sorted(teams)
+    out = ["## Teams: teammates' fantasies on and off", "",
+           "aEFE, one belief and one team budget; the lone rover is the paper part's aEFE on the same fields and "
+           "seeds. Regret and map error at the end, normalised; on − off paired by field and seed.", "",
+           "| team | runs | map error | regret | combined | on − off, combined [95% CI] | fields where on is better |",
+           "|---|---|---|---|---|---|---|"]
+    rows = ([("aefe K=1", lone)] if lone else []) + [(a, teams[a]) for a in arms]
+    for arm, by_field in rows:
+        runs = [v for seeds in by_field.values() for v in seeds.values()]
+        cells = [f"{np.mean([r[k][-1] for r in runs]):.3f}" for k in ("rmse", "regret", "score")]
+        paired = ["", ""]
+        if arm.endswith("fantasies on"):
+            twin = arm.replace("fantasies on", "fantasies off")
+            if twin in teams:
+                both = {arm: by_field, twin: teams[twin]}
+                cells_ = bm.complete_cells(both, [arm, twin])
+                _, table = bm.per_field(both, [arm, twin], "score", -1, cells_)
+                diff = table[:, 0] - table[:, 1]
+                low, high = bm.bootstrap_interval(diff)
+                paired = [f"{diff.mean():+.3f} [{low:+.3f}, {high:+.3f}]", _share_cell(int((diff < 0).sum()), len(diff))]
+        out.append(f"| {arm.replace('aefe', 'aEFE')} | {len(runs)} | " + " | ".join(cells + paired) + " |")
+    out.append("")
+    return out
+
+
+def report_figure(data: BenchmarkData):
+    """Mean rank by the combined score against path length (95% intervals), the share of
+    fields on the Pareto front, and each method's final map error against regret."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    board = leaderboard(data)
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
+    if board["cells"]:
+        x = np.array(bm.CHECKPOINTS)
+        for j, arm in enumerate(board["arms"]):
+            stats = [_mean_ci(by["rank_score"]) for by in board["by_checkpoint"]]
+            mean = np.array([m[j] for m, _, _ in stats])
+            low, high = np.array([lo[j] for _, lo, _ in stats]), np.array([hi[j] for _, _, hi in stats])
+            (line,) = axes[0].plot(x, mean, "o-", label=_label(arm))
+            axes[0].fill_between(x, low, high, color=line.get_color(), alpha=0.15)
+            axes[1].plot(x, [by["front"][:, j].mean() for by in board["by_checkpoint"]], "o-", color=line.get_color())
+            final = board["by_checkpoint"][-1]
+            sem = [_sem(final[k][:, j]) for k in ("rmse", "regret")]
+            axes[2].errorbar(final["rmse"][:, j].mean(), final["regret"][:, j].mean(), xerr=sem[0], yerr=sem[1],
+                             fmt="o", color=line.get_color(), capsize=3)
+            axes[2].annotate(_label(arm), (final["rmse"][:, j].mean(), final["regret"][:, j].mean()),
+                             textcoords="offset points", xytext=(5, 4), fontsize=8)
+        axes[0].invert_yaxis()
+        axes[0].legend(fontsize=8)
+    axes[0].set(xlabel="path length [m]", ylabel="mean rank, combined score (1 = best)",
+                title="Mean rank over fields (95% bootstrap)")
+    axes[1].set(xlabel="path length [m]", ylabel="share of fields", ylim=(-0.02, 1.02),
+                title="On the (map error, regret) Pareto front")
+    axes[2].set(xlabel="map error RMSE / std(f)", ylabel="regret / range(f)",
+                title="At the end (mean ± SEM over fields)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"Field suite {data.settings['suite']}, {data.settings['split']} fields")
+    fig.tight_layout()
+    return fig
+
+
+def write_report(out: Path) -> str:
+    """Write ``benchmark.md`` and ``benchmark.png`` into ``out``; returns the markdown. One line
+    on stderr warns if the runs pooled were made with differing software or machines."""
+    from ..core.provenance import warn_if_provenance_differs
+    from ..runs.results_io import figure_png, write_bytes_atomic, write_text_atomic
+
+    data = read_benchmark(out)
+    warn_if_provenance_differs(data.results, "rover-ipp benchmark")
+    text = report_text(data)
+    image = figure_png(report_figure(data), dpi=110)
+    write_text_atomic(Path(out) / "benchmark.md", text)
+    write_bytes_atomic(Path(out) / "benchmark.png", image)
+    return text
