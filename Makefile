@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test sweep worlds planners horizons fleet energy sensitivity bench docs lock clean
+.PHONY: demo test sweep worlds planners horizons fleet energy sensitivity benchmark bench docs lock clean
 
 # The set-up installs the exact versions of requirements.lock (the dependencies and the test
 # extra), then rover-ipp itself without resolving anything more; redone when the lock or
@@ -59,6 +59,11 @@ energy: $(STAMP)
 sensitivity: $(STAMP)
 	$(BIN)/rover-ipp sensitivity --seeds 20 --workers 2 --out results/sensitivity
 	$(BIN)/rover-ipp plot results/sensitivity
+
+# The field-suite benchmark: the 7 methods on the suite's 20 test fields x 5 seeds, aEFE and EFE
+# tuned on its 20 train fields, and teams (docs/benchmark.md is its report).
+benchmark: $(STAMP)
+	$(BIN)/rover-ipp benchmark --workers 2 --out results/benchmark
 
 bench: $(STAMP)
 	$(BIN)/rover-ipp bench --out results/bench.json

@@ -8,14 +8,16 @@ families, each half ``train`` and half ``test``:
   Kronecker product of two 1-D kernels, so a draw is ``A Z A^T`` with ``A A^T`` the 1-D one);
 * ``bumps`` (12): 2 to 6 isotropic Gaussian bumps (``.json``), widths 1 to 4 m, the tallest
   of height 1 and every other at most 0.8, redrawn until the maximum is clear (the field's
-  top within 1 m of the tallest bump and every other bump's peak at most 90% of it);
+  top within 1 m of the tallest bump, and the standardised field at every other bump's centre,
+  its neighbours' overlap included, at most 90% of its maximum);
 * ``ridges`` (10): one to three anisotropic ridges and valleys (a Gaussian across, 0.8 to 2 m
   wide, and along, 6 to 15 m long, at a random bearing; the first a ridge of height 1, the
   others of height +-0.4 to 0.9), on a 101 x 101 grid (``.npy``);
 * ``crater-floors`` (6): the ``crater-ice`` field of six crater layouts (ice in the crater
-  floors behind 29-35 degree walls, :func:`rover_env.terrain.crater_ice_bumps`), each with its
-  own terrain file (``.npy``, 128 x 128 heights), so its high values sit where reaching them
-  costs detours: every run on it plans under the slope limit on that ground.
+  floors behind 29-35 degree walls, :func:`rover_env.terrain.crater_ice_bumps`), the ice's
+  heights rotated among the four craters so that field ``k`` has its maximum in crater ``k mod
+  4``, each with its own terrain file (``.npy``, 128 x 128 heights), so its high values sit where
+  reaching them costs detours: every run on it plans under the slope limit on that ground.
 
 The split alternates within each family in generation order (even index ``train``, odd
 ``test``), so each half spans each family's range of lengthscales and bump counts.
@@ -28,8 +30,11 @@ manifest and refuses (:class:`SuiteError`, one line) a missing or changed one: a
 never changed in place; a changed suite is a new version.
 
 ``python -m evaluation.suite generate DIR`` regenerates ``v1`` into ``DIR`` (fixed seeds; the
-shipped files were written by it) and ``python -m evaluation.suite check`` checks the shipped
-one. This module imports only the standard library when it loads.
+shipped files were written by it), ``python -m evaluation.suite check`` checks the shipped
+one and ``python -m evaluation.suite figure PNG`` draws it (``docs/field_suite.png``). The
+manifest's own sha256 is pinned here (:data:`MANIFEST_SHA256`), so a regenerated or edited
+manifest is refused too. This module imports only the standard library and
+:mod:`evaluation.core.config` (for :class:`ConfigError`) when it loads.
 """
 
 from __future__ import annotations
@@ -39,8 +44,12 @@ import json
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .core.config import ConfigError
+
+if TYPE_CHECKING:
+    import numpy as np
 
 SUITES_DIR = Path(__file__).resolve().parents[1] / "assets" / "fields"
 SUITE_VERSIONS = ("v1",)
@@ -52,6 +61,11 @@ GRID_POINTS = 101  # nodes a side of the .npy fields: 0.2 m apart
 METRIC_RESOLUTION = 100  # the episodes' default metrics grid, on which the manifest's statistics are taken
 GP_LENGTHSCALES = (1.5, 5.0)  # m, the gp-prior family's range, evenly spaced
 CRATER_SEEDS = (11, 12, 13, 14, 15, 16)  # the crater-floors family's layouts (not the energy study's 0)
+
+
+# The sha256 of each version's manifest.json: the manifest lists every file's sha256, so this
+# one pins the whole suite. A new version gets its own line; an existing one never changes.
+MANIFEST_SHA256 = {"v1": "f7cb6265412d6799336452962d6bbd0a3b07054c6cdc57ada4af578d91e87329"}
 
 
 class SuiteError(ConfigError):
@@ -127,6 +141,10 @@ def load_suite(version: str = "v1", folder: Path | None = None) -> Suite:
         raise SuiteError(f"field suite {version}: no {MANIFEST} in {folder}") from None
     except (OSError, ValueError) as err:
         raise SuiteError(f"field suite {version}: cannot read {folder / MANIFEST} ({err})") from None
+    pinned = MANIFEST_SHA256.get(version)
+    if folder == suite_folder(version) and pinned is not None and file_sha256(folder / MANIFEST) != pinned:
+        raise SuiteError(f"field suite {version}: {folder / MANIFEST} has changed (its sha256 is not the one "
+                         "rover-ipp pins); a suite is never changed in place: restore it, or generate a new suite version")
     if manifest.get("suite") != version:
         raise SuiteError(f"field suite {version}: {folder / MANIFEST} is the manifest of suite {manifest.get('suite')!r}")
     fields = []
@@ -161,7 +179,7 @@ def _grid_axes():
     return np.linspace(0.0, 20.0, GRID_POINTS)
 
 
-def gp_prior_grid(lengthscale: float, random) -> "np.ndarray":  # noqa: F821
+def gp_prior_grid(lengthscale: float, random) -> "np.ndarray":
     """``(101, 101)`` values of one draw of a zero-mean, unit-variance GP with the isotropic SE
     kernel of ``lengthscale`` m on the domain's grid (rows along y)."""
     import numpy as np
@@ -195,7 +213,7 @@ def bumps_spec(random) -> list[dict]:
             return bumps
 
 
-def ridges_grid(random) -> tuple["np.ndarray", list[dict]]:  # noqa: F821
+def ridges_grid(random) -> tuple["np.ndarray", list[dict]]:
     """``(101, 101)`` values of one to three ridges and valleys (module docstring) and their
     parameters."""
     import numpy as np
@@ -216,6 +234,14 @@ def ridges_grid(random) -> tuple["np.ndarray", list[dict]]:  # noqa: F821
                       "bearing_deg": round(float(np.degrees(bearing)), 2), "width_m": round(float(width), 3),
                       "length_m": round(float(length), 3), "height": round(float(height), 3)})
     return values, terms
+
+
+def _rotated_ice(bumps: list[dict], k: int) -> list[dict]:
+    """``crater_ice_bumps``' four crater bumps with their heights rotated by ``k`` (crater ``k mod
+    4`` holds the tallest), the plain's frost unchanged."""
+    heights = [b["height"] for b in bumps[:4]]
+    heights = heights[-(k % 4):] + heights[:-(k % 4)] if k % 4 else heights
+    return [{**b, "height": h} for b, h in zip(bumps[:4], heights)] + bumps[4:]
 
 
 def _write_npy(path: Path, values) -> None:
@@ -246,6 +272,9 @@ def generate_suite(folder: Path, version: str = "v1") -> Path:
     if version != "v1":
         raise SuiteError(f"unknown field suite {version!r}; allowed: v1")
     folder = Path(folder)
+    if (folder / MANIFEST).exists():
+        raise SuiteError(f"{folder} already holds a suite ({MANIFEST}); generate into an empty folder (a suite is "
+                         "never rewritten in place)")
     folder.mkdir(parents=True, exist_ok=True)
     entries = []
     for family, count in FAMILIES.items():
@@ -274,7 +303,8 @@ def generate_suite(folder: Path, version: str = "v1") -> Path:
                 layout = CRATER_SEEDS[k]
                 entry["file"], entry["terrain"] = f"{ident}.json", f"{ident}-terrain.npy"
                 (folder / entry["file"]).write_text(json.dumps({"domain": [[0.0, 20.0], [0.0, 20.0]],
-                                                                "bumps": crater_ice_bumps(layout)}, indent=1) + "\n")
+                                                                "bumps": _rotated_ice(crater_ice_bumps(layout), k)},
+                                                               indent=1) + "\n")
                 _write_npy(folder / entry["terrain"], crater_heights(layout))
                 entry["params"] = {"crater_layout_seed": layout}
             entry["sha256"] = file_sha256(folder / entry["file"])
@@ -290,6 +320,38 @@ def generate_suite(folder: Path, version: str = "v1") -> Path:
     return path
 
 
+def suite_figure(suite: Suite):
+    """Every field of ``suite`` on the metrics grid, its maximum marked (a matplotlib Figure):
+    one row a family, train fields framed solid and test fields dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from rover_env.fields import load_field
+
+    columns = max(FAMILIES.values())
+    fig, axes = plt.subplots(len(FAMILIES), columns, figsize=(1.6 * columns, 1.75 * len(FAMILIES)))
+    for row, family in enumerate(FAMILIES):
+        members = [f for f in suite.fields if f.family == family]
+        for col in range(columns):
+            ax = axes[row, col]
+            ax.set_xticks([]), ax.set_yticks([])
+            if col >= len(members):
+                ax.axis("off")
+                continue
+            field = members[col]
+            xs, ys, values = load_field(field.path).grid(METRIC_RESOLUTION)
+            ax.imshow(values, origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]), cmap="viridis")
+            ax.plot(*field.argmax, "r*", markersize=7)
+            ax.set_title(f"{field.id} ({field.split})", fontsize=7)
+            for spine in ax.spines.values():
+                spine.set_linestyle("-" if field.split == "train" else "--")
+    fig.suptitle(f"Field suite {suite.version}: {len(suite.fields)} fields (red star: the maximum)", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
 def main(argv: list[str] | None = None) -> int:
     import argparse
 
@@ -298,10 +360,16 @@ def main(argv: list[str] | None = None) -> int:
     gen = sub.add_parser("generate", help="write suite v1 into DIR (fixed seeds)")
     gen.add_argument("dir", type=Path)
     sub.add_parser("check", help="check the shipped suite's files against its manifest")
+    fig = sub.add_parser("figure", help="draw every field of the shipped suite into PNG")
+    fig.add_argument("png", type=Path)
     args = parser.parse_args(argv)
     try:
         if args.command == "generate":
             print(generate_suite(args.dir))
+        elif args.command == "figure":
+            from .runs.results_io import save_figure_atomic
+
+            print(save_figure_atomic(suite_figure(load_suite("v1")), args.png, dpi=100))
         else:
             suite = load_suite("v1")
             print(f"field suite v1: {len(suite.fields)} fields, every file matches the manifest")

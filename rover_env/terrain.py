@@ -124,7 +124,7 @@ def ramp_heights(slope_deg: float, start_x: float = 8.0) -> np.ndarray:
 # 25-35 degrees at the rim, ejecta around them and a few boulders. One layout a seed; the
 # ``craters`` terrain is seed CRATER_SEED's, and the ``crater-ice`` field lives in its floors.
 CRATER_SEED = 0
-LAYOUT_RESTART = 2000  # rejected draws after which a layout starts over (some first craters leave no room)
+LAYOUT_RESTART = 2000  # draws after which a layout starts over (its first craters may leave no room)
 CRATER_COUNT = 4
 CRATER_RADII = (2.6, 3.6)  # m: the rim crest's radius
 CRATER_WALL_DEG = (26.0, 31.0)  # the inner wall's steepest slope, half way down it
@@ -160,11 +160,11 @@ def crater_layout(seed: int = CRATER_SEED) -> tuple[Crater, ...]:
     (x0, x1), _ = PLANNING_AREA
     centre_of_area = np.array([(x0 + x1) / 2] * 2)
     craters: list[Crater] = []
-    rejected = 0
+    draws = 0
     while len(craters) < CRATER_COUNT:
-        if rejected == LAYOUT_RESTART:  # the craters placed leave no room: start over (same stream)
-            craters, rejected = [], 0
-        rejected += 1
+        if draws == LAYOUT_RESTART:  # the craters placed leave no room: start over (same stream)
+            craters, draws = [], 0
+        draws += 1
         radius = random.uniform(*CRATER_RADII)
         centre = random.uniform(x0 + radius + 1.5, x1 - radius - 1.5, size=2)
         if np.linalg.norm(centre - centre_of_area) < radius + CRATER_CLEAR_OF_CENTRE:

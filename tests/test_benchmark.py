@@ -44,8 +44,8 @@ def _scores(table):
     """arm -> field -> seed -> scores from ``{(arm, field, seed): (rmse, regret)}`` (one checkpoint repeated)."""
     out = {}
     for (arm, field, seed), (rmse, regret) in table.items():
-        r = np.full(len(bm.CHECKPOINTS), rmse)
-        g = np.full(len(bm.CHECKPOINTS), regret)
+        r = np.full(len(bm.CHECKPOINT_FRACTIONS), rmse)
+        g = np.full(len(bm.CHECKPOINT_FRACTIONS), regret)
         out.setdefault(arm, {}).setdefault(field, {})[seed] = {"rmse": r, "regret": g, "score": 0.5 * (r + g)}
     return out
 
@@ -68,7 +68,7 @@ def test_run_scores_read_each_checkpoint_and_keep_an_early_stops_last_map():
     from types import SimpleNamespace
 
     field = SimpleNamespace(std=2.0, range=4.0)
-    result = {"status": "completed", "metrics": {"path_length": [0.0, 30.0, 60.0, 120.0, 199.9],
+    result = {"status": "completed", "config": {"budget": 200.0}, "metrics": {"path_length": [0.0, 30.0, 60.0, 120.0, 199.9],
                                                  "rmse": [1.0, 0.8, 0.6, 0.4, 0.2],
                                                  "simple_regret": [2.0, 1.6, 1.2, 0.8, 0.4]}}
     s = bm.run_scores(result, field)
@@ -76,7 +76,11 @@ def test_run_scores_read_each_checkpoint_and_keep_an_early_stops_last_map():
     np.testing.assert_allclose(s["regret"], [1.6, 1.2, 0.8, 0.4] / np.array(4.0))
     np.testing.assert_allclose(s["score"], 0.5 * (s["rmse"] + s["regret"]))
     assert not s["ended_early"]
-    stopped = {"status": "stopped: no plan found keeps within the 20 degree slope limit",
+    result["metrics"]["path_length"][-1] = 200.0 + 1e-9  # the budget's rounding: still the map at 200 m
+    assert bm.run_scores(result, field)["rmse"][-1] == 0.1
+    half = {**result, "config": {"budget": 100.0}}  # checkpoints follow the budget: 25, 50, 75, 100 m
+    np.testing.assert_allclose(bm.run_scores(half, field)["rmse"], [0.5, 0.4, 0.3, 0.3])
+    stopped = {"status": "stopped: no plan found keeps within the 20 degree slope limit", "config": {"budget": 200.0},
                "metrics": {"path_length": [0.0, 40.0], "rmse": [1.0, 0.9], "simple_regret": [2.0, 2.0]}}
     s = bm.run_scores(stopped, field)
     np.testing.assert_allclose(s["rmse"], [0.45] * 4)
@@ -112,7 +116,7 @@ def test_a_run_off_the_suite_or_on_other_ground_is_refused():
     suite = load_suite()
     field = next(f for f in suite.fields if f.id == "crater-floors-02")
     result = {"identity": {"config": {"field": {"sha256": "0" * 64}, "terrain": "flat"}},
-              "config": {"objective": "aefe", "planner": "de", "seed": 0, "field": "mine.json"},
+              "config": {"objective": "aefe", "planner": "de", "seed": 0, "field": "mine.json", "budget": 200.0},
               "status": "completed", "metrics": {"path_length": [0.0], "rmse": [1.0], "simple_regret": [1.0]}}
     with pytest.raises(ValueError, match="not on a field of field suite v1"):
         bm.part_scores([result], suite, "paper")
@@ -120,8 +124,15 @@ def test_a_run_off_the_suite_or_on_other_ground_is_refused():
     with pytest.raises(ValueError, match="crater-floors-02 .* drove on other ground"):
         bm.part_scores([result], suite, "paper")
     result["identity"]["config"]["terrain"] = {"sha256": file_sha256(field.terrain)}
-    scores = bm.part_scores([result], suite, "paper")
-    assert list(scores) == ["aefe"] and list(scores["aefe"]) == ["crater-floors-02"]
+    scores, params = bm.part_scores([result], suite, "paper")
+    assert list(scores) == ["aefe"] and list(scores["aefe"]) == ["crater-floors-02"] and params == {"aefe": {}}
+    other = json.loads(json.dumps(result))
+    other["config"]["seed"] = other["identity"]["config"]["seed"] = 1
+    other["identity"]["config"]["budget"] = 150.0  # another invocation's run beside it
+    with pytest.raises(ValueError, match="aefe on crater-floors-02 has runs of two settings"):
+        bm.part_scores([result, other], suite, "paper")
+    keep_200 = lambda config, field: config["seed"] == 0  # noqa: E731
+    assert list(bm.part_scores([result, other], suite, "paper", keep_200)[0]["aefe"]["crater-floors-02"]) == [0]
 
 
 def test_the_tuned_setting_is_the_lowest_mean_score():
@@ -129,7 +140,32 @@ def test_the_tuned_setting_is_the_lowest_mean_score():
              ("aefe tau2_max=31.25 k=4", "f1", 0): (0.2, 0.2), ("aefe tau2_max=31.25 k=4", "f2", 0): (0.8, 0.8),
              ("aefe p0=0.7", "f1", 0): (0.45, 0.45), ("aefe p0=0.7", "f2", 0): (0.45, 0.45),
              ("efe", "f1", 0): (0.3, 0.3), ("efe tau2=2", "f1", 0): (0.4, 0.4)}
-    assert bm.tuned_settings(_scores(table)) == {"aefe": {"p0": 0.7}, "efe": {}}
+    params = {"aefe": {}, "aefe tau2_max=31.25 k=4": {"tau2_max": 31.25, "k": 4.0}, "aefe p0=0.7": {"p0": 0.7},
+              "efe": {}, "efe tau2=2": {"tau2": 2.0}}
+    assert bm.tuned_settings(_scores(table), params) == {"aefe": {"p0": 0.7}, "efe": {}}
+
+
+def test_a_tuning_setting_round_trips_to_the_same_run():
+    """The tuned part's run of the setting the tuning picked is the tuning's own run of it (same
+    hash): the parameters read back from a result are exactly those the search gave."""
+    tuning = bm.tuning_configs(seeds=1)
+    for setting in (bm.aefe_search()[5], {"tau2": 14.0}, {}):
+        objective = "efe" if "tau2" in setting else "aefe"
+        run = next(c for c in tuning if c.objective == objective and dict(c.objective_params) == setting)
+        assert bm.changed_params(run.resolved().to_dict()) == setting
+        tuned = bm.tuned_configs({objective: bm.changed_params(run.resolved().to_dict())}, "train", 1)
+        twin = next(c for c in tuned if c.objective == objective and c.field == run.field)
+        assert twin.run_hash() == run.run_hash()
+
+
+def test_near_teammate_share_counts_readings_near_an_earlier_teammates():
+    samples = [{"x": 0, "y": 0, "initial": True, "rover": 0},
+               {"x": 5, "y": 5, "rover": 0, "mission_time": 1.0},
+               {"x": 5.5, "y": 5, "rover": 1, "mission_time": 2.0},  # 0.5 m from rover 0's: near
+               {"x": 5.2, "y": 5, "rover": 1, "mission_time": 3.0},  # near rover 0's again
+               {"x": 9, "y": 9, "rover": 0, "mission_time": 4.0},
+               {"x": 9.5, "y": 9, "rover": 0, "mission_time": 5.0}]  # near its own reading only: not counted
+    assert bm.near_teammate_share({"samples": samples}) == pytest.approx(2 / 5)
 
 
 def test_the_search_and_the_configurations():
@@ -183,8 +219,11 @@ def test_a_small_benchmark_end_to_end_local_and_on_dask(tmp_path):
         row = next(line for line in text.splitlines() if line.startswith(f"| {label} | ") and "[" in line)
         assert row.split(" | ")[1:4] == [f"{rmse:.3f}", f"{regret:.3f}", f"{0.5 * (rmse + regret):.3f}"]
     assert "## Easy to tune?" in text and "## Teams" in text and "## Claims audit" in text
+    assert "## Leaderboard at 15 m (1 test fields x 1 seeds" in text  # the checkpoints follow the budget
+    assert json.loads((out / "tuned" / "tuned.json").read_text()).keys() == {"aefe", "efe"}
     settings = json.loads((out / "benchmark.json").read_text())
-    assert settings["fields"] == fields and settings["split"] == "test"
+    assert settings["parts"]["paper"]["fields"] == fields and settings["parts"]["paper"]["split"] == "test"
+    assert settings["parts"]["tuning"]["split"] == "train"
     assert main(["plot", str(out)]) == 0 and (out / "benchmark.md").read_text() == text
     # the same paper part on Dask
     dask_out = tmp_path / "dask"

@@ -90,7 +90,7 @@ def test_the_gp_prior_draws_have_the_kernel_they_claim():
     for lag in (0, 5, 10, 20):
         products = draws[:, 50, 30] * draws[:, 50, 30 + lag]
         expected = np.exp(-0.5 * (xs[lag] ** 2) / 9.0)
-        assert products.mean() == pytest.approx(expected, abs=0.12)  # 4 standard errors
+        assert products.mean() == pytest.approx(expected, abs=0.12)  # about 2.7 standard errors (seeded)
     assert draws[:, 50, 50].var() == pytest.approx(1.0, abs=0.12)
 
 
@@ -136,6 +136,21 @@ def test_a_changed_terrain_and_a_missing_file_are_refused(tmp_path):
         load_suite("v1", folder)
 
 
+def test_the_manifest_is_pinned_and_a_suite_is_never_regenerated_in_place(tmp_path, monkeypatch):
+    import evaluation.suite as suite_module
+
+    assert file_sha256(suite_folder("v1") / MANIFEST) == suite_module.MANIFEST_SHA256["v1"]
+    monkeypatch.setitem(suite_module.MANIFEST_SHA256, "v1", "0" * 64)
+    with pytest.raises(SuiteError, match="manifest.json has changed"):
+        load_suite("v1")
+    monkeypatch.undo()
+    folder = _copy(tmp_path)
+    before = (folder / MANIFEST).read_bytes()
+    with pytest.raises(SuiteError, match="already holds a suite"):
+        generate_suite(folder)
+    assert (folder / MANIFEST).read_bytes() == before
+
+
 def test_an_unknown_suite_or_split_is_refused():
     with pytest.raises(SuiteError, match="unknown field suite 'v9'; allowed: v1"):
         load_suite("v9")
@@ -157,3 +172,22 @@ def test_benchmark_refuses_a_changed_field_and_writes_nothing(tmp_path, monkeypa
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "bumps-04's field file bumps-04.json has changed" in err[0]
     assert not out.exists()
+
+
+def test_crater_layouts_that_never_started_over_are_unchanged_and_every_seed_ends():
+    """The energy study's layout (seed 0) is the one it was recorded with; a seed whose first
+    craters left no room (3 looped forever) now starts over and ends."""
+    from rover_env.terrain import CRATER_COUNT, crater_layout
+
+    layout = crater_layout(0)
+    np.testing.assert_allclose([c.centre for c in layout], [(14.280051699508046, 15.06543478524413),
+                                                        (5.186783150667387, 4.406740677479252),
+                                                        (13.922120145154084, 5.312399932925454),
+                                                        (4.9001953079699945, 13.495637180939305)], atol=1e-12)
+    for seed in range(30):
+        craters = crater_layout(seed)
+        assert len(craters) == CRATER_COUNT
+        for a in range(CRATER_COUNT):
+            for b in range(a):
+                gap = np.linalg.norm(np.subtract(craters[a].centre, craters[b].centre))
+                assert gap >= craters[a].radius + craters[b].radius + 2.0

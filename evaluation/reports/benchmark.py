@@ -21,38 +21,49 @@ FAMILY_ORDER = ("gp-prior", "bumps", "ridges", "crater-floors")
 
 @dataclass
 class BenchmarkData:
-    settings: dict
+    settings: dict  # OUT/benchmark.json: the suite and each part's settings
     suite: object
-    fields: tuple  # the split's SuiteFields
     parts: dict  # part -> arm -> field -> seed -> scores
+    params: dict  # part -> arm -> the objective parameters changed from the defaults
     results: list  # every result read (for provenance)
 
+    def part_settings(self, part: str) -> dict:
+        return self.settings["parts"].get(part, {})
 
-def read_benchmark(out: Path) -> BenchmarkData:
-    """The folder's settings (``benchmark.json``), suite and scores of every part present;
-    ValueError (one line) if a run is not on a field of the suite, or a file of the suite changed."""
+    def checkpoints(self, part: str = "paper") -> tuple[float, ...]:
+        return bm.checkpoints(self.part_settings(part).get("budget", 200.0))
+
+
+def read_benchmark(out: Path, seeds: int | None = None) -> BenchmarkData:
+    """The folder's settings (``benchmark.json``), suite and scores of every part it ran, each
+    part's runs those its settings describe (below ``seeds`` too, if given; the tuned part's
+    the tuning's choice, ``tuned/tuned.json``); ValueError (one line) if a run is not on a field
+    of the suite, if a file of the suite changed, or if a part mixes two invocations."""
+    import json
+
     from ..runs.results_io import scan_results
     from ..suite import load_suite
 
-    settings = bm._settings(out)
+    settings = bm.read_settings(out)
     suite = load_suite(settings["suite"])
-    fields = suite.select(settings["split"])
-    ids = {f.id for f in fields}
-    train = {f.id for f in suite.select("train")}
-    parts, results = {}, []
-    for part in bm.PARTS:
+    parts, params, results = {}, {}, []
+    for part, asked in settings["parts"].items():
         folder = Path(out) / part / "missions"
         if not folder.is_dir():
             continue
         runs = [r for _, r in scan_results(folder)[0]]
-        results += runs
-        scores = bm.part_scores(runs, suite, part)
-        keep = train if part == "tuning" else ids
-        parts[part] = {arm: {f: seeds for f, seeds in by_field.items() if f in keep} for arm, by_field in scores.items()}
-        parts[part] = {arm: v for arm, v in parts[part].items() if v}
+        scores, arm_params = bm.part_scores(runs, suite, part, bm.part_keep(asked, suite, seeds))
+        if part == "tuned":
+            chosen_file = Path(out) / "tuned" / bm.TUNED_FILE
+            chosen = json.loads(chosen_file.read_text()) if chosen_file.is_file() else {}
+            scores = {a: v for a, v in scores.items() if chosen.get(a.split(" ")[0]) == arm_params[a]}
+        if scores:
+            parts[part], params[part] = scores, arm_params
+            results += runs
     if not parts:
-        raise ValueError(f"{out} holds no benchmark missions (no {', '.join(p + '/missions' for p in bm.PARTS)})")
-    return BenchmarkData(settings, suite, fields, parts, results)
+        raise ValueError(f"{out} holds no benchmark missions (no {', '.join(p + '/missions' for p in bm.PARTS)} "
+                         f"described by its {bm.SETTINGS_FILE})")
+    return BenchmarkData(settings, suite, parts, params, results)
 
 
 def _label(arm: str) -> str:
@@ -81,7 +92,7 @@ def leaderboard(data: BenchmarkData) -> dict:
     out = {"arms": arms, "cells": cells, "by_checkpoint": []}
     if not cells:
         return out
-    for c in range(len(bm.CHECKPOINTS)):
+    for c in range(len(bm.CHECKPOINT_FRACTIONS)):
         fields, rmse = bm.per_field(scores, arms, "rmse", c, cells)
         _, regret = bm.per_field(scores, arms, "regret", c, cells)
         _, combined = bm.per_field(scores, arms, "score", c, cells)
@@ -106,12 +117,13 @@ def _mean_ci(values: np.ndarray) -> tuple:
 
 def report_text(data: BenchmarkData) -> str:
     """The report's markdown."""
-    s = data.settings
     board = leaderboard(data)
     family_of = {f.id: f.family for f in data.suite.fields}
-    lines = [f"# Benchmark: field suite {s['suite']}, {s['split']} fields", "",
-             f"What ran: parts {', '.join(p for p in bm.PARTS if p in data.parts)}; budget {s['budget']:g} m; "
-             f"the kinematic world; every field file matched to the suite's manifest by its sha256. "
+    marks = data.checkpoints()
+    ran = "; ".join(f"{p} ({_asked_text(data.part_settings(p))})" for p in bm.PARTS if p in data.parts)
+    lines = [f"# Benchmark: field suite {data.settings['suite']}", "",
+             f"What ran: {ran}; the kinematic world; every run matched to the suite's manifest by the sha256 of its "
+             "field file (and terrain). "
              "Scores are normalised per field: map error = RMSE / std(f), regret = simple regret / (max f − min f), "
              "on the metrics' 100 x 100 grid; the combined score is their mean (lower is better). A mission that "
              "ended early keeps its last map. Mean ranks (1 = best of the methods, ties averaged) are over "
@@ -122,8 +134,9 @@ def report_text(data: BenchmarkData) -> str:
     if board["cells"]:
         final = board["by_checkpoint"][-1]
         n_fields, n_cells = len(final["fields"]), len(board["cells"])
-        lines += [f"## Leaderboard at {bm.CHECKPOINTS[-1]:g} m ({n_fields} fields x {n_cells // n_fields} seeds, "
-                  "the paper's settings, DE)", "",
+        paper = data.part_settings("paper")
+        lines += [f"## Leaderboard at {marks[-1]:g} m ({n_fields} {paper['split']} fields x {n_cells // n_fields} "
+                  f"seeds, the paper's settings, {', '.join(paper['planners'])})", "",
                   "| method | map error (mean over fields) | regret | combined | mean rank, map | mean rank, regret "
                   "| mean rank, combined | on the Pareto front |", "|---|---|---|---|---|---|---|---|"]
         ranks = {k: _mean_ci(final[k]) for k in ("rank_rmse", "rank_regret", "rank_score")}
@@ -134,9 +147,9 @@ def report_text(data: BenchmarkData) -> str:
             lines.append(f"| {_label(arm)} | " + " | ".join(cells) + " |")
         lines += ["", "### Along the budget: mean rank by the combined score, and the share of fields on the "
                   "Pareto front", "",
-                  "| method | " + " | ".join(f"rank at {c:g} m" for c in bm.CHECKPOINTS) + " | "
-                  + " | ".join(f"front at {c:g} m" for c in bm.CHECKPOINTS) + " |",
-                  "|---|" + "---|" * (2 * len(bm.CHECKPOINTS))]
+                  "| method | " + " | ".join(f"rank at {c:g} m" for c in marks) + " | "
+                  + " | ".join(f"front at {c:g} m" for c in marks) + " |",
+                  "|---|" + "---|" * (2 * len(marks))]
         for j, arm in enumerate(arms):
             rank_cells = []
             for by in board["by_checkpoint"]:
@@ -152,15 +165,23 @@ def report_text(data: BenchmarkData) -> str:
             lines.append(f"| {_label(arm)} | " + " | ".join(
                 f"{np.mean([final['score'][i, j] for i, g in enumerate(final['fields']) if family_of[g] == f]):.3f}"
                 for f in families) + " |")
-        lines += ["", *claims_lines(final, arms)]
+        lines += ["", *claims_lines(final, arms, marks[-1])]
     lines += tuning_lines(data, board)
     lines += team_lines(data)
     return "\n".join(lines) + "\n"
 
 
-def claims_lines(final: dict, arms: list[str]) -> list[str]:
+def _asked_text(asked: dict) -> str:
+    """A part's settings in words: ``test fields, 5 seeds, 200 m``."""
+    where = ", ".join(asked["fields"]) if asked.get("fields") else f"{asked['split']} fields"
+    return f"{where}, {asked['seeds']} seed{'s' if asked['seeds'] != 1 else ''}, {asked['budget']:g} m"
+
+
+def claims_lines(final: dict, arms: list[str], at: float) -> list[str]:
     claims = bm.paper_claims(arms, final["rmse"], final["regret"])
-    out = [f"## Claims audit (at {bm.CHECKPOINTS[-1]:g} m, seed means per field)", "",
+    if not claims:
+        return [f"## Claims audit: none of the claims' methods ran ({', '.join(arms)})", ""]
+    out = [f"## Claims audit (at {at:g} m, seed means per field)", "",
            "| claim | tested as | holds on |", "|---|---|---|"]
     for name, holds in claims.items():
         out.append(f"| {name} | {bm.CLAIMS[name]} | {_share_cell(int(holds.sum()), len(holds))} |")
@@ -173,7 +194,7 @@ def tuning_lines(data: BenchmarkData, board: dict) -> list[str]:
     if not tuning:
         return []
     out = ["## Easy to tune? aEFE's schedule and EFE's temperature, tuned on the train half", ""]
-    tuned = bm.tuned_settings(tuning)
+    tuned = bm.tuned_settings(tuning, data.params["tuning"])
     for objective in ("aefe", "efe"):
         arms = [a for a in tuning if a.split(" ")[0] == objective]
         cells = bm.complete_cells(tuning, arms)
@@ -201,7 +222,9 @@ def tuning_lines(data: BenchmarkData, board: dict) -> list[str]:
     tuned_scores = data.parts.get("tuned", {})
     paper = data.parts.get("paper", {})
     if tuned_scores and paper:
-        out += ["### Tuned against the paper's settings, on the held-out fields", "",
+        split = data.part_settings("tuned")["split"]
+        where = "the held-out test fields" if split == "test" else f"the {split} fields (not all held out)"
+        out += [f"### Tuned against the paper's settings, on {where}", "",
                 "| method | paper's settings | tuned | tuned − paper, paired [95% CI] | fields where tuned is better |",
                 "|---|---|---|---|---|"]
         for arm in sorted(tuned_scores, key=_order):
@@ -243,23 +266,41 @@ def team_lines(data: BenchmarkData) -> list[str]:
     out = ["## Teams: teammates' fantasies on and off", "",
            "aEFE, one belief and one team budget; the lone rover is the paper part's aEFE on the same fields and "
            "seeds. Regret and map error at the end, normalised; on − off paired by field and seed.", "",
-           "| team | runs | map error | regret | combined | on − off, combined [95% CI] | fields where on is better |",
-           "|---|---|---|---|---|---|---|"]
-    rows = ([("aefe K=1", lone)] if lone else []) + [(a, teams[a]) for a in arms]
-    for arm, by_field in rows:
-        runs = [v for seeds in by_field.values() for v in seeds.values()]
+           f"| team | runs | map error | regret | combined | readings within {bm.NEAR:g} m of a teammate's | "
+           "on − off, combined [95% CI] | fields where on is better |",
+           "|---|---|---|---|---|---|---|---|"]
+    rows = dict(([("aefe K=1", lone)] if lone else []) + [(a, teams[a]) for a in arms])
+    shared = bm.complete_cells(rows, list(rows))  # every row over the same (field, seed) cells
+    out[2] = (f"aEFE, one belief and one team budget, on {len({f for f, _ in shared})} fields x "
+              f"{len(shared) // max(1, len({f for f, _ in shared}))} seeds that every row ran (the lone rover is the "
+              "paper part's aEFE). Regret and map error at the end, normalised; on − off paired by field and seed.")
+    for arm, by_field in rows.items():
+        runs = [by_field[f][seed] for f, seed in shared]
         cells = [f"{np.mean([r[k][-1] for r in runs]):.3f}" for k in ("rmse", "regret", "score")]
+        cells.append(f"{np.mean([r['near_teammate'] for r in runs]):.0%}" if "near_teammate" in runs[0] else "-")
         paired = ["", ""]
         if arm.endswith("fantasies on"):
             twin = arm.replace("fantasies on", "fantasies off")
             if twin in teams:
                 both = {arm: by_field, twin: teams[twin]}
-                cells_ = bm.complete_cells(both, [arm, twin])
-                _, table = bm.per_field(both, [arm, twin], "score", -1, cells_)
+                _, table = bm.per_field(both, [arm, twin], "score", -1, shared)
                 diff = table[:, 0] - table[:, 1]
                 low, high = bm.bootstrap_interval(diff)
                 paired = [f"{diff.mean():+.3f} [{low:+.3f}, {high:+.3f}]", _share_cell(int((diff < 0).sum()), len(diff))]
         out.append(f"| {arm.replace('aefe', 'aEFE')} | {len(runs)} | " + " | ".join(cells + paired) + " |")
+    family_of = {f.id: f.family for f in data.suite.fields}
+    pairs = [(a, a.replace("fantasies on", "fantasies off")) for a in arms if a.endswith("fantasies on")]
+    pairs = [(a, b) for a, b in pairs if b in teams]
+    if pairs:
+        families = [f for f in FAMILY_ORDER if any(family_of[g] == f for a, _ in pairs for g in teams[a])]
+        out += ["", "On − off, combined score at the end, by family (mean over the family's fields; negative: "
+                "the fantasies help):", "", "| team | " + " | ".join(families) + " |", "|---|" + "---|" * len(families)]
+        for on, off in pairs:
+            both = {on: teams[on], off: teams[off]}
+            fields, table = bm.per_field(both, [on, off], "score", -1, shared)
+            diff = dict(zip(fields, table[:, 0] - table[:, 1]))
+            out.append(f"| {on.replace(' fantasies on', '').replace('aefe', 'aEFE')} | " + " | ".join(
+                f"{np.mean([d for g, d in diff.items() if family_of[g] == f]):+.3f}" for f in families) + " |")
     out.append("")
     return out
 
@@ -275,7 +316,7 @@ def report_figure(data: BenchmarkData):
     board = leaderboard(data)
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
     if board["cells"]:
-        x = np.array(bm.CHECKPOINTS)
+        x = np.array(data.checkpoints())
         for j, arm in enumerate(board["arms"]):
             stats = [_mean_ci(by["rank_score"]) for by in board["by_checkpoint"]]
             mean = np.array([m[j] for m, _, _ in stats])
@@ -299,18 +340,19 @@ def report_figure(data: BenchmarkData):
                 title="At the end (mean ± SEM over fields)")
     for ax in axes:
         ax.grid(alpha=0.3)
-    fig.suptitle(f"Field suite {data.settings['suite']}, {data.settings['split']} fields")
+    paper = data.part_settings("paper")
+    fig.suptitle(f"Field suite {data.settings['suite']}" + (f", {_asked_text(paper)}" if paper else ""))
     fig.tight_layout()
     return fig
 
 
-def write_report(out: Path) -> str:
+def write_report(out: Path, seeds: int | None = None) -> str:
     """Write ``benchmark.md`` and ``benchmark.png`` into ``out``; returns the markdown. One line
     on stderr warns if the runs pooled were made with differing software or machines."""
     from ..core.provenance import warn_if_provenance_differs
     from ..runs.results_io import figure_png, write_bytes_atomic, write_text_atomic
 
-    data = read_benchmark(out)
+    data = read_benchmark(out, seeds)
     warn_if_provenance_differs(data.results, "rover-ipp benchmark")
     text = report_text(data)
     image = figure_png(report_figure(data), dpi=110)

@@ -14,6 +14,9 @@
   paper's field, with the screened starts (the default) and with the fixed starts only;
 * ``kinematic_episode``: one 200 m aEFE episode;
 * ``sweep``: the full 7 methods x 20 seeds with 2 workers (skippable: it takes minutes);
+* ``field_benchmark``: a stratified sample of the field-suite benchmark (7 methods x one test
+  field of each family, 2 workers) and the whole 1,400-run benchmark's time projected from it
+  (skippable);
 * ``explore_physics``: the MuJoCo ``explore`` task driving scripted segments, no video:
   simulated seconds per wall-clock second;
 * ``mujoco_episode``: one 200 m aEFE episode in MuJoCo, no video: mission seconds per
@@ -353,6 +356,37 @@ def bench_sweep(seeds: int = 20, workers: int = 2) -> dict:
             "workers": workers}
 
 
+def bench_field_benchmark(workers: int = 2, seeds: int = 5) -> dict:
+    """A stratified sample of the benchmark's paper part on the whole suite (``rover-ipp
+    benchmark --parts paper --split all``: 7 methods x 40 fields x 5 seeds, 1,400 missions):
+    the 7 methods on the first test field of each family, seed 0, on ``workers`` processes.
+    The whole part's time is projected from the sample's missions, each weighted by its
+    family's size x ``seeds``: their summed mission times / ``workers``."""
+    import tempfile
+
+    from ..runs.results_io import scan_results
+    from ..runs.sweep import run_sweep
+    from ..suite import load_suite
+    from .benchmark import METHODS, paper_configs
+
+    suite = load_suite("v1")
+    sample = {}
+    for field in suite.select("test"):
+        sample.setdefault(field.family, field.id)
+    size = {family: sum(f.family == family for f in suite.fields) for family in sample}
+    family_of = {str(f.path): f.family for f in suite.fields}
+    configs = paper_configs("test", 1, only=list(sample.values()))
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        summary = run_sweep(configs, tmp, workers=workers, show_progress=False)
+        seconds = time.perf_counter() - t0
+        runs = [r for _, r in scan_results(tmp)[0]]
+    work = sum(r["wall_time_s"] * size[family_of[r["config"]["field"]]] * seeds for r in runs)
+    return {"fields": list(sample.values()), "runs": len(summary.ran), "failed": len(summary.failed),
+            "workers": workers, "wall_s": seconds, "mission_s": sum(r["wall_time_s"] for r in runs),
+            "projected_missions": sum(size.values()) * seeds * len(METHODS), "projected_min": work / workers / 60}
+
+
 def _scripted_segments(env, rng: np.random.Generator):
     """Yield straight 32-waypoint segments of 2-5 m from the rover's position, in the domain."""
     import numpy as np
@@ -432,8 +466,9 @@ BENCHMARKS = {
     "rendering": bench_rendering,
     "demo": bench_demo,
     "sweep": bench_sweep,
+    "field_benchmark": bench_field_benchmark,
 }
-SLOW_BENCHMARKS = ("demo", "sweep")  # minutes each
+SLOW_BENCHMARKS = ("demo", "sweep", "field_benchmark")  # minutes each
 
 
 def run_benchmarks(names=None, skip=(), progress: bool = False) -> dict:
@@ -468,7 +503,8 @@ def add_arguments(parser) -> None:
     """``rover-ipp bench``'s flags."""
     parser.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     parser.add_argument("--only", default=None, help="comma list of benchmarks to run (default: all)")
-    parser.add_argument("--skip-slow", action="store_true", help="leave out the demo and the 7 x 20 sweep (minutes each)")
+    parser.add_argument("--skip-slow", action="store_true", help="leave out the demo, the 7 x 20 sweep and the field "
+                        "benchmark's sample (minutes each)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (on stderr; stdout holds the JSON)")
 
 

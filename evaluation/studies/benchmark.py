@@ -15,7 +15,8 @@ one resumable sweep (local processes or Dask) into ``OUT/<part>/missions``:
   ``--team-seeds`` seeds (the lone rover is the ``paper`` part's aEFE).
 
 Scores are normalised per field (the manifest's statistics on the metrics grid): map error
-``RMSE / std(f)`` and ``regret / (max f - min f)``, at :data:`CHECKPOINTS` m of path (a mission
+``RMSE / std(f)`` and ``regret / (max f - min f)``, at :data:`CHECKPOINT_FRACTIONS` of the budget
+(50, 100, 150 and 200 m of the paper's 200 m; a mission
 that ended early keeps its last map); the combined score is their mean. :func:`benchmark_report`
 writes ``benchmark.md`` and ``benchmark.png``: mean ranks with bootstrap 95% intervals (over
 fields), how often each method is on the (RMSE, regret) Pareto front, the claims audit (each
@@ -29,13 +30,18 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from . import LISTED
-from .base import Study, add_study_arguments, check_study_arguments, comma_list, out_dir, study_folder
+from .base import Study, add_study_arguments, check_study_arguments, comma_list, study_folder
+
+if TYPE_CHECKING:
+    import numpy as np
 
 METHODS = ("aefe", "efe", "ei", "ucb", "mi", "var", "coverage")
 PARTS = ("paper", "tuning", "tuned", "teams")
-CHECKPOINTS = (50.0, 100.0, 150.0, 200.0)  # m of path (a team's distance for a team)
+CHECKPOINT_FRACTIONS = (0.25, 0.5, 0.75, 1.0)  # of the budget: m of path (a team's distance for a team)
+REACHED = 1e-6  # m: a last reading within this beyond a checkpoint counts as at it (the budget's rounding)
 TUNE_SEEDS = 2
 TEAM_SEEDS = 3
 TEAM_SIZES = (2, 4)
@@ -163,9 +169,7 @@ def arm_of(config: dict, part: str) -> str:
 
     method = method_of(config)
     if part in ("tuning", "tuned"):
-        defaults = _default_params(config["objective"])
-        changed = {k: v for k, v in _params_of(config).items() if defaults.get(k) != v}
-        return " ".join([method, *(f"{k}={v:g}" for k, v in changed.items())])
+        return " ".join([method, *(f"{k}={v:g}" for k, v in changed_params(config).items())])
     if part == "teams":
         return f"{method} K={config.get('rovers', 1)} fantasies {config.get('team_fantasies', EpisodeConfig().team_fantasies)}"
     planner = config.get("planner", "de")
@@ -178,28 +182,52 @@ def _default_params(objective: str) -> dict:
     return OBJECTIVES.get(objective).resolve({})
 
 
+def checkpoints(budget: float) -> tuple[float, ...]:
+    """The path lengths (m) the scores are read at: :data:`CHECKPOINT_FRACTIONS` of ``budget``."""
+    return tuple(budget * f for f in CHECKPOINT_FRACTIONS)
+
+
 def run_scores(result: dict, field) -> dict:
-    """A run's normalised scores at :data:`CHECKPOINTS`: ``rmse``, ``regret`` and their mean
-    ``score``, each ``(len(CHECKPOINTS),)``; a checkpoint beyond where a mission that ended
+    """A run's normalised scores at :func:`checkpoints` of its budget: ``rmse``, ``regret`` and
+    their mean ``score``, each ``(len(CHECKPOINT_FRACTIONS),)``: the map after the last reading
+    at or before each (within :data:`REACHED`); a checkpoint beyond where a mission that ended
     early stopped keeps its last map (it will not read again), and ``ended_early`` says so."""
     import numpy as np
 
     from ..reports.plots import X_AXES
 
     lengths = np.asarray(result["metrics"][X_AXES["distance"][0]], dtype=float)
-    index = np.clip(np.searchsorted(lengths, np.array(CHECKPOINTS), side="right") - 1, 0, len(lengths) - 1)
+    marks = np.array(checkpoints(float(result["config"]["budget"]))) + REACHED
+    index = np.clip(np.searchsorted(lengths, marks, side="right") - 1, 0, len(lengths) - 1)
     rmse = np.asarray(result["metrics"]["rmse"], dtype=float)[index] / field.std
     regret = np.asarray(result["metrics"]["simple_regret"], dtype=float)[index] / field.range
     return {"rmse": rmse, "regret": regret, "score": 0.5 * (rmse + regret),
             "ended_early": not str(result.get("status", "")).startswith("completed")}
 
 
-def part_scores(results: list[dict], suite, part: str) -> dict:
-    """``arm -> field id -> seed -> run_scores`` of a part's results. Each result is matched to
-    the suite by its identity's field sha256 (and terrain's): a run on a field the suite does
-    not hold, or on another ground than the field's, is a ValueError (one line)."""
+def changed_params(config: dict) -> dict:
+    """The objective parameters of a result's ``config`` that differ from the objective's defaults."""
+    if not config.get("objective"):
+        return {}
+    defaults = _default_params(config["objective"])
+    return {k: v for k, v in _params_of(config).items() if defaults.get(k) != v}
+
+
+def part_scores(results: list[dict], suite, part: str, keep=None) -> tuple[dict, dict]:
+    """``(scores, params)`` of a part's results: ``scores`` is ``arm -> field id -> seed ->
+    run_scores``, ``params`` ``arm -> changed_params``. Each result is matched to the suite by
+    its identity's field sha256 (and terrain's): a run on a field the suite does not hold, or
+    on another ground than the field's, is a ValueError (one line); ``keep(config, field)``
+    picks the runs to read. The runs of one arm and field must share every setting but the
+    seed, and the version (a folder mixing two invocations, say two budgets, is refused, never
+    pooled)."""
+    from ..suite import file_sha256
+
     by_sha = suite.by_sha256()
+    terrains = {f.id: None if f.terrain is None else file_sha256(f.terrain) for f in suite.fields}
     out: dict = {}
+    params: dict = {}
+    seen: dict = {}
     for r in results:
         recorded = (r.get("identity") or {}).get("config") or {}
         sha = (recorded.get("field") or {}).get("sha256") if isinstance(recorded.get("field"), dict) else None
@@ -208,15 +236,47 @@ def part_scores(results: list[dict], suite, part: str) -> dict:
             raise ValueError(f"{part}: a run ({r['config'].get('field')}, seed {r['config']['seed']}) is not on a field "
                              f"of field suite {suite.version} (its field file's sha256 is not in the manifest)")
         terrain = recorded.get("terrain")
-        from ..suite import file_sha256
-        want = None if field.terrain is None else file_sha256(field.terrain)
         got = terrain.get("sha256") if isinstance(terrain, dict) else None
-        if want != got:
+        if terrains[field.id] != got:
             raise ValueError(f"{part}: a run on {field.id} (seed {r['config']['seed']}) drove on other ground than "
                              f"the suite gives that field")
+        if keep is not None and not keep(r["config"], field):
+            continue
         arm = arm_of(r["config"], part)
-        out.setdefault(arm, {}).setdefault(field.id, {})[r["config"]["seed"]] = run_scores(r, field)
-    return out
+        setting = json.dumps({**{k: v for k, v in recorded.items() if k not in ("seed", "field", "terrain")},
+                              "version": r["identity"].get("version")}, sort_keys=True)
+        if seen.setdefault((arm, field.id), setting) != setting:
+            raise ValueError(f"{part}: {arm} on {field.id} has runs of two settings or versions (another budget, "
+                             "another rover-ipp?); move the older runs away or use another --out")
+        scores = run_scores(r, field)
+        if part == "teams":
+            scores["near_teammate"] = near_teammate_share(r)
+        out.setdefault(arm, {}).setdefault(field.id, {})[r["config"]["seed"]] = scores
+        params[arm] = changed_params(r["config"])
+    return out, params
+
+
+NEAR = 1.0  # m: a reading this close to one a teammate took earlier measures nearly the same ground
+
+
+def near_teammate_share(result: dict) -> float:
+    """The share of a team's readings (after the initial ones) taken within :data:`NEAR` m of
+    an earlier reading by another rover: how much the rovers' readings overlap."""
+    import numpy as np
+
+    samples = [s for s in result["samples"] if not s.get("initial")]
+    if not samples:
+        return 0.0
+    points = np.array([[s["x"], s["y"]] for s in samples])
+    rovers = np.array([s.get("rover", 0) for s in samples])
+    order = np.argsort([s.get("mission_time", k) for k, s in enumerate(samples)], kind="stable")
+    points, rovers = points[order], rovers[order]
+    near = 0
+    for k in range(1, len(points)):
+        others = rovers[:k] != rovers[k]
+        if others.any() and np.min(np.linalg.norm(points[:k][others] - points[k], axis=1)) <= NEAR:
+            near += 1
+    return near / len(points)
 
 
 def complete_cells(scores: dict, arms) -> list[tuple[str, int]]:
@@ -228,7 +288,7 @@ def complete_cells(scores: dict, arms) -> list[tuple[str, int]]:
     return sorted(cells or ())
 
 
-def per_field(scores: dict, arms, key: str, checkpoint: int, cells) -> tuple[list[str], "np.ndarray"]:  # noqa: F821
+def per_field(scores: dict, arms, key: str, checkpoint: int, cells) -> tuple[list[str], "np.ndarray"]:
     """``(field ids, (fields, arms) array)``: each arm's seed-mean of ``key`` at ``checkpoint``
     over the complete ``cells``."""
     import numpy as np
@@ -239,7 +299,7 @@ def per_field(scores: dict, arms, key: str, checkpoint: int, cells) -> tuple[lis
     return fields, table.reshape(len(fields), len(arms))
 
 
-def field_ranks(scores: dict, arms, key: str, checkpoint: int, cells) -> "np.ndarray":  # noqa: F821
+def field_ranks(scores: dict, arms, key: str, checkpoint: int, cells) -> "np.ndarray":
     """``(fields, arms)``: each arm's rank (1 best, ties averaged) by ``key`` at ``checkpoint``
     in each (field, seed) cell, averaged over the field's seeds."""
     import numpy as np
@@ -254,8 +314,8 @@ def field_ranks(scores: dict, arms, key: str, checkpoint: int, cells) -> "np.nda
     return out
 
 
-def bootstrap_interval(per_field_values: "np.ndarray", replicates: int = BOOTSTRAP_REPLICATES,  # noqa: F821
-                       seed: int = BOOTSTRAP_SEED) -> tuple["np.ndarray", "np.ndarray"]:  # noqa: F821
+def bootstrap_interval(per_field_values: "np.ndarray", replicates: int = BOOTSTRAP_REPLICATES,
+                       seed: int = BOOTSTRAP_SEED) -> tuple["np.ndarray", "np.ndarray"]:
     """The 2.5% and 97.5% percentiles of the mean over fields (axis 0) of ``(fields, ...)``
     values, resampling fields with replacement (``replicates`` times, a fixed seed)."""
     import numpy as np
@@ -277,7 +337,7 @@ def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
-def pareto_front(points: "np.ndarray") -> "np.ndarray":  # noqa: F821
+def pareto_front(points: "np.ndarray") -> "np.ndarray":
     """``(arms,)`` bools: which of ``points: (arms, 2)`` (lower is better in both) no other
     point dominates (as good in both and better in one)."""
     import numpy as np
@@ -289,7 +349,7 @@ def pareto_front(points: "np.ndarray") -> "np.ndarray":  # noqa: F821
     return ~dominated
 
 
-def _median_split(values: "np.ndarray") -> tuple["np.ndarray", "np.ndarray"]:  # noqa: F821
+def _median_split(values: "np.ndarray") -> tuple["np.ndarray", "np.ndarray"]:
     """``(below, above)``: each arm's value below / above the arms' median (per field, axis 1)."""
     import numpy as np
 
@@ -297,7 +357,7 @@ def _median_split(values: "np.ndarray") -> tuple["np.ndarray", "np.ndarray"]:  #
     return values < median, values > median
 
 
-def paper_claims(arms: list[str], rmse: "np.ndarray", regret: "np.ndarray") -> dict:  # noqa: F821
+def paper_claims(arms: list[str], rmse: "np.ndarray", regret: "np.ndarray") -> dict:
     """Each claim -> ``(fields,)`` bools, from the per-field seed means ``(fields, arms)`` of
     the final normalised RMSE and regret. The paper's claims (its comparison section and
     abstract) and those of this project's comparison study (``docs/studies.md``), each made
@@ -337,7 +397,7 @@ def paper_claims(arms: list[str], rmse: "np.ndarray", regret: "np.ndarray") -> d
 
 
 CLAIMS = {
-    "aEFE is on the Pareto front": "no other method has both a lower final RMSE and a lower final regret",
+    "aEFE is on the Pareto front": "no other method is as good in both final RMSE and final regret and better in one",
     "aEFE is the only method on the Pareto front": "the paper: aEFE is the only method that jointly minimised both",
     "aEFE maps better than EFE at the end of the budget": "final RMSE, aEFE below EFE",
     "aEFE's final regret is lower than EFE's": "final regret, aEFE below EFE",
@@ -355,12 +415,40 @@ CLAIMS = {
 
 # ---- the study ------------------------------------------------------------------------------
 
-def _settings(out: Path) -> dict:
+def read_settings(out: Path) -> dict:
+    """``OUT/benchmark.json``: ``{"suite": version, "parts": {part: its settings}}``, each
+    part's as it was last run (``split``, ``fields``, ``seeds``, ``budget``; the paper part's
+    ``methods`` and ``planners``); ``{}`` parts if the folder has none."""
     path = Path(out) / SETTINGS_FILE
     if not path.is_file():
-        return {"suite": "v1", "split": "test", "seeds": 5, "tune_seeds": TUNE_SEEDS, "team_seeds": TEAM_SEEDS,
-                "methods": list(METHODS), "planners": ["de"], "parts": list(PARTS), "budget": 200.0}
-    return json.loads(path.read_text())
+        return {"suite": "v1", "parts": {}}
+    data = json.loads(path.read_text())
+    if not isinstance(data, dict) or not isinstance(data.get("parts"), dict):
+        raise ValueError(f"{path} is not a benchmark's settings file (no 'parts'); move it away or use another --out")
+    return data
+
+
+def part_keep(settings: dict, suite, seeds: int | None = None):
+    """``keep(config, field)`` for :func:`part_scores`: the runs a part's ``settings`` describe
+    (its split's fields, or those of ``fields``; seeds below its count, and below ``seeds``;
+    its budget; the paper part's methods and planners)."""
+    from ..core.components import method_of
+
+    split = settings["split"]
+    ids = {f.id for f in suite.select(split)}
+    if settings.get("fields"):
+        ids &= set(settings["fields"])
+    limit = min(settings["seeds"], seeds) if seeds is not None else settings["seeds"]
+    methods, planners = settings.get("methods"), settings.get("planners")
+
+    def keep(config: dict, field) -> bool:
+        if field.id not in ids or config["seed"] >= limit or config["budget"] != settings["budget"]:
+            return False
+        if methods is not None and method_of(config) not in methods:
+            return False
+        return planners is None or not config.get("objective") or config.get("planner") in planners
+
+    return keep
 
 
 def _share_results(configs: list, source: Path, target: Path) -> int:
@@ -382,9 +470,10 @@ def _share_results(configs: list, source: Path, target: Path) -> int:
     return copied
 
 
-def tuned_settings(tuning: dict) -> dict:
-    """objective -> the parameters (changed from the defaults) of its lowest mean final
-    combined score over the train half's (field, seed) cells that every setting ran."""
+def tuned_settings(tuning: dict, params: dict) -> dict:
+    """objective -> the parameters (``params[arm]``, those changed from the defaults) of its arm
+    with the lowest final combined score, the mean over fields of its seed means, over the
+    (field, seed) cells every one of its arms ran."""
     import numpy as np
 
     out = {}
@@ -393,10 +482,32 @@ def tuned_settings(tuning: dict) -> dict:
         cells = complete_cells(tuning, arms)
         if not arms or not cells:
             continue
-        means = [np.mean([tuning[a][f][s]["score"][-1] for f, s in cells]) for a in arms]
-        best = arms[int(np.argmin(means))]
-        out[objective] = {k: float(v) for k, v in (kv.split("=") for kv in best.split(" ")[1:])}
+        _, table = per_field(tuning, arms, "score", -1, cells)
+        out[objective] = dict(params[arms[int(np.argmin(table.mean(axis=0)))]])
     return out
+
+
+TUNED_FILE = "tuned.json"  # OUT/tuned/: the settings the tuned part runs, as the tuning chose them
+
+
+def choose_tuned(out: Path, version: str, seeds: int, budget: float, only=None) -> dict:
+    """The tuning part's choice (:func:`tuned_settings`) from ``out/tuning/missions``, once every
+    setting of the search has run on every train field and seed; written to
+    ``out/tuned/tuned.json``. ValueError (one line) if the tuning is missing or incomplete."""
+    from ..runs.results_io import scan_results, write_json_atomic
+    from ..suite import load_suite
+
+    folder = Path(out) / "tuning" / "missions"
+    wanted = {c.run_hash() for c in tuning_configs(seeds, version, budget, only)}
+    have = {r["run_hash"] for _, r in scan_results(folder)[0]} if folder.is_dir() else set()
+    if not wanted <= have:
+        raise ValueError(f"the tuned part needs the whole tuning ({len(wanted)} missions; {len(wanted & have)} in "
+                         f"{folder}); run --parts tuning first")
+    results = [r for _, r in scan_results(folder)[0] if r["run_hash"] in wanted]
+    tuned = tuned_settings(*part_scores(results, load_suite(version), "tuning"))
+    (Path(out) / "tuned").mkdir(parents=True, exist_ok=True)
+    write_json_atomic(Path(out) / "tuned" / TUNED_FILE, tuned)
+    return tuned
 
 
 def run_study(out: Path, seeds: int = 5, split: str = "test", methods=METHODS, planners=("de",), parts=PARTS,
@@ -405,23 +516,29 @@ def run_study(out: Path, seeds: int = 5, split: str = "test", methods=METHODS, p
               report=print, fields=None) -> int:
     """Every part of ``parts`` into ``out/<part>/missions`` (resuming), on the fields of
     ``split`` (those of the ids ``fields`` only, if given); returns the failures. ``tuned``
-    needs ``tuning``'s results (run before it, here or earlier). The settings asked for are
-    written to ``out/benchmark.json`` first, for the report."""
-    from ..runs.results_io import scan_results, write_json_atomic
+    needs the whole ``tuning`` (run before it, here or earlier; :func:`choose_tuned`). Each
+    part's settings are written to ``out/benchmark.json`` before its runs, for the report."""
+    from ..runs.results_io import write_json_atomic
     from ..runs.sweep import run_sweep
     from ..suite import load_suite
 
     load_suite(version)  # every file checked against the manifest before anything runs
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(out / SETTINGS_FILE, {"suite": version, "split": split, "seeds": seeds, "tune_seeds": tune_seeds,
-                                            "team_seeds": team_seeds, "methods": list(methods),
-                                            "planners": list(planners), "parts": list(parts), "budget": budget,
-                                            "fields": list(fields) if fields else None})
+    settings = read_settings(out)
+    if settings["parts"] and settings.get("suite") != version:
+        raise ValueError(f"{out} holds a benchmark of field suite {settings.get('suite')}, not {version}; use another --out")
+    common = {"split": split, "fields": list(fields) if fields else None, "budget": budget}
+    asked = {"paper": {**common, "seeds": seeds, "methods": list(methods), "planners": list(planners)},
+             "tuning": {**common, "split": "train", "seeds": tune_seeds}, "tuned": {**common, "seeds": seeds},
+             "teams": {**common, "seeds": team_seeds}}
     failed = 0
 
     def sweep(part: str, configs: list) -> None:
         nonlocal failed
+        settings["suite"] = version
+        settings["parts"][part] = asked[part]
+        write_json_atomic(out / SETTINGS_FILE, settings)  # before the runs: the report says what was asked
         shared = sum(_share_results(configs, out / other / "missions", out / part / "missions")
                      for other in PARTS if other != part)
         summary = run_sweep(configs, out / part / "missions", workers=workers, show_progress=show_progress,
@@ -435,12 +552,7 @@ def run_study(out: Path, seeds: int = 5, split: str = "test", methods=METHODS, p
     if "tuning" in parts:
         sweep("tuning", tuning_configs(tune_seeds, version, budget, fields))
     if "tuned" in parts:
-        folder = out / "tuning" / "missions"
-        tuning = part_scores([r for _, r in scan_results(folder)[0]], load_suite(version), "tuning") \
-            if folder.is_dir() else {}
-        tuned = tuned_settings(tuning)
-        if not tuned:
-            raise ValueError(f"the tuned part needs the tuning part's results in {folder}; run --parts tuning first")
+        tuned = choose_tuned(out, version, tune_seeds, budget, fields)
         sweep("tuned", tuned_configs(tuned, split, seeds, version, budget, fields))
     if "teams" in parts:
         sweep("teams", team_configs(split, team_seeds, version, budget, fields))
@@ -489,8 +601,12 @@ def command(args) -> int:
         raise ConfigError("--scheduler needs --executor dask")
     only = None if args.fields is None else [v.strip() for v in args.fields.split(",") if v.strip()]
     suite_fields(args.suite, args.split, only)
-    if "tuning" in parts and only:
-        suite_fields(args.suite, "train", only)
+    if {"tuning", "tuned"} & set(parts) and only:
+        try:
+            suite_fields(args.suite, "train", only)
+        except ConfigError:
+            raise ConfigError(f"--fields: none of {', '.join(only)} is a train field, and the tuning runs on the train "
+                              "half; add one, or give --parts paper,teams") from None
     study_folder(args.out)
     try:
         failed = run_study(args.out, args.seeds, args.split, methods, planners, parts, args.suite, args.tune_seeds,
@@ -510,11 +626,11 @@ def study_configs(seeds: int = 5, split: str = "test", version: str = "v1", budg
 
 
 def benchmark_report(out: Path, seeds: int | None = None) -> str:
-    """``benchmark.md`` (returned) and ``benchmark.png`` from a benchmark folder
-    (:func:`evaluation.reports.benchmark.write_report`)."""
+    """``benchmark.md`` (returned) and ``benchmark.png`` from a benchmark folder, of the seeds
+    below ``seeds`` only if given (:func:`evaluation.reports.benchmark.write_report`)."""
     from ..reports.benchmark import write_report
 
-    return write_report(Path(out))
+    return write_report(Path(out), seeds)
 
 
 def benchmark_figure(out: Path):
