@@ -188,7 +188,7 @@ def test_the_search_and_the_configurations():
     assert len(tuning) == (17 + 7) * 20 * 2
     assert all("train" == next(f.split for f in load_suite().fields if str(f.path) == c.field) for c in tuning)
     teams = bm.team_configs()
-    assert sorted({(c.rovers, c.team_fantasies) for c in teams}) == [(2, "off"), (2, "on"), (4, "off"), (4, "on")]
+    assert sorted({(c.rovers, c.team_fantasies) for c in teams}) == [(k, f) for k in (2, 4) for f in ("off", "on", "plans")]
     with pytest.raises(Exception, match="unknown field 'nope'"):
         bm.paper_configs("test", 1, only=["nope"])
 
@@ -207,7 +207,7 @@ def test_a_small_benchmark_end_to_end_local_and_on_dask(tmp_path):
                           report=lambda line: None, fields=fields)
     assert failed == 0
     counts = {p: len(scan_results(out / p / "missions")[0]) for p in bm.PARTS}
-    assert counts == {"paper": 3, "tuning": 17 + 7, "tuned": 2, "teams": 4}
+    assert counts == {"paper": 3, "tuning": 17 + 7, "tuned": 2, "teams": 6}
     text = bm.benchmark_report(out)
     assert (out / "benchmark.md").read_text() == text and (out / "benchmark.png").stat().st_size > 10_000
     suite = load_suite()

@@ -144,6 +144,26 @@ def test_teammates_readings_to_come_are_mean_valued_fantasies_in_the_planning_be
                 np.testing.assert_allclose(mean, posterior.observed_values[-m:], rtol=0, atol=1e-9)
 
 
+def test_with_plans_every_via_point_of_each_driving_teammates_plan_is_a_fantasy():
+    """``team_fantasies = "plans"``: after the real readings, each driving teammate's whole plan
+    (its n via-points, the first its committed segment's end) as mean-valued fantasies."""
+    cycles, horizon = [], EpisodeConfig().horizon
+    config = EpisodeConfig(objective="mi", rovers=3, budget=10.0, team_fantasies="plans", seed=3)
+    samples = run_episode(config, on_cycle=lambda scorer, plan: cycles.append(
+        (scorer.posterior, np.array([s[-1] for s in scorer.problem.teammate_segments if len(s) > 1]))))["samples"]
+    readings = np.array([[s["x"], s["y"]] for s in samples])
+    assert sum(len(ends) for _, ends in cycles) > 10
+    for posterior, ends in cycles:
+        m = horizon * len(ends)
+        real = posterior.num_observations - m
+        np.testing.assert_allclose(posterior.train_points[:real], readings[:real], rtol=0, atol=1e-12)
+        if m:
+            fantasies = posterior.train_points[-m:].reshape(len(ends), horizon, 2)
+            np.testing.assert_allclose(fantasies[:, 0], ends, rtol=0, atol=1e-12)  # each plan's first via-point
+            mean, _ = posterior.predict(posterior.train_points[-m:])
+            np.testing.assert_allclose(mean, posterior.observed_values[-m:], rtol=0, atol=1e-9)
+
+
 def test_drive_time_is_the_speed_models_closed_form():
     straight = np.array([[0.0, 0.0], [4.5, 0.0]])
     assert drive_time(straight, 0.0) == pytest.approx(4.5 / STRAIGHT_SPEED + STRAIGHT_SPEED / BRAKE, rel=1e-12)

@@ -98,8 +98,8 @@ def test_each_studys_configs_are_its_missions(by_name, tmp_path, monkeypatch):
         "horizons": 2 * (2 * 3 * 4) + 2 * 4 * 2,  # the modes' missions, then the replayed DE episodes
         "bench": 0, "botorch_check": 0,
         "energy": 2 * 3 * (2 + 1),  # aEFE and EFE x the three arms x the kinematic and the MuJoCo seeds
-        # 7 methods x 20 test fields x 1 seed; (17 aEFE + 7 EFE settings) x 20 train fields x 2 seeds; 4 teams x 20 x 3
-        "benchmark": 7 * 20 + (17 + 7) * 20 * 2 + 4 * 20 * 3}
+        # 7 methods x 20 test fields x 1 seed; (17 aEFE + 7 EFE settings) x 20 train fields x 2 seeds; 6 teams x 20 x 3
+        "benchmark": 7 * 20 + (17 + 7) * 20 * 2 + 6 * 20 * 3}
     assert {c.rovers for c in counts["fleet"]} == {1, 2, 4}
     assert {c.planner for c in counts["compare-planners"]} == {"de"}
     arms = {(c.plan_cost, c.max_slope) for c in counts["energy"]}

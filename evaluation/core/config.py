@@ -65,7 +65,7 @@ PLAN_COSTS = ("distance", "energy")
 # The keywords a world's factory takes the energy settings as, given only to a world whose factory
 # takes them (a world written before energy budgets runs distance budgets as it did).
 ENERGY_KEYWORDS = ("energy_model", "reading_time", "reading_power")
-TEAM_FANTASIES = ("on", "off")
+TEAM_FANTASIES = ("on", "off", "plans")
 TEAM_DEFAULTS = {"rovers": 1, "starts": None, "budget_sharing": "team", "team_fantasies": "on"}
 Y_BESTS = ("reading", "mean")  # y_best: the best noisy reading, or the GP mean's best at the readings
 COMPONENT_PARAMS = {"objective_params": ("objective", OBJECTIVES), "planner_params": ("planner", PLANNERS),
@@ -233,7 +233,9 @@ class EpisodeConfig:
     budget_sharing: str = setting("team", "team: the rovers' distances sum to at most the budget; per-rover: each "
                                   "drives at most budget / rovers", choices=BUDGET_SHARING)
     team_fantasies: str = setting("on", "on: a rover plans with the readings its teammates are driving to as "
-                                  "mean-valued fantasies in its belief; off: without them", choices=TEAM_FANTASIES)
+                                  "mean-valued fantasies in its belief; plans: with every via-point of their plans "
+                                  "(the reading they drive to and those they plan after it); off: without them",
+                                  choices=TEAM_FANTASIES)
     objective_params: dict = dataclasses.field(default_factory=dict)
     planner_params: dict = dataclasses.field(default_factory=dict)
     world_params: dict = dataclasses.field(default_factory=dict)

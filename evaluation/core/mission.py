@@ -8,7 +8,8 @@ plans again while the others keep driving. A lone rover stops, reads and plans i
 the paper.
 
 A rover plans with (``team_fantasies = "on"``) the readings its teammates are driving to, the
-ends of their committed segments, in its belief as fantasies: the GP conditioned on its own
+ends of their committed segments (``"plans"``: every via-point of their plans, the readings
+they plan after those too), in its belief as fantasies: the GP conditioned on its own
 mean there, which leaves the mean alone and shrinks the variance, as along the paper's fantasy
 path; ``y_best`` comes from the real readings only. Its first segment must keep
 :data:`~rover_env.fleet.SEPARATION` m from every teammate's committed segment and from every
@@ -219,6 +220,7 @@ class PlanningCycles:
         self.slope_limit = slope_limit(config.max_slope)
         self._terrain = None  # the world's ground, read once (the energies climb it, the slope limit holds on it)
         self._steep = None
+        self.intents: dict[int, np.ndarray] = {}  # rover -> the via-points (n, 2) m of the plan it is driving
 
     def planned_share(self, world) -> float:
         """The share a rover plans with, in the budget's unit: its share, less (an energy
@@ -277,6 +279,10 @@ class PlanningCycles:
         posterior = belief.posterior
         if driving and config.team_fantasies == "on":
             ends = np.array([segment[-1] for segment in driving])
+            posterior = posterior.condition(ends, posterior.predict(ends)[0])
+        elif driving and config.team_fantasies == "plans":
+            ends = np.concatenate([self.intents.get(j, segment[-1][None]) for j, segment in segments.items()
+                                   if segment is not None])
             posterior = posterior.condition(ends, posterior.predict(ends)[0])
         scorer = TrajectoryScorer.for_cycle(posterior, self.objective, problem, belief.best_value,
                                             config.sensor_noise_std, self.basis, self.output_check)
@@ -637,6 +643,7 @@ class Mission:
                         observer.on_plan(scorer, plan)
                     predicted = cycles.predicted_energy(scorer, plan)
                     world.commit(k, plan.first_segment)
+                    cycles.intents[k] = np.asarray(plan.via_points, dtype=float)
                     in_flight[k] = {"rover": k, "time": world.mission_time(), "plan": plan, "predicted": predicted}
                     log.plans.append(in_flight[k])
                 ready = []
@@ -646,6 +653,7 @@ class Mission:
                     break
                 arrival = world.advance()
                 k, record = arrival.rover, in_flight.pop(arrival.rover)
+                cycles.intents.pop(k, None)
                 record.update(step=plan_record(record["plan"], arrival, record["predicted"]), arrival=arrival.time)
                 if cycles.steep_ground(world):  # the footprint's steepest tilt along the path driven, degrees
                     record["step"]["max_tilt_deg"] = float(tilt_degrees(polyline_tilts(

@@ -263,24 +263,24 @@ def team_lines(data: BenchmarkData) -> list[str]:
         return []
     lone = data.parts.get("paper", {}).get("aefe")
     arms = sorted(teams)
-    out = ["## Teams: teammates' fantasies on and off", "",
-           "aEFE, one belief and one team budget; the lone rover is the paper part's aEFE on the same fields and "
-           "seeds. Regret and map error at the end, normalised; on − off paired by field and seed.", "",
+    out = ["## Teams: teammates' pending readings as fantasies (on), their whole plans (plans), or neither (off)", "",
+           "",  # what the rows cover, below
+           "",
            f"| team | runs | map error | regret | combined | readings within {bm.NEAR:g} m of a teammate's | "
-           "on − off, combined [95% CI] | fields where on is better |",
+           "− off, combined [95% CI] | fields where better than off |",
            "|---|---|---|---|---|---|---|---|"]
     rows = dict(([("aefe K=1", lone)] if lone else []) + [(a, teams[a]) for a in arms])
     shared = bm.complete_cells(rows, list(rows))  # every row over the same (field, seed) cells
     out[2] = (f"aEFE, one belief and one team budget, on {len({f for f, _ in shared})} fields x "
               f"{len(shared) // max(1, len({f for f, _ in shared}))} seeds that every row ran (the lone rover is the "
-              "paper part's aEFE). Regret and map error at the end, normalised; on − off paired by field and seed.")
+              "paper part's aEFE). Regret and map error at the end, normalised; each treatment − off paired by field and seed.")
     for arm, by_field in rows.items():
         runs = [by_field[f][seed] for f, seed in shared]
         cells = [f"{np.mean([r[k][-1] for r in runs]):.3f}" for k in ("rmse", "regret", "score")]
         cells.append(f"{np.mean([r['near_teammate'] for r in runs]):.0%}" if "near_teammate" in runs[0] else "-")
         paired = ["", ""]
-        if arm.endswith("fantasies on"):
-            twin = arm.replace("fantasies on", "fantasies off")
+        if " fantasies " in arm and not arm.endswith("fantasies off"):
+            twin = arm.rsplit(" ", 1)[0] + " off"
             if twin in teams:
                 both = {arm: by_field, twin: teams[twin]}
                 _, table = bm.per_field(both, [arm, twin], "score", -1, shared)
@@ -289,17 +289,18 @@ def team_lines(data: BenchmarkData) -> list[str]:
                 paired = [f"{diff.mean():+.3f} [{low:+.3f}, {high:+.3f}]", _share_cell(int((diff < 0).sum()), len(diff))]
         out.append(f"| {arm.replace('aefe', 'aEFE')} | {len(runs)} | " + " | ".join(cells + paired) + " |")
     family_of = {f.id: f.family for f in data.suite.fields}
-    pairs = [(a, a.replace("fantasies on", "fantasies off")) for a in arms if a.endswith("fantasies on")]
+    pairs = [(a, a.rsplit(" ", 1)[0] + " off") for a in arms if not a.endswith("fantasies off")]
     pairs = [(a, b) for a, b in pairs if b in teams]
     if pairs:
         families = [f for f in FAMILY_ORDER if any(family_of[g] == f for a, _ in pairs for g in teams[a])]
-        out += ["", "On − off, combined score at the end, by family (mean over the family's fields; negative: "
-                "the fantasies help):", "", "| team | " + " | ".join(families) + " |", "|---|" + "---|" * len(families)]
+        out += ["", "Each treatment − off, combined score at the end, by family (mean over the family's fields; "
+                "negative: the fantasies help):", "", "| team | " + " | ".join(families) + " |",
+                "|---|" + "---|" * len(families)]
         for on, off in pairs:
             both = {on: teams[on], off: teams[off]}
             fields, table = bm.per_field(both, [on, off], "score", -1, shared)
             diff = dict(zip(fields, table[:, 0] - table[:, 1]))
-            out.append(f"| {on.replace(' fantasies on', '').replace('aefe', 'aEFE')} | " + " | ".join(
+            out.append(f"| {on.replace('aefe', 'aEFE')} | " + " | ".join(
                 f"{np.mean([d for g, d in diff.items() if family_of[g] == f]):+.3f}" for f in families) + " |")
     out.append("")
     return out

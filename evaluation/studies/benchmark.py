@@ -11,7 +11,8 @@ one resumable sweep (local processes or Dask) into ``OUT/<part>/missions``:
   paper's 7, on the **train** half, ``--tune-seeds`` seeds each;
 * ``tuned``: aEFE and EFE at the tuning's best settings (lowest mean score on the train half)
   on ``--split`` x seeds;
-* ``teams``: aEFE with 2 and 4 rovers, teammates' fantasies on and off, on ``--split`` x
+* ``teams``: aEFE with 2 and 4 rovers, teammates' fantasies on, off, and on their whole plans
+  (``plans``), on ``--split`` x
   ``--team-seeds`` seeds (the lone rover is the ``paper`` part's aEFE).
 
 Scores are normalised per field (the manifest's statistics on the metrics grid): map error
@@ -45,6 +46,7 @@ REACHED = 1e-6  # m: a last reading within this beyond a checkpoint counts as at
 TUNE_SEEDS = 2
 TEAM_SEEDS = 3
 TEAM_SIZES = (2, 4)
+TEAM_FANTASIES = ("on", "off", "plans")  # the treatments of teammates' pending readings compared
 BOOTSTRAP_REPLICATES = 2000
 BOOTSTRAP_SEED = 0
 # aEFE's search box: name -> (low, high, scale); the paper's values are 20, 0.6, 0.4, 10, 0.1
@@ -147,10 +149,11 @@ def tuned_configs(tuned: dict, split: str = "test", seeds: int = 5, version: str
 
 def team_configs(split: str = "test", seeds: int = TEAM_SEEDS, version: str = "v1", budget: float = 200.0,
                  only=None) -> list:
-    """aEFE with :data:`TEAM_SIZES` rovers, teammates' fantasies on and off, on ``split``
+    """aEFE with :data:`TEAM_SIZES` rovers, teammates' fantasies on, off and their whole plans
+    (:data:`TEAM_FANTASIES`), on ``split``
     (``only``) x ``seeds``."""
     fields = suite_fields(version, split, only)
-    return [c for rovers in TEAM_SIZES for fantasies in ("on", "off")
+    return [c for rovers in TEAM_SIZES for fantasies in TEAM_FANTASIES
             for c in _runs_on(fields, seeds, budget, objective="aefe", rovers=rovers, team_fantasies=fantasies)]
 
 
