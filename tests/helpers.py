@@ -187,6 +187,20 @@ def kill_the_worker_on_seed_zero(config_dict):
     return run_config(config_dict)
 
 
+def kill_the_worker_on_a_killer_field(config_dict):
+    """A sweep task that kills its worker for a run on a field file named ``killer*``, else runs it."""
+    if "killer" in str(config_dict["field"]):
+        os._exit(1)
+    from evaluation.runs.sweep import run_config
+
+    return run_config(config_dict)
+
+
+def seed_back(config_dict):
+    """A sweep task that returns at once: the seed it was given (for the pool's own bookkeeping)."""
+    return {"status": "completed", "seed": config_dict["seed"]}
+
+
 def kill_the_worker_always(config_dict):
     """A sweep task that kills its worker process before any run can finish."""
     os._exit(1)

@@ -15,7 +15,8 @@ from evaluation.core.config import EpisodeConfig
 from evaluation.core.mission import run_episode
 from evaluation.runs.results_io import TEMP_MARKER, read_result
 from evaluation.runs.sweep import run_sweep
-from tests.helpers import (kill_the_worker_always, kill_the_worker_on_seed_zero, result_file, run_names,
+from tests.helpers import (kill_the_worker_always, kill_the_worker_on_a_killer_field, kill_the_worker_on_seed_zero,
+                           result_file, run_names,
                            without_hash, without_timings)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -144,7 +145,7 @@ def test_a_run_that_kills_its_worker_every_time_fails_alone(tmp_path):
     configs = [EpisodeConfig(objective="ei", seed=s, budget=10.0) for s in range(5)]
     summary = run_sweep(configs, tmp_path, workers=2, show_progress=False,
                         task=kill_the_worker_on_seed_zero)
-    culprit = configs[0].run_name
+    culprit = configs[0].result_name()
     assert summary.failed == {culprit: "its worker process died each of the 3 times it ran alone"}
     assert summary.ran == sorted(c.run_name for c in configs[1:])
     assert summary.rerun_after_worker_died >= 3  # the culprit twice more alone, and maybe a neighbour
@@ -155,10 +156,60 @@ def test_a_run_that_kills_its_worker_every_time_fails_alone(tmp_path):
 
 
 @pytest.mark.slow
+def test_runs_sharing_a_run_name_are_told_apart_when_a_worker_dies(tmp_path):
+    """Runs on two field files share a run name; the one whose worker dies is the one reported,
+    by its result name, and the other is written."""
+    bumps = {"domain": [[0, 20], [0, 20]], "bumps": [{"center": [5, 5], "sigma": 3.0, "height": 1.0}]}
+    for name in ("good.json", "killer.json"):
+        (tmp_path / name).write_text(json.dumps(bumps))
+    good, killer = (EpisodeConfig(objective="ei", seed=0, budget=8.0, field=str(tmp_path / n))
+                    for n in ("good.json", "killer.json"))
+    assert good.run_name == killer.run_name
+    out = tmp_path / "out"
+    summary = run_sweep([killer, good], out, workers=2, show_progress=False, task=kill_the_worker_on_a_killer_field)
+    assert summary.failed == {killer.result_name(): "its worker process died each of the 3 times it ran alone"}
+    assert [p.name for p in out.glob("*.json")] == [f"{good.result_name()}.json"]
+
+
+POOL_PASS = """
+import multiprocessing
+from evaluation.core.config import EpisodeConfig
+from evaluation.runs import sweep
+from tests.helpers import seed_back
+
+class Tally:  # what a pool pass tells its collector, kept
+    def __init__(self):
+        self.seeds, self.failures = [], []
+    def finished(self, config, result):
+        self.seeds.append(result["seed"])
+    def fail(self, config, message):
+        self.failures.append(message)
+
+if __name__ == "__main__":
+    tally = Tally()
+    configs = [EpisodeConfig(objective="ei", seed=s) for s in range(3000)]
+    lost = sweep._pool_pass(configs, 2, tally, multiprocessing.get_context("spawn"), seed_back)
+    print(lost == ([], []), tally.failures == [], sorted(tally.seeds) == list(range(3000)))
+"""
+
+
+@pytest.mark.slow
+def test_a_pool_pass_of_thousands_of_runs_never_waits_on_its_bookkeeping(tmp_path):
+    """3,000 runs through one pool finish: the started-run bookkeeping keeps up (a queue of
+    names read only at the end filled its pipe after about 1,400 runs, and every worker then
+    blocked for ever; in a process of its own, so that a hang fails the test)."""
+    script = tmp_path / "pool_pass.py"
+    script.write_text(POOL_PASS)
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=240,
+                          cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert done.stdout.split() == ["True", "True", "True"], done.stderr[-2000:]
+
+
+@pytest.mark.slow
 def test_workers_that_always_die_end_the_sweep_with_every_run_failed(tmp_path):
     configs = [EpisodeConfig(objective="ei", seed=s, budget=5.0) for s in range(3)]
     summary = run_sweep(configs, tmp_path, workers=2, show_progress=False, task=kill_the_worker_always)
-    assert summary.ran == [] and sorted(summary.failed) == sorted(c.run_name for c in configs)
+    assert summary.ran == [] and sorted(summary.failed) == sorted(c.result_name() for c in configs)
     assert set(summary.failed.values()) <= {"its worker process died each of the 3 times it ran alone",
                                              "the worker processes died before they could start a run"}
     assert not list(tmp_path.glob("*.json"))
@@ -234,8 +285,8 @@ def test_runs_that_fail_or_flip_mid_sweep_leave_the_others_intact(tmp_path):
     summary = run_sweep([*good, missing, flipping], out, workers=2, show_progress=False)
     assert summary.skipped == [good[0].run_name]
     assert summary.failed == {missing.run_name: f"FieldError: field {tmp_path / 'gone.json'}: no such file"}
-    assert list(summary.ended_early) == [flipping.run_name]
-    assert summary.ended_early[flipping.run_name].startswith("flipped: the rover rolled over")
+    assert list(summary.ended_early) == [flipping.result_name()]
+    assert summary.ended_early[flipping.result_name()].startswith("flipped: the rover rolled over")
     assert result_file(out, good[0].run_name).read_bytes() == first
     flipped = read_result(result_file(out, flipping.run_name))
     assert flipped["status"].startswith("flipped") and flipped["plans"][-1]["step_status"] == "flipped"

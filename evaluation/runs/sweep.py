@@ -57,8 +57,11 @@ class SweepError(RuntimeError):
 
 @dataclass(frozen=True)
 class SweepSummary:
-    """What a sweep did. ``ended_early`` maps runs whose episode stopped before the budget was
-    spent (a flipped rover) to their status; they are results and are written.
+    """What a sweep did: ``ran`` and ``skipped`` list run names; ``failed`` maps each run that
+    failed, by its result name (its file's stem, ``<run name>_<hash>``: runs on different
+    field files share a run name; the run name alone where its input file could not be read)
+    to why, and ``ended_early`` each run whose episode stopped before the budget was spent (a
+    flipped rover) to its status; those are results and are written.
     ``rerun_after_worker_died`` counts runs started again because their worker process died
     under them (local executor; Dask's scheduler does its own)."""
 
@@ -109,12 +112,18 @@ class _Collector:
             return
         self.ran.append(config.run_name)
         if not result["status"].startswith("completed"):
-            self.ended_early[config.run_name] = result["status"]
+            self.ended_early[self.name(config)] = result["status"]
         self.bar.update()
 
     def fail(self, config: EpisodeConfig, message: str) -> None:
-        self.failed[config.run_name] = message
+        self.failed[self.name(config)] = message
         self.bar.update()
+
+    def name(self, config: EpisodeConfig) -> str:
+        """The key of a failed or early-ended run: its result name (its run name and hash: runs
+        on different field files share a run name, and the file has this name), or its run
+        name where it has no hash (an input file it cannot read)."""
+        return config.result_name(self.hashes[config]) if config in self.hashes else config.run_name
 
 
 def run_sweep(configs: list[EpisodeConfig], out_dir: Path, workers: int = 2,
@@ -227,22 +236,24 @@ def _pool_pass(configs: list[EpisodeConfig], workers: int, collector: _Collector
                task) -> tuple[list[EpisodeConfig], list[EpisodeConfig]]:
     """Run ``configs`` in one fresh pool until they finish or a worker dies. Returns the runs
     lost to a dead worker: ``(started, not started)``."""
-    started_names = context.SimpleQueue()
+    # One flag a run, set by the worker that starts it: a queue of names read only at the end
+    # filled its pipe (64 KiB) after about 1,400 runs, and every worker then waited on it.
+    started = context.Array("b", len(configs), lock=False)
     pool = concurrent.futures.ProcessPoolExecutor(min(workers, len(configs)), mp_context=context,
-                                                  initializer=worker_init, initargs=(started_names, os.getpid()))
+                                                  initializer=worker_init, initargs=(started, os.getpid()))
     futures, lost = {}, []
     try:
-        for config in configs:
+        for index, config in enumerate(configs):
             try:
-                futures[pool.submit(report_start_then, task, config.to_dict(), config.run_name)] = config
+                futures[pool.submit(report_start_then, task, config.to_dict(), index)] = index
             except BrokenProcessPool:  # a worker died while runs were still being submitted
                 break
         for future in concurrent.futures.as_completed(futures):
-            config = futures[future]
+            config = configs[futures[future]]
             try:
                 result = future.result()
             except BrokenProcessPool:
-                lost.append(config)
+                lost.append(futures[future])
             except Exception as err:  # a run's failure must not stop the others
                 collector.fail(config, _one_line(err))
             else:
@@ -251,12 +262,9 @@ def _pool_pass(configs: list[EpisodeConfig], workers: int, collector: _Collector
         _terminate(pool)
         raise
     pool.shutdown(wait=True)
-    submitted = {c.run_name for c in futures.values()}
-    lost += [c for c in configs if c.run_name not in submitted]
-    began = set()
-    while not started_names.empty():
-        began.add(started_names.get())
-    return [c for c in lost if c.run_name in began], [c for c in lost if c.run_name not in began]
+    lost += [index for index in range(len(configs)) if index not in set(futures.values())]
+    # by position, not by name: runs on different field files share a run name
+    return [configs[i] for i in lost if started[i]], [configs[i] for i in lost if not started[i]]
 
 
 def _terminate(pool: concurrent.futures.ProcessPoolExecutor) -> None:

@@ -14,21 +14,23 @@ import signal
 PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 ORPHAN_CHECK_S = 0.2  # where the kernel cannot signal a parent's death: how often to look
 
-_STARTED = None  # a worker's queue of the runs it starts
+_STARTED = None  # a worker's view of the pool pass's started flags, one byte a run
 
 
-def worker_init(started_names, sweep_pid: int) -> None:
-    """Pool worker start-up: report started runs to ``started_names``; leave Ctrl-C to the
-    sweep's own process; die with the sweep (:func:`die_with_parent`)."""
+def worker_init(started_flags, sweep_pid: int) -> None:
+    """Pool worker start-up: mark started runs in ``started_flags`` (a shared byte array, one
+    a run of the pool pass: a flag, unlike a queue, never fills, so no worker ever waits for
+    the sweep to read it); leave Ctrl-C to the sweep's own process; die with the sweep
+    (:func:`die_with_parent`)."""
     global _STARTED
-    _STARTED = started_names
+    _STARTED = started_flags
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     die_with_parent(sweep_pid)
 
 
-def report_start_then(task, config_dict: dict, name: str) -> dict:
-    """Put ``name`` on the started queue, then run ``task(config_dict)``."""
-    _STARTED.put(name)
+def report_start_then(task, config_dict: dict, index: int) -> dict:
+    """Mark run ``index`` of the pool pass started, then run ``task(config_dict)``."""
+    _STARTED[index] = 1
     return task(config_dict)
 
 
