@@ -205,11 +205,17 @@ def tuning_lines(data: BenchmarkData, board: dict) -> list[str]:
         order = np.argsort(means)
         n_seeds = len(cells) // len(fields)
         out += [f"### {_label(objective)}: {len(arms)} settings x {len(fields)} train fields x {n_seeds} seeds", "",
-                "| setting | combined score at the end, mean over fields ± SEM | rank |", "|---|---|---|"]
+                "| setting | combined score at the end, mean over fields ± SEM | − the paper's, paired [95% CI] "
+                "| rank |", "|---|---|---|---|"]
         sem = np.array([_sem(table[:, k]) for k in range(len(arms))])
+        paper = arms.index(objective) if objective in arms else None
         for rank, k in enumerate(order, 1):
             name = arms[k] if arms[k] != objective else f"{objective} (the paper's)"
-            out.append(f"| {name} | {means[k]:.3f} ± {sem[k]:.3f} | {rank} |")
+            paired = "-"
+            if paper is not None and k != paper:
+                low, high = bm.bootstrap_interval(table[:, k] - table[:, paper])
+                paired = f"{means[k] - means[paper]:+.3f} [{low:+.3f}, {high:+.3f}]"
+            out.append(f"| {name} | {means[k]:.3f} ± {sem[k]:.3f} | {paired} | {rank} |")
         best = int(order[0])
         loss = table[:, best] - table.min(axis=1)
         low, high = bm.bootstrap_interval(loss)
