@@ -12,19 +12,19 @@ one resumable sweep (local processes or Dask) into ``OUT/<part>/missions``:
 * ``tuned``: aEFE and EFE at the tuning's best settings (lowest mean score on the train half)
   on ``--split`` x seeds;
 * ``teams``: aEFE with 2 and 4 rovers, teammates' fantasies on, off, and on their whole plans
-  (``plans``), on ``--split`` x
-  ``--team-seeds`` seeds (the lone rover is the ``paper`` part's aEFE).
+  (``plans``), on ``--split`` x ``--team-seeds`` seeds (the lone rover is the ``paper`` part's
+  aEFE).
 
 Scores are normalised per field (the manifest's statistics on the metrics grid): map error
-``RMSE / std(f)`` and ``regret / (max f - min f)``, at :data:`CHECKPOINT_FRACTIONS` of the budget
-(50, 100, 150 and 200 m of the paper's 200 m; a mission
-that ended early keeps its last map); the combined score is their mean. :func:`benchmark_report`
-writes ``benchmark.md`` and ``benchmark.png``: mean ranks with bootstrap 95% intervals (over
-fields), how often each method is on the (RMSE, regret) Pareto front, the claims audit (each
-claim's share of fields, Wilson 95% interval), the tuning and the teams. ``OUT/benchmark.json``
-records what was asked (suite, split, seeds, methods, planners, parts), so that ``rover-ipp
-plot OUT`` reports what ran. The study's interface is :data:`STUDY`; this module imports only
-the standard library and light modules when it loads.
+``RMSE / std(f)`` and ``regret / (max f - min f)``, at :data:`CHECKPOINT_FRACTIONS` of the
+budget (50, 100, 150 and 200 m of the paper's 200 m; a mission that ended early keeps its last
+map); the combined score is their mean. :func:`benchmark_report` writes ``benchmark.md`` and
+``benchmark.png``: mean ranks with bootstrap 95% intervals (over fields), how often each method
+is on the (RMSE, regret) Pareto front, the claims audit (each claim's share of fields, Wilson
+95% interval), the tuning and the teams. ``OUT/benchmark.json`` records each part's settings as
+it last ran (:func:`read_settings`) and ``OUT/tuned/tuned.json`` the tuning's choice, so that
+``rover-ipp plot OUT`` reports what ran. The study's interface is :data:`STUDY`; this module
+imports only the standard library and light modules when it loads.
 """
 
 from __future__ import annotations
