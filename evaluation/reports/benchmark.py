@@ -150,11 +150,9 @@ def report_text(data: BenchmarkData) -> str:
                   "| method | " + " | ".join(f"rank at {c:g} m" for c in marks) + " | "
                   + " | ".join(f"front at {c:g} m" for c in marks) + " |",
                   "|---|" + "---|" * (2 * len(marks))]
+        along = [_mean_ci(by["rank_score"]) for by in board["by_checkpoint"]]  # once, not once an arm
         for j, arm in enumerate(arms):
-            rank_cells = []
-            for by in board["by_checkpoint"]:
-                mean, low, high = _mean_ci(by["rank_score"])
-                rank_cells.append(_cell(mean[j], low[j], high[j], "{:.1f}"))
+            rank_cells = [_cell(mean[j], low[j], high[j], "{:.1f}") for mean, low, high in along]
             front_cells = [f"{by['front'][:, j].mean():.0%}" for by in board["by_checkpoint"]]
             lines.append(f"| {_label(arm)} | " + " | ".join(rank_cells + front_cells) + " |")
         families = [f for f in FAMILY_ORDER if any(family_of[g] == f for g in final["fields"])]
@@ -324,8 +322,8 @@ def report_figure(data: BenchmarkData):
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
     if board["cells"]:
         x = np.array(data.checkpoints())
+        stats = [_mean_ci(by["rank_score"]) for by in board["by_checkpoint"]]  # once, not once an arm
         for j, arm in enumerate(board["arms"]):
-            stats = [_mean_ci(by["rank_score"]) for by in board["by_checkpoint"]]
             mean = np.array([m[j] for m, _, _ in stats])
             low, high = np.array([lo[j] for _, lo, _ in stats]), np.array([hi[j] for _, _, hi in stats])
             (line,) = axes[0].plot(x, mean, "o-", label=_label(arm))
