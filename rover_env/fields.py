@@ -268,6 +268,15 @@ def default_field() -> ScalarField:
     return _built_default[0]
 
 
+LARGE_SITE_FIELD = Path(__file__).resolve().parent.parent / "assets" / "fields" / "large_bumps.json"
+
+
+def large_site_field() -> ScalarField:
+    """The ``large-bumps`` field: six Gaussian bumps (one a dip) on a 60 m x 60 m site
+    (``assets/fields/large_bumps.json``), the large-mission experiment's."""
+    return load_field(LARGE_SITE_FIELD)
+
+
 def load_field(spec: str | Path | None) -> ScalarField:
     """A field from ``"default"`` (or None), a ``.json`` bump file or a ``.npy`` grid file.
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 from planners import OBJECTIVES, PLANNERS
 from planners.registry import ComponentError, Registry
 from rover_env.contract import BUDGET_KINDS, WorldSpec
-from rover_env.fields import FieldError, as_scalar_field, default_field, load_field
+from rover_env.fields import FieldError, as_scalar_field, default_field, large_site_field, load_field
 from rover_env.fleet import MAX_ROVERS
 from rover_env.terrain import crater_ice_field, domain_fit_problem
 
@@ -94,6 +94,7 @@ def mujoco_world(field, seed, *, starts, budget, num_initial, sensor_noise_std, 
 
 FIELDS.register("default", label="default", factory=default_field)
 FIELDS.register("crater-ice", label="crater ice", factory=crater_ice_field)
+FIELDS.register("large-bumps", label="large site", factory=large_site_field)
 
 
 def is_field_file(spec: str) -> bool:
