@@ -658,7 +658,8 @@ def _casadi_planning_params(seconds: float, horizon: int, rates, params: dict) -
     return {"starts": max(1, int(plans_in(seconds, rates) // rates.per_start(params["solver"])))}
 
 
-@PLANNERS.register("casadi", label="CasADi", needs_symbolic=True, planning_params=_casadi_planning_params)
+@PLANNERS.register("casadi", label="CasADi", needs_symbolic=True, planning_params=_casadi_planning_params,
+                   beliefs=("exact",))
 def casadi_planner(starts: STARTS = 8, max_iter: MAX_ITER = 2, solver: SOLVER = "newton") -> CasadiPlanner:
     """Exact-derivative refinement from ``starts`` scrambled-Sobol starts in the search box."""
     return CasadiPlanner(starts=starts, max_iter=max_iter, solver=solver)
@@ -675,7 +676,7 @@ def _de_casadi_planning_params(seconds: float, horizon: int, rates, params: dict
 
 
 @PLANNERS.register("de+casadi", label="DE+CasADi", needs_symbolic=True,
-                   planning_params=_de_casadi_planning_params)
+                   planning_params=_de_casadi_planning_params, beliefs=("exact",))
 def de_casadi_planner(starts: STARTS = 8, max_iter: MAX_ITER = 2, solver: SOLVER = "newton",
                       de_maxiter: Annotated[int, Param("generations of the seeding DE", ge=1)] = 12,
                       de_popsize: Annotated[int, Param("population per dimension of the seeding DE", ge=1,

@@ -33,6 +33,7 @@ Shapes: ``points: (..., 2)`` metres in the domain; predictions ``(...)`` in fiel
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -45,7 +46,8 @@ LENGTHSCALE_BOUNDS = (0.025, 100.0)  # unit-cube units
 NOISE_BOUNDS = (1e-4, 10.0)  # standardised units
 MIN_STD = 1e-8
 GP_MEANS = ("constant", "zero")  # the prior mean: a fitted constant, or zero in standardised units
-GP_FITS = ("screened", "fixed")  # the MAP search: fixed starts plus screened ones, or fixed only
+GP_BELIEFS = ("exact", "sparse")  # the belief: this module's posterior, or planners.sparse_gp's
+GP_FITS = ("screened", "fixed", "warm")  # the MAP search: fixed starts plus screened ones, fixed only, or the warm start while fresh
 
 
 def lengthscale_prior_loc(dim: int) -> float:
@@ -97,12 +99,13 @@ def se_kernel(a: np.ndarray, b: np.ndarray, lengthscales: np.ndarray) -> np.ndar
     """ARD squared-exponential kernel between ``a: (..., Na, d)`` and ``b: (..., Nb, d)``."""
     a = a / lengthscales
     b = b / lengthscales
-    d2 = (
-        np.sum(a * a, axis=-1)[..., :, None]
-        + np.sum(b * b, axis=-1)[..., None, :]
-        - 2.0 * a @ np.swapaxes(b, -1, -2)
-    )
-    return np.exp(-0.5 * np.maximum(d2, 0.0))
+    # (|a|^2 + |b|^2) - 2 a.b, clipped at 0, times -0.5, exponentiated: in place in one
+    # (Na, Nb) array (at N = 2,000 each temporary is 32 MB), the same operations in the same order.
+    k = np.sum(a * a, axis=-1)[..., :, None] + np.sum(b * b, axis=-1)[..., None, :]
+    k -= 2.0 * a @ np.swapaxes(b, -1, -2)
+    np.maximum(k, 0.0, out=k)
+    k *= -0.5
+    return np.exp(k, out=k)
 
 
 def _frozen(array: np.ndarray) -> np.ndarray:
@@ -120,8 +123,49 @@ def _inverse_cholesky(matrix: np.ndarray) -> np.ndarray:
     return scipy.linalg.solve_triangular(chol, np.eye(len(matrix)), lower=True)
 
 
+class BeliefReadouts:
+    """What every belief reads out the same way from its ``domain``, ``train_inputs``
+    (normalised), ``observed_values``, ``hyperparameters``, ``standardisation`` and
+    ``predict``: the exact posterior's and the sparse one's (:mod:`planners.sparse_gp`)."""
+
+    @property
+    def num_observations(self) -> int:
+        return len(self.train_inputs)
+
+    @property
+    def train_points(self) -> np.ndarray:
+        """``(N, d)`` the readings' inputs in metres."""
+        lo, hi = self.domain[:, 0], self.domain[:, 1]
+        return lo + self.train_inputs * (hi - lo)
+
+    @property
+    def constant_mean(self) -> float:
+        """``c``, the constant prior mean in standardised units."""
+        return self.hyperparameters.constant_mean
+
+    @property
+    def prior_mean(self) -> float:
+        """The prior mean in field units: where the belief reverts far from every reading."""
+        return self.constant_mean * self.standardisation.std + self.standardisation.mean
+
+    @property
+    def best_observed_value(self) -> float:
+        """``y_best = max_i y_i``, field units."""
+        return float(self.observed_values.max())
+
+    @property
+    def best_mean_at_observations(self) -> float:
+        """``max_i mu(x_i)``: the posterior mean's largest value at the readings, field units."""
+        return float(self.predict(self.train_points)[0].max())
+
+    def _to_field_units(self, mean_std: np.ndarray, var_std: np.ndarray):
+        """Standardised latent mean (prior constant not yet added) and variance to field units."""
+        s = self.standardisation
+        return (self.constant_mean + mean_std) * s.std + s.mean, var_std * s.std**2
+
+
 @dataclass(frozen=True, eq=False)
-class GPPosterior:
+class GPPosterior(BeliefReadouts):
     """An exact GP posterior; immutable (its arrays are read-only).
 
     Attributes:
@@ -219,39 +263,15 @@ class GPPosterior:
         return train, 0.5 * np.sum(train * train, axis=1)
 
     @property
-    def num_observations(self) -> int:
-        return len(self.train_inputs)
+    def kernel_inputs(self) -> np.ndarray:
+        """``(N, d)`` the inputs the mean's weights sit on (``mean = c + k(x, X) alpha``): the
+        readings' (a sparse posterior's are its inducing points)."""
+        return self.train_inputs
 
     @property
-    def train_points(self) -> np.ndarray:
-        """``(N, d)`` training inputs in metres."""
-        lo, hi = self.domain[:, 0], self.domain[:, 1]
-        return lo + self.train_inputs * (hi - lo)
-
-    @property
-    def constant_mean(self) -> float:
-        """``c``, the constant prior mean in standardised units."""
-        return self.hyperparameters.constant_mean
-
-    @property
-    def prior_mean(self) -> float:
-        """The prior mean in field units: where the belief reverts far from every reading."""
-        return self.constant_mean * self.standardisation.std + self.standardisation.mean
-
-    @property
-    def best_observed_value(self) -> float:
-        """``y_best = max_i y_i``, field units."""
-        return float(self.observed_values.max())
-
-    @property
-    def best_mean_at_observations(self) -> float:
-        """``max_i mu(x_i)``: the posterior mean's largest value at the readings, field units."""
-        return float(self.predict(self.train_points)[0].max())
-
-    def _to_field_units(self, mean_std: np.ndarray, var_std: np.ndarray):
-        """Standardised latent mean (prior constant not yet added) and variance to field units."""
-        s = self.standardisation
-        return (self.constant_mean + mean_std) * s.std + s.mean, var_std * s.std**2
+    def mean_weights(self) -> np.ndarray:
+        """``(N,)`` ``alpha``, the weights of the mean ``c + k(x, X) alpha``."""
+        return self.alpha
 
     def predict(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Posterior mean and latent variance at ``points: (..., d)``; field units, ``(...)``."""
@@ -290,7 +310,7 @@ class GPPosterior:
         half_d2 = 0.5 * np.sum(flat * flat, axis=1)[:, None] + train_sq - flat @ train.T
         cross = np.exp(-np.maximum(half_d2, 0.0))
         mean = (cross @ self.alpha).reshape(num_paths, horizon)
-        v = (cross @ self.chol_inv.T).reshape(num_paths, horizon, -1)
+        v = times_lower_transposed(cross, self.chol_inv).reshape(num_paths, horizon, -1)
         within = query[:, :, None, :] - query[:, None, :, :]
         noise = self.hyperparameters.noise_variance
         # Joint covariance of the path's noisy fantasy readings, C + s2 I = R R^T. Sequential
@@ -298,8 +318,30 @@ class GPPosterior:
         # readings 0..i-1, and the latent variance is that minus s2.
         noisy = np.exp(-0.5 * np.sum(within * within, axis=-1)) - np.einsum("pik,pjk->pij", v, v)
         noisy = noisy + noise * np.eye(horizon)
-        var = np.diagonal(np.linalg.cholesky(noisy), axis1=1, axis2=2) ** 2 - noise
-        return self._to_field_units(mean, np.maximum(var, 0.0))
+        return self._to_field_units(mean, fantasy_variances(noisy, noise))
+
+
+def fantasy_variances(noisy: np.ndarray, noise: float) -> np.ndarray:
+    """``(P, n)`` the latent variance at each via-point of a path given the fantasy readings
+    before it, from ``noisy: (P, n, n)``, the joint covariance ``C + s2 I`` of each path's noisy
+    readings (standardised units): ``R_ii^2 - s2`` for ``C + s2 I = R R^T``, clipped at 0."""
+    var = np.diagonal(np.linalg.cholesky(noisy), axis1=1, axis2=2) ** 2 - noise
+    return np.maximum(var, 0.0)
+
+
+def times_lower_transposed(matrix: np.ndarray, lower: np.ndarray) -> np.ndarray:
+    """``matrix @ lower.T`` for ``matrix: (m, N)`` and a lower-triangular ``lower: (N, N)``, by
+    BLAS ``trmm`` (``m N^2`` flops, half a dense product's: the upper zeros are skipped); C order
+    in, C order out, no copies of ``lower``."""
+    import scipy.linalg  # loaded on first use: parsing a command line needs no LAPACK
+
+    if matrix.shape[0] == 0 or lower.shape[0] == 0:
+        return matrix @ lower.T
+    # In Fortran order the transpose of ``lower`` (C order) is ``lower.T`` itself, upper
+    # triangular, and ``matrix.T`` is ``(N, m)``: (matrix @ lower.T).T = lower @ matrix.T.
+    product = scipy.linalg.blas.dtrmm(1.0, lower.T, np.array(matrix.T, order="F"), side=0, lower=0,
+                                      trans_a=1, overwrite_b=1)
+    return product.T
 
 
 def normalise(points: np.ndarray, domain: np.ndarray) -> np.ndarray:
@@ -390,9 +432,14 @@ def negative_log_posterior(
         return 1e25, np.zeros_like(theta)
     kf, noise, chol, alpha, nll = terms
     inv, _ = scipy.linalg.lapack.dpotri(chol, lower=1)
-    inv = np.tril(inv) + np.tril(inv, -1).T
-    w = inv - np.outer(alpha, alpha)
-    m = w * kf
+    # potri fills the lower triangle; the upper is chol's, zeros (dpotrf's clean=1). The full
+    # inverse is that plus its transpose, the diagonal counted once.
+    w = inv + inv.T
+    np.fill_diagonal(w, np.diagonal(inv))
+    w -= np.outer(alpha, alpha)
+    trace_w = np.trace(w)
+    w *= kf
+    m = w
     row = m.sum(axis=1)
     grad = np.empty_like(theta)
     ls = np.exp(theta[:dim])
@@ -400,7 +447,7 @@ def negative_log_posterior(
         x = inputs[:, k]
         grad[k] = (x * x @ row - x @ m @ x) / ls[k] ** 2  # 0.5 * sum_ij m_ij (x_i - x_j)^2 / l^2
     if fixed_noise is None:
-        grad[dim] = 0.5 * noise * np.trace(w)
+        grad[dim] = 0.5 * noise * trace_w
     loss, prior_grad = _minus_log_prior(nll, theta, dim, fixed_noise is None)
     return float(loss), grad - prior_grad
 
@@ -422,6 +469,7 @@ class FitResult:
     loss: float
     nfev: int
     at_bounds: tuple[str, ...] = ()
+    screened: bool = False  # whether this fit ran the screened search
 
 
 def _hyperparameters_at_bounds(theta: np.ndarray, dim: int, noise_fitted: bool) -> tuple[str, ...]:
@@ -447,6 +495,7 @@ def fit_gp(
     mean: str = "constant",
     starts: str = "screened",
     maxiter: int = 200,
+    screened_readings: int | None = None,
 ) -> FitResult:
     """MAP-fit the hyperparameters by L-BFGS-B and return the exact posterior.
 
@@ -458,7 +507,9 @@ def fit_gp(
         warm_start: previous hyperparameters; a start of its own beside the fixed ones.
         mean: the prior mean, ``"constant"`` (fitted, profiled out; ``SingleTaskGP``'s) or
             ``"zero"``.
-        starts: ``"screened"`` or ``"fixed"`` (below).
+        starts: ``"screened"``, ``"fixed"`` or ``"warm"`` (below).
+        screened_readings: with ``"warm"``, the readings the last screened fit saw (None: none
+            has run yet).
 
     Starts (deterministic): the warm start if given, the priors' mode, and unit-cube
     lengthscale 0.2 with noise 0.05 (``"fixed"``: only these, local searches like
@@ -469,6 +520,11 @@ def fit_gp(
     lowest loss wins; a screened start replaces the fixed starts' best only if it is lower by
     more than rounding (``1e-9`` relative), so a fit whose fixed starts already reach the MAP
     is unchanged by the screening, bit for bit.
+
+    ``"warm"``: one local search from the warm start alone, kept while the warm start is fresh
+    (:func:`warm_start_is_stale`); where it is stale, the ``"screened"`` search instead (the
+    warm start among its starts), and ``screened`` says so. At N = 2,000 a fresh warm fit costs
+    about 10 loss evaluations where the screened search costs about 160.
     """
     if mean not in GP_MEANS:
         raise ValueError(f"unknown GP mean {mean!r}; allowed: {', '.join(GP_MEANS)}")
@@ -500,6 +556,19 @@ def fit_gp(
             method="L-BFGS-B", bounds=bounds, options={"maxiter": maxiter},
         )
 
+    if starts == "warm":
+        if warm_start is not None and not stale_by_growth(len(values), screened_readings):
+            theta0 = np.clip(warm_start.to_log()[: len(bounds)], *np.array(bounds).T)
+            result = local_search(theta0)
+            if not warm_start_is_stale(result, theta0, bounds):
+                return _fit_result(result, result.nfev, False, domain, points, values, inputs, targets,
+                                   standardisation, fixed, clamped, mean)
+            nfev = result.nfev
+        else:
+            nfev = 0
+        fit = fit_gp(domain, points, values, fixed_noise_variance=fixed_noise_variance, warm_start=warm_start,
+                     mean=mean, starts="screened", maxiter=maxiter)
+        return dataclasses.replace(fit, nfev=fit.nfev + nfev)
     best, nfev = None, 0
     for start in fixed_starts:
         result = local_search(np.clip(start.to_log()[: len(bounds)], *np.array(bounds).T))
@@ -515,6 +584,14 @@ def fit_gp(
             # Straddling 1e-9 needs both starts in one basin, where the choice is immaterial.
             if result.fun < best.fun - 1e-9 * max(1.0, abs(best.fun)):
                 best = result
+    return _fit_result(best, nfev, starts == "screened", domain, points, values, inputs, targets,
+                       standardisation, fixed, clamped, mean)
+
+
+def _fit_result(best, nfev, screened, domain, points, values, inputs, targets, standardisation, fixed,
+                clamped, mean) -> FitResult:
+    """The :class:`FitResult` of the local search ``best`` (scipy's result)."""
+    dim = domain.shape[0]
     at_bounds = _hyperparameters_at_bounds(best.x, dim, fixed is None)
     if clamped:  # the sensor noise is below the likelihood's floor in these standardised units
         at_bounds += (f"noise variance at {NOISE_BOUNDS[0]:g} (the fixed sensor noise, clamped up)",)
@@ -522,7 +599,46 @@ def fit_gp(
     constant = 0.0 if mean == "zero" else profiled_constant(theta, inputs, targets)
     hyper = GPHyperparameters.from_log(theta, constant)
     posterior = GPPosterior.from_data(domain, points, values, hyper, standardisation)
-    return FitResult(posterior, float(best.fun), nfev, at_bounds)
+    return FitResult(posterior, float(best.fun), nfev, at_bounds, screened)
+
+
+# The warm start's staleness (``starts="warm"``). The screened search chose a basin of the MAP
+# loss for the readings it saw; a local search from the last fit stays in that basin. It is
+# trusted while the readings have grown by less than STALE_GROWTH times since that screened fit
+# (the loss's landscape changes slowly as readings accrue: each reading adds one term of N), and
+# while its own search converged and moved no hyperparameter by SCREENING_SEPARATION or more
+# (one log unit, a factor e: the distance that separates the screening's basins), nor onto a
+# bound it was not on. Otherwise the warm start is stale and the screened search runs. Below
+# MIN_WARM_READINGS readings it is always stale: there the loss's basins move from one refit to
+# the next (a warm search from 20 readings ended 0.6 above the MAP at 25 in the warm-fit
+# MAP-quality test), and the screening costs milliseconds.
+STALE_GROWTH = 2.0
+MIN_WARM_READINGS = 100
+
+
+def stale_by_growth(readings: int, screened_readings: int | None) -> bool:
+    """Whether ``readings`` are too few to trust a warm start (under :data:`MIN_WARM_READINGS`)
+    or have outgrown the last screened fit's ``screened_readings`` (at least
+    :data:`STALE_GROWTH` times as many, or no screened fit yet)."""
+    return (readings < MIN_WARM_READINGS or screened_readings is None
+            or readings >= STALE_GROWTH * screened_readings)
+
+
+def warm_start_is_stale(result, theta0: np.ndarray, bounds) -> bool:
+    """Whether the local search ``result`` (scipy's) from the warm start ``theta0`` (log space,
+    clipped to ``bounds``) says the warm start is stale: it did not converge, it moved a
+    hyperparameter by :data:`SCREENING_SEPARATION` or more, or it ended on a bound that
+    ``theta0`` was not on."""
+    if not result.success:
+        return True
+    if np.max(np.abs(result.x - theta0)) >= SCREENING_SEPARATION:
+        return True
+    box = np.array(bounds)
+
+    def on_bound(theta):
+        return (np.abs(theta - box[:, 0]) <= 1e-6) | (np.abs(theta - box[:, 1]) <= 1e-6)
+
+    return bool(np.any(on_bound(result.x) & ~on_bound(theta0)))
 
 
 SCREENING_POINTS = 64

@@ -169,11 +169,14 @@ class PlannerSpec(ComponentSpec):
         planning_params: its ``--planning-time`` rule, ``rule(seconds, horizon, rates, params)
             -> {param: value}`` (:mod:`planners.calibration`), or None: it takes no planning
             time.
+        beliefs: the beliefs (``--gp``) it plans on: both, or only ``("exact",)`` for a planner
+            that reads the exact posterior's arrays (the CasADi NLP holds its Cholesky factor).
     """
 
     needs_objective: bool = True
     needs_symbolic: bool = False
     planning_params: typing.Callable | None = None
+    beliefs: tuple[str, ...] = ("exact", "sparse")
 
 
 @dataclass(frozen=True)

@@ -544,3 +544,87 @@ def test_the_benchmarked_jax_twin_equals_the_numpy_loss_and_gradient():
     loss, ref_grad = negative_log_posterior(theta, inputs, targets + 0.4)
     assert float(value) == pytest.approx(loss, rel=1e-12)
     np.testing.assert_allclose(np.asarray(grad), ref_grad, rtol=1e-9, atol=1e-9)
+
+
+# ------------------------------------------------------------------------------------------
+# warm fits (gp_fit "warm") and their staleness
+def _search_result(x, success=True):
+    return scipy.optimize.OptimizeResult(x=np.asarray(x, dtype=float), success=success)
+
+
+def test_the_warm_start_is_stale_when_its_search_fails_moves_far_or_lands_on_a_new_bound():
+    from planners.gp import LENGTHSCALE_BOUNDS, NOISE_BOUNDS, warm_start_is_stale
+
+    bounds = [tuple(np.log(LENGTHSCALE_BOUNDS))] * 2 + [tuple(np.log(NOISE_BOUNDS))]
+    theta0 = np.log([0.2, 0.3, 0.05])
+    assert not warm_start_is_stale(_search_result(theta0 + [0.3, -0.5, 0.9]), theta0, bounds)
+    assert warm_start_is_stale(_search_result(theta0 + [0.3, -0.5, 0.9], success=False), theta0, bounds)
+    assert warm_start_is_stale(_search_result(theta0 + [0.0, 1.0, 0.0]), theta0, bounds)  # one log unit
+    on_floor = theta0.copy()
+    on_floor[2] = math.log(NOISE_BOUNDS[0])
+    assert warm_start_is_stale(_search_result(on_floor), theta0, bounds)  # moved 6 log units, onto the floor
+    near = theta0.copy()
+    near[0] = math.log(LENGTHSCALE_BOUNDS[0]) + 0.5
+    landed = near.copy()
+    landed[0] = math.log(LENGTHSCALE_BOUNDS[0])
+    assert warm_start_is_stale(_search_result(landed), near, bounds)  # half a log unit, but onto a bound
+    assert not warm_start_is_stale(_search_result(landed), landed, bounds)  # it was on that bound already
+
+
+def test_the_warm_start_is_stale_once_the_readings_have_doubled_since_the_screened_fit():
+    from planners.gp import stale_by_growth
+
+    assert stale_by_growth(150, None)
+    assert not stale_by_growth(199, 100) and stale_by_growth(200, 100)
+    assert stale_by_growth(99, 90) and not stale_by_growth(100, 90)  # fewer than 100 readings: always screened
+
+
+def test_a_fresh_warm_fit_is_one_local_search_and_a_stale_one_the_screened_search():
+    rng = np.random.default_rng(21)
+    x, y = random_data(rng, 130)
+    first = fit_gp(DOMAIN, x[:110], y[:110])
+    screened = fit_gp(DOMAIN, x, y, warm_start=first.posterior.hyperparameters)
+    fresh = fit_gp(DOMAIN, x, y, warm_start=first.posterior.hyperparameters, starts="warm", screened_readings=110)
+    assert not fresh.screened and fresh.nfev < 30 < screened.nfev
+    assert fresh.loss == pytest.approx(screened.loss, abs=1e-6)
+    stale = fit_gp(DOMAIN, x, y, warm_start=first.posterior.hyperparameters, starts="warm", screened_readings=60)
+    assert stale.screened and stale.loss == screened.loss
+    assert stale.posterior.hyperparameters == screened.posterior.hyperparameters
+    assert stale.nfev == screened.nfev  # stale by growth: no local search of its own before the screening
+
+
+@pytest.mark.slow
+def test_warm_fits_on_a_geometric_schedule_reach_the_screened_fits_map_on_growing_data_sets():
+    """MAP quality with the large missions' schedule: readings arrive one by one (the MAP data
+    sets' fields, spread and clustered, to N = 400), a refit at every 25% more readings, each
+    warm-started from the last and screened only where stale, as a mission with ``--gp-fit warm
+    --refit-growth 0.25`` does. Every fit's loss is the full screened fit's on the same readings
+    (1e-6, as the MAP-quality test's reference), and from 100 readings on most fits are warm."""
+    from planners.gp import MIN_WARM_READINGS
+    from rover_env import default_field
+
+    domain = np.array([[0.0, 20.0], [0.0, 20.0]])
+    field, rng = default_field(), np.random.default_rng(SEED + 1)
+    shapes = [field, lambda p: np.sin(p[:, 0] / 2.0) * np.cos(p[:, 1] / 3.0) + 0.1 * p[:, 0]]
+    gaps, screened_fits, fits = [], 0, 0
+    for shape in shapes:
+        for clustered in (False, True):
+            n = 400
+            if clustered:
+                centres = rng.uniform(3.0, 17.0, size=(3, 2))
+                x = np.clip(centres[rng.integers(0, 3, n)] + rng.normal(0.0, 1.0, (n, 2)), 0.0, 20.0)
+            else:
+                x = rng.uniform(0.0, 20.0, size=(n, 2))
+            y = shape(x) + 0.3 * rng.normal(size=n)
+            last, screened_at, size = None, None, 5
+            while size <= n:
+                warm = None if last is None else last.posterior.hyperparameters
+                fit = fit_gp(domain, x[:size], y[:size], warm_start=warm, starts="warm", screened_readings=screened_at)
+                reference = fit_gp(domain, x[:size], y[:size], warm_start=warm)
+                gaps.append(fit.loss - reference.loss)
+                screened_at = size if fit.screened else screened_at
+                if size >= MIN_WARM_READINGS:
+                    screened_fits, fits = screened_fits + fit.screened, fits + 1
+                last, size = fit, max(size + 5, math.ceil(1.25 * size))
+    assert max(gaps) <= 1e-6, f"worst fit {int(np.argmax(gaps))}: {max(gaps):.3g} above the screened fit"
+    assert screened_fits < fits / 2, f"{screened_fits} of {fits} fits from 100 readings on were screened"

@@ -16,7 +16,8 @@ import numpy as np
 
 from planners import OBJECTIVES, PLANNERS
 from planners.calibration import PlanningRates, planning_rates
-from planners.gp import GP_FITS, GP_MEANS
+from planners.gp import GP_BELIEFS, GP_FITS, GP_MEANS
+from planners.sparse_gp import inducing_side_allowed
 from planners.paths import SEARCH_BOXES
 from planners.traversability import MAX_SLOPE_LIMIT_DEG
 from planners.registry import PLAIN_TYPES, ComponentError, Param, Parameter
@@ -67,6 +68,9 @@ PLAN_COSTS = ("distance", "energy")
 ENERGY_KEYWORDS = ("energy_model", "reading_time", "reading_power")
 TEAM_FANTASIES = ("on", "off", "plans")
 TEAM_DEFAULTS = {"rovers": 1, "starts": None, "budget_sharing": "team", "team_fantasies": "on"}
+# Settings of large missions: a run at these (the exact belief, a refit every refit_every
+# readings) is recorded, and hashed, as it was before them; the exact belief has no inducing points.
+SCALING_DEFAULTS = {"refit_growth": 0.0, "gp": "exact"}
 Y_BESTS = ("reading", "mean")  # y_best: the best noisy reading, or the GP mean's best at the readings
 COMPONENT_PARAMS = {"objective_params": ("objective", OBJECTIVES), "planner_params": ("planner", PLANNERS),
                     "world_params": ("world", WORLDS), "field_params": ("field", FIELDS)}
@@ -192,11 +196,21 @@ class EpisodeConfig:
     num_initial: int = setting(3, "Sobol seed readings N0", world=True, ge=1, le=MAX_NUM_INITIAL)
     sensor_noise_std: float = setting(0.3, "sigma_n, field units", flag="--sensor-noise", world=True, gt=0)
     refit_every: int = setting(5, "refit the GP every k readings", ge=1)
+    refit_growth: float = setting(0.0, "refit only once the readings have also grown by this fraction since the "
+                                  "last refit: 0.1 refits at about a tenth more readings each time (a geometric "
+                                  "schedule, O(log N) refits), 0 every refit-every readings", ge=0, le=10)
     fixed_noise: bool = setting(False, "fix the GP noise to sigma_n^2 instead of fitting it")
     gp_mean: str = setting("constant", "the GP's prior mean: constant (fitted, as BoTorch's SingleTaskGP) or "
                            "zero (the readings' mean)", choices=GP_MEANS)
     gp_fit: str = setting("screened", "the MAP search: screened (fixed starts and the best of 64 screened "
-                          "points) or fixed (the warm start, the priors' mode and one more)", choices=GP_FITS)
+                          "points), fixed (the warm start, the priors' mode and one more) or warm (the warm "
+                          "start alone while it is fresh, the screened search where it is stale: "
+                          "docs/scaling.md)", choices=GP_FITS)
+    gp: str = setting("exact", "the belief: exact (BoTorch's SingleTaskGP) or sparse (FITC on a grid of "
+                      "--inducing-points, hyperparameters MAP-fitted on at most 500 of the readings; de and "
+                      "coverage only: docs/scaling.md)", choices=GP_BELIEFS)
+    inducing_points: int = setting(400, "M, the sparse belief's inducing points: a sqrt(M) x sqrt(M) grid over the "
+                                   "domain, a square number from 4 to 2500 (with --gp sparse)", ge=4, le=2500)
     max_slope: float = setting(DEFAULT_MAX_SLOPE_DEG, "the steepest tilt of the rover's footprint a plan may meet "
                                "on the terrain, degrees (pitch along the path and roll across it, every planner; "
                                f"{MAX_SLOPE_LIMIT_DEG:g}: no limit); the default keeps a margin from where the "
@@ -432,6 +446,13 @@ class EpisodeConfig:
         if config.plan_cost == "energy" and config.budget_kind != "energy":
             raise ConfigError("--plan-cost energy divides EFE by a plan's predicted Wh, which only an energy budget "
                               "has; give --budget-kind energy, or --plan-cost distance")
+        if config.gp not in PLANNERS.get(config.planner).spec.beliefs:
+            raise ConfigError(f"--gp {config.gp} with planner {config.planner}: it plans on the "
+                              f"{' or '.join(PLANNERS.get(config.planner).spec.beliefs)} belief only (the CasADi "
+                              "NLP holds the exact GP's Cholesky factor); use --planner de, or --gp exact")
+        if config.gp == "sparse" and not inducing_side_allowed(config.inducing_points):
+            raise ConfigError(f"--inducing-points {config.inducing_points}: the sparse belief's grid needs a square "
+                              "number (side x side, 2 to 50 a side: 4, 9, ..., 400, ..., 2500)")
         if PLANNERS.get(config.planner).spec.needs_symbolic:
             from planners.casadi_planner import symbolic_objective_problem
 
@@ -638,6 +659,11 @@ class EpisodeConfig:
             for name, default in ENERGY_DEFAULTS.items():
                 if data[name] is None or data[name] == default:
                     del data[name]
+        if self.gp == "exact":
+            del data["inducing_points"]
+        for name, default in SCALING_DEFAULTS.items():
+            if data[name] == default:
+                del data[name]
         return data
 
     @classmethod

@@ -15,7 +15,10 @@ class MapMetrics:
     * ``simple_regret = max_g f(g) - f(argmax_g mu(g))``, field units.
 
     Episodes only ever extend the training set between refits, so the grid-to-data kernel
-    matrix is cached and grown by the new columns; a new hyperparameter set recomputes it.
+    matrix is cached and grown by the new columns; a new hyperparameter set recomputes it. The
+    posterior's mean is ``c + k(x, kernel_inputs) mean_weights`` (the readings' inputs and
+    ``alpha`` for the exact belief, the inducing grid for the sparse one, whose kernel matrix
+    then never grows).
     """
 
     def __init__(self, field, resolution: int = 100):
@@ -31,8 +34,9 @@ class MapMetrics:
     def posterior_mean(self, posterior: GPPosterior) -> np.ndarray:
         """``(resolution^2,)`` posterior mean on the grid, field units."""
         key = (posterior.hyperparameters, id(posterior.domain))
-        n, m = posterior.num_observations, self._inputs.shape[0]
-        reusable = key == self._key and m <= n and np.array_equal(posterior.train_inputs[:m], self._inputs)
+        inputs = posterior.kernel_inputs
+        n, m = len(inputs), self._inputs.shape[0]
+        reusable = key == self._key and m <= n and np.array_equal(inputs[:m], self._inputs)
         ls = np.asarray(posterior.hyperparameters.lengthscales)
         if not reusable:
             self._key, m = key, 0
@@ -43,10 +47,10 @@ class MapMetrics:
             grown[:, :m] = self._cross[:, :m]
             self._cross = grown
         if n > m:
-            self._cross[:, m:n] = se_kernel(self._grid_inputs, posterior.train_inputs[m:n], ls)
-        self._inputs = np.array(posterior.train_inputs)
+            self._cross[:, m:n] = se_kernel(self._grid_inputs, inputs[m:n], ls)
+        self._inputs = np.array(inputs)
         s = posterior.standardisation
-        return (posterior.constant_mean + self._cross[:, :n] @ posterior.alpha) * s.std + s.mean
+        return (posterior.constant_mean + self._cross[:, :n] @ posterior.mean_weights) * s.std + s.mean
 
     def as_image(self, mean: np.ndarray) -> np.ndarray:
         """A grid mean ``(resolution^2,)`` as ``(resolution, resolution)``, rows along y

@@ -48,6 +48,7 @@ from planners.traversability import (MAX_SLOPE_LIMIT_DEG, Footprint, SlopeLimit,
                                      tilt_degrees)
 from planners.objectives import OutputCheck
 from planners.paths import polyline_length
+from planners.sparse_gp import fit_readings, fit_sparse_gp
 from rover_env.contract import BudgetShare, contract_methods
 from rover_env.fleet import SEPARATION
 from rover_env.skid_steer import TRACK, WHEELBASE
@@ -136,7 +137,8 @@ def episode_seeds(seed: int) -> tuple[int, np.random.Generator]:
 class Belief:
     """The GP belief over the field and its update rule: the readings so far (``samples``, as
     the results record them), the posterior, and a refit every ``refit_every`` readings
-    (between refits the posterior is conditioned in closed form)."""
+    (with ``refit_growth``, once the readings have also grown by that fraction; between refits
+    the posterior is conditioned in closed form)."""
 
     def __init__(self, config: EpisodeConfig, domain: np.ndarray, points: list, values: list):
         self.config, self.domain = config, domain
@@ -147,13 +149,30 @@ class Belief:
         if self.team:
             for sample in self.samples:
                 sample.update(rover=None, mission_time=0.0)
+        self.screened_readings = None  # the readings the last screened MAP search saw (gp_fit "warm")
         self.initial_fit = self.last_fit = self._fit(np.array(points), np.array(values), warm_start=None)
         self.posterior = self.initial_fit.posterior
         self.since_fit, self.refits = 0, 1
 
     def _fit(self, points, values, warm_start):
-        return fit_gp(self.domain, points, values, fixed_noise_variance=self.fixed_noise,
-                      warm_start=warm_start, mean=self.config.gp_mean, starts=self.config.gp_fit)
+        """The MAP fit and its posterior: exact, or (``gp = "sparse"``) the sparse belief's."""
+        options = dict(fixed_noise_variance=self.fixed_noise, warm_start=warm_start, mean=self.config.gp_mean,
+                       starts=self.config.gp_fit, screened_readings=self.screened_readings)
+        if self.config.gp == "sparse":
+            fit = fit_sparse_gp(self.domain, points, values, inducing_points=self.config.inducing_points, **options)
+        else:
+            fit = fit_gp(self.domain, points, values, **options)
+        if fit.screened:
+            self.screened_readings = len(fit_readings(len(values))) if self.config.gp == "sparse" else len(values)
+        return fit
+
+    def refit_due(self) -> bool:
+        """Whether the reading just taken triggers a refit: ``refit_every`` readings since the
+        last, and (``refit_growth`` g > 0) at least ``(1 + g)`` times the readings it saw."""
+        if self.since_fit < self.config.refit_every:
+            return False
+        fitted = self.last_fit.posterior.num_observations
+        return len(self.samples) >= (1.0 + self.config.refit_growth) * fitted
 
     @property
     def best_value(self) -> float:
@@ -172,14 +191,14 @@ class Belief:
         if self.team:
             self.samples[-1].update(rover=rover, mission_time=mission_time)
         self.since_fit += 1
-        if self.since_fit < self.config.refit_every:
+        if not self.refit_due():
             self.posterior = self.posterior.condition(where[None], np.array([value]))
             return None
         points = np.array([[s["x"], s["y"]] for s in self.samples])
         values = np.array([s["value"] for s in self.samples])
         self.last_fit = self._fit(points, values, warm_start=self.posterior.hyperparameters)
         self.posterior, self.since_fit, self.refits = self.last_fit.posterior, 0, self.refits + 1
-        return fit_record(self.last_fit)
+        return fit_record(self.last_fit, self.config.gp_fit == "warm")
 
     def summary(self) -> dict:
         """The final GP, as the results' ``final_gp``."""
@@ -187,7 +206,10 @@ class Belief:
         return {"lengthscales": list(hyper.lengthscales), "noise_variance": hyper.noise_variance,
                 "y_mean": stdz.mean, "y_std": stdz.std, "domain": self.domain.tolist(), "refits": self.refits,
                 "constant_mean": hyper.constant_mean, "prior_mean": self.posterior.prior_mean,
-                "initial_fit": fit_record(self.initial_fit), "last_fit": fit_record(self.last_fit)}
+                "initial_fit": fit_record(self.initial_fit, self.config.gp_fit == "warm"),
+                "last_fit": fit_record(self.last_fit, self.config.gp_fit == "warm"),
+                **({"inducing_points": self.posterior.num_inducing,
+                    "fit_readings": len(fit_readings(self.last_fit.posterior.num_observations))} if self.config.gp == "sparse" else {})}
 
 
 
@@ -759,11 +781,15 @@ def plan_record(plan, arrival, predicted_energy: float | None = None) -> dict:
             "predicted_energy": predicted_energy}
 
 
-def fit_record(fit) -> dict:
+def fit_record(fit, warm: bool = False) -> dict:
     """A refit as the results record it: its MAP loss, the readings it saw, its constant mean
-    (standardised units) and the hyperparameters that ended on a bound."""
-    return {"num_observations": fit.posterior.num_observations, "loss": fit.loss,
-            "constant_mean": fit.posterior.constant_mean, "at_bounds": list(fit.at_bounds)}
+    (standardised units) and the hyperparameters that ended on a bound; with ``gp_fit = "warm"``
+    (``warm``) also whether it ran the screened search (the warm start was stale)."""
+    record = {"num_observations": fit.posterior.num_observations, "loss": fit.loss,
+              "constant_mean": fit.posterior.constant_mean, "at_bounds": list(fit.at_bounds)}
+    if warm:
+        record["screened"] = fit.screened
+    return record
 
 
 def _finite_or_none(value: float):

@@ -296,16 +296,20 @@ def along_table(results: list[dict], lengths=(50.0, 100.0, 150.0)) -> str:
     return "\n".join(rows) + "\n\n" + REACHED_NOTE + "\n"
 
 
-def final_posterior(result: dict) -> GPPosterior:
-    """The run's final belief, rebuilt from its samples and final hyperparameters."""
+def final_posterior(result: dict):
+    """The run's final belief, rebuilt from its samples and final hyperparameters: the exact
+    posterior, or a sparse run's (``gp = "sparse"``) on its ``inducing_points``."""
     gp = result["final_gp"]
     points = np.array([[s["x"], s["y"]] for s in result["samples"]])
     values = np.array([s["value"] for s in result["samples"]])
-    return GPPosterior.from_data(
-        np.array(gp["domain"]), points, values,
-        GPHyperparameters(tuple(gp["lengthscales"]), gp["noise_variance"], gp.get("constant_mean", 0.0)),
-        Standardisation(gp["y_mean"], gp["y_std"]),
-    )
+    args = (np.array(gp["domain"]), points, values,
+            GPHyperparameters(tuple(gp["lengthscales"]), gp["noise_variance"], gp.get("constant_mean", 0.0)),
+            Standardisation(gp["y_mean"], gp["y_std"]))
+    if result["config"].get("gp", "exact") == "sparse":
+        from planners.sparse_gp import SparseGPPosterior
+
+        return SparseGPPosterior.from_data(*args, inducing_points=gp["inducing_points"])
+    return GPPosterior.from_data(*args)
 
 
 def field_problem(result: dict) -> str | None:

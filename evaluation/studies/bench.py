@@ -12,7 +12,12 @@
 * ``gp_gradient``: the MAP loss + gradient, hand-written numpy against ``jax.jit(value_and_grad)``;
 * ``gp_fit``: one MAP fit (:func:`planners.gp.fit_gp`, constant mean) at N readings of the
   paper's field, with the screened starts (the default) and with the fixed starts only;
+* ``large_belief``: at N = 500, 1,000 and 2,000 readings of the large site, for the exact and
+  the sparse belief: a warm refit on the geometric schedule, the screened fit it replaces, and a
+  DE planning cycle;
 * ``kinematic_episode``: one 200 m aEFE episode;
+* ``large_mission``: the large-mission experiment's aEFE mission (8 rovers, 1.2 km), exact and
+  sparse, wall-clock seconds (skippable: about 15 minutes);
 * ``sweep``: the full 7 methods x 20 seeds with 2 workers (skippable: it takes minutes);
 * ``field_benchmark``: a stratified sample of the field-suite benchmark (7 methods x one test
   field of each family, 2 workers) and the whole 1,400-run benchmark's time projected from it
@@ -279,6 +284,70 @@ def bench_gp_fit(sizes=(60, 300), repeats: int = 7) -> dict:
     return out
 
 
+def _large_site_readings(num_observations: int, seed: int = 0):
+    """``num_observations`` noisy readings uniform over the large-mission site (the
+    ``large-bumps`` field, 60 m x 60 m): ``(field, points (N, 2) m, values (N,))``."""
+    import numpy as np
+
+    from rover_env.fields import large_site_field
+
+    field, rng = large_site_field(), np.random.default_rng(seed)
+    points = rng.uniform(0.0, 60.0, (num_observations, 2))
+    return field, points, field(points) + 0.3 * rng.normal(size=num_observations)
+
+
+def bench_large_belief(sizes=(500, 1000, 2000), growth: float = 0.1, repeats: int = 3) -> dict:
+    """At N readings of the large site, for the exact and the sparse belief (400 inducing
+    points): the refit a ``--gp-fit warm --refit-growth 0.1`` mission makes (warm-started from
+    the MAP at N / 1.1 readings, fresh), the full screened fit it replaces (once), and a DE
+    planning cycle (390 plans) on the fitted belief."""
+    import numpy as np
+
+    from planners import DEPlanner, PlanningProblem, TrajectoryScorer, fit_gp, make_objective
+    from planners.sparse_gp import fit_readings, fit_sparse_gp
+
+    out = {}
+    for n in sizes:
+        field, points, values = _large_site_readings(n)
+        domain, before = np.asarray(field.domain), int(round(n / (1.0 + growth)))
+        row = {}
+        for belief, fit in (("exact", fit_gp), ("sparse", fit_sparse_gp)):
+            seen = before if belief == "exact" else len(fit_readings(before))
+            warm = fit(domain, points[:before], values[:before], starts="fixed").posterior.hyperparameters
+            refit = lambda: fit(domain, points, values, warm_start=warm, starts="warm", screened_readings=seen)  # noqa: E731
+            fitted = refit()
+            t0 = time.perf_counter()
+            fit(domain, points, values, warm_start=warm)
+            screened_s = time.perf_counter() - t0
+            problem = PlanningProblem(domain, np.array([30.0, 30.0]), 1.0, 1200.0)
+            scorer = TrajectoryScorer.for_cycle(fitted.posterior, make_objective("aefe"), problem,
+                                                fitted.posterior.best_observed_value)
+            planner, rng = DEPlanner(), np.random.default_rng(0)
+            planner.plan(scorer, rng)
+            row[belief] = {"refit_median_s": _median_time(refit, repeats), "refit_nfev": fitted.nfev,
+                           "refit_screened": fitted.screened, "screened_fit_s": screened_s,
+                           "de_cycle_median_s": float(np.median([planner.plan(scorer, rng).time_s
+                                                                 for _ in range(2 * repeats + 1)]))}
+        out[str(n)] = row
+    return out
+
+
+def bench_large_mission() -> dict:
+    """The large-mission experiment's aEFE mission (seed 0; 8 rovers, 1.2 km, the large site),
+    with the exact and the sparse belief: wall-clock seconds, readings and refits."""
+    from ..core.experiment import experiment_configs, read_experiment
+    from ..core.mission import run_episode
+
+    experiment = {**read_experiment("large_mission"), "objectives": ["aefe"], "seeds": [0]}
+    out = {}
+    for belief in ("exact", "sparse"):
+        config = experiment_configs({**experiment, "gp": belief})[0]
+        result = run_episode(config)
+        out[belief] = {"wall_s": result["wall_time_s"], "readings": len(result["samples"]),
+                       "refits": result["final_gp"]["refits"], "final_rmse": result["metrics"]["rmse"][-1]}
+    return out
+
+
 def bench_mujoco_episode(repeats: int = 3) -> dict:
     import numpy as np
 
@@ -459,7 +528,9 @@ BENCHMARKS = {
     "fantasy_matmul": bench_fantasy_matmul,
     "gp_gradient": bench_gp_gradient,
     "gp_fit": bench_gp_fit,
+    "large_belief": bench_large_belief,
     "kinematic_episode": bench_kinematic_episode,
+    "large_mission": bench_large_mission,
     "explore_physics": bench_explore_physics,
     "mujoco_episode": bench_mujoco_episode,
     "team_mujoco_episode": bench_team_mujoco_episode,
@@ -468,7 +539,7 @@ BENCHMARKS = {
     "sweep": bench_sweep,
     "field_benchmark": bench_field_benchmark,
 }
-SLOW_BENCHMARKS = ("demo", "sweep", "field_benchmark")  # minutes each
+SLOW_BENCHMARKS = ("demo", "sweep", "field_benchmark", "large_mission")  # minutes each
 
 
 def run_benchmarks(names=None, skip=(), progress: bool = False) -> dict:
@@ -503,8 +574,8 @@ def add_arguments(parser) -> None:
     """``rover-ipp bench``'s flags."""
     parser.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     parser.add_argument("--only", default=None, help="comma list of benchmarks to run (default: all)")
-    parser.add_argument("--skip-slow", action="store_true", help="leave out the demo, the 7 x 20 sweep and the field "
-                        "benchmark's sample (minutes each)")
+    parser.add_argument("--skip-slow", action="store_true", help="leave out the demo, the 7 x 20 sweep, the field "
+                        "benchmark's sample and the large mission (minutes each)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (on stderr; stdout holds the JSON)")
 
 

@@ -1,0 +1,114 @@
+"""Missions of many readings: the geometric refit schedule, warm fits, the sparse belief in a
+mission, what the results record of them, and their refusals."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from evaluation.cli import main
+from evaluation.core.components import build_field
+from evaluation.core.config import ConfigError, EpisodeConfig
+from evaluation.core.experiment import experiment_configs, read_experiment
+from evaluation.core.metrics import MapMetrics
+from evaluation.core.mission import run_episode
+from evaluation.reports.plots import final_posterior
+from planners.gp import MIN_WARM_READINGS
+from rover_env import default_field
+
+SHORT = dict(budget=40.0, max_segment_length=1.0)
+
+
+@pytest.fixture(scope="module")
+def growth_run():
+    return run_episode(EpisodeConfig(objective="mi", seed=3, refit_growth=0.3, gp_fit="warm", **SHORT))
+
+
+@pytest.fixture(scope="module")
+def sparse_run():
+    return run_episode(EpisodeConfig(objective="aefe", seed=2, gp="sparse", inducing_points=144, **SHORT))
+
+
+def refit_sizes(result) -> list[int]:
+    return [plan["refit"]["num_observations"] for plan in result["plans"] if plan["refit"]]
+
+
+def test_refits_come_when_the_readings_have_grown_by_the_fraction_and_refit_every(growth_run):
+    """Replaying the readings one by one: a refit at the first N with N - N_last >= k and
+    N >= (1 + g) N_last, and at no other."""
+    config = growth_run["config"]
+    sizes, last, expected = refit_sizes(growth_run), config["num_initial"], []
+    for n in range(config["num_initial"] + 1, len(growth_run["samples"]) + 1):
+        if n - last >= config["refit_every"] and n >= (1.0 + config["refit_growth"]) * last:
+            expected.append(n)
+            last = n
+    assert sizes == expected and len(sizes) >= 4
+    assert growth_run["final_gp"]["refits"] == len(sizes) + 1
+    # a geometric schedule: far fewer refits than every refit_every readings
+    assert len(sizes) < (len(growth_run["samples"]) - config["num_initial"]) // config["refit_every"]
+
+
+def test_warm_fits_record_whether_they_screened_and_screen_below_100_readings(growth_run):
+    refits = [plan["refit"] for plan in growth_run["plans"] if plan["refit"]]
+    assert all(isinstance(r["screened"], bool) for r in refits)
+    assert all(r["screened"] for r in refits if r["num_observations"] < MIN_WARM_READINGS)
+    assert growth_run["final_gp"]["initial_fit"]["screened"] is True
+
+
+def test_a_default_run_records_and_hashes_no_scaling_setting_and_a_sparse_run_its_inducing_points():
+    plain = EpisodeConfig(objective="aefe").identity()["config"]
+    assert not {"gp", "refit_growth", "inducing_points"} & plain.keys()
+    exact_other_grid = EpisodeConfig(objective="aefe", inducing_points=900)
+    assert exact_other_grid.run_hash() == EpisodeConfig(objective="aefe").run_hash()  # no grid without --gp sparse
+    sparse = EpisodeConfig(objective="aefe", gp="sparse", inducing_points=900).identity()["config"]
+    assert sparse["gp"] == "sparse" and sparse["inducing_points"] == 900
+    grown = EpisodeConfig(objective="aefe", refit_growth=0.1).identity()["config"]
+    assert grown["refit_growth"] == 0.1
+
+
+def test_a_sparse_missions_metrics_are_its_final_belief_rebuilt_from_the_readings(sparse_run):
+    gp = sparse_run["final_gp"]
+    assert gp["inducing_points"] == 144 and gp["fit_readings"] == gp["last_fit"]["num_observations"]
+    posterior = final_posterior(sparse_run)
+    assert posterior.num_inducing == 144 and posterior.num_observations == len(sparse_run["samples"])
+    rmse, regret = MapMetrics(default_field(), sparse_run["config"]["metric_resolution"]).evaluate(posterior)
+    assert rmse == pytest.approx(sparse_run["metrics"]["rmse"][-1], abs=1e-9)
+    assert regret == pytest.approx(sparse_run["metrics"]["simple_regret"][-1], abs=1e-9)
+
+
+def test_a_sparse_mission_is_the_same_bit_for_bit_when_rerun(sparse_run):
+    again = run_episode(EpisodeConfig(objective="aefe", seed=2, gp="sparse", inducing_points=144, **SHORT))
+    assert again["samples"] == sparse_run["samples"] and again["metrics"] == sparse_run["metrics"]
+
+
+@pytest.mark.parametrize("settings, words", [
+    (dict(planner="casadi", gp="sparse"), "--gp sparse with planner casadi"),
+    (dict(planner="de+casadi", gp="sparse"), "--gp sparse with planner de+casadi"),
+    (dict(gp="sparse", inducing_points=50), "--inducing-points 50: the sparse belief's grid needs a square number"),
+    (dict(refit_growth=-0.1), "refit_growth"),
+    (dict(gp="dense"), "gp"),
+])
+def test_settings_a_large_mission_cannot_run_are_refused_in_one_line(settings, words):
+    with pytest.raises(ConfigError, match=words.replace("+", r"\+")) as err:
+        EpisodeConfig(objective="aefe", **settings).validate()
+    assert "\n" not in str(err.value)
+
+
+def test_the_cli_refuses_the_sparse_belief_with_the_casadi_planner_with_exit_2(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "--planner", "casadi", "--gp", "sparse", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.strip().count("\n") == 0 and "--gp sparse with planner casadi" in err
+    assert not out.exists()
+
+
+def test_the_large_mission_experiment_is_eight_rovers_on_the_60_m_site():
+    configs = experiment_configs(read_experiment("large_mission"))
+    assert [c.objective for c in configs] == ["aefe", "mi"]
+    for config in configs:
+        assert (config.rovers, config.budget, config.field, config.world) == (8, 1200.0, "large-bumps", "kinematic")
+        domain = build_field(config.field).domain
+        np.testing.assert_array_equal(domain, [[0.0, 60.0], [0.0, 60.0]])
+        assert config.gp == "exact" and config.gp_fit == "warm" and math.isclose(config.refit_growth, 0.1)
