@@ -117,10 +117,17 @@ def _frozen(array: np.ndarray) -> np.ndarray:
 
 def _inverse_cholesky(matrix: np.ndarray) -> np.ndarray:
     """``L^-1`` for ``matrix = L L^T``."""
+    return _inverse_lower(np.linalg.cholesky(matrix))
+
+
+def _inverse_lower(chol: np.ndarray) -> np.ndarray:
+    """``L^-1`` of a lower-triangular ``chol`` by LAPACK ``trtri`` (``N^3 / 3`` flops)."""
     import scipy.linalg  # loaded on first use: parsing a command line needs no LAPACK
 
-    chol = np.linalg.cholesky(matrix)
-    return scipy.linalg.solve_triangular(chol, np.eye(len(matrix)), lower=True)
+    inverse, info = scipy.linalg.lapack.dtrtri(chol, lower=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"singular Cholesky factor (trtri info {info})")
+    return np.tril(inverse)
 
 
 class BeliefReadouts:
@@ -199,11 +206,13 @@ class GPPosterior(BeliefReadouts):
         values: np.ndarray,
         hyperparameters: GPHyperparameters,
         standardisation: Standardisation | None = None,
+        cholesky: np.ndarray | None = None,
     ) -> "GPPosterior":
         """The exact posterior on ``points: (N, d)`` metres and ``values: (N,)`` field units.
 
         The standardisation is computed from ``values`` unless given; the constant prior mean
-        is ``hyperparameters.constant_mean``.
+        is ``hyperparameters.constant_mean``; ``cholesky``, the lower factor of ``K + s2 I``
+        where the caller has it already (:func:`fit_gp`'s, from :func:`gram_cholesky`).
         """
         domain = _frozen(domain)
         values = np.asarray(values, dtype=float).reshape(-1)
@@ -211,8 +220,9 @@ class GPPosterior(BeliefReadouts):
         inputs = normalise(points, domain)
         targets = (values - standardisation.mean) / standardisation.std
         ls = np.asarray(hyperparameters.lengthscales, dtype=float)
-        gram = se_kernel(inputs, inputs, ls) + hyperparameters.noise_variance * np.eye(len(inputs))
-        chol_inv = _inverse_cholesky(gram)
+        if cholesky is None:
+            cholesky = gram_cholesky(inputs, hyperparameters)
+        chol_inv = _inverse_lower(cholesky)
         alpha = chol_inv.T @ (chol_inv @ (targets - hyperparameters.constant_mean))
         return cls(
             domain, _frozen(inputs), _frozen(targets), _frozen(values), hyperparameters,
@@ -342,6 +352,14 @@ def times_lower_transposed(matrix: np.ndarray, lower: np.ndarray) -> np.ndarray:
     product = scipy.linalg.blas.dtrmm(1.0, lower.T, np.array(matrix.T, order="F"), side=0, lower=0,
                                       trans_a=1, overwrite_b=1)
     return product.T
+
+
+def gram_cholesky(inputs: np.ndarray, hyperparameters: GPHyperparameters) -> np.ndarray:
+    """The lower Cholesky factor of ``K + s2 I`` on normalised ``inputs: (N, d)``."""
+    ls = np.asarray(hyperparameters.lengthscales, dtype=float)
+    gram = se_kernel(inputs, inputs, ls)
+    gram[np.diag_indices_from(gram)] += hyperparameters.noise_variance
+    return np.linalg.cholesky(gram)
 
 
 def normalise(points: np.ndarray, domain: np.ndarray) -> np.ndarray:
@@ -596,9 +614,11 @@ def _fit_result(best, nfev, screened, domain, points, values, inputs, targets, s
     if clamped:  # the sensor noise is below the likelihood's floor in these standardised units
         at_bounds += (f"noise variance at {NOISE_BOUNDS[0]:g} (the fixed sensor noise, clamped up)",)
     theta = best.x if fixed is None else np.append(best.x, math.log(fixed))
-    constant = 0.0 if mean == "zero" else profiled_constant(theta, inputs, targets)
-    hyper = GPHyperparameters.from_log(theta, constant)
-    posterior = GPPosterior.from_data(domain, points, values, hyper, standardisation)
+    hyper = GPHyperparameters.from_log(theta)
+    chol = gram_cholesky(inputs, hyper)  # one factorisation for the constant and the posterior
+    if mean != "zero":
+        hyper = dataclasses.replace(hyper, constant_mean=_gls_constant(chol, targets)[0])
+    posterior = GPPosterior.from_data(domain, points, values, hyper, standardisation, cholesky=chol)
     return FitResult(posterior, float(best.fun), nfev, at_bounds, screened)
 
 
@@ -676,6 +696,4 @@ def _screened_starts(inputs, targets, fixed, mean, bounds) -> list[np.ndarray]:
 
 def profiled_constant(theta: np.ndarray, inputs: np.ndarray, targets: np.ndarray) -> float:
     """The best constant mean for ``theta = [log l_1..log l_d, log s2]``: ``1' K^-1 z / 1' K^-1 1``."""
-    dim = inputs.shape[1]
-    gram = se_kernel(inputs, inputs, np.exp(theta[:dim])) + math.exp(theta[dim]) * np.eye(len(inputs))
-    return _gls_constant(np.linalg.cholesky(gram), targets)[0]
+    return _gls_constant(gram_cholesky(inputs, GPHyperparameters.from_log(theta)), targets)[0]

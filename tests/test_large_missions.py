@@ -112,3 +112,32 @@ def test_the_large_mission_experiment_is_eight_rovers_on_the_60_m_site():
         domain = build_field(config.field).domain
         np.testing.assert_array_equal(domain, [[0.0, 60.0], [0.0, 60.0]])
         assert config.gp == "exact" and config.gp_fit == "warm" and math.isclose(config.refit_growth, 0.1)
+
+
+def _result(objective, seed, gp, rmse, regret, wall=1.0, status="completed"):
+    config = {"objective": objective, "planner": "de", "seed": seed, "budget": 200.0, "gp": gp}
+    if gp == "sparse":
+        config["inducing_points"] = 400
+    return {"config": config, "status": status, "wall_time_s": wall,
+            "metrics": {"rmse": [9.0, rmse], "simple_regret": [9.0, regret]}}
+
+
+def test_the_belief_cost_pairs_runs_by_seed_and_is_the_mean_paired_difference():
+    from evaluation.reports.beliefs import belief_pairs, belief_table, paired_cost
+
+    rmse = {0: (0.30, 0.34), 1: (0.25, 0.24), 2: (0.40, 0.49)}
+    results = [_result("aefe", seed, gp, rmse[seed][k], 0.1 * k, wall=10.0 - 8 * k)
+               for seed in rmse for k, gp in enumerate(("exact", "sparse"))]
+    results += [_result("aefe", 3, "exact", 0.1, 0.0), _result("aefe", 4, "sparse", 0.1, 0.0, status="failed"),
+                _result("aefe", 4, "exact", 0.1, 0.0)]  # no partner: left out
+    pairs = belief_pairs(results)
+    assert list(pairs) == ["aefe"] and [e["config"]["seed"] for e, _ in pairs["aefe"]] == [0, 1, 2]
+    cost = paired_cost(pairs["aefe"], "rmse")
+    diffs = np.array([0.04, -0.01, 0.09])
+    assert cost["difference"] == pytest.approx(diffs.mean(), abs=1e-12)
+    assert cost["sem"] == pytest.approx(np.std(diffs, ddof=1) / math.sqrt(3), abs=1e-12)
+    assert (cost["worse"], cost["pairs"]) == (2, 3)
+    row = belief_table(results).splitlines()[2]
+    assert row.startswith("| aefe | 3 | 0.317 | 0.357 | +0.040 (0.029) | 2/3 |") and row.endswith("| 10.0 | 2.0 |")
+    with pytest.raises(ValueError, match="two exact runs"):
+        belief_pairs(results + [_result("aefe", 0, "exact", 0.3, 0.0)])
