@@ -124,10 +124,10 @@ def _inverse_lower(chol: np.ndarray) -> np.ndarray:
     """``L^-1`` of a lower-triangular ``chol`` by LAPACK ``trtri`` (``N^3 / 3`` flops)."""
     import scipy.linalg  # loaded on first use: parsing a command line needs no LAPACK
 
-    inverse, info = scipy.linalg.lapack.dtrtri(chol, lower=1)
+    inverse, info = scipy.linalg.lapack.dtrtri(chol, lower=1)  # the upper triangle stays chol's: zeros
     if info != 0:
         raise np.linalg.LinAlgError(f"singular Cholesky factor (trtri info {info})")
-    return np.tril(inverse)
+    return inverse
 
 
 class BeliefReadouts:
@@ -382,8 +382,8 @@ def _gls_constant(chol: np.ndarray, targets: np.ndarray) -> tuple[float, np.ndar
     from the lower Cholesky factor of ``K`` (the profile of ``ConstantMean``)."""
     import scipy.linalg  # loaded on first use: parsing a command line needs no LAPACK
 
-    ones_solved = scipy.linalg.cho_solve((chol, True), np.ones(len(targets)))
-    targets_solved = scipy.linalg.cho_solve((chol, True), targets)
+    ones_solved = scipy.linalg.cho_solve((chol, True), np.ones(len(targets)), check_finite=False)
+    targets_solved = scipy.linalg.cho_solve((chol, True), targets, check_finite=False)
     constant = float(targets_solved.sum() / ones_solved.sum())
     return constant, targets_solved - constant * ones_solved
 
@@ -396,12 +396,14 @@ def _likelihood_terms(theta, inputs, targets, fixed_noise, mean):
     n, dim = inputs.shape
     kf = se_kernel(inputs, inputs, np.exp(theta[:dim]))
     noise = float(np.exp(theta[dim])) if fixed_noise is None else fixed_noise
-    chol, info = scipy.linalg.lapack.dpotrf(kf + noise * np.eye(n), lower=1, clean=1)
+    gram = kf.copy()
+    gram[np.diag_indices(n)] += noise
+    chol, info = scipy.linalg.lapack.dpotrf(gram, lower=1, clean=1, overwrite_a=1)
     if info != 0:
         return None
     if mean == "zero":
         residual = targets
-        alpha = scipy.linalg.cho_solve((chol, True), targets)
+        alpha = scipy.linalg.cho_solve((chol, True), targets, check_finite=False)
     else:
         constant, alpha = _gls_constant(chol, targets)
         residual = targets - constant
@@ -424,7 +426,7 @@ def _minus_log_prior(nll: float, theta: np.ndarray, dim: int, noise_fitted: bool
 
 def negative_log_posterior(
     theta: np.ndarray, inputs: np.ndarray, targets: np.ndarray, fixed_noise: float | None = None,
-    mean: str = "constant",
+    mean: str = "constant", last_factor: dict | None = None,
 ) -> tuple[float, np.ndarray]:
     """The MAP loss ``-log p(z | theta, c) - log p(theta)`` and its exact gradient.
 
@@ -435,6 +437,8 @@ def negative_log_posterior(
         fixed_noise: noise variance in standardised units, or None to fit it.
         mean: ``"constant"``: ``c`` profiled out (:func:`_gls_constant`), so this is the loss at
             the best ``c`` for ``theta``; ``"zero"``: ``c = 0``.
+        last_factor: a dict that, if given, receives ``theta`` and the lower Cholesky factor of
+            ``K + s2 I`` there (:func:`fit_gp` reuses the last one where its fit ends).
 
     The gradient is ``0.5 tr((K^-1 - alpha alpha^T) dK/dtheta)`` minus the priors' gradients,
     with ``alpha = K^-1 (z - c)``, ``dK/dlog l_k = K_f * (u_ik - u_jk)^2 / l_k^2`` and
@@ -449,6 +453,8 @@ def negative_log_posterior(
     if terms is None:
         return 1e25, np.zeros_like(theta)
     kf, noise, chol, alpha, nll = terms
+    if last_factor is not None:  # the fit builds its posterior on the factor of its last evaluation
+        last_factor.update(theta=np.array(theta), cholesky=chol)
     inv, _ = scipy.linalg.lapack.dpotri(chol, lower=1)
     # potri fills the lower triangle; the upper is chol's, zeros (dpotrf's clean=1). The full
     # inverse is that plus its transpose, the diagonal counted once.
@@ -566,21 +572,40 @@ def fit_gp(
     if fixed is None:
         bounds.append(tuple(np.log(NOISE_BOUNDS)))
 
+    last_factor: dict = {}
+
     def local_search(theta0):
         import scipy.optimize  # loaded on first use: the CLI parses arguments without it
 
         return scipy.optimize.minimize(
-            negative_log_posterior, theta0, args=(inputs, targets, fixed, mean), jac=True,
+            negative_log_posterior, theta0, args=(inputs, targets, fixed, mean, last_factor), jac=True,
             method="L-BFGS-B", bounds=bounds, options={"maxiter": maxiter},
         )
+
+    def warm_search(theta0):
+        """The local search from a warm start, in coordinates ``u = (theta - theta0) / WARM_STEP``:
+        L-BFGS-B's first trial step has length 1 (here WARM_STEP log units, the scale a MAP drifts
+        by between refits) where in ``theta`` it would overshoot and backtrack."""
+        import scipy.optimize
+
+        box = [((lo - t) / WARM_STEP, (hi - t) / WARM_STEP) for (lo, hi), t in zip(bounds, theta0)]
+
+        def scaled(u):
+            loss, grad = negative_log_posterior(theta0 + WARM_STEP * u, inputs, targets, fixed, mean, last_factor)
+            return loss, WARM_STEP * grad
+
+        result = scipy.optimize.minimize(scaled, np.zeros(len(theta0)), jac=True, method="L-BFGS-B", bounds=box,
+                                         options={"maxiter": maxiter})
+        result.x = theta0 + WARM_STEP * result.x
+        return result
 
     if starts == "warm":
         if warm_start is not None and not stale_by_growth(len(values), screened_readings):
             theta0 = np.clip(warm_start.to_log()[: len(bounds)], *np.array(bounds).T)
-            result = local_search(theta0)
+            result = warm_search(theta0)
             if not warm_start_is_stale(result, theta0, bounds):
                 return _fit_result(result, result.nfev, False, domain, points, values, inputs, targets,
-                                   standardisation, fixed, clamped, mean)
+                                   standardisation, fixed, clamped, mean, last_factor)
             nfev = result.nfev
         else:
             nfev = 0
@@ -603,19 +628,23 @@ def fit_gp(
             if result.fun < best.fun - 1e-9 * max(1.0, abs(best.fun)):
                 best = result
     return _fit_result(best, nfev, starts == "screened", domain, points, values, inputs, targets,
-                       standardisation, fixed, clamped, mean)
+                       standardisation, fixed, clamped, mean, last_factor)
 
 
 def _fit_result(best, nfev, screened, domain, points, values, inputs, targets, standardisation, fixed,
-                clamped, mean) -> FitResult:
-    """The :class:`FitResult` of the local search ``best`` (scipy's result)."""
+                clamped, mean, last_factor) -> FitResult:
+    """The :class:`FitResult` of the local search ``best`` (scipy's result); its posterior on the
+    Cholesky factor of the last loss evaluation where that was at ``best.x``."""
     dim = domain.shape[0]
     at_bounds = _hyperparameters_at_bounds(best.x, dim, fixed is None)
     if clamped:  # the sensor noise is below the likelihood's floor in these standardised units
         at_bounds += (f"noise variance at {NOISE_BOUNDS[0]:g} (the fixed sensor noise, clamped up)",)
     theta = best.x if fixed is None else np.append(best.x, math.log(fixed))
     hyper = GPHyperparameters.from_log(theta)
-    chol = gram_cholesky(inputs, hyper)  # one factorisation for the constant and the posterior
+    if np.array_equal(last_factor.get("theta"), best.x):
+        chol = last_factor["cholesky"]
+    else:
+        chol = gram_cholesky(inputs, hyper)  # one factorisation for the constant and the posterior
     if mean != "zero":
         hyper = dataclasses.replace(hyper, constant_mean=_gls_constant(chol, targets)[0])
     posterior = GPPosterior.from_data(domain, points, values, hyper, standardisation, cholesky=chol)
@@ -634,6 +663,7 @@ def _fit_result(best, nfev, screened, domain, points, values, inputs, targets, s
 # MAP-quality test), and the screening costs milliseconds.
 STALE_GROWTH = 2.0
 MIN_WARM_READINGS = 100
+WARM_STEP = 0.05  # log units: the warm search's unit of length
 
 
 def stale_by_growth(readings: int, screened_readings: int | None) -> bool:
