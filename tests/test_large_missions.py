@@ -106,12 +106,14 @@ def test_the_cli_refuses_the_sparse_belief_with_the_casadi_planner_with_exit_2(t
 
 def test_the_large_mission_experiment_is_eight_rovers_on_the_60_m_site():
     configs = experiment_configs(read_experiment("large_mission"))
-    assert [c.objective for c in configs] == ["aefe", "mi"]
+    assert sorted({c.objective for c in configs}) == ["aefe", "mi"]
     for config in configs:
         assert (config.rovers, config.budget, config.field, config.world) == (8, 1200.0, "large-bumps", "kinematic")
         domain = build_field(config.field).domain
         np.testing.assert_array_equal(domain, [[0.0, 60.0], [0.0, 60.0]])
-        assert config.gp == "exact" and config.gp_fit == "warm" and math.isclose(config.refit_growth, 0.1)
+        assert config.gp_fit == "warm" and math.isclose(config.refit_growth, 0.1)
+    assert {(c.objective, c.gp, c.seed) for c in configs} == {(o, g, s) for o in ("aefe", "mi") for g in ("exact", "sparse")
+                                                             for s in range(5)} and len(configs) == 20
 
 
 def _result(objective, seed, gp, rmse, regret, wall=1.0, status="completed"):
@@ -141,3 +143,21 @@ def test_the_belief_cost_pairs_runs_by_seed_and_is_the_mean_paired_difference():
     assert row.startswith("| aefe | 3 | 0.317 | 0.357 | +0.040 (0.029) | 2/3 |") and row.endswith("| 10.0 | 2.0 |")
     with pytest.raises(ValueError, match="two exact runs"):
         belief_pairs(results + [_result("aefe", 0, "exact", 0.3, 0.0)])
+
+
+def test_a_sparse_run_is_named_after_its_belief_and_grid():
+    assert EpisodeConfig(objective="aefe", gp="sparse", inducing_points=144, rovers=8).run_name == \
+        "aefe_de-sparse144_kinematic-8rovers_seed000"
+    assert EpisodeConfig(objective="aefe", inducing_points=144).run_name == "aefe_de_kinematic_seed000"
+
+
+def test_tables_never_pool_the_exact_and_the_sparse_belief(sparse_run):
+    import copy
+
+    from evaluation.reports.plots import group_runs
+
+    exact = copy.deepcopy(sparse_run)
+    for record in (exact["config"], exact["identity"]["config"]):
+        del record["gp"], record["inducing_points"]  # as an exact run records itself
+    groups = group_runs([sparse_run, exact])
+    assert sorted(groups) == ["aEFE {gp=exact, inducing_points=None}", "aEFE {gp=sparse, inducing_points=144}"]

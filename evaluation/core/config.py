@@ -681,13 +681,16 @@ class EpisodeConfig:
     def run_name(self) -> str:
         """``<objective>_<planner>_<world>_seed<S>`` (``<planner>_<world>_seed<S>`` for a planner
         that scores no objective); a terrain other than the world's own is named after the
-        world (``mujoco-flat``, ``kinematic-craters``, ``mujoco-<file stem>``)."""
+        world (``mujoco-flat``, ``kinematic-craters``, ``mujoco-<file stem>``), a team after its
+        size (``kinematic-8rovers``), the sparse belief after the planner (``de-sparse400``)."""
         world, config = self.world, self.resolved()
         if config.terrain != WORLDS.get(self.world).spec.default_terrain:
             world += "-" + Path(config.terrain).stem.replace("_", "-")
         if self.rovers > 1:
             world += f"-{self.rovers}rovers"
         head = f"{config.objective}_{config.planner}" if config.objective else config.planner
+        if config.gp == "sparse":
+            head += f"-sparse{config.inducing_points}"
         return f"{head}_{world}_seed{self.seed:03d}"
 
 

@@ -27,7 +27,7 @@ import numpy as np  # noqa: E402
 from planners import GPHyperparameters, GPPosterior, ObjectiveState, Standardisation, make_objective  # noqa: E402
 
 from ..core.components import WORLDS, build_field, method_label, method_labels_in_order  # noqa: E402
-from ..core.config import COMPONENT_PARAMS, ENERGY_DEFAULTS, TEAM_DEFAULTS  # noqa: E402
+from ..core.config import COMPONENT_PARAMS, ENERGY_DEFAULTS, SCALING_DEFAULTS, TEAM_DEFAULTS  # noqa: E402
 from .slope_map import draw_slope_map, result_slope_map, terrain_file_problem  # noqa: E402
 
 # The seed varies; the rest is in the label (a world's parameters with the world).
@@ -39,8 +39,9 @@ def settings_of(result: dict) -> dict:
     files by content (the recorded identity, when the result has one) and the package version;
     component parameters flattened as ``objective.tau2``."""
     identity = result.get("identity") or {"config": result["config"], "version": None}
-    # A lone rover's record leaves the team settings out, a distance run's the energy settings.
-    settings = {**TEAM_DEFAULTS, **ENERGY_DEFAULTS}
+    # A lone rover's record leaves the team settings out, a distance run's the energy settings,
+    # an exact-belief run the belief's and the refit schedule's at their defaults.
+    settings = {**TEAM_DEFAULTS, **ENERGY_DEFAULTS, **SCALING_DEFAULTS}
     for k, v in identity["config"].items():
         if k in COMPONENT_PARAMS and k not in GROUPING_EXCLUDES and isinstance(v, dict):
             settings.update({f"{COMPONENT_PARAMS[k][0]}.{name}": value for name, value in v.items()})

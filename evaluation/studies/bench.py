@@ -300,7 +300,7 @@ def bench_large_belief(sizes=(500, 1000, 2000), growth: float = 0.1, repeats: in
     """At N readings of the large site, for the exact and the sparse belief (400 inducing
     points): the refit a ``--gp-fit warm --refit-growth 0.1`` mission makes (warm-started from
     the MAP at N / 1.1 readings, fresh), the full screened fit it replaces (once), and a DE
-    planning cycle (390 plans) on the fitted belief."""
+    planning cycle (390 plans; mid-mission, 600 of 1,200 m driven, L_max 1 m) on the fitted belief."""
     import numpy as np
 
     from planners import DEPlanner, PlanningProblem, TrajectoryScorer, fit_gp, make_objective
@@ -319,7 +319,7 @@ def bench_large_belief(sizes=(500, 1000, 2000), growth: float = 0.1, repeats: in
             t0 = time.perf_counter()
             fit(domain, points, values, warm_start=warm)
             screened_s = time.perf_counter() - t0
-            problem = PlanningProblem(domain, np.array([30.0, 30.0]), 1.0, 1200.0)
+            problem = PlanningProblem(domain, np.array([30.0, 30.0]), 600.0, 1200.0, max_segment_length=1.0)
             scorer = TrajectoryScorer.for_cycle(fitted.posterior, make_objective("aefe"), problem,
                                                 fitted.posterior.best_observed_value)
             planner, rng = DEPlanner(), np.random.default_rng(0)
