@@ -212,7 +212,8 @@ class GPPosterior(BeliefReadouts):
 
         The standardisation is computed from ``values`` unless given; the constant prior mean
         is ``hyperparameters.constant_mean``; ``cholesky``, the lower factor of ``K + s2 I``
-        where the caller has it already (:func:`fit_gp`'s, from :func:`gram_cholesky`).
+        where the caller has it already (:func:`fit_gp`'s), with zeros above its diagonal
+        (as ``np.linalg.cholesky`` and LAPACK ``potrf`` with ``clean=1`` leave it).
         """
         domain = _frozen(domain)
         values = np.asarray(values, dtype=float).reshape(-1)
@@ -494,6 +495,7 @@ class FitResult:
     nfev: int
     at_bounds: tuple[str, ...] = ()
     screened: bool = False  # whether this fit ran the screened search
+    fit_readings: int | None = None  # the sparse belief's: the readings its hyperparameters were fitted on
 
 
 def _hyperparameters_at_bounds(theta: np.ndarray, dim: int, noise_fitted: bool) -> tuple[str, ...]:
@@ -548,7 +550,7 @@ def fit_gp(
     ``"warm"``: one local search from the warm start alone, kept while the warm start is fresh
     (:func:`warm_start_is_stale`); where it is stale, the ``"screened"`` search instead (the
     warm start among its starts), and ``screened`` says so. At N = 2,000 a fresh warm fit costs
-    about 10 loss evaluations where the screened search costs about 160.
+    about 4 loss evaluations where the screened search costs about 140.
     """
     if mean not in GP_MEANS:
         raise ValueError(f"unknown GP mean {mean!r}; allowed: {', '.join(GP_MEANS)}")
@@ -634,14 +636,15 @@ def fit_gp(
 def _fit_result(best, nfev, screened, domain, points, values, inputs, targets, standardisation, fixed,
                 clamped, mean, last_factor) -> FitResult:
     """The :class:`FitResult` of the local search ``best`` (scipy's result); its posterior on the
-    Cholesky factor of the last loss evaluation where that was at ``best.x``."""
+    Cholesky factor of the last loss evaluation where that was at ``best.x`` (with the noise
+    fitted: a fixed noise enters the posterior as ``exp(log(s2))``, the loss as ``s2``)."""
     dim = domain.shape[0]
     at_bounds = _hyperparameters_at_bounds(best.x, dim, fixed is None)
     if clamped:  # the sensor noise is below the likelihood's floor in these standardised units
         at_bounds += (f"noise variance at {NOISE_BOUNDS[0]:g} (the fixed sensor noise, clamped up)",)
     theta = best.x if fixed is None else np.append(best.x, math.log(fixed))
     hyper = GPHyperparameters.from_log(theta)
-    if np.array_equal(last_factor.get("theta"), best.x):
+    if fixed is None and np.array_equal(last_factor.get("theta"), best.x):
         chol = last_factor["cholesky"]
     else:
         chol = gram_cholesky(inputs, hyper)  # one factorisation for the constant and the posterior

@@ -38,7 +38,7 @@ from functools import cached_property
 import numpy as np
 
 from .gp import (BeliefReadouts, FitResult, GPHyperparameters, Standardisation, _frozen, _inverse_cholesky,
-                 fantasy_variances, fit_gp, normalise, se_kernel, times_lower_transposed)
+                 fantasy_variances, fit_gp, normalise, se_kernel, stale_by_growth, times_lower_transposed)
 
 FIT_READINGS = 500  # the readings the hyperparameters are MAP-fitted on, at most
 JITTER = 1e-6  # added to K_uu's diagonal (unit signal variance): grid nodes closer than a lengthscale
@@ -123,12 +123,12 @@ class SparseGPPosterior(BeliefReadouts):
     @cached_property
     def _precision_chol_inv(self) -> np.ndarray:
         """``L_B^-1`` for ``B = L_B L_B^T``."""
-        return _inverse_cholesky(self.precision)
+        return _frozen(_inverse_cholesky(self.precision))
 
     @cached_property
     def _covariance_factor(self) -> np.ndarray:
         """``(M, M)`` lower-triangular ``P = L_B^-1 L_uu^-1``: ``a^T B^-1 a = |P k(Z, x)|^2``."""
-        return self._precision_chol_inv @ self.chol_uu_inv
+        return _frozen(self._precision_chol_inv @ self.chol_uu_inv)
 
     @cached_property
     def mean_weights(self) -> np.ndarray:
@@ -194,15 +194,23 @@ def fit_sparse_gp(domain: np.ndarray, points: np.ndarray, values: np.ndarray, *,
     """MAP-fit the hyperparameters on :func:`fit_readings` of ``points: (N, d)`` metres,
     ``values: (N,)`` field units (:func:`planners.gp.fit_gp` with ``fit_options``), and return
     the sparse posterior on all of them with the fit's standardisation; the result's ``loss``
-    and ``nfev`` are the fit's, on those readings."""
+    and ``nfev`` are the fit's, on its ``fit_readings`` readings. With ``starts="warm"`` the
+    warm start's staleness by growth (:func:`planners.gp.stale_by_growth`) counts all N."""
     points = np.asarray(points, dtype=float)
     values = np.asarray(values, dtype=float)
     chosen = fit_readings(len(values))
-    fit = fit_gp(domain, points[chosen], values[chosen], **fit_options)
+    # ``screened_readings`` counts all the readings the last screened search's belief held: the
+    # warm start is stale once they have doubled, though the fit sees at most FIT_READINGS.
+    screened = fit_options.pop("screened_readings", None)
+    if not stale_by_growth(len(values), screened):
+        screened = len(chosen)  # fresh by growth: the fit's own test, on its readings, agrees
+    else:
+        screened = None
+    fit = fit_gp(domain, points[chosen], values[chosen], screened_readings=screened, **fit_options)
     exact = fit.posterior
     posterior = SparseGPPosterior.from_data(domain, points, values, exact.hyperparameters, exact.standardisation,
                                             inducing_points)
-    return dataclasses.replace(fit, posterior=posterior)
+    return dataclasses.replace(fit, posterior=posterior, fit_readings=len(chosen))
 
 
 def inducing_side_allowed(points: int) -> bool:

@@ -70,7 +70,9 @@ def test_a_default_run_records_and_hashes_no_scaling_setting_and_a_sparse_run_it
 
 def test_a_sparse_missions_metrics_are_its_final_belief_rebuilt_from_the_readings(sparse_run):
     gp = sparse_run["final_gp"]
-    assert gp["inducing_points"] == 144 and gp["fit_readings"] == gp["last_fit"]["num_observations"]
+    # under 500 readings the hyperparameters are fitted on all of them (test_the_sparse_hyperparameters_... below)
+    assert gp["inducing_points"] == 144 and gp["fit_readings"] == gp["last_fit"]["fit_readings"]
+    assert gp["last_fit"]["fit_readings"] == gp["last_fit"]["num_observations"]
     posterior = final_posterior(sparse_run)
     assert posterior.num_inducing == 144 and posterior.num_observations == len(sparse_run["samples"])
     rmse, regret = MapMetrics(default_field(), sparse_run["config"]["metric_resolution"]).evaluate(posterior)
@@ -161,3 +163,74 @@ def test_tables_never_pool_the_exact_and_the_sparse_belief(sparse_run):
         del record["gp"], record["inducing_points"]  # as an exact run records itself
     groups = group_runs([sparse_run, exact])
     assert sorted(groups) == ["aEFE {gp=exact, inducing_points=None}", "aEFE {gp=sparse, inducing_points=144}"]
+
+
+def test_the_belief_cost_keeps_grids_apart_and_refuses_to_pool_other_settings():
+    from evaluation.reports.beliefs import belief_pairs
+
+    results = [_result("mi", seed, "exact", 0.3, 0.0) for seed in (0, 1)]
+    results += [_result("mi", seed, "sparse", 0.3, 0.0) for seed in (0, 1)]
+    coarse = _result("mi", 0, "sparse", 0.5, 0.0)
+    coarse["config"]["inducing_points"] = 100
+    pairs = belief_pairs(results + [coarse])
+    assert {row: len(p) for row, p in pairs.items()} == {"mi, M = 100": 1, "mi, M = 400": 2}
+    other = [_result("mi", 2, gp, 0.3, 0.0) for gp in ("exact", "sparse")]
+    for run in other:
+        run["config"]["budget"] = 100.0
+    with pytest.raises(ValueError, match="other settings than the seed"):
+        belief_pairs(results + other)
+
+
+@pytest.mark.parametrize("belief, readings", [("exact", 260), ("sparse", 1150)])
+def test_a_belief_on_the_geometric_schedule_screens_where_stale_and_is_warm_between(belief, readings):
+    """Readings fed one by one to the mission's Belief (refit-every 5, 10% growth, warm fits):
+    every refit below 100 readings and every one at twice the last screened search's readings
+    screens; between, warm fits run; the sparse belief counts all its readings, not the 500 its
+    fit sees."""
+    from evaluation.core.mission import Belief
+    from rover_env.fields import large_site_field
+
+    field, rng = large_site_field(), np.random.default_rng(11)
+    points = rng.uniform(0.0, 60.0, (readings, 2))
+    values = field(points) + 0.3 * rng.normal(size=readings)
+    config = EpisodeConfig(objective="aefe", field="large-bumps", gp=belief, gp_fit="warm", refit_growth=0.1)
+    state = Belief(config, np.asarray(field.domain), list(points[:3]), list(values[:3]))
+    refits = [r for k in range(3, readings) if (r := state.add(points[k], float(values[k]), float(k))) is not None]
+    last_screened = 3
+    for record in refits:
+        n = record["num_observations"]
+        if n < MIN_WARM_READINGS or n >= 2 * last_screened:
+            assert record["screened"], f"the refit at {n} readings should have screened"
+        last_screened = n if record["screened"] else last_screened
+        if belief == "sparse":
+            assert record["fit_readings"] == min(n, 500)
+    warm = [r["num_observations"] for r in refits if not r["screened"]]
+    assert warm and min(warm) >= MIN_WARM_READINGS
+    if belief == "sparse":  # past 500 readings the doubling still screens (the fit alone would never see it)
+        assert any(r["screened"] for r in refits if r["num_observations"] > 500)
+
+
+def test_the_sparse_hyperparameters_are_the_exact_fit_of_the_evenly_spaced_readings(monkeypatch):
+    import planners.sparse_gp as sparse_gp
+    from planners.gp import fit_gp
+
+    monkeypatch.setattr(sparse_gp, "FIT_READINGS", 25)
+    rng = np.random.default_rng(12)
+    x = rng.uniform(0.0, 20.0, size=(90, 2))
+    y = np.sin(x[:, 0] / 3.0) + 0.1 * rng.normal(size=90)
+    domain = np.array([[0.0, 20.0], [0.0, 20.0]])
+    fit = sparse_gp.fit_sparse_gp(domain, x, y, inducing_points=49)
+    chosen = sparse_gp.fit_readings(90)
+    assert len(chosen) == 25 and fit.fit_readings == 25
+    on_those = fit_gp(domain, x[chosen], y[chosen])
+    assert fit.posterior.hyperparameters == on_those.posterior.hyperparameters and fit.loss == on_those.loss
+    assert fit.posterior.num_observations == 90
+    assert fit.posterior.standardisation == on_those.posterior.standardisation
+
+
+def test_compare_planners_refuses_the_sparse_belief_in_one_line(tmp_path, capsys):
+    out = tmp_path / "compare"
+    assert main(["compare-planners", "--gp", "sparse", "--seeds", "1", "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.strip().count("\n") == 0 and "--gp sparse" in err and "exact belief only" in err
+    assert not out.exists()

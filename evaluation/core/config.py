@@ -448,8 +448,9 @@ class EpisodeConfig:
                               "has; give --budget-kind energy, or --plan-cost distance")
         if config.gp not in PLANNERS.get(config.planner).spec.beliefs:
             raise ConfigError(f"--gp {config.gp} with planner {config.planner}: it plans on the "
-                              f"{' or '.join(PLANNERS.get(config.planner).spec.beliefs)} belief only (the CasADi "
-                              "NLP holds the exact GP's Cholesky factor); use --planner de, or --gp exact")
+                              f"{' or '.join(PLANNERS.get(config.planner).spec.beliefs)} belief only (it reads "
+                              "that posterior's arrays, as the CasADi NLP the exact GP's Cholesky factor); use "
+                              "--planner de, or --gp exact")
         if config.gp == "sparse" and not inducing_side_allowed(config.inducing_points):
             raise ConfigError(f"--inducing-points {config.inducing_points}: the sparse belief's grid needs a square "
                               "number (side x side, 2 to 50 a side: 4, 9, ..., 400, ..., 2500)")

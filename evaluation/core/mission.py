@@ -48,7 +48,7 @@ from planners.traversability import (MAX_SLOPE_LIMIT_DEG, Footprint, SlopeLimit,
                                      tilt_degrees)
 from planners.objectives import OutputCheck
 from planners.paths import polyline_length
-from planners.sparse_gp import fit_readings, fit_sparse_gp
+from planners.sparse_gp import fit_sparse_gp
 from rover_env.contract import BudgetShare, contract_methods
 from rover_env.fleet import SEPARATION
 from rover_env.skid_steer import TRACK, WHEELBASE
@@ -163,7 +163,7 @@ class Belief:
         else:
             fit = fit_gp(self.domain, points, values, **options)
         if fit.screened:
-            self.screened_readings = len(fit_readings(len(values))) if self.config.gp == "sparse" else len(values)
+            self.screened_readings = len(values)
         return fit
 
     def refit_due(self) -> bool:
@@ -209,7 +209,7 @@ class Belief:
                 "initial_fit": fit_record(self.initial_fit, self.config.gp_fit == "warm"),
                 "last_fit": fit_record(self.last_fit, self.config.gp_fit == "warm"),
                 **({"inducing_points": self.posterior.num_inducing,
-                    "fit_readings": len(fit_readings(self.last_fit.posterior.num_observations))} if self.config.gp == "sparse" else {})}
+                    "fit_readings": self.last_fit.fit_readings} if self.config.gp == "sparse" else {})}
 
 
 
@@ -784,11 +784,14 @@ def plan_record(plan, arrival, predicted_energy: float | None = None) -> dict:
 def fit_record(fit, warm: bool = False) -> dict:
     """A refit as the results record it: its MAP loss, the readings it saw, its constant mean
     (standardised units) and the hyperparameters that ended on a bound; with ``gp_fit = "warm"``
-    (``warm``) also whether it ran the screened search (the warm start was stale)."""
+    (``warm``) also whether it ran the screened search (the warm start was stale); the sparse
+    belief's also ``fit_readings``, the readings its MAP loss and evaluations are of."""
     record = {"num_observations": fit.posterior.num_observations, "loss": fit.loss,
               "constant_mean": fit.posterior.constant_mean, "at_bounds": list(fit.at_bounds)}
     if warm:
         record["screened"] = fit.screened
+    if fit.fit_readings is not None:
+        record["fit_readings"] = fit.fit_readings
     return record
 
 

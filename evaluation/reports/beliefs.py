@@ -27,27 +27,45 @@ def _pair_key(result: dict) -> str:
     return json.dumps(config, sort_keys=True)
 
 
+def _settings_key(result: dict) -> str:
+    """The pair's settings but its seed: one row of the table holds one experiment."""
+    import json
+
+    config = {k: v for k, v in result["config"].items() if k not in (*PAIRED_OUT, "planning_rates", "seed")}
+    return json.dumps(config, sort_keys=True)
+
+
 def belief_pairs(results: list[dict]) -> dict[str, list[tuple[dict, dict]]]:
-    """``method -> [(exact run, sparse run), ...]`` of the completed runs in ``results``, paired
-    by every setting but the belief, in seed order; ValueError if one setting has two runs of
-    one belief."""
+    """``row -> [(exact run, sparse run), ...]`` of the completed runs in ``results``, paired by
+    every setting but the belief, in seed order; a row is a method and the sparse run's grid
+    (``"aefe"``, or ``"aefe, M = 144"`` where the folder holds more than one grid). ValueError
+    if one setting has two runs of one belief, or one row would pool runs of other settings
+    (another budget, field or world: one experiment a folder)."""
     by_key: dict[str, dict[str, dict]] = {}
     for result in results:
         if result.get("status") != "completed":
             continue
-        belief = result["config"].get("gp", "exact")
+        config = result["config"]
+        belief = "exact" if config.get("gp", "exact") == "exact" else f"sparse {config['inducing_points']}"
         slot = by_key.setdefault(_pair_key(result), {})
         if belief in slot:
-            raise ValueError(f"two {belief} runs with the same settings: {result['config']['objective']} seed "
-                             f"{result['config']['seed']}")
+            raise ValueError(f"two {belief} runs with the same settings: {config['objective']} seed {config['seed']}")
         slot[belief] = result
-    pairs: dict[str, list[tuple[dict, dict]]] = {}
+    grids = {b for slot in by_key.values() for b in slot if b != "exact"}
+    rows: dict[str, list[tuple[dict, dict]]] = {}
+    settings: dict[str, str] = {}
     for slot in by_key.values():
-        if {"exact", "sparse"} <= slot.keys():
+        for belief in sorted(slot.keys() - {"exact"}):
+            if "exact" not in slot:
+                continue
             exact = slot["exact"]
             method = exact["config"]["objective"] or exact["config"]["planner"]
-            pairs.setdefault(method, []).append((exact, slot["sparse"]))
-    return {m: sorted(p, key=lambda pair: pair[0]["config"]["seed"]) for m, p in sorted(pairs.items())}
+            row = method if len(grids) == 1 else f"{method}, M = {belief.split()[1]}"
+            if settings.setdefault(row, _settings_key(exact)) != _settings_key(exact):
+                raise ValueError(f"{row}: the folder holds its runs with other settings than the seed; pair one "
+                                 "experiment a folder")
+            rows.setdefault(row, []).append((exact, slot[belief]))
+    return {m: sorted(p, key=lambda pair: pair[0]["config"]["seed"]) for m, p in sorted(rows.items())}
 
 
 def paired_cost(pairs: list[tuple[dict, dict]], metric: str) -> dict:

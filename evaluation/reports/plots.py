@@ -309,7 +309,7 @@ def final_posterior(result: dict):
     if result["config"].get("gp", "exact") == "sparse":
         from planners.sparse_gp import SparseGPPosterior
 
-        return SparseGPPosterior.from_data(*args, inducing_points=gp["inducing_points"])
+        return SparseGPPosterior.from_data(*args, inducing_points=result["config"]["inducing_points"])
     return GPPosterior.from_data(*args)
 
 

@@ -7,8 +7,9 @@
 * ``energy_plan_cycle``: a DE cycle at N = 60 with an energy budget (J per Wh), on the flat,
   on a procedural terrain and on the crater terrain within the slope limit, against the
   distance budget's on the same belief;
-* ``fantasy_matmul``: the scoring's dominant product ``(P n, N) x (N, N)`` in GFLOP/s, beside a
-  plain square numpy matmul on this machine;
+* ``fantasy_matmul``: the scoring's dominant product ``(P n, N) x (N, N)`` in GFLOP/s as a dense
+  product, its time by BLAS ``trmm`` (what the scoring runs), beside a plain square numpy
+  matmul on this machine;
 * ``gp_gradient``: the MAP loss + gradient, hand-written numpy against ``jax.jit(value_and_grad)``;
 * ``gp_fit``: one MAP fit (:func:`planners.gp.fit_gp`, constant mean) at N readings of the
   paper's field, with the screened starts (the default) and with the fixed starts only;
@@ -230,12 +231,16 @@ def bench_energy_plan_cycle(num_observations: int = 60, repeats: int = 21) -> di
 def bench_fantasy_matmul(sizes=(60, 500), queries: int = 90, repeats: int = 201) -> dict:
     import numpy as np
 
+    from planners.gp import times_lower_transposed
+
     out = {}
     rng = np.random.default_rng(0)
     for n in sizes:
         cross, inv = rng.normal(size=(queries, n)), np.tril(rng.normal(size=(n, n)))
         seconds = _median_time(lambda: cross @ inv.T, repeats)
-        out[str(n)] = {"median_s": seconds, "gflops": 2.0 * queries * n * n / seconds / 1e9}
+        triangular = _median_time(lambda: times_lower_transposed(cross, inv), repeats)
+        out[str(n)] = {"median_s": seconds, "gflops": 2.0 * queries * n * n / seconds / 1e9,
+                       "trmm_median_s": triangular}
     a, b = rng.normal(size=(1024, 1024)), rng.normal(size=(1024, 1024))
     seconds = _median_time(lambda: a @ b, 15)
     out["numpy_matmul_1024"] = {"median_s": seconds, "gflops": 2.0 * 1024**3 / seconds / 1e9}
@@ -299,7 +304,8 @@ def _large_site_readings(num_observations: int, seed: int = 0):
 def bench_large_belief(sizes=(500, 1000, 2000), growth: float = 0.1, repeats: int = 3) -> dict:
     """At N readings of the large site, for the exact and the sparse belief (400 inducing
     points): the refit a ``--gp-fit warm --refit-growth 0.1`` mission makes (warm-started from
-    the MAP at N / 1.1 readings, fresh), the full screened fit it replaces (once), and a DE
+    a fixed-starts fit of the first N / 1.1 readings, fresh), the full screened fit it replaces
+    (once), and a DE
     planning cycle (390 plans; mid-mission, 600 of 1,200 m driven, L_max 1 m) on the fitted belief."""
     import numpy as np
 

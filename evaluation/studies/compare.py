@@ -256,6 +256,9 @@ def command(args) -> int:
         problem = symbolic_objective_problem(OBJECTIVES.get(config.objective).factory)
         if problem is not None:
             raise ConfigError(f"compare-planners: {problem}")
+        if config.gp != "exact":  # the challengers, casadi and de+casadi, plan on the exact belief only
+            raise ConfigError(f"compare-planners: --gp {config.gp}: its CasADi challengers plan on the exact belief "
+                              "only (their NLP holds the exact GP's Cholesky factor); use --gp exact")
     study_folder(args.out)  # before the bar, so a refusal is one line
     from tqdm import tqdm
 
