@@ -47,7 +47,8 @@ NOISE_BOUNDS = (1e-4, 10.0)  # standardised units
 MIN_STD = 1e-8
 GP_MEANS = ("constant", "zero")  # the prior mean: a fitted constant, or zero in standardised units
 GP_BELIEFS = ("exact", "sparse")  # the belief: this module's posterior, or planners.sparse_gp's
-GP_FITS = ("screened", "fixed", "warm")  # the MAP search: fixed starts plus screened ones, fixed only, or the warm start while fresh
+# The MAP search: fixed starts plus screened ones, fixed only, or the warm start while it is fresh.
+GP_FITS = ("screened", "fixed", "warm")
 
 
 def lengthscale_prior_loc(dim: int) -> float:

@@ -310,7 +310,7 @@ def bench_large_belief(sizes=(500, 1000, 2000), growth: float = 0.1, repeats: in
     import numpy as np
 
     from planners import DEPlanner, PlanningProblem, TrajectoryScorer, fit_gp, make_objective
-    from planners.sparse_gp import fit_readings, fit_sparse_gp
+    from planners.sparse_gp import fit_sparse_gp
 
     out = {}
     for n in sizes:
@@ -318,9 +318,11 @@ def bench_large_belief(sizes=(500, 1000, 2000), growth: float = 0.1, repeats: in
         domain, before = np.asarray(field.domain), int(round(n / (1.0 + growth)))
         row = {}
         for belief, fit in (("exact", fit_gp), ("sparse", fit_sparse_gp)):
-            seen = before if belief == "exact" else len(fit_readings(before))
             warm = fit(domain, points[:before], values[:before], starts="fixed").posterior.hyperparameters
-            refit = lambda: fit(domain, points, values, warm_start=warm, starts="warm", screened_readings=seen)  # noqa: E731
+
+            def refit(fit=fit, warm=warm):  # as if the last screened search saw the first N / 1.1
+                return fit(domain, points, values, warm_start=warm, starts="warm", screened_readings=before)
+
             fitted = refit()
             t0 = time.perf_counter()
             fit(domain, points, values, warm_start=warm)
