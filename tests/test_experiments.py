@@ -99,7 +99,7 @@ def test_a_bad_experiment_file_is_one_line_and_exit_2_before_anything_runs(tmp_p
 def test_a_missing_experiment_names_the_shipped_ones(tmp_path, capsys):
     assert main(["sweep", "--config", str(tmp_path / "none.toml")]) == 2
     assert ("no such file; shipped experiments: comparison, fleet, fleet_no_fantasies, horizons, horizons_equal_time, "
-            "planners, worlds") in capsys.readouterr().err
+            "large_mission, planners, sparse_cost, worlds") in capsys.readouterr().err
 
 
 def test_a_sweep_from_a_file_writes_where_the_file_says_unless_out_is_given(tmp_path, monkeypatch):
@@ -140,10 +140,14 @@ def test_every_declared_setting_reaches_the_config_from_the_flag_and_from_a_file
             value = 0.05
         elif parameter.name == "rovers":  # a team, so the team settings mean something
             value = 2
+        elif parameter.name == "inducing_points":  # a square grid, for the sparse belief
+            value = 900
+        elif parameter.name == "refit_growth":  # off by default (0)
+            value = 0.2
         else:
             value = parameter.type(parameter.default * 3 // 2 if parameter.type is int else parameter.default * 1.5)
         changed[parameter.name] = (flag, value)
-    assert len(changed) == 21
+    assert len(changed) == 24
     argv = [a for flag, value in changed.values()
             for a in ([flag] if isinstance(value, bool) else [flag, str(value)])]
     (from_flags,) = configs_of("run", *argv)

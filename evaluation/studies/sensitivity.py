@@ -54,14 +54,16 @@ def variant_configs(settings: dict, seeds: int) -> list[EpisodeConfig]:
 def variant_label(results: list[dict]) -> str:
     """What the runs' configs set differently from the defaults (``paper settings`` if
     nothing), e.g. ``gp_mean = zero``; a field or terrain file by its name."""
-    from dataclasses import fields
+    from dataclasses import asdict, fields
 
     from ..core.config import COMPONENT_PARAMS, ENERGY_DEFAULTS, TEAM_DEFAULTS, EpisodeConfig
 
-    # a lone rover's record leaves the team out, a distance budget's the energy settings
-    # (resolved, in the runs' world: the settings an unset value resolves to, its own ground, are defaults too)
+    # a lone rover's record leaves the team out, a distance budget's the energy settings, an
+    # exact-belief run the belief's (resolved, in the runs' world: the settings an unset value
+    # resolves to, its own ground, are defaults too)
     world = results[0]["config"].get("world", "kinematic")
-    default = {**TEAM_DEFAULTS, **ENERGY_DEFAULTS, **EpisodeConfig(world=world).resolved().to_dict()}
+    resolved = EpisodeConfig(world=world).resolved()
+    default = {**asdict(resolved), **TEAM_DEFAULTS, **ENERGY_DEFAULTS, **resolved.to_dict()}
     varying = {"objective", "seed", "planner", "world", *COMPONENT_PARAMS}  # the methods' own
     changed = {}
     for name in (f.name for f in fields(EpisodeConfig)):
