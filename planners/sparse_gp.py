@@ -22,8 +22,8 @@ independent of N, and returns a new posterior.
 
 Hyperparameters (:func:`fit_sparse_gp`): the exact MAP fit (:func:`planners.gp.fit_gp`, the
 same priors, starts and warm starts) on at most :data:`FIT_READINGS` of the readings, evenly
-spaced in the order they were taken; its standardisation is the belief's. Prediction at a
-point costs O(M^2), whatever N.
+spaced in the order they were taken; that fit's standardisation (of the readings it saw) is the
+belief's. Prediction at a point costs O(M^2), whatever N.
 
 Shapes: ``points: (..., 2)`` metres in the domain; predictions ``(...)`` in field units.
 """
