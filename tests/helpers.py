@@ -84,6 +84,32 @@ def exact_reproduction_required() -> bool:
     return os.environ.get(EXACT_REPRODUCTION_VARIABLE, "") == "1"
 
 
+WHERE_MADE_KEYS = ("provenance",)
+"""Keys, at any depth, that say where and with what a result was made (the CPU, the BLAS, the
+library versions): they exist to differ between machines, so a rerun never compares them."""
+
+
+def what_was_decided(result: dict) -> dict:
+    """``result`` (parsed JSON) without what says where, when and by which release it was made:
+    its :data:`WHERE_MADE_KEYS`, its wall times (keys ending in ``_s``), the package version
+    in its identity and the run hash computed from that identity (a release changes the hash
+    of every run, not what a run decides). What is left is what the run decided and measured."""
+
+    def strip(data):
+        if isinstance(data, dict):
+            return {k: strip(v) for k, v in data.items() if k not in WHERE_MADE_KEYS and not k.endswith("_s")}
+        if isinstance(data, list):
+            return [strip(v) for v in data]
+        return data
+
+    kept = strip(result)
+    if isinstance(kept, dict):
+        kept.pop("run_hash", None)
+        if isinstance(kept.get("identity"), dict):
+            kept["identity"] = {k: v for k, v in kept["identity"].items() if k != "version"}
+    return kept
+
+
 def reproduction_differences(result, recorded, *, absolute: float = POSITION_TOLERANCE_M,
                              relative_tolerances=RELATIVE_TOLERANCES, exact: bool | None = None,
                              new_keys_allowed: bool = True, path: str = "") -> list[str]:
@@ -91,7 +117,9 @@ def reproduction_differences(result, recorded, *, absolute: float = POSITION_TOL
     the recorded file's order, one line each, e.g. ``"plans[12].via_points[3][0]: 6.53 vs
     recorded 13.47 (off by 6.94, tolerance absolute 1e-09)"``.
 
-    Only the keys ``recorded`` holds are compared (recursively), unless
+    Where the two were made is never compared (:func:`what_was_decided` strips both first: the
+    provenance, the wall times, the release in the identity and its run hash). Only the keys
+    ``recorded`` holds are compared (recursively), unless
     ``new_keys_allowed`` is false: then a dict holding a key the recorded one lacks differs too.
     Strings, bools, None, ints, list lengths and dict keys must be equal. A float must be within
     ``absolute`` of the recorded one, or, below a key of ``relative_tolerances``, within that
@@ -129,7 +157,15 @@ def reproduction_differences(result, recorded, *, absolute: float = POSITION_TOL
         elif type(mine) is not type(theirs) or mine != theirs:
             differences.append(f"{named}: {_short(mine)} vs recorded {_short(theirs)}")
 
-    compare(result, recorded, path, None)
+    compare(what_was_decided(result), what_was_decided(recorded), path, None)
+    if isinstance(recorded, dict) and isinstance(result, dict) and "run_hash" in recorded and "run_hash" in result:
+        # the run hash is compared as the hash of the recorded identity at today's release
+        from evaluation.core.config import EpisodeConfig
+
+        todays = {**recorded["identity"], "version": result["identity"]["version"]}
+        if EpisodeConfig.hash_of(todays) != result["run_hash"]:
+            differences.append(f"{path + '.' if path else ''}run_hash: {result['run_hash']} vs the recorded "
+                               f"identity's at this release, {EpisodeConfig.hash_of(todays)}")
     return differences
 
 

@@ -6,8 +6,9 @@ longer reproduce: that rover hopped through its turns), and energy budgets in Mu
 kinematic world, with CasADi and for a team of two with a battery each. Reproduced means what
 :func:`helpers.assert_reproduces` says: every key alike, positions and readings to the
 mission's absolute tolerance, metrics to a relative one; the recorded config, its energy model
-included, is the one rerun, and its identity is compared at today's version (a release changes
-the run hash, not the run)."""
+included, is the one rerun. Where a mission ran is never compared: its provenance (the CPU, the
+libraries), its wall times and the release in its identity (whose run hash is compared as the
+hash of the recorded identity at today's release)."""
 
 from __future__ import annotations
 
@@ -41,8 +42,4 @@ def test_todays_code_reproduces_the_calibrated_rovers_and_the_energy_budgets_mis
     if config.budget_kind == "energy":  # hard: no rover drew more than its battery's share
         per_rover = [r["energy"] for r in result["team"]["per_rover"]] if result.get("team") else [result["energy"]]
         assert max(per_rover) <= config.budget / config.rovers + 1e-12
-    # recorded at 0.7.0: the identity holds the package version, so a release changes the run
-    # hash and nothing else; the recorded identity is compared at today's version
-    recorded["identity"] = {**recorded["identity"], "version": result["identity"]["version"]}
-    recorded["run_hash"] = EpisodeConfig.hash_of(recorded["identity"])
     assert_reproduces(result, recorded, absolute=position_tolerance(config))

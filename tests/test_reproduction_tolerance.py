@@ -163,3 +163,48 @@ def test_a_key_the_recorded_file_lacks_differs_only_when_no_new_keys_are_allowed
     assert reproduction_differences(with_new_key, recorded, exact=False) == []
     assert reproduction_differences(with_new_key, recorded, exact=False, new_keys_allowed=False) == [
         "plans[0]: keys not recorded: ['solver']"]
+
+
+CALIBRATED_FILE = Path(__file__).parent / "data" / "calibrated" / "aefe_de_kinematic_seed001_energy.json"
+
+
+@pytest.fixture(scope="module")
+def calibrated_rerun() -> tuple[dict, dict]:
+    """The recorded file of a calibrated mission that records its provenance (timings kept, as
+    written) and today's rerun of its config on this machine."""
+    from evaluation.core.config import EpisodeConfig
+
+    recorded = json.loads(CALIBRATED_FILE.read_text())
+    return recorded, json.loads(json.dumps(run_episode(EpisodeConfig.from_dict(recorded["config"]))))
+
+
+def made_elsewhere(recorded: dict) -> dict:
+    """``recorded`` as another machine with other libraries would have written it: another CPU,
+    BLAS and versions, another release, other wall times; every decision and figure alike."""
+    elsewhere = copy.deepcopy(recorded)
+    elsewhere["provenance"].update(cpu="Some CPU (family 6, model 143)", numpy="1.26.4", scipy="1.11.0",
+                                   mujoco="3.1.0", blas={"internal_api": "mkl", "version": "2024.0",
+                                                         "architecture": "SkylakeX"})
+    elsewhere["identity"]["version"] = "0.0.1"
+    elsewhere["run_hash"] = "0" * 64
+    elsewhere["wall_time_s"] = 1e6
+    elsewhere["plan_times_s"] = [123.0 for _ in elsewhere["plan_times_s"]]
+    return elsewhere
+
+
+def test_where_a_result_was_made_is_never_compared_but_what_it_decided_is(calibrated_rerun):
+    recorded, rerun = calibrated_rerun
+    elsewhere = made_elsewhere(recorded)
+    assert elsewhere["provenance"] != rerun["provenance"] and elsewhere["identity"] != rerun["identity"]
+    assert_reproduces(rerun, elsewhere, exact=False)  # another CPU, libraries, release, wall times
+    moved = copy.deepcopy(elsewhere)
+    moved["samples"][7]["value"] += 10 * POSITION_TOLERANCE_M  # a reading beyond the tolerance
+    assert [d.split(":")[0] for d in reproduction_differences(rerun, moved, exact=False)] == ["samples[7].value"]
+
+
+def test_the_run_hash_is_compared_as_the_hash_of_the_recorded_identity(calibrated_rerun):
+    recorded, rerun = calibrated_rerun
+    other_config = copy.deepcopy(recorded)
+    other_config["identity"]["config"]["seed"] += 1  # an identity today's release hashes otherwise
+    assert [d.split(":")[0] for d in reproduction_differences(rerun, other_config, exact=False)] == [
+        "identity.config.seed", "run_hash"]
