@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -131,9 +132,72 @@ def suite_folder(version: str) -> Path:
     return SUITES_DIR / f"suite_{version}"
 
 
+def _json_kind(value) -> str:
+    """What a JSON value is, in words (for messages)."""
+    if isinstance(value, bool) or value is None:
+        return json.dumps(value)
+    return {dict: "a JSON object", list: "a list", str: "a string"}.get(type(value), "a number")
+
+
+FIELD_KEYS = ("id", "family", "split", "file", "sha256", "maximum", "argmax", "std", "range", "params")
+
+
+def check_manifest(manifest, where: str) -> None:
+    """SuiteError (one line, starting with ``where``: the suite and its manifest file) unless
+    ``manifest`` is a JSON object whose ``fields`` is a non-empty list of field tables, each with
+    every key :func:`load_suite` reads (:data:`FIELD_KEYS`, and ``terrain_sha256`` beside a
+    ``terrain``) of its kind, ids unique, and ``std`` and ``range`` finite and > 0 (the
+    benchmark divides its scores by them)."""
+    if not isinstance(manifest, dict):
+        raise SuiteError(f"{where} must hold a JSON object (the suite's table), not {_json_kind(manifest)}")
+    if "fields" not in manifest:
+        raise SuiteError(f"{where} has no 'fields' (the list of the suite's fields)")
+    entries = manifest["fields"]
+    if not isinstance(entries, list) or not entries:
+        got = "an empty list" if entries == [] else _json_kind(entries)
+        raise SuiteError(f"{where}: 'fields' must be a non-empty list of field tables, got {got}")
+
+    def number(value) -> bool:
+        return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+    first = {}  # id -> its field's position, from 1
+    for k, entry in enumerate(entries, 1):
+        if not isinstance(entry, dict):
+            raise SuiteError(f"{where}: field {k} is not a table but {_json_kind(entry)}")
+        if "id" not in entry:
+            raise SuiteError(f"{where}: field {k} has no 'id'")
+        ident = entry["id"]
+        if not isinstance(ident, str) or not ident:
+            raise SuiteError(f"{where}: field {k}'s id must be a non-empty string, got {ident!r}")
+        if ident in first:
+            raise SuiteError(f"{where}: field id {ident} is listed twice (fields {first[ident]} and {k})")
+        first[ident] = k
+        keys = [*FIELD_KEYS, *(["terrain_sha256"] if entry.get("terrain") else [])]
+        for key in keys:
+            if key not in entry:
+                raise SuiteError(f"{where}: field {ident} has no {key!r}")
+        for key in ("family", "file", "sha256", *(["terrain", "terrain_sha256"] if entry.get("terrain") else [])):
+            if not isinstance(entry[key], str) or not entry[key]:
+                raise SuiteError(f"{where}: field {ident}'s {key} must be a non-empty string, got {entry[key]!r}")
+        if entry["split"] not in ("train", "test"):
+            raise SuiteError(f"{where}: field {ident}'s split must be train or test, got {entry['split']!r}")
+        if not isinstance(entry["params"], dict):
+            raise SuiteError(f"{where}: field {ident}'s params must be a table, got {entry['params']!r}")
+        if not number(entry["maximum"]):
+            raise SuiteError(f"{where}: field {ident}'s maximum must be a finite number, got {entry['maximum']!r}")
+        argmax = entry["argmax"]
+        if not isinstance(argmax, list) or len(argmax) != 2 or not all(number(v) for v in argmax):
+            raise SuiteError(f"{where}: field {ident}'s argmax must be [x, y], two finite numbers, got {argmax!r}")
+        for key in ("std", "range"):
+            if not number(entry[key]) or entry[key] <= 0:
+                raise SuiteError(f"{where}: field {ident}'s {key} must be a finite number > 0 (the benchmark's "
+                                 f"scores are divided by it), got {entry[key]!r}")
+
+
 def load_suite(version: str = "v1", folder: Path | None = None) -> Suite:
-    """The suite ``version`` (from ``folder``, default the shipped one), every file checked
-    against the manifest's sha256; SuiteError naming the first file that is missing or changed."""
+    """The suite ``version`` (from ``folder``, default the shipped one), its manifest checked
+    (:func:`check_manifest`) and every file against the manifest's sha256; SuiteError naming
+    the manifest's first problem, or the first file that is missing or changed."""
     folder = Path(folder) if folder is not None else suite_folder(version)
     try:
         manifest = json.loads((folder / MANIFEST).read_text())
@@ -145,8 +209,12 @@ def load_suite(version: str = "v1", folder: Path | None = None) -> Suite:
     if folder == suite_folder(version) and pinned is not None and file_sha256(folder / MANIFEST) != pinned:
         raise SuiteError(f"field suite {version}: {folder / MANIFEST} has changed (its sha256 is not the one "
                          "rover-ipp pins); a suite is never changed in place: restore it, or generate a new suite version")
+    where = f"field suite {version}: {folder / MANIFEST}"
+    if not isinstance(manifest, dict):  # refused before its suite is read; the rest once it is this suite's
+        check_manifest(manifest, where)
     if manifest.get("suite") != version:
         raise SuiteError(f"field suite {version}: {folder / MANIFEST} is the manifest of suite {manifest.get('suite')!r}")
+    check_manifest(manifest, where)
     fields = []
     for entry in manifest["fields"]:
         paths = {"field": folder / entry["file"]}

@@ -13,6 +13,9 @@ both become the same dict and :func:`experiment_configs` expands it. Keys:
   ``[field_params.NAME]``: parameters of the component NAME, a list again a grid;
 * ``out``: the default output directory.
 
+Each name, seed and grid value is given once (a repeat is refused, not dropped), and a file
+holds at least one key besides ``out`` (an empty one would run every default).
+
 Every combination is one run (a planner that scores no objective runs once per world, seed
 and settings, whatever the objectives), at most :data:`MAX_RUNS` (a million) in all. ``terrain`` applies to the worlds that have a ground.
 The experiments shipped with rover-ipp (:data:`SHIPPED`) are found by name
@@ -66,6 +69,9 @@ def read_experiment(spec: str | Path) -> dict:
             raise ConfigError(f"experiment {spec}: {key} must be tables [{key}.NAME] of parameters")
     if "out" in data and (not isinstance(data["out"], str) or not data["out"].strip()):
         raise ConfigError(f"experiment {spec}: out must be a directory path, got {data['out']!r}")
+    if not any(key != "out" and (key not in COMPONENT_PARAMS or any(data[key].values())) for key in data):
+        raise ConfigError(f"experiment {spec}: holds no settings (it would run every default); give objectives, "
+                          "planners, worlds, seeds or an episode setting")
     return data
 
 
@@ -78,7 +84,25 @@ def _names(value, allowed: list[str], what: str) -> list[str]:
     for name in names:
         if name not in allowed:
             raise ConfigError(f"unknown {what} {name!r}; allowed: a comma list of {', '.join(allowed)}")
-    return list(dict.fromkeys(names))
+    _once(names, f"{what}s")
+    return list(names)
+
+
+def _once(values: list, what: str) -> None:
+    """ConfigError if a value of the list ``values`` (the key ``what``) is given twice (3 and
+    3.0 alike): a repeat was once dropped silently."""
+    def same(value):  # a hashable stand-in, equal for equal values
+        if isinstance(value, list):
+            return "list", tuple(same(v) for v in value)
+        if isinstance(value, dict):
+            return "table", tuple(sorted((k, same(v)) for k, v in value.items()))
+        return ("bool", value) if isinstance(value, bool) else value
+
+    seen = set()
+    for value in values:
+        if same(value) in seen:
+            raise ConfigError(f"{what}: {value} is given twice")
+        seen.add(same(value))
 
 
 def _seeds(value) -> list[int]:
@@ -91,7 +115,8 @@ def _seeds(value) -> list[int]:
             raise ConfigError(f"{too_many}{value}")
         return list(range(value))
     if isinstance(value, list) and value and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in value):
-        seeds = list(dict.fromkeys(value))
+        _once(value, "seeds")
+        seeds = list(value)
         if len(seeds) > MAX_SEEDS:
             raise ConfigError(f"{too_many}a list of {len(seeds)}")
         return seeds
@@ -153,6 +178,14 @@ def _expand(experiment: dict) -> list[EpisodeConfig]:
         raise ConfigError(f"the experiment describes up to {runs} runs (methods x planners x worlds x seeds x the "
                           f"settings' grids); at most {MAX_RUNS} allowed, each run's config is held in memory: "
                           "give fewer seeds or shorter lists")
+    for key, value in settings.items():  # a grid's values, each once
+        if _is_grid(key, value, ("start",)):
+            _once(value, key)
+    for key, tables in params.items():
+        for name, table in tables.items():
+            for param, value in table.items():
+                if isinstance(value, list):
+                    _once(value, f"[{key}.{name}] {param}")
     configs = {}
     for method, planner, world in itertools.product(methods, planners, worlds):
         if method in PLANNERS.names() and method not in OBJECTIVES.names():

@@ -10,7 +10,7 @@ core, the reports). This module imports only the standard library.
 Besides :class:`Study`: the study commands' shared arguments and checks
 (:func:`add_study_arguments`, :func:`check_study_arguments`, :func:`study_folder`,
 :func:`run_then_report`) and the small command-line helpers the CLI shares with them
-(:func:`out_dir`, :func:`comma_list`, :func:`check_flag`, :func:`read_results_folders`).
+(:func:`out_dir`, :func:`comma_items`, :func:`comma_list`, :func:`check_flag`, :func:`read_results_folders`).
 """
 
 from __future__ import annotations
@@ -112,15 +112,36 @@ def out_dir(text: str) -> Path:
     return Path(text)
 
 
-def comma_list(text: str, allowed, what: str) -> list[str]:
-    """``all`` or a comma list of names of ``allowed``, each once; ConfigError on another."""
+def comma_items(text: str, flag: str, what: str = "names") -> list[str]:
+    """The items of the comma list ``text`` given as ``flag``: ``what`` (names) separated by
+    single commas (spaces around one are dropped), each once. The one parser of the command
+    line's lists: an empty list (``--fields=``), an empty item (``aefe,``, ``kinematic,,mujoco``)
+    or an item given twice is a one-line ConfigError naming ``flag`` and the item."""
     from ..core.config import ConfigError
 
-    names = list(allowed) if text == "all" else [v.strip() for v in text.split(",") if v.strip()]
-    for name in names or [text]:
+    items = [v.strip() for v in text.split(",")]
+    if not text.strip():
+        raise ConfigError(f"{flag} is empty (give {what} separated by single commas)")
+    if "" in items:
+        raise ConfigError(f"{flag}: empty item in {text!r} (give {what} separated by single commas)")
+    seen = set()
+    for item in items:
+        if item in seen:
+            raise ConfigError(f"{flag}: {item} is given twice")
+        seen.add(item)
+    return items
+
+
+def comma_list(text: str, allowed, what: str, flag: str | None = None) -> list[str]:
+    """``all`` or a comma list (:func:`comma_items`) of names of ``allowed``, given as ``flag``
+    (default ``--<what>s``); ConfigError on another name, an empty item or a repeat."""
+    from ..core.config import ConfigError
+
+    names = list(allowed) if text == "all" else comma_items(text, flag or f"--{what}s")
+    for name in names:
         if name not in allowed:
             raise ConfigError(f"unknown {what} {name!r}; allowed: a comma list of {', '.join(allowed)}")
-    return list(dict.fromkeys(names))
+    return names
 
 
 def check_flag(parameter, flag: str, value) -> None:

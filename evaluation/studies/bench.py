@@ -591,7 +591,7 @@ def command(args) -> int:
     """``rover-ipp bench``: the names and the folder of ``--out`` checked, then the benchmarks."""
     from ..runs.results_io import ensure_writable_dir
 
-    names = None if args.only is None else comma_list(args.only, BENCHMARKS, "benchmark")
+    names = None if args.only is None else comma_list(args.only, BENCHMARKS, "benchmark", flag="--only")
     if args.out is not None:
         ensure_writable_dir(args.out.parent, flag="--out's folder")
     return run_study(args.out, names, SLOW_BENCHMARKS if args.skip_slow else (), not args.no_progress)
