@@ -103,7 +103,22 @@ def logistic_tau2(progress, tau2_max: float = 20.0, tau2_min: float = 0.6, p0: f
     return tau2_min + (tau2_max - tau2_min) / (1.0 + np.exp(k * (np.asarray(progress) - p0)))
 
 
-KAPPA = Annotated[float, Param("the target's offset above y_best: y* = y_best + kappa, field units")]
+# The objectives' parameters are bounded in field units (every field is standardised to unit std
+# over its domain), where each still weighs in the score: tau^2, a variance of the preferred
+# outcome, from 1e-6 to 1e6, beyond which one of EFE's two terms is less than a millionth of the
+# other at the field's scale (EFE is then pure exploitation, or MI, to six digits); UCB's beta to
+# 1e12, beyond which the mean weighs less than a millionth of sqrt(beta) s at the field's scale
+# (UCB is VAR to six digits); kappa within 1000 either way, beyond every value of a standardised
+# field and its readings (a field lies within sqrt(65535) ~ 256 of its mean on its 256 x 256
+# standardisation grid). At tau2=1e-308, beta=1e308 or kappa=1e308 the scores overflowed.
+TAU2_RANGE = (1e-6, 1e6)
+MAX_BETA = 1e12
+MAX_KAPPA = 1e3
+# aEFE's steepness k: exp(k (p - p0)) stays finite for every p and p0 in [0, 1] up to k = 709 (the
+# log of float64's largest number); at 700 the schedule is a step at p0 (k = 1e308 overflowed).
+MAX_STEEPNESS = 700.0
+KAPPA = Annotated[float, Param("the target's offset above y_best: y* = y_best + kappa, field units (within "
+                               "1000 either way: beyond any standardised field's values)", ge=-MAX_KAPPA, le=MAX_KAPPA)]
 
 
 @OBJECTIVES.register("aefe", label="aEFE")
@@ -111,10 +126,14 @@ KAPPA = Annotated[float, Param("the target's offset above y_best: y* = y_best + 
 class AdaptiveEFE:
     """aEFE: EFE with the budget-aware logistic schedule ``tau^2(p)``: 20 -> 0.6."""
 
-    tau2_max: Annotated[float, Param("tau^2 at the start of the budget", gt=0)] = 20.0
-    tau2_min: Annotated[float, Param("tau^2 once the budget is spent", gt=0)] = 0.6
+    tau2_max: Annotated[float, Param("tau^2 at the start of the budget, field units^2 (from 1e-6 to 1e6: "
+                                     "beyond, EFE is MI or pure exploitation to six digits)",
+                                     ge=TAU2_RANGE[0], le=TAU2_RANGE[1])] = 20.0
+    tau2_min: Annotated[float, Param("tau^2 once the budget is spent, field units^2 (from 1e-6 to 1e6)",
+                                     ge=TAU2_RANGE[0], le=TAU2_RANGE[1])] = 0.6
     p0: Annotated[float, Param("the progress p = l / B at the schedule's midpoint", ge=0, le=1)] = 0.4
-    k: Annotated[float, Param("the schedule's steepness", gt=0)] = 10.0
+    k: Annotated[float, Param("the schedule's steepness (at most 700: a step at p0, and exp(k (p - p0)) "
+                              "finite)", gt=0, le=MAX_STEEPNESS)] = 10.0
     kappa: KAPPA = 0.1
 
     def tau2(self, progress: float) -> float:
@@ -136,7 +155,9 @@ class AdaptiveEFE:
 class EFE:
     """Expected free energy with a fixed temperature; ``y* = y_best + kappa``."""
 
-    tau2: Annotated[float, Param("the temperature tau^2 of the pragmatic term", gt=0)] = 7.0
+    tau2: Annotated[float, Param("the temperature tau^2 of the pragmatic term, field units^2 (from 1e-6 to 1e6: "
+                                 "beyond, EFE is MI or pure exploitation to six digits)",
+                                 ge=TAU2_RANGE[0], le=TAU2_RANGE[1])] = 7.0
     kappa: KAPPA = 0.1
 
     def __call__(self, mean, variance, state: ObjectiveState):
@@ -180,7 +201,8 @@ class ExpectedImprovement:
 class UpperConfidenceBound:
     """``UCB = mu + sqrt(beta) s``."""
 
-    beta: Annotated[float, Param("the exploration weight beta", ge=0)] = 2.5
+    beta: Annotated[float, Param("the exploration weight beta (at most 1e12: beyond, UCB is VAR to six digits)",
+                                 ge=0, le=MAX_BETA)] = 2.5
 
     def __call__(self, mean, variance, state: ObjectiveState):
         return mean + math.sqrt(self.beta) * np.sqrt(variance)

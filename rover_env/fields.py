@@ -35,6 +35,19 @@ CHUNK_ELEMENTS = 1 << 20  # point-bump pairs evaluated at once: 8 MiB a temporar
 NPY_MAGIC = b"\x93NUMPY"  # the first bytes of every .npy file
 NOTICE_BUMPS = 200  # a bump field this large takes a second or more to standardise: said first
 CACHED_FILES = 8  # field files kept built (by path and modification), so a run builds each once
+# A bump's sigma, m: at least one cell of the standardisation grid (the domain's longer side /
+# STANDARDISATION_GRID), which must resolve it: sampled at spacing h, a Gaussian of sigma >= h sums
+# to its integral within 1e-8, and its square within 1e-3, wherever it sits, so the field's mean and
+# std (its scale) hold the bump; at sigma = h / 2 the square's sum varies by 70% with the bump's
+# place, and a narrower bump between grid points is missed (sigma 1e-300 divided by zero). At most
+# MAX_BUMP_WIDTH_SIDES times the longer side: wider, it varies over the domain by less than 1e-16
+# of its height (diagonal^2 / (2 sigma^2)), below the rounding of its values: a constant, which the
+# standardisation removes (sigma 1e300 overflowed).
+MAX_BUMP_WIDTH_SIDES = 1e8
+# A bump's centre at most BUMP_REACH_SIGMAS sigma from the domain: farther, exp(-d^2 / (2 sigma^2))
+# is below float64's smallest number (about exp(-745)), so the bump is 0 all over the domain (a
+# centre at 1e160 m overflowed).
+BUMP_REACH_SIGMAS = 40.0
 
 # The paper's field: peaks at (5, 6) m and (5, 16) m. Unequal heights make the global maximum
 # unique (at the (5, 6) bump); the bumps are 10 m apart, so the other bump pulls the global
@@ -185,13 +198,17 @@ def gaussian_bumps_field(domain, bumps, description: str = "bumps") -> ScalarFie
 
     Args:
         domain: ``[[x_min, x_max], [y_min, y_max]]``, metres.
-        bumps: sequence of ``{"center": (x, y) m, "sigma": s > 0 m, "height": h}``.
+        bumps: sequence of ``{"center": (x, y) m, "sigma": s > 0 m, "height": h}``; ``s`` from one
+            cell of the standardisation grid to :data:`MAX_BUMP_WIDTH_SIDES` times the domain's
+            longer side, the centre within :data:`BUMP_REACH_SIGMAS` ``s`` of the domain.
     """
     domain = _check_domain(domain, description)
     if not isinstance(bumps, (list, tuple)) or not bumps:
         raise FieldError(f"field {description}: 'bumps' must be a non-empty list")
     centers, sigmas, heights = [], [], []
     form = "{'center': [x, y], 'sigma': s > 0, 'height': h} with numbers"
+    longest = float(np.max(domain[:, 1] - domain[:, 0]))
+    narrowest, widest = longest / STANDARDISATION_GRID, MAX_BUMP_WIDTH_SIDES * longest
     for k, bump in enumerate(bumps):
         if not isinstance(bump, dict) or set(bump) != {"center", "sigma", "height"}:
             raise FieldError(f"field {description}: bump {k} must be exactly {form}")
@@ -203,8 +220,17 @@ def gaussian_bumps_field(domain, bumps, description: str = "bumps") -> ScalarFie
         sigma, height = float(bump["sigma"]), float(bump["height"])
         if center.shape != (2,) or not (np.all(np.isfinite(center)) and math.isfinite(height)):
             raise FieldError(f"field {description}: bump {k} needs a finite 2-D center and height")
-        if not (math.isfinite(sigma) and sigma > 0):
-            raise FieldError(f"field {description}: bump {k} sigma must be > 0 m, got {sigma}")
+        if not (math.isfinite(sigma) and narrowest <= sigma <= widest):
+            raise FieldError(f"field {description}: bump {k} sigma must be from {narrowest:.15g} to {widest:.15g} m "
+                             f"(from one cell of the {STANDARDISATION_GRID} x {STANDARDISATION_GRID} grid the field "
+                             f"is standardised on, which must resolve it, to {MAX_BUMP_WIDTH_SIDES:g} times the "
+                             f"domain's longer side, beyond which it is a constant over the domain), got {sigma}")
+        reach = float(np.hypot(*np.maximum(np.maximum(domain[:, 0] - center, center - domain[:, 1]), 0.0)))
+        if reach > BUMP_REACH_SIGMAS * sigma:
+            raise FieldError(f"field {description}: bump {k}'s center is {reach:.3g} m from the domain, more than "
+                             f"{BUMP_REACH_SIGMAS:g} sigma ({BUMP_REACH_SIGMAS * sigma:.3g} m): it is 0 all over the "
+                             f"domain (exp(-d^2 / (2 sigma^2)) underflows); move it within {BUMP_REACH_SIGMAS:g} "
+                             "sigma of the domain, or leave it out")
         centers.append(center), sigmas.append(sigma), heights.append(height)
     centers, sigmas, heights = np.array(centers), np.array(sigmas), np.array(heights)
     if len(centers) >= NOTICE_BUMPS and _notices[0] is not None:

@@ -267,7 +267,7 @@ def test_every_user_error_has_one_prefix(tmp_path, capsys, args, line):
 
 
 @pytest.mark.parametrize("args, message", [
-    (["run", "--sensor-noise", "-1"], "rover-ipp run: error: --sensor-noise must be a finite number > 0, got -1.0"),
+    (["run", "--sensor-noise", "-1"], "rover-ipp run: error: --sensor-noise must be a finite number from 1e-12 to 3.16, got -1.0"),
     (["run", "--max-segment-length", "0"], "--max-segment-length must be a finite number > 0, got 0.0"),
     (["run", "--gp-mean", "linear"], "unknown --gp-mean 'linear'; allowed: constant, zero"),
     (["run", "--seed", "-1"], "--seed must be an integer >= 0, got -1"),
@@ -286,4 +286,4 @@ def test_an_experiment_files_messages_name_its_keys(tmp_path, capsys):
     config = tmp_path / "noisy.toml"
     config.write_text("sensor_noise_std = -1.0\n")
     err = refused(capsys, ["run", "--config", str(config)], tmp_path / "out")
-    assert err == f"rover-ipp run: error: experiment {config}: sensor_noise_std must be a finite number > 0, got -1.0"
+    assert err == f"rover-ipp run: error: experiment {config}: sensor_noise_std must be a finite number from 1e-12 to 3.16, got -1.0"

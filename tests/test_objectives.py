@@ -142,7 +142,7 @@ def test_make_objective_builds_each_named_objective_with_the_papers_parameters()
     assert make_objective("efe", {"tau2": 5}) == EFE(tau2=5.0, kappa=0.1)
     with pytest.raises(ValueError, match="unknown objective 'coverage'; allowed: aefe, efe"):
         make_objective("coverage")  # a planner, not an objective
-    with pytest.raises(ValueError, match=r"objective efe: tau2 must be a finite number > 0, got -1"):
+    with pytest.raises(ValueError, match=r"objective efe: tau2 must be a finite number from 1e-06 to 1e\+06, got -1"):
         make_objective("efe", {"tau2": -1})
     with pytest.raises(ValueError, match="objective ei has no parameter 'beta'; its parameters: none"):
         make_objective("ei", {"beta": 1.0})
