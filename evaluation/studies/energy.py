@@ -14,11 +14,18 @@ timed out, flipped) are left out and counted.
 The coefficients are the non-negative least squares fit (:func:`fit_coefficients`) on a
 training split, of the *relative* errors (each row divided by its measured energy: a 0.1 Wh
 segment weighs as much as a 1 Wh one), made robust by Huber reweighting; :data:`HELD_OUT_FRACTION` of the segments are held out
-and the median and 90th percentile of their relative errors reported. The fit is written to the
-cache file (:func:`evaluation.core.energy.cache_path`), from which energy budgets then plan;
-``--write`` keeps it as the package's shipped fit too; ``--out DIR`` writes every segment
+and the median and 90th percentile of their relative errors reported. A fit needs
+:data:`SEGMENTS_PER_COEFFICIENT` training segments a coefficient: fewer ``--segments`` than
+:func:`min_segments` are refused before any drive. The fit is installed (:func:`install`) in the
+cache file (:func:`evaluation.core.energy.cache_path`), from which energy budgets then plan, and
+with ``--write`` in the package's shipped file too, only if its held-out p90 relative error is no
+worse than that of each model it would replace, on the same held-out segments (``--force``:
+whatever it is); else those are left as they are, the fit is kept aside in
+:data:`CANDIDATE` (in ``--out DIR``, else beside the cache), one line on stderr says so with
+both errors, and the exit status is still 0. ``--out DIR`` writes every segment
 (``energy_calibration.json``) and the predicted-against-measured figure
-(``energy_calibration.png``). The JSON summary is printed on stdout.
+(``energy_calibration.png``). The JSON summary is printed on stdout, its ``installation`` the
+decision.
 """
 
 from __future__ import annotations
@@ -45,6 +52,41 @@ HUBER_K = 1.345  # Huber's threshold, in standard deviations of the relative res
 HUBER_ITERATIONS = 30  # reweighting rounds of the fit
 MISSIONS = 3  # aEFE missions whose segments check the fit (--missions)
 MISSION_BUDGET_WH = 15.0  # each one's energy budget: about 45 segments
+SEGMENTS_PER_COEFFICIENT = 5  # training segments a fit needs for each coefficient (see min_segments)
+ERROR_STATISTIC = "p90_relative_error"  # the held-out error a new fit must not make worse to be installed
+CANDIDATE = "energy_model_candidate.json"  # a fit kept aside: an energy model file, for --force or a copy
+
+
+class TooFewSegments(RuntimeError):
+    """Too few segments reached their goal to train the fit (:func:`min_segments`)."""
+
+
+def held_out_count(used: int) -> int:
+    """Of ``used`` segments, how many are held out of the fit: :data:`HELD_OUT_FRACTION`,
+    rounded, and at least one."""
+    return max(1, int(round(HELD_OUT_FRACTION * used)))
+
+
+def min_segments() -> int:
+    """The fewest ``--segments`` allowed: those whose split (:func:`held_out_count` held out)
+    leaves :data:`SEGMENTS_PER_COEFFICIENT` training segments for each of the model's
+    coefficients (5 x 5 = 25 to train on, 10 held out: 35).
+
+    Why 5 a coefficient: a least-squares fit of F coefficients to n segments has n - F residuals
+    to tell noise from signal, and the Huber reweighting takes its scale (a median absolute
+    deviation) from them. With n close to F the fit follows its few segments' noise exactly (2
+    training segments for 5 coefficients fitted them to 6e-17 and missed the held-out one by
+    110%; from 12, 8 for 5 missed by a held-out p90 of 107%), and the common rule for a regression, 5 to 10
+    observations a coefficient, is where its coefficients' variance settles. 5 keeps the
+    smallest run to a few seconds of physics (35 segments: 5 s here), and the held-out 10 are
+    still enough for a p90 to compare fits by; the decision to install a fit
+    (:func:`install`) guards the rest."""
+    from planners.energy import ENERGY_FEATURES
+
+    need, total = SEGMENTS_PER_COEFFICIENT * len(ENERGY_FEATURES), 2
+    while total - held_out_count(total) < need:
+        total += 1
+    return total
 
 
 def fit_coefficients(features, energies, iterations: int = HUBER_ITERATIONS):
@@ -197,12 +239,15 @@ def calibrate(count: int = SEGMENTS, seed: int = 0, progress=None) -> tuple[dict
     started = time.perf_counter()
     drives = drive_segments(count, seed, progress)
     features, energies = drives["features"], drives["energies"]
-    used = len(energies)
-    if used < 2:
-        raise RuntimeError(f"only {used} of {count} segments reached their goal: too few to fit and test a model")
+    used, need = len(energies), SEGMENTS_PER_COEFFICIENT * len(ENERGY_FEATURES)
+    if used - held_out_count(used) < need:
+        raise TooFewSegments(f"only {used} of {count} segments reached their goal ({drives['left_out']}): "
+                             f"{max(0, used - held_out_count(used))} to train on, fewer than the {need} the fit "
+                             f"needs ({SEGMENTS_PER_COEFFICIENT} a coefficient); nothing was installed: drive "
+                             "more --segments")
     order = np.random.default_rng([seed, 1]).permutation(used)  # the split: apart from the plans' draws
     held = np.zeros(used, dtype=bool)
-    held[order[:max(1, int(round(HELD_OUT_FRACTION * used)))]] = True
+    held[order[:held_out_count(used)]] = True
     coefficients = fit_coefficients(features[~held], energies[~held])
     errors = relative_errors(coefficients, features, energies)
     summary = {
@@ -299,12 +344,83 @@ def keep(summary: dict, path: Path, note: str) -> Path:
     return path
 
 
+def held_out_error(coefficients, segments: dict) -> tuple[float, int]:
+    """``(p90, count)``: the :data:`ERROR_STATISTIC` of ``coefficients`` on the held-out segments
+    of ``segments`` (:func:`calibrate`'s record: ``rows``, ``measured``, ``held_out``), and how
+    many they are."""
+    import numpy as np
+
+    held = np.asarray(segments["held_out"], dtype=bool)
+    errors = relative_errors(coefficients, np.asarray(segments["rows"], dtype=float)[held],
+                             np.asarray(segments["measured"], dtype=float)[held])
+    return float(np.percentile(errors, 90)), int(held.sum())
+
+
+def install(summary: dict, segments: dict, targets: dict, fallback: Path | None = None, force: bool = False,
+            aside: Path | None = None, report=None) -> dict:
+    """Install the fit of ``summary`` at each of ``targets`` (``{path: note}``, energy model
+    files, :func:`keep`) if its held-out error (:func:`held_out_error` on ``segments``) is no
+    worse than that of the model each target holds (a target with no sound model: ``fallback``'s,
+    the one energy runs plan with then; none: nothing to compare), or with ``force``; else leave
+    every target as it is and write the fit to ``aside`` (an energy model file). One line to
+    ``report`` (default: stderr) says which, with both errors. Returns the decision: ``statistic``,
+    ``held_out`` (segments), ``new`` (the fit's error), ``compared_with`` (``{file: its model's
+    error}``), ``installed``, ``forced`` (installed although worse) and ``kept_aside`` (a path or
+    None); it is recorded in the summary of each file written."""
+    from planners.energy import ENERGY_FEATURES
+
+    from ..core.energy import read_coefficients
+
+    if report is None:
+        import sys
+
+        def report(line):
+            print(line, file=sys.stderr)
+
+    error, count = held_out_error([summary["coefficients"][name] for name in ENERGY_FEATURES], segments)
+    compared, plans_with = {}, None
+    for path in targets:
+        source = Path(path)
+        coefficients, _ = read_coefficients(source)
+        if coefficients is None and fallback is not None:
+            source = Path(fallback)
+            coefficients, _ = read_coefficients(source)
+        if coefficients is not None:
+            compared.setdefault(str(source), held_out_error(coefficients, segments)[0])
+            plans_with = plans_with or str(source)
+    worse = {source: value for source, value in compared.items() if error > value}
+    record = {"statistic": ERROR_STATISTIC, "held_out": count, "new": error, "compared_with": compared,
+              "installed": bool(force or not worse), "forced": bool(force and worse), "kept_aside": None}
+    errors = (f"held-out p90 relative error {error:.4f} on {count} segments is "
+              f"{'worse' if worse else 'no worse'} than "
+              f"{', '.join(f'{value:.4f} of {source}' for source, value in (worse or compared).items())}")
+    if record["installed"]:
+        for path, note in targets.items():
+            keep({**summary, "installation": record}, Path(path), note)
+        where = ", ".join(map(str, targets))
+        if record["forced"]:
+            line = f"installed the new fit in {where} (--force), although its {errors}"
+        else:
+            line = f"installed the new fit in {where}: " + (f"its {errors}" if compared else "no model to compare it with")
+        line += "; energy runs now plan with it"
+    else:
+        record["kept_aside"] = str(aside)
+        keep({**summary, "installation": record}, Path(aside),
+             "fitted by rover-ipp calibrate-energy and kept aside: worse held out than the installed model")
+        line = (f"kept the installed model {plans_with}: the new fit's {errors}; the new fit is kept aside in "
+                f"{aside} (--force installs it)")
+    report(f"rover-ipp {NAME}: {line}")
+    return record
+
+
 def run_study(segments: int = SEGMENTS, seed: int = 0, out: Path | None = None, write: bool = False,
-              show_progress: bool = True, report=print, missions: int = MISSIONS) -> int:
+              show_progress: bool = True, report=print, missions: int = MISSIONS, force: bool = False) -> int:
     """Calibrate, check the fit on ``missions`` aEFE missions' steps (:func:`planner_segments`),
-    keep it in the cache (and, with ``write``, the shipped file), write ``out``'s files when
-    given, and report the JSON summary. Returns 0."""
+    install it in the cache (and, with ``write``, the shipped file) if it is no worse held out
+    than the models there, or with ``force``, else keep it aside (:func:`install`: one line on
+    stderr), write ``out``'s files when given, and report the JSON summary. Returns 0."""
     import json
+    import sys
 
     from tqdm import tqdm
 
@@ -321,14 +437,22 @@ def run_study(segments: int = SEGMENTS, seed: int = 0, out: Path | None = None, 
                                      progress=lambda: bar.update(1))
         summary["planner_segments"] = {k: v for k, v in check.items() if k not in ("measured", "predicted")}
         drives["planner_segments"] = check
-    summary["cache"] = str(keep(summary, cache_path(), "fitted by rover-ipp calibrate-energy on this machine"))
+    summary["cache"] = str(cache_path())
+    targets = {cache_path(): "fitted by rover-ipp calibrate-energy on this machine"}
     if write:
-        keep(summary, SHIPPED_FILE, "fitted by rover-ipp calibrate-energy --write: the package's shipped fit")
+        targets[SHIPPED_FILE] = "fitted by rover-ipp calibrate-energy --write: the package's shipped fit"
+    decision = []
+    summary["installation"] = install({k: v for k, v in summary.items() if k != "cache"}, drives, targets,
+                                      fallback=SHIPPED_FILE, force=force, aside=(
+                                          out if out is not None else cache_path().parent) / CANDIDATE,
+                                      report=decision.append)
     if out is not None:
         write_json_atomic(out / OUTPUTS[0], {"summary": summary, "segments": drives})
         write_bytes_atomic(out / OUTPUTS[1], figure_png(figure({**summary, "planner_segments": drives.get(
             "planner_segments")}, drives), dpi=130))
     report(json.dumps(summary, indent=1))
+    for line in decision:
+        print(line, file=sys.stderr)
     return 0
 
 
@@ -336,12 +460,16 @@ def add_arguments(parser) -> None:
     from .base import out_dir
 
     parser.add_argument("--segments", type=int, default=SEGMENTS, help="random segments to drive (default "
-                        "%(default)s: about two minutes; the shipped fit drove 600)")
+                        "%(default)s: about two minutes; the shipped fit drove 600; at least "
+                        f"{SEGMENTS_PER_COEFFICIENT} training segments for each coefficient, and those held out)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the plans and terrains (default %(default)s)")
     parser.add_argument("--out", type=out_dir, default=None, help="also write every segment "
                         f"({OUTPUTS[0]}) and the predicted-against-measured figure ({OUTPUTS[1]}) into this folder")
     parser.add_argument("--write", action="store_true", help="keep the fit as the package's shipped one "
                         "(assets/energy_model.json) too")
+    parser.add_argument("--force", action="store_true", help="install the fit even if its held-out p90 relative "
+                        "error is worse than the installed model's on the same segments (without it such a fit is "
+                        f"kept aside, in --out's {CANDIDATE} or beside the cache, and the installed model is kept)")
     parser.add_argument("--missions", type=int, default=MISSIONS, help="aEFE missions in MuJoCo (energy budget "
                         f"{MISSION_BUDGET_WH:g} Wh each, planning with the fit) whose steps check it (default "
                         "%(default)s; 0: none)")
@@ -352,16 +480,24 @@ def command(args) -> int:
     from ..core.config import ConfigError
     from ..runs.results_io import ensure_writable_dir
 
-    if not 2 <= args.segments <= MAX_SEGMENTS:
-        raise ConfigError(f"--segments must be from 2 (a fit and its held-out test) to {MAX_SEGMENTS} (each a few "
-                          f"seconds of physics), got {args.segments}")
+    from planners.energy import ENERGY_FEATURES
+
+    fewest, coefficients = min_segments(), len(ENERGY_FEATURES)
+    if not fewest <= args.segments <= MAX_SEGMENTS:
+        raise ConfigError(f"--segments must be from {fewest} ({SEGMENTS_PER_COEFFICIENT} training segments for each "
+                          f"of the model's {coefficients} coefficients, and {held_out_count(fewest)} held out to test "
+                          f"the fit) to {MAX_SEGMENTS} (each a few seconds of physics), got {args.segments}")
     if args.seed < 0:
         raise ConfigError(f"--seed must be an integer >= 0, got {args.seed}")
     if not 0 <= args.missions <= 100:
         raise ConfigError(f"--missions must be from 0 to 100 (each about 30 s), got {args.missions}")
     if args.out is not None:
         ensure_writable_dir(args.out)
-    return run_study(args.segments, args.seed, args.out, args.write, not args.no_progress, missions=args.missions)
+    try:
+        return run_study(args.segments, args.seed, args.out, args.write, not args.no_progress, missions=args.missions,
+                         force=args.force)
+    except TooFewSegments as err:
+        raise ConfigError(str(err)) from None
 
 
 STUDY = Study(NAME, HELP, configs=no_configs, run=run_study, report=None, figure=None,
