@@ -49,6 +49,7 @@ EXECUTORS = ("local", "dask")
 MAX_WORKERS = 64  # worker processes: each holds numpy, scipy and MuJoCo, 150 to 400 MB, so 64 fit in 24 GB
 MAX_ATTEMPTS = 3  # local executor: runs whose worker died this often are reported failed
 CONNECT_TIMEOUT_S = 10.0
+STOP_TIMEOUT_S = 5.0  # local executor, interrupted: the longest wait for a worker, then for the pool's thread
 
 
 class SweepError(RuntimeError):
@@ -269,13 +270,24 @@ def _pool_pass(configs: list[EpisodeConfig], workers: int, collector: _Collector
 
 def _terminate(pool: concurrent.futures.ProcessPoolExecutor) -> None:
     """Cancel what has not started and kill the worker processes (their runs are lost and will
-    rerun on resume)."""
+    rerun on resume), then wait for the pool's manager thread, which closes its queues: once it
+    has ended nothing holds them, so their semaphores are unlinked here and now. A Ctrl-C ends
+    the process with ``os._exit``, which skips the exit handlers that would do it later, and
+    multiprocessing's resource tracker then warned of "leaked semaphore objects". The wait is
+    bounded (:data:`STOP_TIMEOUT_S` each): a manager thread stuck on a half-sent result must
+    not hold up an interrupt."""
     processes = list((getattr(pool, "_processes", None) or {}).values())  # shutdown forgets them
+    manager = getattr(pool, "_executor_manager_thread", None)  # likewise
     for process in processes:
         process.terminate()
     pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
-        process.join(timeout=5)
+        process.join(timeout=STOP_TIMEOUT_S)
+        if process.is_alive():
+            process.kill()
+            process.join(timeout=STOP_TIMEOUT_S)
+    if manager is not None:
+        manager.join(timeout=STOP_TIMEOUT_S)
 
 
 def _run_dask(todo: list[EpisodeConfig], workers: int, scheduler: str | None,

@@ -22,7 +22,8 @@ map); the combined score is their mean. :func:`benchmark_report` writes ``benchm
 ``benchmark.png``: mean ranks with bootstrap 95% intervals (over fields), how often each method
 is on the (RMSE, regret) Pareto front, the claims audit (each claim's share of fields, Wilson
 95% interval), the tuning and the teams. ``OUT/benchmark.json`` records each part's settings as
-it last ran (:func:`read_settings`) and ``OUT/tuned/tuned.json`` the tuning's choice, so that
+it last ran (:func:`read_settings`; a part with results runs only at its recorded settings,
+:func:`check_same_settings`) and ``OUT/tuned/tuned.json`` the tuning's choice, so that
 ``rover-ipp plot OUT`` reports what ran. The study's interface is :data:`STUDY`; this module
 imports only the standard library and light modules when it loads.
 """
@@ -30,11 +31,12 @@ imports only the standard library and light modules when it loads.
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from . import LISTED
-from .base import Study, add_study_arguments, check_study_arguments, comma_list, study_folder
+from .base import Study, add_study_arguments, check_study_arguments, comma_items, comma_list, study_folder
 
 if TYPE_CHECKING:
     import numpy as np
@@ -520,46 +522,87 @@ def run_study(out: Path, seeds: int = 5, split: str = "test", methods=METHODS, p
     """Every part of ``parts`` into ``out/<part>/missions`` (resuming), on the fields of
     ``split`` (those of the ids ``fields`` only, if given); returns the failures. ``tuned``
     needs the whole ``tuning`` (run before it, here or earlier; :func:`choose_tuned`). Each
-    part's settings are written to ``out/benchmark.json`` before its runs, for the report."""
-    from ..runs.results_io import write_json_atomic
+    part's settings are written to ``out/benchmark.json`` before its runs, for the report.
+
+    The rule that keeps ``benchmark.json`` describing the missions beside it: a part whose
+    missions folder already holds results runs only at the settings recorded for it there;
+    other settings are a ValueError naming both (:func:`check_same_settings`), before anything
+    is written. ``out`` is held with the lock a sweep takes
+    (:func:`~evaluation.runs.results_io.directory_lock`) while the parts run, so a live sweep or
+    benchmark writing there refuses this one (LockedError), and this one refuses them."""
+    from ..runs.results_io import directory_lock, write_json_atomic
     from ..runs.sweep import run_sweep
     from ..suite import load_suite
 
     load_suite(version)  # every file checked against the manifest before anything runs
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    settings = read_settings(out)
-    if settings["parts"] and settings.get("suite") != version:
-        raise ValueError(f"{out} holds a benchmark of field suite {settings.get('suite')}, not {version}; use another --out")
     common = {"split": split, "fields": list(fields) if fields else None, "budget": budget}
     asked = {"paper": {**common, "seeds": seeds, "methods": list(methods), "planners": list(planners)},
              "tuning": {**common, "split": "train", "seeds": tune_seeds}, "tuned": {**common, "seeds": seeds},
              "teams": {**common, "seeds": team_seeds}}
     failed = 0
+    with directory_lock(out):
+        settings = read_settings(out)
+        if settings["parts"] and settings.get("suite") != version:
+            raise ValueError(f"{out} holds a benchmark of field suite {settings.get('suite')}, not {version}; "
+                             "use another --out")
+        check_same_settings(out, settings, {part: asked[part] for part in parts})
 
-    def sweep(part: str, configs: list) -> None:
-        nonlocal failed
-        settings["suite"] = version
-        settings["parts"][part] = asked[part]
-        write_json_atomic(out / SETTINGS_FILE, settings)  # before the runs: the report says what was asked
-        shared = sum(_share_results(configs, out / other / "missions", out / part / "missions")
-                     for other in PARTS if other != part)
-        summary = run_sweep(configs, out / part / "missions", workers=workers, show_progress=show_progress,
-                            executor=executor, scheduler=scheduler)
-        failed += len(summary.failed)
-        report(f"benchmark {part}: {len(summary.ran)} ran, {len(summary.skipped)} already finished"
-               f"{f' ({shared} of them from another part)' if shared else ''}, {len(summary.failed)} failed")
+        def sweep(part: str, configs: list) -> None:
+            nonlocal failed
+            settings["suite"] = version
+            settings["parts"][part] = asked[part]
+            write_json_atomic(out / SETTINGS_FILE, settings)  # before the runs: the report says what was asked
+            shared = sum(_share_results(configs, out / other / "missions", out / part / "missions")
+                         for other in PARTS if other != part)
+            summary = run_sweep(configs, out / part / "missions", workers=workers, show_progress=show_progress,
+                                executor=executor, scheduler=scheduler)
+            failed += len(summary.failed)
+            report(f"benchmark {part}: {len(summary.ran)} ran, {len(summary.skipped)} already finished"
+                   f"{f' ({shared} of them from another part)' if shared else ''}, {len(summary.failed)} failed")
 
-    if "paper" in parts:
-        sweep("paper", paper_configs(split, seeds, methods, planners, version, budget, fields))
-    if "tuning" in parts:
-        sweep("tuning", tuning_configs(tune_seeds, version, budget, fields))
-    if "tuned" in parts:
-        tuned = choose_tuned(out, version, tune_seeds, budget, fields)
-        sweep("tuned", tuned_configs(tuned, split, seeds, version, budget, fields))
-    if "teams" in parts:
-        sweep("teams", team_configs(split, team_seeds, version, budget, fields))
+        if "paper" in parts:
+            sweep("paper", paper_configs(split, seeds, methods, planners, version, budget, fields))
+        if "tuning" in parts:
+            sweep("tuning", tuning_configs(tune_seeds, version, budget, fields))
+        if "tuned" in parts:
+            tuned = choose_tuned(out, version, tune_seeds, budget, fields)
+            sweep("tuned", tuned_configs(tuned, split, seeds, version, budget, fields))
+        if "teams" in parts:
+            sweep("teams", team_configs(split, team_seeds, version, budget, fields))
     return failed
+
+
+def check_same_settings(out: Path, settings: dict, asked: dict) -> None:
+    """ValueError (one line) if a part of ``asked`` (part -> the settings it is to run at)
+    already has results in ``out/<part>/missions`` and ``settings`` (:func:`read_settings`)
+    records other settings for it: both are named, the keys that differ only. Rerunning it would
+    rewrite ``benchmark.json`` before its first mission ran, and an interrupt then left a
+    folder whose report found no missions. Lists are compared as sets (``--fields`` in another
+    order is the same benchmark); a part recorded without results yet may change."""
+    def same(value):
+        return sorted(value) if isinstance(value, list) else value
+
+    def text(values: dict, keys: list) -> str:
+        def shown(value):
+            if value is None:
+                return "all"
+            if isinstance(value, list):
+                return ",".join(str(v) for v in value)
+            return f"{value:g}" if isinstance(value, float) else str(value)
+
+        return ", ".join(f"{key} {shown(values.get(key))}" for key in keys)
+
+    for part, wanted in asked.items():
+        before = settings["parts"].get(part)
+        folder = Path(out) / part / "missions"
+        if not isinstance(before, dict) or not (folder.is_dir() and any(folder.glob("*.json"))):
+            continue
+        keys = [k for k in dict.fromkeys([*wanted, *before]) if same(before.get(k)) != same(wanted.get(k))]
+        if keys:
+            raise ValueError(f"{out} holds another benchmark: its {part} part ran with {text(before, keys)}, not "
+                             f"{text(wanted, keys)}; rerun with its settings to resume it, or give another --out")
 
 
 def add_arguments(parser) -> None:
@@ -587,6 +630,17 @@ def add_arguments(parser) -> None:
                         "dask; default: start a local cluster)")
 
 
+def budget_warnings(version: str, split: str, only, budget: float, parts) -> list[str]:
+    """The warnings ``rover-ipp run`` gives about ``budget`` (:meth:`~evaluation.core.config.
+    EpisodeConfig.warnings`: more than 50 diagonals of a field's domain), each once, on the
+    fields ``parts`` run on (``split``'s, and the train half's for the tuning; of ``only``)."""
+    from ..core.config import EpisodeConfig
+
+    splits = ([split] if {"paper", "tuned", "teams"} & set(parts) else []) + (["train"] if "tuning" in parts else [])
+    fields = {f.id: f for half in splits for f in suite_fields(version, half, only)}
+    return list(dict.fromkeys(w for f in fields.values() for w in EpisodeConfig(budget=budget, **f.settings()).warnings()))
+
+
 def command(args) -> int:
     """``rover-ipp benchmark``: the input and the suite checked, the parts run (resuming), the report."""
     from ..core.config import ConfigError
@@ -602,7 +656,7 @@ def command(args) -> int:
     parts = comma_list(args.parts, PARTS, "part")
     if args.scheduler is not None and args.executor != "dask":
         raise ConfigError("--scheduler needs --executor dask")
-    only = None if args.fields is None else [v.strip() for v in args.fields.split(",") if v.strip()]
+    only = None if args.fields is None else comma_items(args.fields, "--fields")
     suite_fields(args.suite, args.split, only)
     if {"tuning", "tuned"} & set(parts) and only:
         try:
@@ -610,6 +664,8 @@ def command(args) -> int:
         except ConfigError:
             raise ConfigError(f"--fields: none of {', '.join(only)} is a train field, and the tuning runs on the train "
                               "half; add one, or give --parts paper,teams") from None
+    for warning in budget_warnings(args.suite, args.split, only, args.budget, parts):
+        print(f"rover-ipp: warning: {warning}", file=sys.stderr)
     study_folder(args.out)
     try:
         failed = run_study(args.out, args.seeds, args.split, methods, planners, parts, args.suite, args.tune_seeds,
