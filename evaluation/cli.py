@@ -6,7 +6,8 @@ is wrong and what is allowed in the names the user typed (flags, or an experimen
 and exit status 2, before anything is written. A plug-in component that fails ends the command with one
 line naming it, and exit status 1 (``--debug``, anywhere on the line, adds the traceback).
 Ctrl-C ends it with one line and exit status 130, from the first instruction on (the package's
-``__init__`` takes it until :func:`main` runs). This module imports only the standard library
+``__init__`` takes it until :func:`main` runs); SIGTERM, once :func:`main` runs, the same way
+with exit status 143. This module imports only the standard library
 when it loads, and each command loads what it needs, so ``rover-ipp --help`` answers at once.
 
 The commands of the studies (sensitivity, bench, compare-planners, horizons, fleet) are their
@@ -222,11 +223,17 @@ def _read_config(spec: str) -> dict:
     return data
 
 
-def _split_params(text: str) -> tuple[list[str], dict[str, list[str]]]:
-    """The items of a ``--*-param`` value: those for every component (``tau2=5``) and those for
-    one (``aefe.tau2=5``: NAME.PARAM=VALUE; a parameter's name has no dot, a component's may)."""
+def _split_params(text: str, flag: str) -> tuple[list[str], dict[str, list[str]]]:
+    """The items of a ``--*-param`` value given as ``flag``: those for every component
+    (``tau2=5``) and those for one (``aefe.tau2=5``: NAME.PARAM=VALUE; a parameter's name has no
+    dot, a component's may); an empty item (``tau2=5,,beta=1``) is a ConfigError."""
+    from .core.config import ConfigError
+
     general, named = [], {}
-    for item in filter(None, (t.strip() for t in text.split(","))):
+    items = [t.strip() for t in text.split(",")]
+    if "" in items:
+        raise ConfigError(f"{flag}: empty item in {text!r} (give NAME=VALUE pairs separated by single commas)")
+    for item in items:
         key, sep, value = item.partition("=")
         name, dot, param = key.strip().rpartition(".")
         if dot and sep and name:
@@ -248,6 +255,7 @@ def _experiment(args) -> tuple[dict, str]:
 
     from .core.components import FIELDS, WORLDS, is_field_file, method_names
     from .core.config import COMPONENT_PARAMS, ConfigError, EpisodeConfig
+    from .studies.base import comma_items
 
     sweep = args.settings_sweep
     experiment = {**({"objectives": "all", "seeds": 20} if sweep else {}), **args.settings_defaults}
@@ -263,7 +271,7 @@ def _experiment(args) -> tuple[dict, str]:
                  "planners": ("--planners", getattr(args, "planners", None))}
         for key, (flag, text) in lists.items():
             if text is not None:
-                experiment[key] = "all" if text == "all" else [v.strip() for v in text.split(",") if v.strip()] or [text]
+                experiment[key] = "all" if text == "all" else comma_items(text, flag)
                 given[key] = flag
         if args.seeds is not None:
             experiment["seeds"] = args.seeds
@@ -342,7 +350,7 @@ def _experiment(args) -> tuple[dict, str]:
         if not names:
             raise ConfigError(f"{', '.join(blind)} scores no objective: {flag} {text} would not be used; drop it "
                               "or pick a planner that scores")
-        general, named = _split_params(text)
+        general, named = _split_params(text, flag)
         for name, items in named.items():
             if name not in names:
                 raise ConfigError(f"{flag} {name}.{items[0]}: {kind} {name} is not among the {kind}s run "
@@ -613,6 +621,18 @@ def _film_and_run(config, video, show_progress: bool):
     return filmed()
 
 
+def _one_run_hint(configs: list) -> str:
+    """What tells ``configs`` apart, as the flags that would pick one of them, e.g. ``give one
+    --objective (aefe, efe, ...)``."""
+    varying = []
+    for name in ("objective", "planner", "world", "seed", "rovers", "budget"):
+        values = list(dict.fromkeys(str(getattr(c, name)) for c in configs))
+        if len(values) > 1:
+            shown = ", ".join(values[:4]) + (", ..." if len(values) > 4 else "")
+            varying.append(f"--{name} ({shown})")
+    return "give one " + " and one ".join(varying) if varying else "its runs differ in their parameters"
+
+
 def _summary_line(result: dict) -> str:
     energy = f" and {result['energy']:.2f} Wh" if result.get("energy") is not None else ""
     return (f"{result['status']}, {len(result['samples'])} samples over {result['path_length']:.1f} m{energy}, "
@@ -626,7 +646,7 @@ def _cmd_run(args) -> int:
     configs, experiment_out = _configs(args)
     if len(configs) != 1:
         raise ConfigError(f"{'experiment ' + args.config if args.config else 'run'} describes {len(configs)} runs; "
-                          "run takes one (use sweep for more, or give --seed, --objective, ...)")
+                          f"run takes one: {_one_run_hint(configs)} (or use sweep for all of them)")
     config = configs[0]
     args.out = _out(args, experiment_out, "results/run")
     video = _video_options(args, config, args.video or Path("unused.mp4"))  # checked even without --video
@@ -691,8 +711,11 @@ def _cmd_calibrate(args) -> int:
     from .core.config import ConfigError, EpisodeConfig
     from planners.calibration import cache_path, planning_rates
 
+    from .studies.base import comma_items
+
+    items = comma_items(args.horizons, "--horizons", "integers")  # an empty item or a repeat: one line
     try:
-        horizons = [int(h) for h in args.horizons.split(",")]
+        horizons = [int(h) for h in items]
     except ValueError:
         raise ConfigError(f"--horizons must be a comma list of integers, got {args.horizons!r}") from None
     for n in horizons:
@@ -780,9 +803,11 @@ def _plot(args) -> int:
         raise UsageError(f"rover-ipp plot: error: unknown --x {args.x!r}; allowed: {', '.join(X_AXES)}")
     study, mode = _study_holding(directory)
     if study is not None:
-        if args.x != "distance":
-            raise UsageError(f"rover-ipp plot: error: --x {args.x} is for a folder of results; {directory} is a "
-                             f"{study.name} study's, whose report has its own axes")
+        for flag, given in (("--x", args.x != "distance"), ("--run", args.run is not None),
+                            ("--no-run-figure", args.no_run_figure)):
+            if given:
+                raise UsageError(f"rover-ipp plot: error: {flag} is for a folder of results; {directory} is a "
+                                 f"{study.name} study's, whose report draws its own figures")
         return _plot_study(directory, study, mode)
     found, _, older = read_results_folders(directory)  # its own; its folders' are the sensitivity study's if it has none
     if not found:
@@ -930,6 +955,15 @@ def failed_plugin(err: BaseException):
     return None
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (``kill PID``, a scheduler's stop), taken as a Ctrl-C is: the command stops its
+    workers, keeps what is finished and ends with the same line, exit status 143 (128 + 15)."""
+
+
+def _terminated(signum, frame) -> None:
+    raise Terminated()
+
+
 def main(argv=None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
     import threading
@@ -940,6 +974,7 @@ def main(argv=None) -> int:
     command = _command_of(argv)
     in_main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGINT, signal.default_int_handler) if in_main_thread else None
+    previous_term = signal.signal(signal.SIGTERM, _terminated) if in_main_thread else None
     from planners import plugin_warnings
 
     try:
@@ -948,13 +983,14 @@ def main(argv=None) -> int:
         status = _commands()[args.command][2](args)
         plugin_warnings.release()
         return status
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as err:  # Ctrl-C, or SIGTERM (Terminated)
+        status = 128 + (signal.SIGTERM if isinstance(err, Terminated) else signal.SIGINT)
         print(interrupted_message(command), file=sys.stderr)
         if STARTED_AS_PROGRAM:  # the last word: no library's exit handler may add a traceback after it
             sys.stdout.flush()
             sys.stderr.flush()
-            os._exit(130)
-        return 130
+            os._exit(status)
+        return status
     except Exception as err:
         if isinstance(err, _user_errors()):
             plugin_warnings.release(error=str(err))
@@ -977,6 +1013,7 @@ def main(argv=None) -> int:
         plugin_warnings.discard()  # warnings held past an interruption are not kept for later
         if in_main_thread:
             signal.signal(signal.SIGINT, previous)
+            signal.signal(signal.SIGTERM, previous_term)
 
 
 if __name__ == "__main__":

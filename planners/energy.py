@@ -341,6 +341,13 @@ class EnergyModel:
         reading: the objective's floor, as ``delta`` is per metre."""
         return self.fixed_energy + self.coefficients[LENGTH] * min_segment_length
 
+    def least_plan(self, min_segment_length: float, horizon: int) -> float:
+        """Wh the cheapest plan of ``horizon`` segments needs: a straight
+        ``min_segment_length``-metre first segment on the flat and ``horizon - 1`` more that go
+        nowhere, each with its start, stop and reading, and the planner's margin
+        (:data:`ENERGY_RESERVE`). With less left no plan is feasible."""
+        return (self.floor(min_segment_length) + (horizon - 1) * self.fixed_energy) * (1.0 + ENERGY_RESERVE)
+
     def reach(self, energy_wh: float) -> float:
         """The longest segment (m) that ``energy_wh`` pays for: every other feature costs 0 or
         more, so ``(energy - fixed_energy) / per-metre coefficient``, at least 0."""

@@ -216,6 +216,10 @@ class WorldSpec:
         budget_kinds: the budgets it keeps hard (:data:`BUDGET_KINDS`): ``("distance",)``, or
             with ``"energy"`` a world whose factory takes the energy keywords and that keeps
             :data:`ENERGY_CONTRACT_METHODS` and :data:`ENERGY_CONTRACT_ATTRIBUTES`.
+        energy_reserve: ``energy_reserve(reading_time s, reading_power W) -> Wh``, what its
+            world keeps back of each rover's energy share (its ``energy_reserve`` attribute),
+            known before the world is built so that a budget too small for it is refused
+            up front (None: it keeps nothing back).
     """
 
     factory: Callable
@@ -226,6 +230,7 @@ class WorldSpec:
     filmable: bool = False
     domain_problem: Callable | None = None
     budget_kinds: tuple[str, ...] = ("distance",)
+    energy_reserve: Callable | None = None
 
     def __post_init__(self):
         unknown = [kind for kind in self.budget_kinds if kind not in BUDGET_KINDS]

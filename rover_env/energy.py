@@ -153,41 +153,76 @@ def driven_side_power_bound(drivetrain: DriveTrain, force_limit: float, speed_bo
     return float(drivetrain.side_power(force_limit, speed_bound))
 
 
+# The brake the reserve pays for: servos holding zero stop a rover at no less than this
+# deceleration on any ground it can stand on (friction-limited, mu = 1, under Mars gravity:
+# g (mu cos t - sin t) = 0.91 m/s^2 on a 35 degree downhill, the crater walls' steepest; the
+# brakes measured in missions stop in at most 0.08 s from at most 0.13 m/s), and the brake is
+# allowed two more control periods than that (its first may begin mid-period).
+BRAKE_DECELERATION = 0.9  # m/s^2
+BRAKE_MARGIN_PERIODS = 2
+
+
 @dataclass(frozen=True)
 class EnergyReserve:
     """What a rover keeps back, J, so that it can always stop inside its share: one more
-    control period of driving (``period``), a whole brake (``brake``) and the reading
-    (``reading``). A drive continues into the next control period only while the energy left
-    less ``period`` is at least ``brake + reading`` (:attr:`stop`)."""
+    control period of driving (``period``), a brake from the speed it drives at, and the
+    reading (``reading``). The brake scales with the speed it stops: it is allowed
+    :meth:`brake_time` (``speed`` / :data:`BRAKE_DECELERATION` and
+    :data:`BRAKE_MARGIN_PERIODS` control periods, at most ``brake_limit`` s), and the world
+    counts the rover as stopped once that time has passed, as it does after ``brake_limit``
+    under a distance budget; a held rover draws at most ``brake_power`` W. A drive continues
+    into the next control period only while the energy left less ``period`` is at least
+    :meth:`stop` at the speed it may reach in that period."""
 
     period: float
-    brake: float
+    brake_power: float
     reading: float
+    control_period: float
+    brake_limit: float
+    top_speed: float
 
-    @property
-    def stop(self) -> float:
-        """J: below this much energy left (after the next period's) the drive stops."""
-        return self.brake + self.reading
+    def brake_time(self, speed: float) -> float:
+        """s a brake from ``speed`` m/s is allowed: whole control periods, at most ``brake_limit``."""
+        periods = math.ceil(max(float(speed), 0.0) / BRAKE_DECELERATION / self.control_period - 1e-9)
+        return min(periods + BRAKE_MARGIN_PERIODS, int(round(self.brake_limit / self.control_period))) * self.control_period
+
+    def brake(self, speed: float) -> float:
+        """J: the most a brake from ``speed`` m/s draws (its allowed time and the period it may
+        begin in, at ``brake_power``)."""
+        return self.brake_power * (self.brake_time(speed) + self.control_period)
+
+    def stop(self, speed: float) -> float:
+        """J: below this much energy left (after the next period's) a drive at up to ``speed``
+        m/s stops: its brake and the reading."""
+        return self.brake(speed) + self.reading
 
     @property
     def total(self) -> float:
-        """J: the least energy left with which a rover may start a drive."""
-        return self.period + self.brake + self.reading
+        """J: the least energy left with which a rover may start a drive that may reach its
+        top speed (``top_speed`` m/s): what a planner keeps back."""
+        return self.period + self.stop(self.top_speed)
+
+    def to_dict(self) -> dict:
+        """Its parts, JSON-ready, Wh and W (``physics_summary``'s ``energy_reserve_parts``)."""
+        return {"period_wh": self.period / WH, "brake_power_w": self.brake_power, "reading_wh": self.reading / WH,
+                "brake_at_top_speed_wh": self.brake(self.top_speed) / WH, "top_speed_m_s": self.top_speed,
+                "brake_deceleration_m_s2": BRAKE_DECELERATION}
 
 
 def energy_reserve(drivetrain: DriveTrain, *, gain: float, force_limit: float, top_speed: float,
-                   control_period: float, brake_seconds: float, reading_time: float,
+                   wheel_radius: float, control_period: float, brake_limit: float, reading_time: float,
                    reading_power: float) -> EnergyReserve:
     """The :class:`EnergyReserve` of a rover whose side servos have velocity gain ``gain``
     N·m·s/rad and force limit ``force_limit`` N·m and command at most ``top_speed`` rad/s of
-    wheel speed, driven by a controller every ``control_period`` s, braking for at most
-    ``brake_seconds`` s, reading for ``reading_time`` s at ``reading_power`` W on top of the
-    avionics. Wheel speeds are bounded by :data:`WHEEL_SPEED_MARGIN` times ``top_speed``."""
+    wheel speed on wheels of ``wheel_radius`` m, driven by a controller every
+    ``control_period`` s, braking for at most ``brake_limit`` s, reading for ``reading_time``
+    s at ``reading_power`` W on top of the avionics. Wheel speeds, and so the rover's speed,
+    are bounded by :data:`WHEEL_SPEED_MARGIN` times ``top_speed``."""
     speed_bound = WHEEL_SPEED_MARGIN * top_speed
     held = drivetrain.avionics_power + 2.0 * held_side_power_bound(drivetrain, gain, force_limit, speed_bound)
     driven = drivetrain.avionics_power + 2.0 * driven_side_power_bound(drivetrain, force_limit, speed_bound)
-    return EnergyReserve(period=driven * control_period, brake=held * brake_seconds,
-                         reading=(held + reading_power) * reading_time)
+    return EnergyReserve(period=driven * control_period, brake_power=held, reading=(held + reading_power) * reading_time,
+                         control_period=control_period, brake_limit=brake_limit, top_speed=speed_bound * wheel_radius)
 
 
 def reading_energy(reading_time: float, reading_power: float, drivetrain: DriveTrain = HUSKY_DRIVETRAIN) -> float:

@@ -73,7 +73,7 @@ from .fleet import MAX_ROVERS, ROVER_COLOURS, default_starts, starts_problem
 from .energy import WH, check_reading, reading_periods, retirement_floor
 from .kinematic import SENSOR_NOISE_STD, sobol_points
 from .rover import (ASSETS, BRAKE_LIMIT, CONTROL_PERIOD, MAX_RIM_SPEED, SETTLE_TIME, STOP_SPEED, SUITE, WHEEL_RADIUS,
-                    WHEELS, WORLD_XML, DriveMonitor, ModelError, TerrainPhysics, _first_line)
+                    WHEELS, WORLD_XML, DriveMonitor, ModelError, TerrainPhysics, _first_line, stop_speed_bound)
 
 HUSKY_XML = ASSETS / "husky.xml"
 ALLOTMENT_FACTOR, ALLOTMENT_RESERVE = 1.1, 0.3  # a committed segment's allotment: 1.1 L + 0.3 m
@@ -347,6 +347,7 @@ class _Drive:
     energy_at_start: float = 0.0
     status: str | None = None
     braking_since: float | None = None
+    brake_allowance: float = BRAKE_LIMIT  # s its brake may last: an energy budget's reserve sets it
     reading_left: int | None = None
     energy_at_reading: float | None = None
 
@@ -527,7 +528,9 @@ class FleetExplore(base.Task):
         self._drives[rover] = _Drive(
             controller=controller, claim=distance + allotment,
             monitor=DriveMonitor(controller.length, position, float(physics.yaws()[rover]), now),
-            distance_at_start=distance, path=[position], energy_at_start=float(physics.energies()[rover]))
+            distance_at_start=distance, path=[position], energy_at_start=float(physics.energies()[rover]),
+            brake_allowance=BRAKE_LIMIT if self.share.kind == "distance" else self.reserve.brake_time(
+                stop_speed_bound(float(physics.speeds()[rover]), 0.0, 0.0)))
 
     # driving ---------------------------------------------------------------------------------------
     def advance(self, physics: FleetPhysics) -> list[Arrival]:
@@ -538,16 +541,22 @@ class FleetExplore(base.Task):
         while self._drives:
             positions, yaws = physics.positions(), physics.yaws()
             distances, joules_left = physics.traveled_distances(), (self.share.share - physics.energies()) * WH
+            speeds = physics.speeds()
             reached = {}
             for k, drive in self._drives.items():
-                if drive.status is None and not by_distance and joules_left[k] - reserve.period < reserve.stop:
-                    # the next period could leave less than the brake and the reading need: brake now
-                    drive.status, drive.braking_since = "budget", float(physics.data.time)
+                if drive.status is None:
+                    left = drive.claim - distances[k] if by_distance else math.inf
+                    command = drive.controller.command(positions[k], yaws[k], left)
+                    if not by_distance:
+                        speed = stop_speed_bound(speeds[k], command.left, command.right)
+                        if joules_left[k] - reserve.period < reserve.stop(speed):
+                            # the next period could leave less than the brake and the reading need: brake now
+                            drive.status, drive.braking_since = "budget", float(physics.data.time)
+                        else:
+                            drive.brake_allowance = reserve.brake_time(speed)
                 if drive.status is not None:
                     physics.set_rim_speeds(k, 0.0, 0.0)
                     continue
-                left = drive.claim - distances[k] if by_distance else math.inf
-                command = drive.controller.command(positions[k], yaws[k], left)
                 physics.set_rim_speeds(k, command.left, command.right)
                 reached[k] = (command.reached, by_distance and left <= 0.03 + 1e-9)  # the goal; the allotment's end
             driving = np.zeros(self.rovers, dtype=bool)
@@ -567,7 +576,7 @@ class FleetExplore(base.Task):
                     drive.reading_left -= 1
                     if drive.reading_left <= 0:
                         stopped.append(k)
-                elif (speeds[k] < STOP_SPEED and abs(yaw_rates[k]) < 0.05) or now - drive.braking_since >= BRAKE_LIMIT:
+                elif (speeds[k] < STOP_SPEED and abs(yaw_rates[k]) < 0.05) or now - drive.braking_since >= drive.brake_allowance:
                     if drive.status == "flipped" or reading_periods(self.reading_time, CONTROL_PERIOD) == 0:
                         stopped.append(k)
                     else:  # it has stopped: hold still for the reading, its sensor on
@@ -724,7 +733,7 @@ class MujocoFleet:
                                "parked_energy": float(p)}
                               for r, c, e, p in zip(rims, chassis, energies, parked)],
                 "energy": [float(e) for e in energies], "drivetrain": physics.drivetrain.to_dict(),
-                "energy_reserve": self.task.reserve.total / WH,
+                "energy_reserve": self.task.reserve.total / WH, "energy_reserve_parts": self.task.reserve.to_dict(),
                 "rover_contacts": len(physics.contact_events),
                 "contacts": [dict(e, time=e["time"] - start) for e in physics.contact_events]}
 

@@ -20,6 +20,7 @@ Build either with :func:`load` (``rover_env.load("explore", task_kwargs={"random
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import OrderedDict
 from pathlib import Path
@@ -36,7 +37,7 @@ from dm_env import specs
 from . import terrain as terrain_lib
 from .contract import BUDGET_KINDS
 from .controller import HeadingSpeedController
-from .energy import (HUSKY_DRIVETRAIN, WH, EnergyReserve, check_reading, energy_reserve, reading_periods,
+from .energy import (HUSKY_DRIVETRAIN, WH, WHEEL_SPEED_MARGIN, EnergyReserve, check_reading, energy_reserve, reading_periods,
                      retirement_floor)
 from .explore_interface import (STEP_STATUS, explore_action_spec, explore_observation_spec,
                                 validate_action)
@@ -84,6 +85,14 @@ def read_model(path: Path = WORLD_XML) -> "Physics":
     return physics
 
 
+@functools.lru_cache(maxsize=None)
+def reserve_wh(reading_time: float, reading_power: float) -> float:
+    """Wh the shipped rover keeps back of its energy share (:attr:`EnergyReserve.total`) when each
+    reading takes ``reading_time`` s at ``reading_power`` W: the world spec's
+    ``energy_reserve``, known before a mission builds its world."""
+    return read_model().energy_reserve(reading_time, reading_power).total / WH
+
+
 def _first_line(err: Exception) -> str:
     text = str(err).strip()
     return text.splitlines()[0] if text else type(err).__name__
@@ -109,7 +118,7 @@ class TerrainPhysics(mujoco.Physics):
         return energy_reserve(self.drivetrain, gain=float(np.max(model.actuator_gainprm[:, 0])),
                               force_limit=float(np.max(np.abs(model.actuator_forcerange))),
                               top_speed=float(np.max(np.abs(model.actuator_ctrlrange))),
-                              control_period=CONTROL_PERIOD, brake_seconds=BRAKE_LIMIT + CONTROL_PERIOD,
+                              wheel_radius=WHEEL_RADIUS, control_period=CONTROL_PERIOD, brake_limit=BRAKE_LIMIT,
                               reading_time=reading_periods(reading_time, CONTROL_PERIOD) * CONTROL_PERIOD,
                               reading_power=reading_power)
 
@@ -254,6 +263,13 @@ class Physics(TerrainPhysics):
         self.set_rim_speeds(0.0, 0.0)
         self.step(int(round(seconds / self.timestep())))
         self.data.userdata[:] = 0.0
+
+
+def stop_speed_bound(speed: float, left: float, right: float) -> float:
+    """m/s: the most a rover at ``speed`` m/s commanded rim speeds ``left`` and ``right`` m/s
+    may be driving at after the next control period (:data:`~rover_env.energy.WHEEL_SPEED_MARGIN`
+    times the faster of the two): the speed its brake reserve is kept for."""
+    return WHEEL_SPEED_MARGIN * max(float(speed), min(max(abs(left), abs(right)), MAX_RIM_SPEED))
 
 
 def drive_allowance(length: float) -> float:
@@ -486,31 +502,39 @@ class Explore(base.Task):
         substeps = int(round(CONTROL_PERIOD / physics.timestep()))
         monitor = DriveMonitor(self.controller.length, physics.position(), physics.yaw(), physics.data.time)
         by_distance = self.budget_kind == "distance"
+        # the brake's time: BRAKE_LIMIT under a distance budget; under an energy budget what the
+        # reserve kept for the speed the last check allowed (from the start: the speed now)
+        brake_allowance = BRAKE_LIMIT if by_distance else self.reserve.brake_time(stop_speed_bound(physics.speed(), 0.0, 0.0))
         while True:
-            if not by_distance and self._out_of_energy(physics):
-                status = "budget"  # the next period could leave less than the brake and the reading need
-                break
             budget_left = self.budget - physics.traveled_distance() if by_distance else math.inf
             command = self.controller.command(physics.position(), physics.yaw(), budget_left)
+            if not by_distance:
+                speed = stop_speed_bound(physics.speed(), command.left, command.right)
+                if self._out_of_energy(physics, speed):
+                    status = "budget"  # the next period could leave less than the brake and the reading need
+                    break
+                brake_allowance = self.reserve.brake_time(speed)
             physics.set_rim_speeds(command.left, command.right)
             self._tick(physics, substeps)
             status = monitor.ended(command.reached, by_distance and budget_left <= 0.03 + 1e-9, physics.position(),
                                    physics.yaw(), physics.upright(), physics.wheel_speeds, physics.data.time)
             if status is not None:
                 break
-        self._brake(physics)
+        self._brake(physics, brake_allowance)
         return STEP_STATUS[status]
 
-    def _out_of_energy(self, physics: Physics) -> bool:
-        """Whether one more control period of driving could leave less energy than the
-        reserve's brake and reading need (J)."""
+    def _out_of_energy(self, physics: Physics, speed: float) -> bool:
+        """Whether one more control period of driving, at up to ``speed`` m/s, could leave less
+        energy than the reserve's brake from that speed and the reading need (J)."""
         left = self.budget * WH - float(physics.data.userdata[2])
-        return left - self.reserve.period < self.reserve.stop
+        return left - self.reserve.period < self.reserve.stop(speed)
 
     def _brake(self, physics: Physics, max_seconds: float = BRAKE_LIMIT) -> None:
+        """Hold the wheels at zero speed until the rover has stopped, for at most
+        ``max_seconds`` (then it counts as stopped)."""
         physics.set_rim_speeds(0.0, 0.0)
         substeps = int(round(CONTROL_PERIOD / physics.timestep()))
-        for _ in range(int(max_seconds / CONTROL_PERIOD)):
+        for _ in range(int(round(max_seconds / CONTROL_PERIOD))):
             if physics.speed() < STOP_SPEED and abs(physics.body_angular_velocity()[2]) < 0.05:
                 return
             self._tick(physics, substeps)
@@ -635,7 +659,8 @@ class ExploreWorld:
         rim = physics.rim_distance()
         return {"simulated_seconds": self.mission_time(), "rim_distance": rim,
                 "slip": rim / traveled - 1.0 if traveled > 0 else 0.0, "energy": [physics.energy()],
-                "drivetrain": physics.drivetrain.to_dict(), "energy_reserve": task.reserve.total / WH}
+                "drivetrain": physics.drivetrain.to_dict(), "energy_reserve": task.reserve.total / WH,
+                "energy_reserve_parts": task.reserve.to_dict()}
 
     def close(self) -> None:
         self.environment.physics.free()  # the MuJoCo model, data and any GL context, now

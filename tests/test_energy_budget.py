@@ -92,7 +92,7 @@ def test_the_model_comes_from_the_cache_when_there_and_a_recorded_run_keeps_its_
     ({"budget_kind": "energy", "budget": 1000.0, "rovers": 2, "budget_sharing": "per-rover"},
      "budget 1000 Wh (500 Wh a rover) is more than the Husky's battery holds (480 Wh: 24 V, 20 Ah); give at most "
      "960 Wh for 2 rovers"),
-    ({"budget_kind": "energy", "budget": 0.01}, "budget 0.01 Wh is less than one step's energy floor"),
+    ({"budget_kind": "energy", "budget": 0.01}, "budget 0.01 Wh is less than the least a rover can plan with"),
     ({"budget_kind": "power"}, "unknown budget_kind 'power'; allowed: distance, energy"),
     ({"reading_time": -1.0}, "reading_time must be a finite number from 0 to 300"),
     ({"reading_time": math.inf}, "reading_time must be a finite number from 0 to 300"),
@@ -107,11 +107,13 @@ def test_bad_energy_settings_are_refused_in_one_line(cache, settings, message):
     assert message in str(err.value) and "\n" not in str(err.value)
 
 
-def test_the_energy_floor_is_a_straight_delta_segment_and_its_reading(cache):
+def test_the_energy_floor_is_the_cheapest_plan_of_three_segments_and_their_readings(cache):
     c = json.loads(SHIPPED_FILE.read_text())["coefficients"]
-    floor = c[0] + 0.3 * c[1] + 2.0 * (20.0 + AVIONICS_W) / 3600.0  # Wh
+    reading = 2.0 * (20.0 + AVIONICS_W) / 3600.0  # Wh
+    floor = ((c[0] + 0.3 * c[1] + reading) + 2 * (c[0] + reading)) * 1.1  # a delta step, two that go nowhere, 10%
     EpisodeConfig(budget_kind="energy", budget=floor * 1.0001).validate()
-    with pytest.raises(ConfigError, match=f"less than one step's energy floor, {floor:.3g} Wh"):
+    with pytest.raises(ConfigError, match=rf"less than the least a rover can plan with, {floor:.3g} Wh: \(the "
+                                          rf"kinematic world keeps no reserve\) the cheapest plan, {floor:.3g} Wh"):
         EpisodeConfig(budget_kind="energy", budget=floor * 0.9999).validate()
 
 
@@ -368,7 +370,7 @@ def test_the_cache_file_round_trips_and_energy_budgets_then_plan_with_it(cache):
 
 
 def test_calibrate_energy_refuses_bad_counts_in_one_line(capsys):
-    for args, message in ((["--segments", "1"], "--segments must be from 2"),
+    for args, message in ((["--segments", "1"], "--segments must be from 35"),
                           (["--segments", "20001"], "to 20000 (each a few seconds of physics), got 20001"),
                           (["--seed", "-1"], "--seed must be an integer >= 0")):
         assert main(["calibrate-energy", *args]) == 2
@@ -376,14 +378,16 @@ def test_calibrate_energy_refuses_bad_counts_in_one_line(capsys):
         assert err.startswith("rover-ipp calibrate-energy: error: ") and message in err and err.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_calibrate_energy_drives_mujoco_segments_fits_them_and_keeps_the_fit(cache, tmp_path, capsys):
     from planners.energy import ENERGY_FEATURES
 
     out = tmp_path / "calibration"
-    assert main(["calibrate-energy", "--segments", "8", "--seed", "3", "--out", str(out), "--missions", "0",
-                 "--no-progress"]) == 0
+    assert main(["calibrate-energy", "--segments", "35", "--seed", "3", "--out", str(out), "--missions", "0",
+                 "--no-progress", "--force"]) == 0  # the fewest allowed; installed whatever its error
     summary = json.loads(capsys.readouterr().out)
-    assert summary["segments"] == 8 and summary["reached"] + sum(summary["left_out"].values()) == 8
+    assert summary["segments"] == 35 and summary["reached"] + sum(summary["left_out"].values()) == 35
+    assert summary["installation"]["installed"]
     assert summary["train"] + summary["held_out"] == summary["reached"] and summary["held_out"] >= 1
     assert 0 <= summary["median_relative_error"] <= summary["p90_relative_error"]
     coefficients = tuple(summary["coefficients"][name] for name in ENERGY_FEATURES)
@@ -416,16 +420,21 @@ def test_the_fit_is_checked_on_the_steps_a_planner_drives(cache):
     assert sum(measured) <= 1.0  # the budget held
 
 
-def test_a_share_the_worlds_reserve_eats_ends_the_mission_at_once_not_in_a_traceback(cache):
-    """Two Huskies with 0.4 Wh each: less than the 0.54 Wh the MuJoCo world keeps back for a brake
-    and a 2 s reading, so no rover plans; and a lone one plans with its share less that reserve."""
-    from evaluation.core.mission import run_episode
+def test_a_share_the_worlds_reserve_eats_is_refused_naming_the_reserve_and_the_cheapest_plan(cache):
+    """Two Huskies with 0.4 Wh each: less than the 0.35 Wh the MuJoCo world keeps back for a brake
+    from top speed and a 2 s reading and the 0.18 Wh of the cheapest plan, so it is refused
+    before any world is built; with 0.55 Wh each, both plan."""
+    from evaluation.core.components import mujoco_energy_reserve
 
+    reserve = mujoco_energy_reserve(2.0, 20.0)
+    least, kept, plan = EpisodeConfig(world="mujoco", budget_kind="energy").validate().least_energy_share()
+    assert kept == reserve and least == pytest.approx(reserve + plan, rel=1e-15) and 0.3 < reserve < 0.4
     config = EpisodeConfig(world="mujoco", rovers=2, budget_sharing="per-rover", budget_kind="energy", budget=0.8)
-    result = run_episode(config)
-    assert result["status"] == "completed" and result["plans"] == []
-    assert [r["status"] for r in result["team"]["per_rover"]] == ["completed", "completed"]
-    assert result["physics"]["energy_reserve"] > 0.4
+    with pytest.raises(ConfigError, match=rf"^budget 0.8 Wh \(0.4 Wh a rover\) is less than the least a rover can "
+                                          rf"plan with, {least:.3g} Wh: the mujoco world's reserve, {reserve:.3g} Wh "
+                                          rf"\(a brake from its top speed and a 2 s reading\), and the cheapest plan, "
+                                          rf"{plan:.3g} Wh \(.*\): no plan fits in it$"):
+        config.validate()
 
 
 @pytest.mark.slow

@@ -105,8 +105,11 @@ def test_comparison_tables_show_values_only_where_every_run_reached(runs, capsys
     out, _ = runs
     assert main(["plot", str(out), "--no-run-figure"]) == 0
     table = (out / "comparison.md").read_text()
-    row = next(line for line in table.splitlines() if line.startswith("| aEFE |") and "reached" in line)
-    assert row.count("— (0/2 reached)") == 6  # RMSE and regret at 50, 100 and 150 m: none of the 6 m runs
+    # read at a quarter, a half and three quarters of the 6 m budget, which every completed run reached
+    assert "| method | RMSE at 1.5 m | 3 m | 4.5 m | regret at 1.5 m | 3 m | 4.5 m |" in table
+    along = table[table.index("| method | RMSE at"):]
+    row = next(line for line in along.splitlines() if line.startswith("| aEFE |"))
+    assert row.count(" ± ") == 6 and "reached" not in row
     assert "shown only where every pooled run reached it" in table
 
     results = [r for r in results_in(out) if r["config"]["objective"] == "aefe"]

@@ -69,8 +69,16 @@ def terrain_grid_of(spec, seed: int):
     return TerrainGrid(terrain_heights(spec, np.random.RandomState(seed)), (EXTENT, EXTENT))
 
 
+def mujoco_energy_reserve(reading_time: float, reading_power: float) -> float:
+    """Wh the MuJoCo world keeps back of each Husky's energy share (a brake from its top speed,
+    the control period it may begin in, and the reading): :func:`rover_env.rover.reserve_wh`."""
+    from rover_env.rover import reserve_wh  # MuJoCo loads only when an energy budget is checked
+
+    return reserve_wh(float(reading_time), float(reading_power))
+
+
 @WORLDS.register("mujoco", label="MuJoCo", max_rovers=MAX_ROVERS, terrain=True, filmable=True,
-                 domain_problem=domain_fit_problem, budget_kinds=BUDGET_KINDS)
+                 domain_problem=domain_fit_problem, budget_kinds=BUDGET_KINDS, energy_reserve=mujoco_energy_reserve)
 def mujoco_world(field, seed, *, starts, budget, num_initial, sensor_noise_std, min_step_length, terrain,
                  energy_model=None, reading_time=0.0, reading_power=0.0):
     """Skid-steer Huskies in MuJoCo, on ``terrain``, each driven by the heading-and-speed

@@ -16,8 +16,9 @@ import numpy as np
 
 from planners import OBJECTIVES, PLANNERS
 from planners.calibration import PlanningRates, planning_rates
-from planners.gp import GP_BELIEFS, GP_FITS, GP_MEANS
+from planners.gp import GP_BELIEFS, GP_FITS, GP_MEANS, NOISE_BOUNDS
 from planners.sparse_gp import inducing_side_allowed
+from planners.energy import ENERGY_RESERVE
 from planners.paths import SEARCH_BOXES
 from planners.traversability import MAX_SLOPE_LIMIT_DEG
 from planners.registry import PLAIN_TYPES, ComponentError, Param, Parameter
@@ -56,6 +57,17 @@ READING_DEFAULTS = {"distance": {"reading_time": 0.0, "reading_power": 0.0},
 # empty the 480 Wh battery in half an hour of readings.
 MAX_READING_TIME_S = 300.0
 MAX_READING_POWER_W = 1000.0
+# The sensor noise sigma_n, in field units (every field is standardised to unit std over its domain).
+# At least MIN_SENSOR_NOISE: above the float64 rounding of every reading (a standardised field lies
+# within sqrt(65535) ~ 256 of its mean on its 256 x 256 standardisation grid, and rounding there is
+# below 1e-13); a smaller noise is not in the readings, and MI's and EFE's log(1 + s^2 / sigma_n^2)
+# would count information no float64 reading holds (at 1e-300 it was infinite). At most
+# MAX_SENSOR_NOISE, sqrt(10) rounded down: the GP's likelihood holds a noise variance of at most
+# NOISE_BOUNDS[1] = 10 times its unit signal variance, so a sensor whose noise variance is more than
+# 10 times the field's gives readings that are more noise than the belief can hold (1e20 "completed"
+# with an RMSE of 3e19, 1e200 overflowed).
+MIN_SENSOR_NOISE = 1e-12
+MAX_SENSOR_NOISE = math.floor(math.sqrt(NOISE_BOUNDS[1]) * 100) / 100  # 3.16
 # The settings a distance run records only where they differ from these: its record (and hash) is
 # what it was before energy budgets.
 ENERGY_DEFAULTS = {"budget_kind": "distance", **READING_DEFAULTS["distance"], "energy_model": {}}
@@ -194,7 +206,10 @@ class EpisodeConfig:
     horizon: int = setting(3, "via-points n", ge=1, le=MAX_HORIZON)
     min_segment_length: float = setting(0.3, "arc floor delta, m", world="min_step_length", gt=0)
     num_initial: int = setting(3, "Sobol seed readings N0", world=True, ge=1, le=MAX_NUM_INITIAL)
-    sensor_noise_std: float = setting(0.3, "sigma_n, field units", flag="--sensor-noise", world=True, gt=0)
+    sensor_noise_std: float = setting(0.3, "sigma_n, field units (the field's std is 1): from above the float64 "
+                                      "rounding of the readings to sqrt(10) rounded down, the most noise the GP's "
+                                      "likelihood holds (a noise variance 10 times its signal's)", flag="--sensor-noise",
+                                      world=True, ge=MIN_SENSOR_NOISE, le=MAX_SENSOR_NOISE)
     refit_every: int = setting(5, "refit the GP every k readings", ge=1)
     refit_growth: float = setting(0.0, "refit only once the readings have also grown by this fraction since the "
                                   "last refit: 0.1 refits at about a tenth more readings each time (a geometric "
@@ -471,9 +486,10 @@ class EpisodeConfig:
     def _check_budget(self) -> None:
         """The budget in its kind's unit: a distance budget at least delta m; an energy budget
         a rover's own (a team shares no battery), within the Husky's battery
-        (:data:`MAX_ENERGY_BUDGET_WH` a rover) and at least one step's energy floor. Energy
-        settings (an energy budget, a reading that takes time or power) only for a world whose
-        factory takes them (:func:`energy_problem`)."""
+        (:data:`MAX_ENERGY_BUDGET_WH` a rover) and at least what a rover can plan with
+        (:meth:`least_energy_share`: the world's reserve and the cheapest plan). Energy settings
+        (an energy budget, a reading that takes time or power) only for a world whose factory
+        takes them (:func:`energy_problem`)."""
         if self.budget_kind == "energy" or self.reading_time > 0 or self.reading_power > 0:
             problem = energy_problem(self.world)
             if problem is not None:
@@ -488,16 +504,32 @@ class EpisodeConfig:
                               f"--budget-sharing per-rover (each of the {self.rovers} rovers then has budget / "
                               f"{self.rovers} Wh)")
         share = self.budget / self.rovers
-        given = f"budget {self.budget:g} Wh" + (f" ({share:g} Wh a rover)" if self.rovers > 1 else "")
+        given = f"budget {self.budget:.12g} Wh" + (f" ({share:.12g} Wh a rover)" if self.rovers > 1 else "")
         if share > MAX_ENERGY_BUDGET_WH:
             most = f"; give at most {MAX_ENERGY_BUDGET_WH * self.rovers:g} Wh for {self.rovers} rovers" \
                 if self.rovers > 1 else ""
             raise ConfigError(f"{given} is more than the Husky's battery holds ({MAX_ENERGY_BUDGET_WH:g} Wh: "
                               f"24 V, 20 Ah){most}")
-        floor = self.energy().floor(self.min_segment_length)
-        if share < floor:
-            raise ConfigError(f"{given} is less than one step's energy floor, {floor:.3g} Wh (a straight delta = "
-                              f"{self.min_segment_length} m segment and its reading): no step fits in it")
+        least, reserve, plan = self.least_energy_share()
+        if share < least:
+            reading = f"a {self.reading_time:g} s reading" if self.reading_time > 0 else "no reading"
+            kept = (f"the {self.world} world's reserve, {reserve:.3g} Wh (a brake from its top speed and {reading}), "
+                    "and " if reserve > 0 else f"(the {self.world} world keeps no reserve) ")
+            raise ConfigError(
+                f"{given} is less than the least a rover can plan with, {least:.3g} Wh: {kept}the cheapest plan, "
+                f"{plan:.3g} Wh (a straight delta = {self.min_segment_length:g} m first segment and "
+                f"{self.horizon - 1} more that go nowhere, each with its stop and reading, and the planner's "
+                f"{ENERGY_RESERVE:.0%} margin): no plan fits in it")
+
+    def least_energy_share(self) -> tuple[float, float, float]:
+        """``(least, reserve, plan)`` Wh of an energy budget's share: the world's reserve
+        (its spec's ``energy_reserve``) and the cheapest plan
+        (:meth:`~planners.energy.EnergyModel.least_plan`), and their sum, the least share with
+        which a rover plans at all (the mission's retirement rule, before its first plan)."""
+        spec = WORLDS.get(self.world).spec
+        reserve = 0.0 if spec.energy_reserve is None else float(spec.energy_reserve(self.reading_time, self.reading_power))
+        plan = self.energy().least_plan(self.min_segment_length, self.horizon)
+        return reserve + plan, reserve, plan
 
     def _check_team(self) -> None:
         """The team settings that need no field: a start count equal to the rovers, settings

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planners import PlanningProblem, SplineBasis, TrajectoryScorer, fit_gp, make_objective, make_planner
-from planners.energy import ENERGY_RESERVE, TerrainGrid
+from planners.energy import TerrainGrid
 from planners.traversability import (MAX_SLOPE_LIMIT_DEG, Footprint, SlopeLimit, polyline_tilts, slope_excess,
                                      tilt_degrees)
 from planners.objectives import OutputCheck
@@ -230,13 +230,10 @@ class PlanningCycles:
         self.basis = SplineBasis(config.horizon)
         self.share = budget_share(config)
         self.energy = config.energy()  # None with a distance budget
-        # The least budget a plan needs, in the budget's unit: delta m; or, with an energy budget,
-        # a straight delta-metre first segment on the flat and n - 1 more that go nowhere, each
-        # with its stop and reading, and the planner's reserve (planners.energy.ENERGY_RESERVE):
-        # with less, no plan of n segments is feasible and the rover retires.
+        # The least budget a plan needs, in the budget's unit: delta m, or the energy of the
+        # cheapest plan (EnergyModel.least_plan): with less, no plan is feasible and the rover retires.
         self.floor = config.min_segment_length if self.energy is None else (
-            (self.energy.floor(config.min_segment_length) + (config.horizon - 1) * self.energy.fixed_energy)
-            * (1.0 + ENERGY_RESERVE))
+            self.energy.least_plan(config.min_segment_length, config.horizon))
         self.unit = "m" if self.energy is None else "Wh"
         self.plans_energy = config.plan_cost == "energy"  # EFE per Wh; else per metre (with an energy budget too)
         self.slope_limit = slope_limit(config.max_slope)
@@ -255,6 +252,17 @@ class PlanningCycles:
         (:attr:`floor`), the world's reserve kept back."""
         left = world.budget_left(k)
         return (left if self.energy is None else left - world.energy_reserve) < self.floor
+
+    def retired_status(self, world, k: int, planned: bool) -> str:
+        """The status of rover ``k``, retired with too little left (:meth:`too_little_left`):
+        ``completed`` once it has planned; else ``planned nothing: ...``, saying what it had
+        and what the least plan needs."""
+        if planned:
+            return "completed"
+        left, reserve = world.budget_left(k), 0.0 if self.energy is None else world.energy_reserve
+        kept = f" and the world's reserve of {reserve:.3g} {self.unit}" if reserve > 0 else ""
+        return (f"planned nothing: {left:.3g} {self.unit} left is less than {self.floor + reserve:.3g} {self.unit}, "
+                f"the cheapest plan's {self.floor:.3g} {self.unit}{kept}")
 
     def spent(self, world, k: int) -> float:
         """Rover ``k``'s share spent, in the budget's unit (:meth:`BudgetShare.spent`)."""
@@ -644,7 +652,7 @@ class Mission:
                         if any(world.committed(j) is not None for j in range(rovers)):
                             short.append(k)  # a teammate's claim may yet fall (MuJoCo's allotments)
                         else:
-                            stops.status[k] = "completed"
+                            stops.status[k] = cycles.retired_status(world, k, log.planned(k))
                         continue
                     if len(log.plans) >= MAX_STEPS:
                         log.status = f"stopped: more than {MAX_STEPS} steps"
@@ -671,7 +679,7 @@ class Mission:
                 ready = []
                 if log.status != "completed" or all(world.committed(k) is None for k in range(rovers)):
                     for k in short:
-                        stops.status[k] = "completed"
+                        stops.status[k] = cycles.retired_status(world, k, log.planned(k))
                     break
                 arrival = world.advance()
                 k, record = arrival.rover, in_flight.pop(arrival.rover)
@@ -714,8 +722,13 @@ class MissionLog:
         self.paths = [[p.tolist()] for p in np.asarray(positions if len(starts) == 1 else starts)]
         self.rover_status: list[str] = []
 
+    def planned(self, k: int) -> bool:
+        """Whether rover ``k`` has planned a step."""
+        return any(p["rover"] == k for p in self.plans)
+
     def finish(self, stops: StopRules, waiting: list) -> None:
-        """Each rover's status once the loop ended, and the mission's."""
+        """Each rover's status once the loop ended, and the mission's: a mission no rover of
+        which planned a step has the first rover's ``planned nothing`` status."""
         for k in waiting:
             stops.status[k] = "waiting: no segment clear of its teammates"
         self.rover_status = list(stops.status)
@@ -724,6 +737,8 @@ class MissionLog:
                            f"teammates and no teammate was driving")
         if len(stops.status) == 1 and self.status == "completed" and stops.status[0] not in ("completed", "driving"):
             self.status = stops.status[0]  # a lone rover's stop is its mission's
+        if not self.plans and self.status == "completed" and stops.status[0].startswith("planned nothing"):
+            self.status = stops.status[0] if len(stops.status) == 1 else f"no rover planned (rover 1: {stops.status[0]})"
 
     def result(self, config: EpisodeConfig, identity: dict, world, wall_time_s: float) -> "EpisodeResult":
         lone = config.rovers == 1

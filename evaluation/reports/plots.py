@@ -81,8 +81,9 @@ def distinguishing_suffixes(experiments: list[list[dict]]) -> list[str]:
     every = [settings_of(runs[0]) for runs in experiments]
     differing = sorted(k for k in set().union(*every)
                        if len({json.dumps(e.get(k), sort_keys=True) for e in every}) > 1)
-    return [" {" + ", ".join(_shown(k, settings.get(k), runs[0]) for k in differing) + "}"
-            for runs, settings in zip(experiments, every)]
+    return [" {" + ", ".join(_shown(k, settings.get(k), runs[0]) for k in differing
+                             if not (k in TEAM_DEFAULTS and k != "rovers" and settings.get("rovers", 1) == 1)) + "}"
+            for runs, settings in zip(experiments, every)]  # a lone rover's label names no team setting
 
 
 def group_runs(results: list[dict]) -> dict[str, list[dict]]:
@@ -180,6 +181,17 @@ def reached_cell(values, fmt: str = "{:.3f}") -> str:
     if reached < len(values) or not len(values):
         return f"— ({reached}/{len(values)} reached)"
     return mean_sem_cell(*map(float, mean_sem(values)), fmt)
+
+
+def valued_cell(values, fmt: str = "{:.3f}") -> str:
+    """A table cell of a quantity some runs have no value of (NaN: a run that planned no step,
+    a world that measures no time): ``mean ± sem`` if every run has one, ``—`` if none has,
+    else ``— (k/n runs)``."""
+    values = np.asarray(values, dtype=float)
+    valued = int(np.sum(np.isfinite(values)))
+    if valued == len(values) and valued:
+        return mean_sem_cell(*map(float, mean_sem(values)), fmt)
+    return "—" if not valued else f"— ({valued}/{len(values)} runs)"
 
 
 def fallbacks_of(result: dict) -> int | None:
@@ -281,13 +293,29 @@ def final_table(results: list[dict]) -> str:
     return "\n".join(rows) + "\n\n" + FALLBACK_NOTE + "\n"
 
 
-def along_table(results: list[dict], lengths=(50.0, 100.0, 150.0)) -> str:
-    """Markdown: RMSE and simple regret at each of ``lengths`` m of path, mean +- SEM per method
-    (each run's values after its last reading at or before that length), shown only where every
-    pooled run reached that length, else ``— (k/n reached)`` (:data:`REACHED_NOTE`)."""
-    grid = np.asarray(lengths, dtype=float)
-    head = " | ".join([f"RMSE at {grid[0]:.0f} m", *(f"{v:.0f} m" for v in grid[1:]),
-                       f"regret at {grid[0]:.0f} m", *(f"{v:.0f} m" for v in grid[1:])])
+ALONG_FRACTIONS = (0.25, 0.5, 0.75)  # of the budget: the path lengths along_table reads at
+
+
+def along_lengths(results: list[dict]) -> tuple[float, ...]:
+    """m of path :func:`along_table` reads at: :data:`ALONG_FRACTIONS` of the smallest distance
+    budget pooled (50, 100 and 150 m of the paper's 200 m), or, where a run has an energy
+    budget (Wh, not metres), of the longest path driven."""
+    budgets = [r["config"].get("budget", 200.0) for r in results]
+    if all(r["config"].get("budget_kind", "distance") == "distance" for r in results):
+        scale = min(budgets)
+    else:
+        scale = max(r["path_length"] for r in results)
+    return tuple(float(f"{scale * f:.3g}") for f in ALONG_FRACTIONS) if scale > 0 else (0.0,)
+
+
+def along_table(results: list[dict], lengths=None) -> str:
+    """Markdown: RMSE and simple regret at each of ``lengths`` m of path (default
+    :func:`along_lengths`), mean +- SEM per method (each run's values after its last reading at
+    or before that length), shown only where every pooled run reached that length, else
+    ``— (k/n reached)`` (:data:`REACHED_NOTE`)."""
+    grid = np.asarray(along_lengths(results) if lengths is None else lengths, dtype=float)
+    head = " | ".join([f"RMSE at {grid[0]:g} m", *(f"{v:g} m" for v in grid[1:]),
+                       f"regret at {grid[0]:g} m", *(f"{v:g} m" for v in grid[1:])])
     rows = [f"| method | {head} |", "|---" * (1 + 2 * len(grid)) + "|"]
     for label, runs in group_runs(results).items():
         cells = []
@@ -445,18 +473,24 @@ def run_plot(result: dict, resolution: int = 100, x: str = "distance"):
     return fig
 
 
+def _over_steps(result: dict, value, reduce=np.mean) -> float:
+    """``reduce`` of ``value(plan)`` over the run's steps; NaN for a run that planned none."""
+    values = [value(p) for p in result["plans"]]
+    return float(reduce(values)) if values else float("nan")
+
+
 WORLD_ROWS = (
-    # label, per-run value, format
+    # label, per-run value (NaN where the run has none), format
     ("final RMSE", lambda r: r["metrics"]["rmse"][-1], "{:.3f}"),
     ("final simple regret", lambda r: r["metrics"]["simple_regret"][-1], "{:.3f}"),
     ("RMSE at 100 m", lambda r: _metric_at(r, "rmse", 100.0), "{:.3f}"),
     ("readings", lambda r: float(len(r["samples"])), "{:.1f}"),
     ("distance driven [m]", lambda r: r["path_length"], "{:.1f}"),
     ("distance planned [m]", lambda r: sum(p["planned_length"] for p in r["plans"]), "{:.1f}"),
-    ("mean step [m]", lambda r: float(np.mean([p["step_distance"] for p in r["plans"]])), "{:.2f}"),
-    ("cross-track error, mean [m]", lambda r: float(np.mean([p["tracking_error"]["cross_track_mean_m"] for p in r["plans"]])), "{:.3f}"),
-    ("cross-track error, worst step [m]", lambda r: max(p["tracking_error"]["cross_track_max_m"] for p in r["plans"]), "{:.2f}"),
-    ("stop error, mean [m]", lambda r: float(np.mean([p["tracking_error"]["end_error_m"] for p in r["plans"]])), "{:.3f}"),
+    ("mean step [m]", lambda r: _over_steps(r, lambda p: p["step_distance"]), "{:.2f}"),
+    ("cross-track error, mean [m]", lambda r: _over_steps(r, lambda p: p["tracking_error"]["cross_track_mean_m"]), "{:.3f}"),
+    ("cross-track error, worst step [m]", lambda r: _over_steps(r, lambda p: p["tracking_error"]["cross_track_max_m"], np.max), "{:.2f}"),
+    ("stop error, mean [m]", lambda r: _over_steps(r, lambda p: p["tracking_error"]["end_error_m"]), "{:.3f}"),
     ("steps not reaching their goal", lambda r: float(sum(p["step_status"] not in ("reached", "budget") for p in r["plans"])), "{:.2f}"),
     ("wheel slip (rim / chassis - 1)", lambda r: r["physics"]["slip"] if r.get("physics") else 0.0, "{:.2f}"),
     ("mission time [s]", lambda r: r["physics"]["simulated_seconds"] if r.get("physics") else float("nan"), "{:.0f}"),
@@ -498,8 +532,9 @@ def world_table(results: list[dict], reference: str = "kinematic") -> str:
         for name, value, fmt in WORLD_ROWS:
             a, b = (np.array([value(r) for r in runs], dtype=float) for runs in (kin, phys))
             (ma, sa), (mb, sb) = (map(float, mean_sem(v)) for v in (a, b))
-            if name in AT_ROWS and not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
-                lines.append(f"| {name} | {reached_cell(a, fmt)} | {reached_cell(b, fmt)} | — |")
+            if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):  # a run with no value: no mean of it
+                cell = reached_cell if name in AT_ROWS else valued_cell
+                lines.append(f"| {name} | {cell(a, fmt)} | {cell(b, fmt)} | — |")
                 continue
             lines.append(f"| {name} | {mean_sem_cell(ma, sa, fmt)} | {mean_sem_cell(mb, sb, fmt)} | "
                          f"{mean_sem_cell(mb - ma, float(np.hypot(sa, sb)), fmt)} |")
