@@ -37,22 +37,22 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_var] = "1"
 
 import argparse  # noqa: E402
+import importlib  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 
 def _out_dir(text: str) -> Path:
     """``--out`` as a path (:func:`evaluation.studies.base.out_dir`, shared with the studies)."""
-    from .studies.base import out_dir
+    from .studies.base import out_dir  # loaded once a command's flags are read, not for --help
 
     return out_dir(text)
 
 
-def _check_flag(parameter, flag: str, value) -> None:
-    """:func:`evaluation.studies.base.check_flag` (shared with the studies): ConfigError naming
-    ``flag`` if ``value`` is not allowed for the setting ``parameter``."""
-    from .studies.base import check_flag
+def _add_settings(p: argparse.ArgumentParser, **options) -> None:
+    """:func:`evaluation.studies.base.add_episode_settings` (shared with compare-planners)."""
+    from .studies.base import add_episode_settings  # the settings' declarations: not for --help
 
-    check_flag(parameter, flag, value)
+    add_episode_settings(p, **options)
 
 
 class UsageError(Exception):
@@ -74,14 +74,6 @@ def error_line(command: str | None, message: str) -> str:
             message = message[len(old):]
             break
     return f"{prefix}: error: {message}"
-
-
-def _start(text: str):
-    try:
-        x, y = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"start must be X,Y in metres, got {text!r}") from None
-    return (x, y)
 
 
 def _joined_values(argv: list[str]) -> list[str]:
@@ -121,331 +113,6 @@ def _add_video(p: argparse.ArgumentParser) -> None:
                         f"{'x'.join(map(str, offscreen_size()))} (default {d.width}x{d.height}); "
                         "the belief panel beside it is HEIGHT square")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-
-def _video_options(args, config, path: Path, still: Path | None = None):
-    from .reports.video import VideoOptions
-
-    width, height = args.video_size
-    camera = args.camera or ("top_down" if config.rovers > 1 else "chase")
-    return VideoOptions(path, camera, args.timelapse, width, height, still).validate()
-
-
-PARAM_FLAGS = {"objective_params": "--objective-param", "planner_params": "--planner-param",
-               "world_params": "--world-param", "field_params": "--field-param"}
-
-
-def _setting_type(parameter):
-    return {int: int, float: float, str: str}[parameter.type]
-
-
-def _add_settings(p: argparse.ArgumentParser, sweep: bool = False, defaults: dict | None = None,
-                  planners: bool = True) -> None:
-    """The episode settings as flags, from :meth:`EpisodeConfig.settings` (one declaration),
-    for ``run``, ``sweep``, ``compare-planners`` and ``demo``.
-
-    Every flag defaults to None ("not given"), so that an experiment file's values hold unless
-    a flag is given beside it; the help states the real default. ``sweep``: the components and
-    seeds as comma lists and a count (``--objectives``, ``--seeds``), else one of each
-    (``--objective``, ``--seed``). ``defaults``: the command's own experiment defaults (e.g.
-    ``{"worlds": ["mujoco"]}``); ``planners``: whether the planner can be chosen."""
-    from planners import PLANNERS
-
-    from .core.components import WORLDS, method_names
-    from .core.config import COMPONENT_PARAMS, EpisodeConfig
-    from .core.experiment import SHIPPED
-
-    d, defaults = EpisodeConfig(), dict(defaults or {})
-    p.set_defaults(settings_sweep=sweep, settings_defaults=defaults)
-
-    def default_of(key: str, single: str) -> str:
-        value = defaults.get(key, single)
-        return value if isinstance(value, (str, int)) else ",".join(map(str, value))
-
-    objectives = ", ".join(method_names())
-    if sweep:
-        p.add_argument("--objectives", default=None, help=f"'all' or a comma list of methods: {objectives} "
-                       f"(default {default_of('objectives', 'all')})")
-        if planners:
-            p.add_argument("--planners", default=None, help=f"comma list of planners: {', '.join(PLANNERS.names())} "
-                           f"(default {default_of('planners', d.planner)})")
-        p.add_argument("--world", dest="worlds", default=None, help=f"comma list of worlds: "
-                       f"{', '.join(WORLDS.names())} (default {default_of('worlds', d.world)})")
-        p.add_argument("--seeds", type=int, default=None, help=f"seeds 0..S-1 (default {default_of('seeds', 20)})")
-    else:
-        p.add_argument("--objective", default=None, help=f"the method: {objectives} "
-                       f"(default {default_of('objectives', d.objective)})")
-        if planners:
-            p.add_argument("--planner", default=None, help=f"planner: {', '.join(PLANNERS.names())} "
-                           f"(default {default_of('planners', d.planner)})")
-        p.add_argument("--world", default=None, help=f"world: {', '.join(WORLDS.names())} "
-                       f"(default {default_of('worlds', d.world)})")
-        p.add_argument("--seed", type=int, default=None, help=f"episode seed >= 0 (default {default_of('seeds', 0)})")
-    p.add_argument("--config", default=None, help="an experiment TOML file, or the name of a shipped one ("
-                   f"{', '.join(SHIPPED)}); flags given beside it override its values; its relative paths (out, "
-                   "a field or terrain file) are from the file's folder")
-    p.add_argument("--start", type=_start, default=None, help="start X,Y in m (default: domain centre)")
-    for parameter, flag in EpisodeConfig.settings():
-        if flag is None:
-            continue
-        allowed = "" if parameter.type is str and not parameter.spec.choices else f"; {parameter.allowed()}"
-        text = f"{parameter.spec.help}{allowed} (default {parameter.default})"
-        if parameter.type is bool:
-            p.add_argument(flag, dest=parameter.name, action="store_const", const=True, default=None,
-                           help=parameter.spec.help)
-        else:
-            p.add_argument(flag, dest=parameter.name, type=_setting_type(parameter), default=None,
-                           help=text.replace("%", "%%"))
-    for key, flag in PARAM_FLAGS.items():
-        kind = COMPONENT_PARAMS[key][0]
-        p.add_argument(flag, dest=key, default=None, metavar="NAME=VALUE,...",
-                       help=f"parameters of the {kind}{'s' if sweep else ''} (rover-ipp components lists them)"
-                            + (f"; {kind.upper()}.NAME=VALUE gives one to that {kind} alone" if sweep else ""))
-
-
-def _read_config(spec: str) -> dict:
-    """The ``--config`` experiment, its relative paths (``out``, a field file, a terrain file)
-    taken from the file's folder, not the current directory; a shipped experiment's ``out`` is
-    the current directory's (``results/...``)."""
-    from .core.components import is_field_file
-    from .core.experiment import SHIPPED, read_experiment
-
-    data = read_experiment(spec)
-    if spec in SHIPPED:
-        return data
-    folder = Path(spec).parent
-    is_path = {"out": lambda v: True, "field": is_field_file, "terrain": lambda v: v.endswith(".npy")}
-    for key, test in is_path.items():
-        if key in data:
-            near = [str(folder / v) if isinstance(v, str) and test(v) else v
-                    for v in (data[key] if isinstance(data[key], list) else [data[key]])]
-            data[key] = near if isinstance(data[key], list) else near[0]
-    return data
-
-
-def _split_params(text: str, flag: str) -> tuple[list[str], dict[str, list[str]]]:
-    """The items of a ``--*-param`` value given as ``flag``: those for every component
-    (``tau2=5``) and those for one (``aefe.tau2=5``: NAME.PARAM=VALUE; a parameter's name has no
-    dot, a component's may); an empty item (``tau2=5,,beta=1``) is a ConfigError."""
-    from .core.config import ConfigError
-
-    general, named = [], {}
-    items = [t.strip() for t in text.split(",")]
-    if "" in items:
-        raise ConfigError(f"{flag}: empty item in {text!r} (give NAME=VALUE pairs separated by single commas)")
-    for item in items:
-        key, sep, value = item.partition("=")
-        name, dot, param = key.strip().rpartition(".")
-        if dot and sep and name:
-            named.setdefault(name, []).append(f"{param}={value}")
-        else:
-            general.append(item)
-    return general, named
-
-
-def _experiment(args) -> tuple[dict, str]:
-    """The experiment the command line describes: the command's defaults, then the
-    ``--config`` file's values, then every flag given; and where it came from (for messages).
-
-    What was given (a flag, or a key of the file) is told from what a default fills in: an
-    objective given for a planner that scores none, a ``--*-param`` (or a file's parameter
-    table) for a component that does not run, and a broken plug-in asked for by name are each
-    a one-line ConfigError."""
-    from planners import OBJECTIVES, PLANNERS, ComponentError, parse_params
-
-    from .core.components import FIELDS, WORLDS, is_field_file, method_names
-    from .core.config import COMPONENT_PARAMS, ConfigError, EpisodeConfig
-    from .studies.base import comma_items
-
-    sweep = args.settings_sweep
-    experiment = {**({"objectives": "all", "seeds": 20} if sweep else {}), **args.settings_defaults}
-    if args.config is not None and not args.config.strip():
-        raise ConfigError("--config must be an experiment TOML file or the name of a shipped one, not empty")
-    given: dict[str, str] = {}  # key -> the flag, or the file, that gave it
-    data = _read_config(args.config) if args.config is not None else {}
-    experiment.update(data)
-    given.update({key: args.config for key in data})
-    where = f"experiment {args.config}" if args.config else "experiment"
-    if sweep:
-        lists = {"objectives": ("--objectives", args.objectives), "worlds": ("--world", args.worlds),
-                 "planners": ("--planners", getattr(args, "planners", None))}
-        for key, (flag, text) in lists.items():
-            if text is not None:
-                experiment[key] = "all" if text == "all" else comma_items(text, flag)
-                given[key] = flag
-        if args.seeds is not None:
-            experiment["seeds"] = args.seeds
-    else:
-        for key, value, allowed, what in (("objectives", args.objective, method_names(), "objective"),
-                                          ("planners", getattr(args, "planner", None), PLANNERS.names(), "planner"),
-                                          ("worlds", args.world, WORLDS.names(), "world")):
-            if value is not None:
-                _check_loaded(key, [value])
-                if value not in allowed:
-                    raise ConfigError(f"unknown {what} {value!r}; allowed: {', '.join(allowed)}")
-                experiment[key] = [value]
-                given[key] = f"--{what}"
-        if args.seed is not None:
-            if args.seed < 0:
-                raise ConfigError(f"--seed must be an integer >= 0, got {args.seed}")
-            experiment["seeds"] = [args.seed]
-    for parameter, flag in EpisodeConfig.settings():
-        value = getattr(args, parameter.name) if flag is not None else None
-        if value is not None:
-            if parameter.name != "starts":  # parsed, and refused as --starts, by the config
-                _check_flag(parameter, flag, value)
-            experiment[parameter.name] = value
-            given[parameter.name] = flag
-    if args.start is not None:
-        experiment["start"] = list(args.start)
-    d = EpisodeConfig()
-
-    def listed(key: str, default: str, every: list[str]) -> list:
-        value = experiment.get(key, [default])
-        return every if value == "all" else value if isinstance(value, list) else [value]
-
-    def said(key: str, names: list[str]) -> str:  # how the user gave ``key``, for messages
-        source = given[key]
-        return f"{source} {','.join(names)}" if source.startswith("--") else f"{key} {names} in {source}"
-
-    methods = listed("objectives", d.objective, method_names())
-    planners = listed("planners", d.planner, PLANNERS.names())
-    for key in ("objectives", "planners", "worlds", "field"):
-        _check_loaded(key, listed(key, getattr(d, key.rstrip("s"), None) or "", []))
-
-    def scores(name) -> bool | None:  # None: not a planner (an objective, or unknown)
-        return PLANNERS.get(name).spec.needs_objective if isinstance(name, str) and name in PLANNERS.names() else None
-
-    blind = [p for p in dict.fromkeys([*planners, *methods]) if scores(p) is False]
-    scoring = [p for p in planners if scores(p)]
-    objectives = [m for m in methods if isinstance(m, str) and m in OBJECTIVES.names()]
-    blind_planners = [p for p in planners if scores(p) is False]
-    if blind_planners and objectives and "objectives" in given:
-        what = said("objectives", objectives)
-        if scoring:
-            raise ConfigError(f"{blind_planners[0]} scores no objective: {what} would not be used with it; to run "
-                              f"{blind_planners[0]} beside the objectives, list it among the objectives, not the "
-                              "planners")
-        raise ConfigError(f"{blind_planners[0]} scores no objective: {what} would not be used; drop "
-                          f"{'them' if len(objectives) > 1 else 'it'} or pick a planner that scores")
-    applies_to = {  # the components each --*-param flag and each parameter table sets, as they run
-        "objective_params": objectives if scoring else [],
-        "planner_params": [*planners, *(m for m in methods if scores(m) is False and m not in OBJECTIVES.names())],
-        "world_params": listed("worlds", d.world, WORLDS.names()),
-        "field_params": listed("field", d.field, FIELDS.names()),
-    }
-    for key, (kind, registry) in COMPONENT_PARAMS.items():
-        names = [n for n in dict.fromkeys(applies_to[key]) if isinstance(n, str)]
-        for name in data.get(key, {}) if isinstance(data.get(key), dict) else ():
-            if name not in names and name in registry.names():
-                runs = f"the {kind}s run are {', '.join(names)}" if names else \
-                    f"no {kind} runs ({', '.join(blind) or 'no planner'} scores none)"
-                raise ConfigError(f"experiment {args.config}: [{key}.{name}] would not be used: {runs}")
-        text = getattr(args, key)
-        if text is None:
-            continue
-        flag = PARAM_FLAGS[key]
-        if not names and key != "objective_params":
-            continue  # no world or field at all: the experiment's own check says so
-        if not names:
-            raise ConfigError(f"{', '.join(blind)} scores no objective: {flag} {text} would not be used; drop it "
-                              "or pick a planner that scores")
-        general, named = _split_params(text, flag)
-        for name, items in named.items():
-            if name not in names:
-                raise ConfigError(f"{flag} {name}.{items[0]}: {kind} {name} is not among the {kind}s run "
-                                  f"({', '.join(names)})")
-        tables = experiment.setdefault(key, {})
-        for name in names:
-            items = general + named.get(name, [])
-            if not items:
-                continue
-            if key == "field_params" and is_field_file(name):
-                raise ConfigError(f"--field-param: field {name} is a file, and a field file takes no parameters")
-            try:
-                tables.setdefault(name, {}).update(parse_params(",".join(items), registry.get(name)))
-            except ComponentError as err:
-                hint = f" (give a parameter to one {kind} as NAME.PARAM=VALUE)" if general and len(names) > 1 else ""
-                raise ConfigError(f"{flag}: {err}{hint}") from None
-    return experiment, where
-
-
-def _check_loaded(key: str, names: list) -> None:
-    """ComponentError (one line, why) if one of the components ``names`` of the experiment's
-    ``key`` (objectives, planners, worlds, field) is a plug-in that failed to load."""
-    from planners import OBJECTIVES, PLANNERS
-
-    from .core.components import FIELDS, WORLDS, is_field_file, method_names
-    from planners import ComponentError
-
-    registries = {"objectives": (OBJECTIVES, PLANNERS), "planners": (PLANNERS,), "worlds": (WORLDS,),
-                  "field": (FIELDS,)}[key]
-    known = method_names() if key == "objectives" else registries[0].names()
-    for name in names:
-        if not isinstance(name, str) or name in known or (key == "field" and is_field_file(name)):
-            continue
-        for registry in registries:
-            failure = registry.failure(name)
-            if failure is not None:
-                raise ComponentError(failure)
-
-
-def _configs(args) -> tuple[list, str | None]:
-    """The validated runs the command line asks for (each warning printed once), and the
-    experiment file's output directory (None if it names none)."""
-    from .core.experiment import experiment_configs
-
-    if not getattr(args, "no_progress", False):  # a long field build says so first
-        from rover_env.fields import set_build_notices
-
-        set_build_notices(lambda line: print(line, file=sys.stderr, flush=True))
-    experiment, where = _experiment(args)
-    notice = ""  # every run's settings are checked before the first starts: seconds for a large study
-    if getattr(args, "settings_sweep", False) and not getattr(args, "no_progress", False) and sys.stderr.isatty():
-        runs = _about_runs(experiment)
-        if runs >= CHECK_NOTICE_RUNS:  # a status line on the terminal, erased when the check ends
-            notice = f"{args.command}: checking the settings of about {runs} runs..."
-            sys.stderr.write(notice)
-            sys.stderr.flush()
-    try:
-        configs = experiment_configs(experiment, where)
-    finally:
-        if notice:  # a refusal after it is still one line
-            sys.stderr.write("\r" + " " * len(notice) + "\r")
-            sys.stderr.flush()
-    from planners import plugin_warnings
-
-    plugin_warnings.release()  # before the runs begin, once every input is checked
-    for config in configs:
-        for warning in config.warnings():
-            if warning not in _WARNED:
-                _WARNED.add(warning)
-                print(f"rover-ipp: warning: {warning}", file=sys.stderr)
-    return configs, experiment.get("out")
-
-
-_WARNED: set[str] = set()  # each warning once per process
-CHECK_NOTICE_RUNS = 100  # a study of this many runs or more says, on a terminal, that it checks them
-
-
-def _about_runs(experiment: dict) -> int:
-    """Methods x planners x worlds x seeds of an experiment, before any is checked (its
-    settings' grids left out): the size a long check announces."""
-    from planners import PLANNERS
-
-    from .core.components import WORLDS, method_names
-
-    runs = 1
-    for key, names in (("objectives", method_names), ("planners", PLANNERS.names), ("worlds", WORLDS.names)):
-        value = experiment.get(key)
-        runs *= len(names()) if value == "all" else len(value) if isinstance(value, list) else 1
-    seeds = experiment.get("seeds", 1)
-    return runs * (seeds if isinstance(seeds, int) else len(seeds) if isinstance(seeds, list) else 1)
-
-
-def _out(args, experiment_out: str | None, default: str) -> Path:
-    """``--out`` if given, else the experiment file's ``out``, else ``default``."""
-    return args.out if args.out is not None else Path(experiment_out or default)
 
 
 COMMAND_HELP = {  # the CLI's own commands; a study's help is its Study's
@@ -495,7 +162,7 @@ def _commands() -> dict:
 
             return call
 
-        own = {name: (text, _DECLARE[name], _RUN[name]) for name, text in COMMAND_HELP.items()}
+        own = {name: (text, _DECLARE[name], _run_command(name)) for name, text in COMMAND_HELP.items()}
         studies = {name: (text, of_study(module, "add_arguments"), of_study(module, "command"))
                    for name, (module, text) in study_commands().items()}
         first = ("run", "sweep")
@@ -558,335 +225,6 @@ _DECLARE = {"run": _declare_run, "sweep": _declare_sweep, "plot": _declare_plot,
             "components": _declare_components, "demo": _declare_demo}
 
 
-# --------------------------------------------------------------------------------------------
-def _mission_progress(config, enabled: bool):
-    """A tqdm bar of the budget spent, and the episode's ``progress`` callback that moves it."""
-    from tqdm import tqdm
-
-    unit = "Wh" if config.budget_kind == "energy" else "m"
-    bar = tqdm(total=round(config.budget, 1), desc=config.run_name, unit=unit, disable=not enabled,
-               bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} " + unit + " [{elapsed}<{remaining}]")
-
-    def progress(traveled: float, budget: float) -> None:
-        bar.update(round(traveled, 1) - bar.n)
-
-    return bar, progress
-
-
-def _unpublished(path: Path | None) -> Path | None:
-    return None if path is None else path.with_name(f".{path.stem}.unpublished{os.getpid()}{path.suffix}")
-
-
-def _film_and_run(config, video, show_progress: bool):
-    """A context manager: runs the episode (filmed if ``video``, a VideoOptions) and yields its
-    result, which the with-block writes. The film and its still are made under hidden names
-    beside their paths and moved there when the block ends; if the episode, its film or the
-    block fails or is interrupted, they are removed: no video is left without its results."""
-    from contextlib import contextmanager
-    from dataclasses import replace
-
-    from .runs.results_io import ensure_writable_dir
-    from .core.mission import run_episode
-
-    @contextmanager
-    def filmed():
-        staged = None
-        if video is not None:
-            ensure_writable_dir(Path(video.path).parent, flag="--video's folder")
-            staged = replace(video, path=_unpublished(video.path), still=_unpublished(video.still))
-        bar, progress = _mission_progress(config, show_progress)
-        try:
-            try:
-                result = run_episode(config, progress=progress, video=staged)
-            except OSError as err:  # the film's VideoWriteError names the hidden file
-                if staged is None or str(staged.path) not in str(err):
-                    raise
-                raise type(err)(f"{str(err).replace(str(staged.path), str(video.path))}; no results were "
-                                "written") from None
-            finally:
-                bar.close()
-            if staged is not None:  # the results name the files where they will be
-                result["video"].update(path=str(video.path), still=None if video.still is None else str(video.still))
-            yield result
-            if staged is not None:
-                os.replace(staged.path, video.path)
-                if staged.still is not None and staged.still.exists():
-                    os.replace(staged.still, video.still)
-        finally:
-            if staged is not None:
-                for path in (staged.path, staged.still):
-                    if path is not None:
-                        path.unlink(missing_ok=True)
-
-    return filmed()
-
-
-def _one_run_hint(configs: list) -> str:
-    """What tells ``configs`` apart, as the flags that would pick one of them, e.g. ``give one
-    --objective (aefe, efe, ...)``."""
-    varying = []
-    for name in ("objective", "planner", "world", "seed", "rovers", "budget"):
-        values = list(dict.fromkeys(str(getattr(c, name)) for c in configs))
-        if len(values) > 1:
-            shown = ", ".join(values[:4]) + (", ..." if len(values) > 4 else "")
-            varying.append(f"--{name} ({shown})")
-    return "give one " + " and one ".join(varying) if varying else "its runs differ in their parameters"
-
-
-def _summary_line(result: dict) -> str:
-    energy = f" and {result['energy']:.2f} Wh" if result.get("energy") is not None else ""
-    return (f"{result['status']}, {len(result['samples'])} samples over {result['path_length']:.1f} m{energy}, "
-            f"final RMSE {result['metrics']['rmse'][-1]:.3f}, regret {result['metrics']['simple_regret'][-1]:.3f}")
-
-
-def _cmd_run(args) -> int:
-    from .core.config import ConfigError, filming_problem
-    from .runs.results_io import directory_lock, ensure_writable_dir, write_json_atomic
-
-    configs, experiment_out = _configs(args)
-    if len(configs) != 1:
-        raise ConfigError(f"{'experiment ' + args.config if args.config else 'run'} describes {len(configs)} runs; "
-                          f"run takes one: {_one_run_hint(configs)} (or use sweep for all of them)")
-    config = configs[0]
-    args.out = _out(args, experiment_out, "results/run")
-    video = _video_options(args, config, args.video or Path("unused.mp4"))  # checked even without --video
-    if args.video is None:
-        video = None
-    problem = None if video is None else filming_problem(config.world)
-    if problem:
-        raise ConfigError(f"--video: {problem}")
-    out = ensure_writable_dir(args.out)
-    with directory_lock(out):
-        name = config.result_name()
-        with _film_and_run(config, video, not args.no_progress) as result:
-            path = out / f"{name}.json"
-            write_json_atomic(path, result)
-        print(f"{config.run_name}: {_summary_line(result)} -> {path}")
-        if video is not None:
-            print(f"video -> {video.path} ({result['video']['frames']} frames)")
-        if args.figure:
-            from .reports.plots import run_figure
-
-            print(f"figure -> {run_figure(result, out / f'{name}.png')}")
-    return 0
-
-
-def _cmd_sweep(args) -> int:
-    from .core.config import ConfigError
-    from .runs.sweep import EXECUTORS
-    from .runs.sweep import run_sweep
-
-    if args.seeds is not None and args.seeds < 1:
-        raise ConfigError(f"--seeds must be >= 1, got {args.seeds}")
-    if args.workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
-    from .core.config import check_at_most
-    from .runs.sweep import MAX_WORKERS
-
-    check_at_most("--workers", args.workers, MAX_WORKERS, "each a process of a few hundred MB")
-    if args.seeds is not None:
-        from .core.experiment import MAX_SEEDS
-
-        check_at_most("--seeds", args.seeds, MAX_SEEDS, "each run's config is held in memory")
-    if args.executor not in EXECUTORS:
-        raise ConfigError(f"unknown executor {args.executor!r}; allowed: {', '.join(EXECUTORS)}")
-    if args.scheduler is not None and args.executor != "dask":
-        raise ConfigError("--scheduler needs --executor dask")
-    configs, experiment_out = _configs(args)
-    args.out = _out(args, experiment_out, "results/sweep")
-    summary = run_sweep(configs, args.out, workers=args.workers, show_progress=not args.no_progress,
-                        executor=args.executor, scheduler=args.scheduler)
-    died = summary.rerun_after_worker_died
-    retried = f", {died} rerun after their worker died" if died else ""
-    print(f"sweep: {len(summary.ran)} ran, {len(summary.skipped)} already finished, "
-          f"{len(summary.failed)} failed{retried} -> {args.out}")
-    for name, status in summary.ended_early.items():
-        print(f"ended early: {name}: {status}", file=sys.stderr)
-    for name, why in summary.failed.items():
-        print(f"failed: {name}: {why}", file=sys.stderr)
-    return 1 if summary.failed else 0
-
-
-def _cmd_calibrate(args) -> int:
-    from .core.config import ConfigError, EpisodeConfig
-    from planners.calibration import cache_path, planning_rates
-
-    from .studies.base import comma_items
-
-    items = comma_items(args.horizons, "--horizons", "integers")  # an empty item or a repeat: one line
-    try:
-        horizons = [int(h) for h in items]
-    except ValueError:
-        raise ConfigError(f"--horizons must be a comma list of integers, got {args.horizons!r}") from None
-    for n in horizons:
-        _check_flag(next(p for p, _ in EpisodeConfig.settings() if p.name == "horizon"), "--horizons", n)
-    for n in horizons:
-        rates = planning_rates(n, remeasure=True)
-        print(f"n = {n}: {rates.plans_per_second:.0f} scored plans a second; a CasADi start costs "
-              f"{rates.plans_per_start:.0f} of them (an IPOPT start {rates.plans_per_ipopt_start:.0f})")
-    print(f"rates -> {cache_path()}")
-    return 0
-
-
-def _cmd_components(args) -> int:
-    from planners import OBJECTIVES, PLANNERS
-
-    from .core.components import FIELDS, WORLDS
-    from .core.config import ConfigError
-    registries = {"objective": OBJECTIVES, "planner": PLANNERS, "world": WORLDS, "field": FIELDS}
-    kinds = [args.kind] if args.kind else list(registries)
-    for kind in kinds:
-        if kind not in registries:
-            raise ConfigError(f"unknown kind {kind!r}; allowed: {', '.join(registries)}")
-    for kind in kinds:
-        print(f"{kind}s:")
-        for name in registries[kind].names():
-            component = registries[kind].get(name)
-            doc = (component.factory.__doc__ or "").strip().splitlines()
-            print(f"  {name} ({component.label}){': ' + doc[0] if doc else ''}")
-            for p in component.parameters:
-                print(f"      {p.name} = {p.default!r}: {p.spec.help + '; ' if p.spec.help else ''}{p.allowed()}")
-    return 0
-
-
-def _cmd_plot(args) -> int:
-    from .runs.results_io import OutputError
-
-    try:
-        return _plot(args)
-    except OutputError as err:  # a full disk, a read-only folder: one line, nothing half-written
-        raise UsageError(f"rover-ipp plot: error: {err}") from None
-
-
-def _study_holding(directory: Path):
-    """``(study, mode)``: the study whose folder ``directory`` is (mode None), or one of whose
-    modes' folder it is; ``(None, None)`` if none's. Modes first: a mode's folder holds
-    missions, which would make it a folder of sweeps."""
-    from .studies import all_studies
-
-    studies = all_studies()
-    for study in studies:
-        mode = study.mode_of(directory)
-        if mode is not None:
-            return study, mode
-    return next(((study, None) for study in studies if study.holds(directory)), (None, None))
-
-
-def _plot_study(directory: Path, study, mode: str | None) -> int:
-    """A study's report rewritten from its folder (its runs are not rerun)."""
-    if mode is not None:
-        raise UsageError(f"rover-ipp plot: error: {directory} is one mode of a {study.name} study: plot the study's "
-                         f"folder {directory.parent} (its {study.name} report), or {directory / 'missions'} (these "
-                         "missions alone)")
-    try:
-        text = study.report(directory)
-    except ValueError as err:  # a study folder mixing runs made with other settings, or none
-        raise UsageError(f"rover-ipp plot: error: {err}") from None
-    print(text, end="")
-    print(f"{study.name} -> {study.written(directory)}")
-    return 0
-
-
-def _plot(args) -> int:
-    """``plot``: every check first (the folder, the --run, the field of the single-run figure),
-    then every figure and table rendered, and only then written, each atomically. A study's
-    folder (its Study ``holds`` it: a sensitivity study's is a folder of sweeps) is its report's."""
-    from .reports.plots import (X_AXES, along_table, axis_problem, comparison_plot, field_problem, final_table,
-                                run_plot, world_table)
-    from .runs.results_io import ensure_writable_dir, figure_png, write_bytes_atomic, write_text_atomic
-    from .studies.base import read_results_folders
-
-    directory = args.directory
-    if not directory.is_dir():
-        raise UsageError(f"rover-ipp plot: error: {directory} is not a directory of results")
-    if args.x not in X_AXES:
-        raise UsageError(f"rover-ipp plot: error: unknown --x {args.x!r}; allowed: {', '.join(X_AXES)}")
-    study, mode = _study_holding(directory)
-    if study is not None:
-        for flag, given in (("--x", args.x != "distance"), ("--run", args.run is not None),
-                            ("--no-run-figure", args.no_run_figure)):
-            if given:
-                raise UsageError(f"rover-ipp plot: error: {flag} is for a folder of results; {directory} is a "
-                                 f"{study.name} study's, whose report draws its own figures")
-        return _plot_study(directory, study, mode)
-    found, _, older = read_results_folders(directory)  # its own; its folders' are the sensitivity study's if it has none
-    if not found:
-        raise UsageError(f"rover-ipp plot: error: no results JSON files in {directory}"
-                         + (f" but {len(older)} of an older rover-ipp" if older else ""))
-    results = [data for _, data in found]
-    names = [path.stem for path, _ in found]
-    problem = axis_problem(results, args.x, names)
-    if problem is not None:
-        raise UsageError(f"rover-ipp plot: error: --x {args.x}: {problem}")
-    chosen = None
-    if args.run is not None:  # a file stem, or a prefix of one (a run name without the hash)
-        matching = [n for n in names if n == args.run] or [n for n in names if n.startswith(args.run)]
-        if not matching:
-            raise UsageError(f"rover-ipp plot: error: no run named {args.run!r} in {directory}")
-        if len(matching) > 1:
-            raise UsageError(f"rover-ipp plot: error: --run {args.run!r} matches {len(matching)} runs in {directory}: "
-                             f"{', '.join(matching)}; give one of these")
-        chosen = matching[0]
-    if not args.no_run_figure:
-        chosen = chosen or next((n for n, r in zip(names, results) if r["config"].get("objective") == "aefe"), names[0])
-        single = results[names.index(chosen)]
-        why = field_problem(single)
-        if why is not None:
-            field = Path(single["config"]["field"])
-            where = "" if field.is_absolute() else f" (read from {Path.cwd()})"
-            raise UsageError(f"rover-ipp plot: error: the field {field}{where} of run {chosen}: {why}; its single-run "
-                             "figure cannot draw the field it ran on, so nothing was written (--no-run-figure writes "
-                             "the comparison figure and tables, from the recorded metrics)")
-    from .core.provenance import warn_if_provenance_differs
-
-    warn_if_provenance_differs(results, "rover-ipp plot")  # one line if they were made differently
-    ensure_writable_dir(directory)
-    table = final_table(results) + "\n" + along_table(results)
-    worlds = world_table(results)
-    figure = directory / "comparison.png"
-    outputs = {figure: figure_png(comparison_plot(results, args.x), dpi=130)}  # rendered before anything is written
-    if not args.no_run_figure:
-        outputs[directory / f"{chosen}.png"] = figure_png(run_plot(results[names.index(chosen)], x=args.x), dpi=110)
-    outputs[directory / "comparison.md"] = table
-    if worlds:
-        outputs[directory / "worlds.md"] = worlds
-    for path, content in outputs.items():
-        (write_text_atomic if isinstance(content, str) else write_bytes_atomic)(path, content)
-    print(table, end="")
-    single = f", {directory / f'{chosen}.png'}" if not args.no_run_figure else ""
-    print(f"figures -> {figure}{single}; table -> {directory / 'comparison.md'}")
-    if worlds:
-        print(f"kinematic vs MuJoCo -> {directory / 'worlds.md'}")
-    return 0
-
-
-def _cmd_demo(args) -> int:
-    from .core.config import ConfigError, filming_problem
-    from .reports.plots import run_figure
-    from .runs.results_io import directory_lock, ensure_writable_dir, write_json_atomic
-
-    configs, _ = _configs(args)
-    if len(configs) != 1:
-        raise ConfigError(f"experiment {args.config} describes {len(configs)} runs; demo films one")
-    config = configs[0]
-    problem = filming_problem(config.world)
-    if problem:
-        raise ConfigError(f"demo films its mission: {problem}")
-    name = config.result_name()
-    video = _video_options(args, config, args.out / f"{name}.mp4", still=args.out / f"{name}_frame.png")
-    out = ensure_writable_dir(args.out)
-    with directory_lock(out):
-        with _film_and_run(config, video, not args.no_progress) as result:
-            json_path = out / f"{name}.json"
-            write_json_atomic(json_path, result)
-        figure = run_figure(result, out / f"{name}.png")
-    print(f"demo: {config.run_name}: {_summary_line(result)}; {result['physics']['simulated_seconds']:.0f} s "
-          f"of driving in {result['wall_time_s']:.0f} s")
-    print(f"results -> {json_path}\nfigure  -> {figure}\nvideo   -> {video.path} "
-          f"({result['video']['frames']} frames)\nframe   -> {video.still}")
-    return 0
-
-
 def settings_reference() -> str:
     """``docs/settings.md``: every episode setting's flag, default, allowed values and meaning,
     from their one declaration (:meth:`EpisodeConfig.settings`); ``make docs`` writes it and a
@@ -912,8 +250,23 @@ def settings_reference() -> str:
     return "\n".join(rows)
 
 
-_RUN = {"run": _cmd_run, "sweep": _cmd_sweep, "plot": _cmd_plot, "calibrate": _cmd_calibrate,
-        "components": _cmd_components, "demo": _cmd_demo}
+# Each command of the CLI's own, as "module:attr": loaded when it runs (gymnasium's entry points),
+# so that parsing a command line loads nothing it does not run.
+_RUN = {"run": "evaluation.runs.commands:run_command", "sweep": "evaluation.runs.commands:sweep_command",
+        "plot": "evaluation.reports.plot_command:plot_command",
+        "calibrate": "evaluation.runs.commands:calibrate_command",
+        "components": "evaluation.runs.commands:components_command", "demo": "evaluation.runs.commands:demo_command"}
+
+
+def _loaded(entry: str):
+    """The object ``"module:attr"`` names, its module imported now."""
+    module, _, attr = entry.partition(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+def _run_command(name: str):
+    """The command ``name``'s ``command(args) -> exit status``, loaded when called."""
+    return lambda args: _loaded(_RUN[name])(args)
 
 # The errors that mean bad input (one line, exit 2), by module: a module not loaded yet cannot
 # have raised its error, so none is imported just to be caught.

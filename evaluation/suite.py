@@ -39,7 +39,6 @@ manifest is refused too. This module imports only the standard library and
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import sys
@@ -47,7 +46,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from .core.config import ConfigError
+from .core.config import ConfigError, file_sha256
 
 if TYPE_CHECKING:
     import numpy as np
@@ -120,10 +119,6 @@ class Suite:
         """Field file sha256 -> field: how a result (whose identity records its field by the
         sha256 of its contents) is matched to the suite."""
         return {file_sha256(f.path): f for f in self.fields}
-
-
-def file_sha256(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def suite_folder(version: str) -> Path:

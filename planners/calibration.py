@@ -29,30 +29,15 @@ import json
 import math
 import os
 import sys
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
+from .rates import RATE_NAMES, PlanningRates  # noqa: F401  (PlanningRates: this module's API too)
+
 CALIBRATION_N = 60
 CACHE_ENV = "ROVER_IPP_CACHE"  # a directory for the rates file (default ~/.cache/rover-ipp)
-RATE_NAMES = ("plans_per_second", "plans_per_start", "plans_per_ipopt_start")
-
-
-@dataclass(frozen=True)
-class PlanningRates:
-    """Work per second on this machine at one horizon (see the module docstring)."""
-
-    plans_per_second: float
-    plans_per_start: float
-    plans_per_ipopt_start: float | None = None
-
-    def per_start(self, solver: str) -> float:
-        """The plans one start of ``solver`` (``newton`` or ``ipopt``) costs."""
-        rate = self.plans_per_ipopt_start if solver == "ipopt" else self.plans_per_start
-        if rate is None:
-            raise ValueError("these planning rates have no IPOPT figure; run rover-ipp calibrate")
-        return rate
 
 
 def cache_path() -> Path:
@@ -62,6 +47,8 @@ def cache_path() -> Path:
 
 def measure_rates(horizon: int, repeats: int = 5) -> PlanningRates:
     """Measure :class:`PlanningRates` at ``horizon`` via-points (medians of ``repeats``)."""
+    # the planners load CasADi and SciPy's optimisers: only a measurement needs them, not a
+    # config reading its cached rates
     from .casadi_planner import CasadiPlanner
     from .de import DEPlanner
     from .gp import GPHyperparameters, GPPosterior
@@ -183,8 +170,3 @@ def _write_cache(path: Path, cached: dict) -> None:
             tmp.unlink(missing_ok=True)
         except OSError:
             pass
-
-
-def plans_in(seconds: float, rates: PlanningRates) -> int:
-    """Scored plans that ``seconds`` of planning buys."""
-    return int(math.floor(seconds * rates.plans_per_second))

@@ -44,7 +44,7 @@ from typing import Annotated
 import casadi as ca
 import numpy as np
 
-from .calibration import plans_in
+from .rates import plans_in
 from .de import MAX_POPSIZE, DEPlanner, generations_in
 from .energy import (ENERGY_RESERVE, HEIGHT_EPS, MIN_EDGE, TURN_EPS, TerrainGrid, height_sample_basis,
                      tangent_sample_basis)

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import numpy as np
 
-from .calibration import plans_in
+from .rates import plans_in
 from .paths import largest_feasible_scale, straight_plan
 from .registry import Param
 from .result import PLANNERS, PlanResult

@@ -1,4 +1,4 @@
-"""A JAX twin of :func:`planners.gp.negative_log_posterior`, differentiated by ``jax.grad``.
+"""A JAX twin of :func:`planners.gp_fit.negative_log_posterior`, differentiated by ``jax.grad``.
 
 Not on the hot path: it is the autodiff reference the tests check the hand-written numpy
 gradient against, and the alternative ``rover-ipp bench`` times. The numpy gradient is the

@@ -31,7 +31,7 @@ import os
 import typing
 from dataclasses import dataclass
 
-from . import plugin_warnings
+from .plugin_warnings import warn as warn_of_plugin
 
 PLAIN_TYPES = (bool, int, float, str)
 WARNED_PLUGINS_VARIABLE = "ROVER_IPP_WARNED_PLUGINS"  # GROUP:NAME,... of the broken plug-ins warned about
@@ -325,7 +325,7 @@ class Registry:
             os.environ[WARNED_PLUGINS_VARIABLE] = f"{warned},{key}" if warned else key
             line = (f"rover-ipp: warning: plug-in {self.kind} {ep.name!r} of {name} {version} ({ep.value}) failed "
                     f"to load and is left out: {why}")
-            plugin_warnings.warn(line, self._broken.get(ep.name))
+            warn_of_plugin(line, self._broken.get(ep.name))
 
     def failure(self, name: str) -> str | None:
         """Why the plug-in called ``name`` is missing (its entry point failed to load; one line),

@@ -20,7 +20,7 @@ noisy joint covariance of a path's readings as the exact posterior's. Conditioni
 adds their rank-m term to ``B`` and ``b = A Lambda^-1 (z - c)``; it costs O(M^2 m + M^3),
 independent of N, and returns a new posterior.
 
-Hyperparameters (:func:`fit_sparse_gp`): the exact MAP fit (:func:`planners.gp.fit_gp`, the
+Hyperparameters (:func:`fit_sparse_gp`): the exact MAP fit (:func:`planners.gp_fit.fit_gp`, the
 same priors, starts and warm starts) on at most :data:`FIT_READINGS` of the readings, evenly
 spaced in the order they were taken; that fit's standardisation (of the readings it saw) is the
 belief's. Prediction at a point costs O(M^2), whatever N.
@@ -37,8 +37,9 @@ from functools import cached_property
 
 import numpy as np
 
-from .gp import (BeliefReadouts, FitResult, GPHyperparameters, Standardisation, _frozen, _inverse_cholesky,
-                 fantasy_variances, fit_gp, normalise, se_kernel, stale_by_growth, times_lower_transposed)
+from .gp import (BeliefReadouts, GPHyperparameters, Standardisation, _frozen, _inverse_cholesky, fantasy_variances,
+                 normalise, se_kernel, times_lower_transposed)
+from .gp_fit import FitResult, fit_gp, stale_by_growth
 
 FIT_READINGS = 500  # the readings the hyperparameters are MAP-fitted on, at most
 JITTER = 1e-6  # added to K_uu's diagonal (unit signal variance): grid nodes closer than a lengthscale
@@ -192,10 +193,10 @@ def fit_readings(readings: int) -> np.ndarray:
 def fit_sparse_gp(domain: np.ndarray, points: np.ndarray, values: np.ndarray, *, inducing_points: int = 400,
                   **fit_options) -> FitResult:
     """MAP-fit the hyperparameters on :func:`fit_readings` of ``points: (N, d)`` metres,
-    ``values: (N,)`` field units (:func:`planners.gp.fit_gp` with ``fit_options``), and return
+    ``values: (N,)`` field units (:func:`planners.gp_fit.fit_gp` with ``fit_options``), and return
     the sparse posterior on all of them with the fit's standardisation; the result's ``loss``
     and ``nfev`` are the fit's, on its ``fit_readings`` readings. With ``starts="warm"`` the
-    warm start's staleness by growth (:func:`planners.gp.stale_by_growth`) counts all N."""
+    warm start's staleness by growth (:func:`planners.gp_fit.stale_by_growth`) counts all N."""
     points = np.asarray(points, dtype=float)
     values = np.asarray(values, dtype=float)
     chosen = fit_readings(len(values))

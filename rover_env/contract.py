@@ -190,6 +190,14 @@ def contract_attributes(spec: "WorldSpec") -> tuple[str, ...]:
     return CONTRACT_ATTRIBUTES + (ENERGY_CONTRACT_ATTRIBUTES if "energy" in spec.budget_kinds else ())
 
 
+# What the mission loop gives every world's factory itself (WorldSpec.factory), not as the
+# world's own parameters: the field, the seed, the starts, the budget, the world settings, and
+# the energy keywords (given only to a world whose factory takes them).
+ENERGY_KEYWORDS = ("energy_model", "reading_time", "reading_power")
+WORLD_FACTORY_KEYWORDS = ("field", "seed", "starts", "budget", "num_initial", "sensor_noise_std", "min_step_length",
+                          "terrain", *ENERGY_KEYWORDS)
+
+
 @dataclass(frozen=True)
 class WorldSpec:
     """A world: its factory and what it can do, as gymnasium's ``EnvSpec`` declares an

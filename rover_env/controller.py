@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .skid_steer import shipped_calibration
+from .husky import shipped_calibration
 
 V_MAX = 1.0  # m/s
 LOOKAHEAD = 0.6  # m

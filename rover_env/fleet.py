@@ -25,7 +25,7 @@ the clock.
 
 The kinematic fleet moves each rover exactly along its waypoints and times the drive with a
 speed model of the MuJoCo Husky under the heading-and-speed controller
-(:func:`rover_env.kinematic.drive_time`, the lone kinematic rover's clock too).
+(:func:`rover_env.motion.drive_time`, the lone kinematic rover's clock too).
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ import numpy as np
 from .contract import Arrival, BudgetShare
 from .energy import check_reading, reading_energy, retirement_floor
 from .explore_interface import SEGMENT_SAMPLES
-from .kinematic import SENSOR_NOISE_STD, drive_time, sobol_points, walk_polyline
+from .motion import SENSOR_NOISE_STD, drive_time, read, sobol_points, walk_polyline
 
 MAX_ROVERS = 8
 # Each rover's colour in the scene, the videos and the figures: matplotlib's tab10, RGB in [0, 1].
@@ -250,4 +250,4 @@ class KinematicFleet:
         pass
 
     def _read(self, points: np.ndarray) -> np.ndarray:
-        return self.field(points) + self._rng.normal(0.0, self.sensor_noise_std, size=len(points))
+        return read(self.field, points, self._rng, self.sensor_noise_std)

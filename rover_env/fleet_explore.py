@@ -71,7 +71,7 @@ from .fields import ScalarField, default_field
 from .contract import Arrival, BudgetShare
 from .fleet import MAX_ROVERS, ROVER_COLOURS, default_starts, starts_problem
 from .energy import WH, check_reading, reading_periods, retirement_floor
-from .kinematic import SENSOR_NOISE_STD, sobol_points
+from .motion import SENSOR_NOISE_STD, read, sobol_points
 from .rover import (ASSETS, BRAKE_LIMIT, CONTROL_PERIOD, MAX_RIM_SPEED, SETTLE_TIME, STOP_SPEED, SUITE, WHEEL_RADIUS,
                     WHEELS, WORLD_XML, DriveMonitor, ModelError, TerrainPhysics, _first_line, stop_speed_bound)
 
@@ -622,7 +622,7 @@ class FleetExplore(base.Task):
         return float(physics.data.time) - self._start_time
 
     def _read(self, points: np.ndarray) -> np.ndarray:
-        return self.field(points) + self.random.normal(0.0, self.sensor_noise_std, size=len(points))
+        return read(self.field, points, self.random, self.sensor_noise_std)
 
 
 @SUITE.add("ipp")

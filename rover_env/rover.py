@@ -43,7 +43,7 @@ from .explore_interface import (STEP_STATUS, explore_action_spec, explore_observ
                                 validate_action)
 from .cameras import ASSETS, WORLD_XML  # noqa: F401  (ASSETS: the team scene's files too)
 from .fields import ScalarField, default_field
-from .kinematic import SENSOR_NOISE_STD, sobol_points
+from .motion import SENSOR_NOISE_STD, read, sobol_points
 
 WHEEL_RADIUS = 0.1651  # m
 MAX_RIM_SPEED = 1.0  # m/s
@@ -459,7 +459,7 @@ class Explore(base.Task):
         return physics.traveled_distance() if self.budget_kind == "distance" else physics.energy()
 
     def _read(self, points: np.ndarray) -> np.ndarray:
-        return self.field(points) + self.random.normal(0.0, self.sensor_noise_std, size=len(points))
+        return read(self.field, points, self.random, self.sensor_noise_std)
 
     def before_step(self, action, physics: Physics) -> None:
         waypoints = validate_action(self.action_spec(physics), action)

@@ -10,29 +10,27 @@ multiplier, 1 for an ideal differential drive and larger the more its wheels scr
 so in place, at :data:`TURN_RADII` and straight. :func:`calibrate_rover` adds the procedural
 terrain and a 15 degree slope, and the effective track the controller steers with
 (:func:`fitted_effective_track`); ``rover-ipp calibrate-rover`` prints it and writes the file
-the package ships (:data:`CALIBRATION_FILE`, read by :func:`shipped_calibration`).
+the package ships (:data:`rover_env.husky.CALIBRATION_FILE`, read by :func:`rover_env.husky.shipped_calibration`).
 :func:`measure_slope_drive` drives it up, down and across a slope, or parks it there, and says
 whether it drives, slides, stalls or tips; :func:`slope_limits` does so from 10 to 50 degrees
 beside the limits computed by hand (:func:`static_slope_limits`: friction, servo force, tipping);
-``rover-ipp slope-limits`` prints it and writes :data:`SLOPES_FILE`, on which the planners' slope
+``rover-ipp slope-limits`` prints it and writes :data:`rover_env.husky.SLOPES_FILE`, on which the planners' slope
 limit rests (``docs/traversability.md``).
 """
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-TRACK = 0.5708  # m: the wheels' lateral spacing (husky.xml, husky_description)
-WHEELBASE = 0.512  # m: front to rear axle (husky.xml, husky_description)
+from .husky import TRACK, WHEELBASE
+from .rover import CONTROL_PERIOD, FLIPPED_UPRIGHT, STUCK_PROGRESS, STUCK_WINDOW, WHEELS, read_model
+
 TURN_RADII = (0.5, 1.0, 2.0)  # m: the ideal differential drive's radius for each measured turn
 SLOPE_DEG = 15.0  # the slope calibrate_rover climbs
 TERRAIN_SEEDS = (0, 1, 2)  # the procedural terrains calibrate_rover turns on
-CALIBRATION_FILE = Path(__file__).resolve().parent.parent / "assets" / "husky_calibration.json"
 # What Clearpath and others publish, beside which calibrate_rover's figures are shown.
 PUBLISHED = {
     "chi_clearpath_husky": 1.875,  # husky_control/config/control.yaml, wheel_separation_multiplier
@@ -106,7 +104,6 @@ def measure_turn(left: float, right: float, spin_up: float = 2.0, seconds: float
         slope_deg: gravity tilted by this angle about the y axis, so the flat ground is a slope
             rising along +x (the rover at ``yaw = 0`` climbs it); 0 on the level.
     """
-    from .rover import CONTROL_PERIOD, read_model
     from .terrain import GRID
 
     own = physics is None
@@ -147,7 +144,6 @@ def skid_steer_figures(radii=TURN_RADII, physics=None) -> dict:
     """The rover's skid-steer figures on flat ground: ``in_place`` (rims at -1 and +1 m/s),
     each of ``radii`` (the faster rim at 1 m/s) and ``straight`` (both at 1 m/s), each with its
     rims, yaw rate, speed, radius, chi and power; and ``top_speed``, m/s."""
-    from .rover import read_model
 
     own = physics is None
     physics = read_model() if own else physics
@@ -179,7 +175,6 @@ def calibrate_rover(terrain_seeds=TERRAIN_SEEDS, slope_deg: float = SLOPE_DEG) -
     ``slope``: straight up a ``slope_deg`` slope at full rims (speed, power) and parked on it
     (rims at 0: the power of holding still); ``effective_track`` (m, fitted to the flat turns by
     :func:`fitted_effective_track`), ``chi`` (it over :data:`TRACK`); and :data:`PUBLISHED`."""
-    from .rover import read_model
     from .terrain import procedural_heights
 
     physics = read_model()
@@ -204,18 +199,12 @@ def calibrate_rover(terrain_seeds=TERRAIN_SEEDS, slope_deg: float = SLOPE_DEG) -
             "chi": track / TRACK, "published": dict(PUBLISHED)}
 
 
-def shipped_calibration(path: Path = CALIBRATION_FILE) -> dict:
-    """The calibration the package ships (written by ``rover-ipp calibrate-rover --write``)."""
-    return json.loads(Path(path).read_text())
-
-
 # The rover driven up, down and across slopes, and parked on them (measure_slope_drive), beside
 # the static limits computed by hand (static_slope_limits): what a planner's slope limit rests on.
 SLOPES_DEG = (10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0, 45.0, 50.0)  # the slopes slope_limits measures
 SLOPE_DIRECTIONS = ("up", "down", "across", "parked")
 SLIDE_RATE = 0.1  # m/s down the fall line (a tenth of the top speed) above which a rover slides
 SLOPE_SPIN_UP = 1.0  # s of driving before the steady window measure_slope_drive's rates use
-SLOPES_FILE = Path(__file__).resolve().parent.parent / "assets" / "husky_slopes.json"
 PLANE_MARGIN = 1.0  # m: a drive ends this close to the heightfield's edge (it would fall off)
 # deg the chassis may tilt from the ground's normal before it counts as off its wheels (tipped): on
 # flat ground it stands within 2 degrees of it; resting on the chassis' rear edge and rear wheels it
@@ -250,7 +239,6 @@ def slope_outcome(direction: str, tipped: bool, slide_rate: float, progress_rate
     :data:`SLIDE_RATE`), else ``"stalls"`` (rims turning faster than 0.1 m/s yet
     under the stuck threshold's progress, :data:`~rover_env.rover.STUCK_PROGRESS` m in
     :data:`~rover_env.rover.STUCK_WINDOW` s), else ``"drives"`` (``"holds"`` parked)."""
-    from .rover import STUCK_PROGRESS, STUCK_WINDOW
 
     if tipped:
         return "tips"
@@ -287,7 +275,6 @@ def measure_slope_drive(slope_deg: float, direction: str, seconds: float = 5.0, 
         tilt from the ground's normal, deg; ``power``: electrical power over the steady window, W;
         ``outcome``: :func:`slope_outcome` (``drives``, ``holds``, ``slides``, ``stalls``, ``tips``).
     """
-    from .rover import CONTROL_PERIOD, FLIPPED_UPRIGHT, read_model
     from .terrain import EXTENT, GRID
 
     yaw, rims, commanded = _slope_heading(direction)
@@ -375,7 +362,6 @@ def static_slope_limits(physics=None) -> dict:
     ``mu``, ``wheel_radius``, ``drive_force`` (N), ``weight`` (``m g``, N), ``com_height`` (m, settled
     on the level), ``half_track``, ``half_wheelbase`` (m).
     """
-    from .rover import WHEELS, read_model
     from .terrain import GRID, height_at
 
     own = physics is None
@@ -438,7 +424,6 @@ def slope_limits(slopes=SLOPES_DEG, directions=SLOPE_DIRECTIONS, seconds: float 
     (``slope_deg``, ``outcome``; the record of each degree tried in ``tried``), or None when it
     failed on none; ``static``: :func:`static_slope_limits`; and the settings (``slide_rate_limit``
     m/s, ``seconds`` s measured after ``spin_up`` s)."""
-    from .rover import read_model
 
     own = physics is None
     physics = read_model() if own else physics
@@ -466,8 +451,3 @@ def slope_limits(slopes=SLOPES_DEG, directions=SLOPE_DIRECTIONS, seconds: float 
     return {"slopes_deg": [float(s) for s in slopes], "directions": list(directions), "seconds": seconds,
             "spin_up": SLOPE_SPIN_UP, "slide_rate_limit": SLIDE_RATE, "measured": measured,
             "first_failure": first, "onset": onset, "static": static}
-
-
-def shipped_slope_limits(path: Path = SLOPES_FILE) -> dict:
-    """The slope measurement the package ships (written by ``rover-ipp slope-limits --write``)."""
-    return json.loads(Path(path).read_text())

@@ -1,7 +1,8 @@
 """The import rules that keep the architecture: ``planners`` never imports ``rover_env`` (nor
 ``evaluation``); ``rover_env`` never imports ``planners`` or ``evaluation``; the evaluation core
-never imports a study or the CLI. Every import counts, also one inside a function (a lazy
-import is still an arrow)."""
+never imports a report, a study or the CLI (it does not film: the CLI passes the video recorder
+as an observer); and no module imports itself round a circle. Every import counts, also one
+inside a function (a lazy import is still an arrow); one under ``if TYPE_CHECKING`` does not."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RULES = (  # (the package, or module prefix, that imports; what it may never import)
     ("planners", ("rover_env", "evaluation")),
     ("rover_env", ("planners", "evaluation")),
-    ("evaluation.core", ("evaluation.studies", "evaluation.cli")),
+    ("evaluation.core", ("evaluation.reports", "evaluation.studies", "evaluation.cli")),
 )
 
 
@@ -28,7 +29,11 @@ def imported_modules(source: str, module: str, is_package: bool = False) -> set[
     ``from X import Y`` counted as ``X.Y`` too (Y may be a module)."""
     package = module if is_package else module.rpartition(".")[0]
     out = set()
-    for node in ast.walk(ast.parse(source)):
+    tree = ast.parse(source)
+    for node in ast.walk(tree):  # what only a type checker reads is no arrow
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            node.body = []
+    for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             out.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -75,7 +80,89 @@ def test_the_wings_exist_and_every_module_keeps_the_import_rules():
      ["evaluation.core.mission imports evaluation.studies"]),
     ("evaluation.core.config", "from .. import cli\n", ["evaluation.core.config imports evaluation.cli"]),
     ("evaluation.studies.horizons", "from ..core.mission import run_episode\nfrom ..cli import main\n", []),
-    ("evaluation.core.mission", "from ..reports.video import EpisodeVideo\nimport numpy\n", []),
+    ("evaluation.core.mission", "def film():\n    from ..reports.video import EpisodeVideo\n",
+     ["evaluation.core.mission imports evaluation.reports.video"]),
+    ("evaluation.reports.video", "from ..core.planning import planned_path\nimport numpy\n", []),
 ])
 def test_the_rules_catch_an_arrow_the_wrong_way(module, source, expected):
     assert violations(module, imported_modules(source, module)) == expected
+
+
+def import_graph(root: Path, packages=("planners", "rover_env", "evaluation")) -> dict[str, set[str]]:
+    """module -> the project's modules it imports (any import, lazy ones too), the modules of
+    ``packages`` under ``root``; ``from X import Y`` is an arrow to the module ``Y`` if it is one,
+    else to ``X``."""
+    paths = {}
+    for top in packages:
+        for path in sorted((root / top).rglob("*.py")):
+            parts = path.relative_to(root).with_suffix("").parts
+            paths[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    graph = {}
+    for module, path in paths.items():
+        arrows = set()
+        for name in imported_modules(path.read_text(), module, path.name == "__init__.py"):
+            while name and name not in paths:
+                name = name.rpartition(".")[0]
+            if name and name != module:
+                arrows.add(name)
+        graph[module] = arrows
+    return graph
+
+
+def import_circles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan's algorithm), each
+    sorted: every module of one imports, at some remove, every other."""
+    index, low, stack, on_stack, circles = {}, {}, [], set(), []
+
+    def visit(module: str) -> None:
+        index[module] = low[module] = len(index)
+        stack.append(module)
+        on_stack.add(module)
+        for other in sorted(graph.get(module, ())):
+            if other not in index:
+                visit(other)
+                low[module] = min(low[module], low[other])
+            elif other in on_stack:
+                low[module] = min(low[module], index[other])
+        if low[module] == index[module]:
+            component = []
+            while True:
+                other = stack.pop()
+                on_stack.discard(other)
+                component.append(other)
+                if other == module:
+                    break
+            if len(component) > 1:
+                circles.append(sorted(component))
+
+    for module in sorted(graph):
+        if module not in index:
+            visit(module)
+    return sorted(circles)
+
+
+def test_no_module_imports_itself_round_a_circle():
+    circles = import_circles(import_graph(ROOT))
+    assert not circles, "import circles: " + "; ".join(" -> ".join(c) for c in circles)
+
+
+def test_the_circle_check_catches_a_circle_planted_through_a_lazy_import(tmp_path):
+    package = tmp_path / "planners"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    (package / "a.py").write_text("from .b import helper\n")
+    (package / "b.py").write_text("def helper():\n    from . import c\n")
+    (package / "c.py").write_text("import planners.a\n")
+    (package / "d.py").write_text("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from .a import x\n")
+    (package / "e.py").write_text("from .d import y\n")
+    graph = import_graph(tmp_path, ("planners",))
+    assert graph["planners.b"] == {"planners", "planners.c"} and graph["planners.d"] == set()
+    assert import_circles(graph) == [["planners.a", "planners.b", "planners.c"]]
+
+
+def test_the_world_factorys_keywords_are_the_loops_and_the_settings_declared_for_worlds():
+    from evaluation.core.config import world_setting_names
+    from rover_env.contract import ENERGY_KEYWORDS, WORLD_FACTORY_KEYWORDS
+
+    assert set(WORLD_FACTORY_KEYWORDS) == {"field", "seed", "starts", "budget", *world_setting_names(), *ENERGY_KEYWORDS}
+

@@ -176,17 +176,18 @@ def breaking_planner():
 
 def test_an_episode_that_fails_while_filming_leaves_no_video_and_keeps_the_earlier_one(tmp_path, breaking_planner):
     from evaluation.core.mission import run_episode
+    from evaluation.reports.filming import VideoRecorder
     from evaluation.reports.video import VideoOptions
 
     path, still = tmp_path / "episode.mp4", tmp_path / "last.png"
     path.write_bytes(b"an earlier video")
     options = VideoOptions(path, camera="top_down", timelapse=12, width=160, height=128, still=still).validate()
     with pytest.raises(RuntimeError, match="the planner broke in cycle 2"):
-        run_episode(EpisodeConfig(planner=breaking_planner, world="mujoco", budget=8.0), video=options)
+        run_episode(EpisodeConfig(planner=breaking_planner, world="mujoco", budget=8.0), observers=[VideoRecorder(options)])
     assert path.read_bytes() == b"an earlier video"  # was: replaced by the failed episode's partial film
     assert [p.name for p in tmp_path.iterdir()] == ["episode.mp4"]  # no still, no partial file
     # an episode that finishes replaces it with its film, and leaves no partial file either
-    result = run_episode(EpisodeConfig(world="mujoco", budget=3.0), video=options)
+    result = run_episode(EpisodeConfig(world="mujoco", budget=3.0), observers=[VideoRecorder(options)])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["episode.mp4", "last.png"]
     assert path.read_bytes()[4:8] == b"ftyp" and result["video"]["frames"] > 1
 

@@ -7,15 +7,17 @@ import json
 import numpy as np
 import pytest
 
+from evaluation.reports import scores as bs  # the benchmark's statistics
 from evaluation.studies import benchmark as bm
-from evaluation.suite import file_sha256, load_suite
+from evaluation.core.config import file_sha256
+from evaluation.suite import load_suite
 
 
 def test_wilson_interval_closed_form():
-    assert bm.wilson_interval(5, 10) == pytest.approx((0.236593, 0.763407), abs=1e-6)
-    assert bm.wilson_interval(0, 20) == pytest.approx((0.0, 3.841459 / 23.841459), abs=1e-6)  # z^2 / (n + z^2)
-    assert bm.wilson_interval(20, 20) == pytest.approx((20 / 23.841459, 1.0), abs=1e-6)
-    low, high = bm.wilson_interval(3, 20)
+    assert bs.wilson_interval(5, 10) == pytest.approx((0.236593, 0.763407), abs=1e-6)
+    assert bs.wilson_interval(0, 20) == pytest.approx((0.0, 3.841459 / 23.841459), abs=1e-6)  # z^2 / (n + z^2)
+    assert bs.wilson_interval(20, 20) == pytest.approx((20 / 23.841459, 1.0), abs=1e-6)
+    low, high = bs.wilson_interval(3, 20)
     p, z, n = 0.15, 1.959963984540054, 20
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     assert (low + high) / 2 == pytest.approx(centre)
@@ -23,7 +25,7 @@ def test_wilson_interval_closed_form():
 
 def test_bootstrap_interval_is_the_percentiles_of_resampled_field_means():
     values = np.random.default_rng(3).normal(size=(15, 2))
-    low, high = bm.bootstrap_interval(values, replicates=500, seed=7)
+    low, high = bs.bootstrap_interval(values, replicates=500, seed=7)
     random = np.random.default_rng(7)
     picks = random.integers(0, 15, size=(500, 15))
     means = np.array([values[row].mean(axis=0) for row in picks])  # one replicate at a time
@@ -37,15 +39,15 @@ def test_pareto_front_against_brute_force():
     for _ in range(200):
         points = random.integers(0, 4, size=(6, 2)).astype(float)  # many ties and duplicates
         brute = [not any(np.all(q <= p) and np.any(q < p) for q in points) for p in points]
-        assert bm.pareto_front(points).tolist() == brute
+        assert bs.pareto_front(points).tolist() == brute
 
 
 def _scores(table):
     """arm -> field -> seed -> scores from ``{(arm, field, seed): (rmse, regret)}`` (one checkpoint repeated)."""
     out = {}
     for (arm, field, seed), (rmse, regret) in table.items():
-        r = np.full(len(bm.CHECKPOINT_FRACTIONS), rmse)
-        g = np.full(len(bm.CHECKPOINT_FRACTIONS), regret)
+        r = np.full(len(bs.CHECKPOINT_FRACTIONS), rmse)
+        g = np.full(len(bs.CHECKPOINT_FRACTIONS), regret)
         out.setdefault(arm, {}).setdefault(field, {})[seed] = {"rmse": r, "regret": g, "score": 0.5 * (r + g)}
     return out
 
@@ -55,11 +57,11 @@ def test_field_ranks_average_ties_and_seeds():
                       ("a", "f1", 1): (3.0, 0), ("b", "f1", 1): (1.0, 0), ("c", "f1", 1): (2.0, 0),
                       ("a", "f2", 0): (0.5, 0), ("b", "f2", 0): (0.4, 0), ("c", "f2", 0): (0.3, 0),
                       ("a", "f2", 1): (9.0, 0)})  # f2 seed 1 ran for one arm only: left out
-    cells = bm.complete_cells(scores, ["a", "b", "c"])
+    cells = bs.complete_cells(scores, ["a", "b", "c"])
     assert cells == [("f1", 0), ("f1", 1), ("f2", 0)]
-    ranks = bm.field_ranks(scores, ["a", "b", "c"], "rmse", 0, cells)
+    ranks = bs.field_ranks(scores, ["a", "b", "c"], "rmse", 0, cells)
     np.testing.assert_allclose(ranks, [[(1 + 3) / 2, (2.5 + 1) / 2, (2.5 + 2) / 2], [3, 2, 1]])
-    fields, table = bm.per_field(scores, ["a", "b", "c"], "rmse", 0, cells)
+    fields, table = bs.per_field(scores, ["a", "b", "c"], "rmse", 0, cells)
     assert fields == ["f1", "f2"]
     np.testing.assert_allclose(table, [[2.0, 1.5, 2.0], [0.5, 0.4, 0.3]])
 
@@ -71,18 +73,18 @@ def test_run_scores_read_each_checkpoint_and_keep_an_early_stops_last_map():
     result = {"status": "completed", "config": {"budget": 200.0}, "metrics": {"path_length": [0.0, 30.0, 60.0, 120.0, 199.9],
                                                  "rmse": [1.0, 0.8, 0.6, 0.4, 0.2],
                                                  "simple_regret": [2.0, 1.6, 1.2, 0.8, 0.4]}}
-    s = bm.run_scores(result, field)
+    s = bs.run_scores(result, field)
     np.testing.assert_allclose(s["rmse"], [0.8, 0.6, 0.4, 0.2] / np.array(2.0))  # at 50, 100, 150, 200 m
     np.testing.assert_allclose(s["regret"], [1.6, 1.2, 0.8, 0.4] / np.array(4.0))
     np.testing.assert_allclose(s["score"], 0.5 * (s["rmse"] + s["regret"]))
     assert not s["ended_early"]
     result["metrics"]["path_length"][-1] = 200.0 + 1e-9  # the budget's rounding: still the map at 200 m
-    assert bm.run_scores(result, field)["rmse"][-1] == 0.1
+    assert bs.run_scores(result, field)["rmse"][-1] == 0.1
     half = {**result, "config": {"budget": 100.0}}  # checkpoints follow the budget: 25, 50, 75, 100 m
-    np.testing.assert_allclose(bm.run_scores(half, field)["rmse"], [0.5, 0.4, 0.3, 0.3])
+    np.testing.assert_allclose(bs.run_scores(half, field)["rmse"], [0.5, 0.4, 0.3, 0.3])
     stopped = {"status": "stopped: no plan found keeps within the 20 degree slope limit", "config": {"budget": 200.0},
                "metrics": {"path_length": [0.0, 40.0], "rmse": [1.0, 0.9], "simple_regret": [2.0, 2.0]}}
-    s = bm.run_scores(stopped, field)
+    s = bs.run_scores(stopped, field)
     np.testing.assert_allclose(s["rmse"], [0.45] * 4)
     assert s["ended_early"]
 
@@ -94,8 +96,8 @@ def test_paper_claims_on_a_table_worked_by_hand():
                      [0.4, 0.3, 0.7, 0.9, 0.1, 0.2, 0.8]])
     regret = np.array([[0.0, 0.2, 0.1, 0.3, 0.4, 0.5, 0.6],
                        [0.3, 0.05, 0.1, 0.15, 0.6, 0.5, 0.7]])
-    c = bm.paper_claims(arms, rmse, regret)
-    assert set(c) == set(bm.CLAIMS)
+    c = bs.paper_claims(arms, rmse, regret)
+    assert set(c) == set(bs.CLAIMS)
     assert c["aEFE is on the Pareto front"].tolist() == [True, False]  # field 1: EFE beats it on both
     assert c["aEFE is the only method on the Pareto front"].tolist() == [True, False]
     assert c["aEFE maps better than EFE at the end of the budget"].tolist() == [True, False]
@@ -119,20 +121,20 @@ def test_a_run_off_the_suite_or_on_other_ground_is_refused():
               "config": {"objective": "aefe", "planner": "de", "seed": 0, "field": "mine.json", "budget": 200.0},
               "status": "completed", "metrics": {"path_length": [0.0], "rmse": [1.0], "simple_regret": [1.0]}}
     with pytest.raises(ValueError, match="not on a field of field suite v1"):
-        bm.part_scores([result], suite, "paper")
+        bs.part_scores([result], suite, "paper")
     result["identity"]["config"]["field"] = {"sha256": file_sha256(field.path)}
     with pytest.raises(ValueError, match="crater-floors-02 .* drove on other ground"):
-        bm.part_scores([result], suite, "paper")
+        bs.part_scores([result], suite, "paper")
     result["identity"]["config"]["terrain"] = {"sha256": file_sha256(field.terrain)}
-    scores, params = bm.part_scores([result], suite, "paper")
+    scores, params = bs.part_scores([result], suite, "paper")
     assert list(scores) == ["aefe"] and list(scores["aefe"]) == ["crater-floors-02"] and params == {"aefe": {}}
     other = json.loads(json.dumps(result))
     other["config"]["seed"] = other["identity"]["config"]["seed"] = 1
     other["identity"]["config"]["budget"] = 150.0  # another invocation's run beside it
     with pytest.raises(ValueError, match="aefe on crater-floors-02 has runs of two settings"):
-        bm.part_scores([result, other], suite, "paper")
+        bs.part_scores([result, other], suite, "paper")
     keep_200 = lambda config, field: config["seed"] == 0  # noqa: E731
-    assert list(bm.part_scores([result, other], suite, "paper", keep_200)[0]["aefe"]["crater-floors-02"]) == [0]
+    assert list(bs.part_scores([result, other], suite, "paper", keep_200)[0]["aefe"]["crater-floors-02"]) == [0]
 
 
 def test_the_tuned_setting_is_the_lowest_mean_score():
@@ -142,7 +144,7 @@ def test_the_tuned_setting_is_the_lowest_mean_score():
              ("efe", "f1", 0): (0.3, 0.3), ("efe tau2=2", "f1", 0): (0.4, 0.4)}
     params = {"aefe": {}, "aefe tau2_max=31.25 k=4": {"tau2_max": 31.25, "k": 4.0}, "aefe p0=0.7": {"p0": 0.7},
               "efe": {}, "efe tau2=2": {"tau2": 2.0}}
-    assert bm.tuned_settings(_scores(table), params) == {"aefe": {"p0": 0.7}, "efe": {}}
+    assert bs.tuned_settings(_scores(table), params) == {"aefe": {"p0": 0.7}, "efe": {}}
 
 
 def test_a_tuning_setting_round_trips_to_the_same_run():
@@ -152,8 +154,8 @@ def test_a_tuning_setting_round_trips_to_the_same_run():
     for setting in (bm.aefe_search()[5], {"tau2": 14.0}, {}):
         objective = "efe" if "tau2" in setting else "aefe"
         run = next(c for c in tuning if c.objective == objective and dict(c.objective_params) == setting)
-        assert bm.changed_params(run.resolved().to_dict()) == setting
-        tuned = bm.tuned_configs({objective: bm.changed_params(run.resolved().to_dict())}, "train", 1)
+        assert bs.changed_params(run.resolved().to_dict()) == setting
+        tuned = bm.tuned_configs({objective: bs.changed_params(run.resolved().to_dict())}, "train", 1)
         twin = next(c for c in tuned if c.objective == objective and c.field == run.field)
         assert twin.run_hash() == run.run_hash()
 
@@ -165,7 +167,7 @@ def test_near_teammate_share_counts_readings_near_an_earlier_teammates():
                {"x": 5.2, "y": 5, "rover": 1, "mission_time": 3.0},  # near rover 0's again
                {"x": 9, "y": 9, "rover": 0, "mission_time": 4.0},
                {"x": 9.5, "y": 9, "rover": 0, "mission_time": 5.0}]  # near its own reading only: not counted
-    assert bm.near_teammate_share({"samples": samples}) == pytest.approx(2 / 5)
+    assert bs.near_teammate_share({"samples": samples}) == pytest.approx(2 / 5)
 
 
 def test_the_search_and_the_configurations():
@@ -178,7 +180,7 @@ def test_the_search_and_the_configurations():
     assert len({tuple(s.items()) for s in search}) == len(search)
     configs = bm.paper_configs("test", 5)
     assert len(configs) == 7 * 20 * 5 and configs[0].objective == "ucb"
-    assert {c.objective or c.planner for c in configs} == set(bm.METHODS)
+    assert {c.objective or c.planner for c in configs} == set(bs.METHODS)
     crater = [c for c in configs if "crater-floors" in c.field]
     assert crater and all(c.terrain.endswith("-terrain.npy") for c in crater)
     assert all(c.terrain is None for c in configs if "crater-floors" not in c.field)
@@ -202,11 +204,11 @@ def test_a_small_benchmark_end_to_end_local_and_on_dask(tmp_path):
 
     out = tmp_path / "bench"
     fields = ["bumps-01", "bumps-02"]
-    failed = bm.run_study(out, seeds=1, split="test", methods=("aefe", "efe", "coverage"), parts=bm.PARTS,
+    failed = bm.run_study(out, seeds=1, split="test", methods=("aefe", "efe", "coverage"), parts=bs.PARTS,
                           tune_seeds=1, team_seeds=1, budget=15.0, workers=2, show_progress=False,
                           report=lambda line: None, fields=fields)
     assert failed == 0
-    counts = {p: len(scan_results(out / p / "missions")[0]) for p in bm.PARTS}
+    counts = {p: len(scan_results(out / p / "missions")[0]) for p in bs.PARTS}
     assert counts == {"paper": 3, "tuning": 17 + 7, "tuned": 2, "teams": 6}
     text = bm.benchmark_report(out)
     assert (out / "benchmark.md").read_text() == text and (out / "benchmark.png").stat().st_size > 10_000

@@ -12,6 +12,7 @@ from evaluation.cli import main
 from evaluation.core.mission import run_episode
 from evaluation.runs.results_io import LOCK_NAME, write_json_atomic
 from evaluation.runs.sweep import result_path
+from evaluation.reports import scores as bs  # the benchmark's statistics
 from evaluation.studies import benchmark as bm
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,7 +39,7 @@ def finished_benchmark(out: Path, budget: float) -> None:
 def test_another_benchmarks_settings_are_refused_in_one_line_and_the_folder_is_left_as_it_was(tmp_path, capsys):
     out = tmp_path / "bench"
     finished_benchmark(out, 4.0)
-    assert json.loads((out / bm.SETTINGS_FILE).read_text())["parts"]["paper"]["budget"] == 4.0
+    assert json.loads((out / bs.SETTINGS_FILE).read_text())["parts"]["paper"]["budget"] == 4.0
     report = (out / "benchmark.md").read_text()
     before = snapshot(out)
     capsys.readouterr()
@@ -67,7 +68,7 @@ def test_a_benchmark_into_a_folder_a_live_sweep_holds_is_refused(tmp_path, capsy
         err = capsys.readouterr().err.splitlines()
         assert len(err) == 1 and err[0].startswith("rover-ipp benchmark: error: another rover-ipp (PID "
                                                    f"{sweep.pid} on ") and f"is writing into {out};" in err[0]
-        assert not (out / bm.SETTINGS_FILE).exists() and not (out / "paper").exists()
+        assert not (out / bs.SETTINGS_FILE).exists() and not (out / "paper").exists()
     finally:
         sweep.send_signal(signal.SIGINT)
         sweep.communicate(timeout=60)

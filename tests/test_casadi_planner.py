@@ -80,11 +80,15 @@ def test_plans_satisfy_every_constraint_by_the_numpy_path_code(seeded, state):
 
 
 @pytest.mark.parametrize("seed", range(3))
-def test_de_plus_casadi_never_scores_below_de_on_the_same_state(seed):
+def test_de_plus_casadi_improves_on_des_plan_on_the_same_state(seed):
+    """Never below DE holds by construction (the refinement keeps DE's plan unless it beats
+    it); what can fail is the refinement itself: on these states it raises DE's score by 7 to
+    30% (measured), so a refinement that no longer moves the plan fails here."""
     scorer = scorer_for("aefe", post=posterior(seed=seed))
     de = DEPlanner().plan(scorer, np.random.default_rng(seed))
     refined = CasadiPlanner(starts=4, seed_with_de=True).plan(scorer, np.random.default_rng(seed))
-    assert refined.score >= de.score - 1e-12
+    assert refined.score > 1.05 * de.score and "improved" in refined.message
+    assert refined.score == pytest.approx(scorer.score(refined.via_points[None]).values[0], abs=1e-12)
 
 
 class _DEScoredARoundingLower(DEPlanner):

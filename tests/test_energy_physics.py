@@ -21,7 +21,8 @@ from rover_env.energy import (BATTERY_WH, HUSKY_DRIVETRAIN, WH, WHEEL_SPEED_MARG
                               held_side_power_bound, reading_periods)
 from rover_env.fields import default_field
 from rover_env.fleet import KinematicFleet
-from rover_env.kinematic import KinematicExploreEnv, drive_time, walk_polyline
+from rover_env.kinematic import KinematicExploreEnv
+from rover_env.motion import drive_time, walk_polyline
 
 D = HUSKY_DRIVETRAIN
 G, ETA, KT, R, I0 = D.gear_ratio, D.gearbox_efficiency, D.torque_constant, D.winding_resistance, D.no_load_current

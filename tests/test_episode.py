@@ -14,7 +14,7 @@ from evaluation.core.components import method_names
 METHODS = method_names()
 from rover_env import default_field
 from tests.helpers import without_timings
-from planners.gp import fit_gp
+from planners.gp_fit import fit_gp
 
 SHORT = dict(budget=30.0)
 

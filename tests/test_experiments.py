@@ -7,13 +7,14 @@ import json
 
 import pytest
 
-from evaluation.cli import _configs, build_parser, main
+from evaluation.cli import build_parser, main
+from evaluation.core.experiment import command_line_configs
 from evaluation.core.experiment import SHIPPED, experiment_configs, read_experiment
 
 
 def configs_of(*argv):
     args = build_parser().parse_args(list(argv))
-    return _configs(args)[0]
+    return command_line_configs(args)[0]
 
 
 def hashes(configs) -> set[str]:

@@ -17,7 +17,7 @@ from planners import SplineBasis
 from planners.paths import distance_to_polyline
 from rover_env import default_field
 from rover_env.fleet import SEPARATION, KinematicFleet, default_starts
-from rover_env.kinematic import BRAKE, STRAIGHT_SPEED, TURN_RATE, drive_time
+from rover_env.motion import BRAKE, STRAIGHT_SPEED, TURN_RATE, drive_time
 
 from helpers import without_timings
 

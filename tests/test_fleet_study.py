@@ -14,7 +14,7 @@ import evaluation.studies.fleet as study
 from evaluation.core.config import EpisodeConfig
 from evaluation.core.mission import run_episode
 from rover_env import KinematicExploreEnv, SEGMENT_SAMPLES, default_field
-from rover_env.kinematic import drive_time
+from rover_env.motion import drive_time
 
 
 def test_the_studys_missions_are_the_shipped_experiments():

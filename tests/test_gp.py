@@ -13,15 +13,8 @@ import scipy.optimize
 import scipy.stats
 from scipy.stats import qmc
 
-from planners.gp import (
-    GP_MEANS,
-    GPHyperparameters,
-    GPPosterior,
-    Standardisation,
-    fit_gp,
-    negative_log_posterior,
-    profiled_constant,
-)
+from planners.gp import GP_MEANS, GPHyperparameters, GPPosterior, Standardisation
+from planners.gp_fit import fit_gp, negative_log_posterior, profiled_constant
 
 jax.config.update("jax_enable_x64", True)
 
@@ -553,7 +546,8 @@ def _search_result(x, success=True):
 
 
 def test_the_warm_start_is_stale_when_its_search_fails_moves_far_or_lands_on_a_new_bound():
-    from planners.gp import LENGTHSCALE_BOUNDS, NOISE_BOUNDS, warm_start_is_stale
+    from planners.gp import LENGTHSCALE_BOUNDS, NOISE_BOUNDS
+    from planners.gp_fit import warm_start_is_stale
 
     bounds = [tuple(np.log(LENGTHSCALE_BOUNDS))] * 2 + [tuple(np.log(NOISE_BOUNDS))]
     theta0 = np.log([0.2, 0.3, 0.05])
@@ -572,7 +566,7 @@ def test_the_warm_start_is_stale_when_its_search_fails_moves_far_or_lands_on_a_n
 
 
 def test_the_warm_start_is_stale_once_the_readings_have_doubled_since_the_screened_fit():
-    from planners.gp import stale_by_growth
+    from planners.gp_fit import stale_by_growth
 
     assert stale_by_growth(150, None)
     assert not stale_by_growth(199, 100) and stale_by_growth(200, 100)
@@ -600,7 +594,7 @@ def test_warm_fits_on_a_geometric_schedule_reach_the_screened_fits_map_on_growin
     warm-started from the last and screened only where stale, as a mission with ``--gp-fit warm
     --refit-growth 0.25`` does. Every fit's loss is the full screened fit's on the same readings
     (1e-6, as the MAP-quality test's reference), and from 100 readings on most fits are warm."""
-    from planners.gp import MIN_WARM_READINGS
+    from planners.gp_fit import MIN_WARM_READINGS
     from rover_env import default_field
 
     domain = np.array([[0.0, 20.0], [0.0, 20.0]])

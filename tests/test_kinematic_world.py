@@ -11,7 +11,8 @@ import pytest
 
 from rover_env.explore_interface import SEGMENT_SAMPLES
 from rover_env.fields import default_field, grid_field
-from rover_env.kinematic import KinematicExploreEnv, walk_polyline
+from rover_env.kinematic import KinematicExploreEnv
+from rover_env.motion import walk_polyline
 from tests.helpers import ReachesEndOfEpisode
 
 

@@ -15,7 +15,7 @@ from evaluation.core.experiment import experiment_configs, read_experiment
 from evaluation.core.metrics import MapMetrics
 from evaluation.core.mission import run_episode
 from evaluation.reports.plots import final_posterior
-from planners.gp import MIN_WARM_READINGS
+from planners.gp_fit import MIN_WARM_READINGS
 from rover_env import default_field
 
 SHORT = dict(budget=40.0, max_segment_length=1.0)
@@ -187,7 +187,7 @@ def test_a_belief_on_the_geometric_schedule_screens_where_stale_and_is_warm_betw
     every refit below 100 readings and every one at twice the last screened search's readings
     screens; between, warm fits run; the sparse belief counts all its readings, not the 500 its
     fit sees."""
-    from evaluation.core.mission import Belief
+    from evaluation.core.belief import Belief
     from rover_env.fields import large_site_field
 
     field, rng = large_site_field(), np.random.default_rng(11)
@@ -212,7 +212,7 @@ def test_a_belief_on_the_geometric_schedule_screens_where_stale_and_is_warm_betw
 
 def test_the_sparse_hyperparameters_are_the_exact_fit_of_the_evenly_spaced_readings(monkeypatch):
     import planners.sparse_gp as sparse_gp
-    from planners.gp import fit_gp
+    from planners.gp_fit import fit_gp
 
     monkeypatch.setattr(sparse_gp, "FIT_READINGS", 25)
     rng = np.random.default_rng(12)

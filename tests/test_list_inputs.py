@@ -122,7 +122,7 @@ def test_calibrate_refuses_a_horizon_given_twice_before_measuring(tmp_path, caps
 
 def test_the_rule_names_separated_by_single_commas_each_once():
     """The one parser: spaces around a name are allowed; ``all`` is every name, in order."""
-    from evaluation.studies.base import comma_items
+    from evaluation.core.flags import comma_items
 
     assert comma_items(" aefe , mi ", "--objectives") == ["aefe", "mi"]
     assert comma_items("bumps-02", "--fields") == ["bumps-02"]

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from evaluation.core.config import EpisodeConfig
-from evaluation.core.mission import run_episode, thinned
+from evaluation.core.mission import run_episode
+from evaluation.core.recording import thinned
 from evaluation.core.metrics import tracking_error
 from planners.paths import distance_to_polyline
 from evaluation.core.components import method_names

@@ -297,7 +297,7 @@ def test_an_empty_output_directory_and_a_budget_below_delta_are_refused(tmp_path
 
 
 def test_a_fixed_noise_below_the_floor_is_said_not_silently_clamped():
-    from planners.gp import fit_gp
+    from planners.gp_fit import fit_gp
 
     rng = np.random.default_rng(3)
     x = rng.uniform(0, 20, (20, 2))

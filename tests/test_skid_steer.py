@@ -13,9 +13,9 @@ import math
 import numpy as np
 import pytest
 
-from rover_env.skid_steer import (PUBLISHED, TRACK, TURN_RADII, WHEELBASE, Turn, calibrate_rover,
-                                  effective_track_multiplier, fitted_effective_track, rim_speeds_for_radius,
-                                  shipped_calibration, skid_steer_figures, steady_motion)
+from rover_env.husky import TRACK, WHEELBASE, shipped_calibration
+from rover_env.skid_steer import (PUBLISHED, TURN_RADII, Turn, calibrate_rover, effective_track_multiplier,
+                                  fitted_effective_track, rim_speeds_for_radius, skid_steer_figures, steady_motion)
 
 CHI_RANGE = (1.5, 2.6)  # issue 21: between Clearpath's A300 (1.75) and a published MuJoCo Husky (2.57)
 

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from rover_env.skid_steer import (SLIDE_RATE, measure_slope_drive, shipped_slope_limits, slope_outcome,
-                                  static_slope_limits)
+from rover_env.husky import shipped_slope_limits
+from rover_env.skid_steer import SLIDE_RATE, measure_slope_drive, slope_outcome, static_slope_limits
 
 ROOT = Path(__file__).resolve().parents[1]
 MASS, G_MARS, RADIUS = 56.582, 3.71, 0.1651  # kg, m/s^2, m: husky.xml's total, mars_world.xml's, the wheels'

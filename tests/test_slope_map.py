@@ -8,7 +8,8 @@ import pytest
 
 from evaluation.core.components import build_field
 from evaluation.core.config import DEFAULT_MAX_SLOPE_DEG, EpisodeConfig
-from evaluation.core.mission import HUSKY_FOOTPRINT, episode_seeds, make_world, run_episode, terrain_grid
+from evaluation.core.mission import episode_seeds, make_world, run_episode
+from evaluation.core.planning import HUSKY_FOOTPRINT, terrain_grid
 from evaluation.reports.slope_map import config_terrain, result_slope_map, slope_map
 from planners.energy import TerrainGrid
 from rover_env.terrain import ELEVATION_RANGE, EXTENT, SPACING, crater_heights, crater_layout, ramp_heights

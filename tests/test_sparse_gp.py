@@ -124,7 +124,7 @@ def test_the_fit_uses_evenly_spaced_readings_and_the_sparse_posterior_holds_all(
     assert isinstance(fit.posterior, SparseGPPosterior)
     assert fit.posterior.num_observations == 40 and fit.posterior.num_inducing == 49
     # 40 readings are all in the fit: the hyperparameters are the exact MAP fit's
-    from planners.gp import fit_gp
+    from planners.gp_fit import fit_gp
 
     exact = fit_gp(DOMAIN, x, y)
     assert fit.posterior.hyperparameters == exact.posterior.hyperparameters and fit.loss == exact.loss

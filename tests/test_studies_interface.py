@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 import evaluation.cli as cli
+from evaluation.reports import plot_command
 import evaluation.studies as studies
 from evaluation.cli import main
 from evaluation.studies.base import Study
@@ -233,10 +234,10 @@ def test_holds_tells_the_study_folders_apart(by_name, tmp_path):
     for kind, folder in folders.items():
         holders = {name for name, study in by_name.items() if study.holds(folder)}
         assert holders == ({kind} if kind in WITH_FOLDERS else set()), kind
-        assert cli._study_holding(folder) == ((by_name[kind], None) if kind in WITH_FOLDERS else (None, None))
+        assert plot_command.study_holding(folder) == ((by_name[kind], None) if kind in WITH_FOLDERS else (None, None))
     mode = folders["horizons"] / "default"
     assert by_name["sensitivity"].holds(mode)  # its missions folder holds results, as a variant would...
-    assert cli._study_holding(mode) == (by_name["horizons"], "default")  # ...but it is a mode's folder first
+    assert plot_command.study_holding(mode) == (by_name["horizons"], "default")  # ...but it is a mode's folder first
     assert [s.mode_of(folders["fleet"] / "fantasies-off") for s in by_name.values()].count("fantasies-off") == 1
     assert by_name["fleet"].mode_of(folders["fleet"] / "fantasies-on") is None  # no missions there
 

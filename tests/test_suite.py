@@ -7,8 +7,9 @@ import shutil
 import numpy as np
 import pytest
 
-from evaluation.suite import (FAMILIES, MANIFEST, METRIC_RESOLUTION, SuiteError, file_sha256, generate_suite,
-                              gp_prior_grid, load_suite, suite_folder)
+from evaluation.core.config import file_sha256
+from evaluation.suite import (FAMILIES, MANIFEST, METRIC_RESOLUTION, SuiteError, generate_suite, gp_prior_grid,
+                              load_suite, suite_folder)
 from rover_env.fields import load_field
 
 

@@ -70,7 +70,8 @@ def test_every_path_driven_keeps_the_limit_and_without_it_the_same_mission_break
 
 def test_the_per_metre_arm_plans_the_metres_its_energy_left_drives_and_stops_at_the_battery():
     from evaluation.core.components import WORLDS
-    from evaluation.core.mission import Belief, PlanningCycles, budget_share
+    from evaluation.core.belief import Belief
+    from evaluation.core.planning import PlanningCycles, budget_share
 
     result = run_episode(craters_config(plan_cost="distance", max_slope=90.0))
     assert result["config"]["plan_cost"] == "distance" and result["energy"] <= 6.0 + 1e-12

@@ -15,7 +15,7 @@ from planners.energy import TerrainGrid
 from planners.paths import FEASIBILITY_TOLERANCE, constraint_violation
 from planners.traversability import (ESCAPE_RADIUS, MAX_SLOPE_LIMIT_DEG, PLANNING_MARGIN_DEG, SLOPE_SAMPLES,
                                      TRACKING_CLEARANCE, Footprint, SlopeLimit, footprint_pitch_roll, slope_excess, worst_footprint_tilt)
-from rover_env.skid_steer import TRACK, WHEELBASE
+from rover_env.husky import TRACK, WHEELBASE
 from rover_env.terrain import EXTENT, crater_heights, crater_ice_field, crater_layout, procedural_heights, ramp_heights
 
 DOMAIN = np.array([[0.0, 20.0], [0.0, 20.0]])

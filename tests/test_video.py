@@ -8,6 +8,7 @@ import pytest
 
 from evaluation.core.config import ConfigError, EpisodeConfig
 from evaluation.core.mission import run_episode
+from evaluation.reports.filming import VideoRecorder
 from evaluation.reports.video import VideoOptions
 from rover_env.rover import CONTROL_PERIOD
 from tests.helpers import without_timings
@@ -28,7 +29,7 @@ def filmed(tmp_path_factory):
     config = EpisodeConfig(objective="aefe", world="mujoco", seed=5, budget=8.0)
     options = VideoOptions(folder / "episode.mp4", camera="top_down", timelapse=TIMELAPSE,
                            width=WIDTH, height=HEIGHT, still=folder / "last.png")
-    return config, options, run_episode(config, video=options)
+    return config, options, run_episode(config, observers=[VideoRecorder(options)])
 
 
 def test_video_decodes_with_one_frame_per_timelapse_periods_and_per_reading(filmed):
@@ -78,12 +79,12 @@ def test_filming_does_not_change_the_results(filmed):
 def test_bad_video_options_are_one_line_errors(tmp_path, changes, message):
     options = VideoOptions(**{"path": tmp_path / "clip.mp4", **changes})
     with pytest.raises(ConfigError, match=message):
-        run_episode(EpisodeConfig(world="mujoco", budget=5.0), video=options)
+        run_episode(EpisodeConfig(world="mujoco", budget=5.0), observers=[VideoRecorder(options)])
 
 
 def test_a_video_of_the_kinematic_world_is_refused(tmp_path):
     with pytest.raises(ConfigError, match="needs the mujoco world"):
-        run_episode(EpisodeConfig(budget=5.0), video=VideoOptions(tmp_path / "clip.mp4"))
+        run_episode(EpisodeConfig(budget=5.0), observers=[VideoRecorder(VideoOptions(tmp_path / "clip.mp4"))])
     assert not (tmp_path / "clip.mp4").exists()
 
 

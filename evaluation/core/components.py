@@ -21,21 +21,13 @@ from __future__ import annotations
 
 from planners import OBJECTIVES, PLANNERS
 from planners.registry import ComponentError, Registry
-from rover_env.contract import BUDGET_KINDS, WorldSpec
+from rover_env.contract import BUDGET_KINDS, WORLD_FACTORY_KEYWORDS, WorldSpec
 from rover_env.fields import FieldError, as_scalar_field, default_field, large_site_field, load_field
 from rover_env.fleet import MAX_ROVERS
 from rover_env.terrain import crater_ice_field, domain_fit_problem
 
 
-def world_context() -> tuple[str, ...]:
-    """What the loop gives every world's factory itself (not parameters): the field, the seed,
-    the starts, the budget and the world settings."""
-    from .config import ENERGY_KEYWORDS, world_setting_names
-
-    return ("field", "seed", "starts", "budget", *world_setting_names(), *ENERGY_KEYWORDS)
-
-
-WORLDS = Registry("world", "rover_ipp.worlds", context=world_context, spec_type=WorldSpec)
+WORLDS = Registry("world", "rover_ipp.worlds", context=WORLD_FACTORY_KEYWORDS, spec_type=WorldSpec)
 FIELDS = Registry("field", "rover_ipp.fields")
 FIELD_FILE_SUFFIXES = (".json", ".npy")
 

@@ -29,6 +29,7 @@ from rover_env.terrain import (TERRAIN_KINDS, TerrainError, check_terrain_spec, 
                                terrain_heights)
 
 from .components import FIELDS, WORLDS, build_field, is_field_file, method_names
+from .errors import ConfigError
 
 HASH_CHARS = 10  # of the run hash in result file names: 40 bits
 MAX_HORIZON = 8  # via-points: DE's 390 evaluations spread over 2n dimensions
@@ -75,9 +76,6 @@ ENERGY_DEFAULTS = {"budget_kind": "distance", **READING_DEFAULTS["distance"], "e
 # climbs it at speed; it slides or stalls from about 25-30 degrees (docs/traversability.md).
 DEFAULT_MAX_SLOPE_DEG = 20.0
 PLAN_COSTS = ("distance", "energy")
-# The keywords a world's factory takes the energy settings as, given only to a world whose factory
-# takes them (a world written before energy budgets runs distance budgets as it did).
-ENERGY_KEYWORDS = ("energy_model", "reading_time", "reading_power")
 TEAM_FANTASIES = ("on", "off", "plans")
 TEAM_DEFAULTS = {"rovers": 1, "starts": None, "budget_sharing": "team", "team_fantasies": "on"}
 # Settings of large missions: a run at these (the exact belief, a refit every refit_every
@@ -86,10 +84,6 @@ SCALING_DEFAULTS = {"refit_growth": 0.0, "gp": "exact"}
 Y_BESTS = ("reading", "mean")  # y_best: the best noisy reading, or the GP mean's best at the readings
 COMPONENT_PARAMS = {"objective_params": ("objective", OBJECTIVES), "planner_params": ("planner", PLANNERS),
                     "world_params": ("world", WORLDS), "field_params": ("field", FIELDS)}
-
-
-class ConfigError(ValueError):
-    """A setting outside what is allowed; the message is one line saying both."""
 
 
 def check_at_most(flag: str, value: int, limit: int, why: str) -> None:
@@ -397,7 +391,7 @@ class EpisodeConfig:
 
     def energy_settings(self) -> dict:
         """The energy settings by the keywords a world's factory takes them as
-        (:data:`ENERGY_KEYWORDS`): the energy model (an EnergyModel, None with a distance
+        (:data:`rover_env.contract.ENERGY_KEYWORDS`): the energy model (an EnergyModel, None with a distance
         budget), the reading's time (s) and power (W), of the resolved config."""
         config = self.resolved()
         return {"energy_model": config.energy(), "reading_time": config.reading_time,

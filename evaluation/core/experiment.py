@@ -26,13 +26,16 @@ from __future__ import annotations
 
 import itertools
 import json
+import sys
 import tomllib
 from pathlib import Path
 
-from planners import OBJECTIVES, PLANNERS
+from planners import OBJECTIVES, PLANNERS, ComponentError, parse_params, plugin_warnings
+from rover_env.fields import set_build_notices
 
-from .components import WORLDS, method_names
+from .components import FIELDS, WORLDS, is_field_file, method_names
 from .config import COMPONENT_PARAMS, ConfigError, EpisodeConfig
+from .flags import check_flag, comma_items
 
 EXPERIMENTS_DIR = Path(__file__).resolve().parents[1] / "experiments"  # evaluation/experiments
 SHIPPED = {p.stem: p for p in sorted(EXPERIMENTS_DIR.glob("*.toml"))}
@@ -211,3 +214,225 @@ def _expand(experiment: dict) -> list[EpisodeConfig]:
                                            field_params=fp, **values).validate_with_field()
                     configs.setdefault(json.dumps(config.to_dict(), sort_keys=True), config)
     return list(configs.values())
+
+
+# ---- the experiment the command line describes ----------------------------------------------
+# What ``run``, ``sweep``, ``demo`` and ``compare-planners`` are asked for, resolved from their
+# flags and an experiment file (the CLI only parses and dispatches: evaluation.cli).
+
+PARAM_FLAGS = {"objective_params": "--objective-param", "planner_params": "--planner-param",
+               "world_params": "--world-param", "field_params": "--field-param"}
+
+
+def read_config_file(spec: str) -> dict:
+    """The ``--config`` experiment, its relative paths (``out``, a field file, a terrain file)
+    taken from the file's folder, not the current directory; a shipped experiment's ``out`` is
+    the current directory's (``results/...``)."""
+    data = read_experiment(spec)
+    if spec in SHIPPED:
+        return data
+    folder = Path(spec).parent
+    is_path = {"out": lambda v: True, "field": is_field_file, "terrain": lambda v: v.endswith(".npy")}
+    for key, test in is_path.items():
+        if key in data:
+            near = [str(folder / v) if isinstance(v, str) and test(v) else v
+                    for v in (data[key] if isinstance(data[key], list) else [data[key]])]
+            data[key] = near if isinstance(data[key], list) else near[0]
+    return data
+
+
+def split_component_params(text: str, flag: str) -> tuple[list[str], dict[str, list[str]]]:
+    """The items of a ``--*-param`` value given as ``flag``: those for every component
+    (``tau2=5``) and those for one (``aefe.tau2=5``: NAME.PARAM=VALUE; a parameter's name has no
+    dot, a component's may); an empty item (``tau2=5,,beta=1``) is a ConfigError."""
+    general, named = [], {}
+    items = [t.strip() for t in text.split(",")]
+    if "" in items:
+        raise ConfigError(f"{flag}: empty item in {text!r} (give NAME=VALUE pairs separated by single commas)")
+    for item in items:
+        key, sep, value = item.partition("=")
+        name, dot, param = key.strip().rpartition(".")
+        if dot and sep and name:
+            named.setdefault(name, []).append(f"{param}={value}")
+        else:
+            general.append(item)
+    return general, named
+
+
+def command_line_experiment(args) -> tuple[dict, str]:
+    """The experiment the command line describes: the command's defaults, then the
+    ``--config`` file's values, then every flag given; and where it came from (for messages).
+
+    What was given (a flag, or a key of the file) is told from what a default fills in: an
+    objective given for a planner that scores none, a ``--*-param`` (or a file's parameter
+    table) for a component that does not run, and a broken plug-in asked for by name are each
+    a one-line ConfigError."""
+    sweep = args.settings_sweep
+    experiment = {**({"objectives": "all", "seeds": 20} if sweep else {}), **args.settings_defaults}
+    if args.config is not None and not args.config.strip():
+        raise ConfigError("--config must be an experiment TOML file or the name of a shipped one, not empty")
+    given: dict[str, str] = {}  # key -> the flag, or the file, that gave it
+    data = read_config_file(args.config) if args.config is not None else {}
+    experiment.update(data)
+    given.update({key: args.config for key in data})
+    where = f"experiment {args.config}" if args.config else "experiment"
+    if sweep:
+        lists = {"objectives": ("--objectives", args.objectives), "worlds": ("--world", args.worlds),
+                 "planners": ("--planners", getattr(args, "planners", None))}
+        for key, (flag, text) in lists.items():
+            if text is not None:
+                experiment[key] = "all" if text == "all" else comma_items(text, flag)
+                given[key] = flag
+        if args.seeds is not None:
+            experiment["seeds"] = args.seeds
+    else:
+        for key, value, allowed, what in (("objectives", args.objective, method_names(), "objective"),
+                                          ("planners", getattr(args, "planner", None), PLANNERS.names(), "planner"),
+                                          ("worlds", args.world, WORLDS.names(), "world")):
+            if value is not None:
+                check_loaded(key, [value])
+                if value not in allowed:
+                    raise ConfigError(f"unknown {what} {value!r}; allowed: {', '.join(allowed)}")
+                experiment[key] = [value]
+                given[key] = f"--{what}"
+        if args.seed is not None:
+            if args.seed < 0:
+                raise ConfigError(f"--seed must be an integer >= 0, got {args.seed}")
+            experiment["seeds"] = [args.seed]
+    for parameter, flag in EpisodeConfig.settings():
+        value = getattr(args, parameter.name) if flag is not None else None
+        if value is not None:
+            if parameter.name != "starts":  # parsed, and refused as --starts, by the config
+                check_flag(parameter, flag, value)
+            experiment[parameter.name] = value
+            given[parameter.name] = flag
+    if args.start is not None:
+        experiment["start"] = list(args.start)
+    d = EpisodeConfig()
+
+    def listed(key: str, default: str, every: list[str]) -> list:
+        value = experiment.get(key, [default])
+        return every if value == "all" else value if isinstance(value, list) else [value]
+
+    def said(key: str, names: list[str]) -> str:  # how the user gave ``key``, for messages
+        source = given[key]
+        return f"{source} {','.join(names)}" if source.startswith("--") else f"{key} {names} in {source}"
+
+    methods = listed("objectives", d.objective, method_names())
+    planners = listed("planners", d.planner, PLANNERS.names())
+    for key in ("objectives", "planners", "worlds", "field"):
+        check_loaded(key, listed(key, getattr(d, key.rstrip("s"), None) or "", []))
+
+    def scores(name) -> bool | None:  # None: not a planner (an objective, or unknown)
+        return PLANNERS.get(name).spec.needs_objective if isinstance(name, str) and name in PLANNERS.names() else None
+
+    blind = [p for p in dict.fromkeys([*planners, *methods]) if scores(p) is False]
+    scoring = [p for p in planners if scores(p)]
+    objectives = [m for m in methods if isinstance(m, str) and m in OBJECTIVES.names()]
+    blind_planners = [p for p in planners if scores(p) is False]
+    if blind_planners and objectives and "objectives" in given:
+        what = said("objectives", objectives)
+        if scoring:
+            raise ConfigError(f"{blind_planners[0]} scores no objective: {what} would not be used with it; to run "
+                              f"{blind_planners[0]} beside the objectives, list it among the objectives, not the "
+                              "planners")
+        raise ConfigError(f"{blind_planners[0]} scores no objective: {what} would not be used; drop "
+                          f"{'them' if len(objectives) > 1 else 'it'} or pick a planner that scores")
+    applies_to = {  # the components each --*-param flag and each parameter table sets, as they run
+        "objective_params": objectives if scoring else [],
+        "planner_params": [*planners, *(m for m in methods if scores(m) is False and m not in OBJECTIVES.names())],
+        "world_params": listed("worlds", d.world, WORLDS.names()),
+        "field_params": listed("field", d.field, FIELDS.names()),
+    }
+    for key, (kind, registry) in COMPONENT_PARAMS.items():
+        names = [n for n in dict.fromkeys(applies_to[key]) if isinstance(n, str)]
+        for name in data.get(key, {}) if isinstance(data.get(key), dict) else ():
+            if name not in names and name in registry.names():
+                runs = f"the {kind}s run are {', '.join(names)}" if names else \
+                    f"no {kind} runs ({', '.join(blind) or 'no planner'} scores none)"
+                raise ConfigError(f"experiment {args.config}: [{key}.{name}] would not be used: {runs}")
+        text = getattr(args, key)
+        if text is None:
+            continue
+        flag = PARAM_FLAGS[key]
+        if not names and key != "objective_params":
+            continue  # no world or field at all: the experiment's own check says so
+        if not names:
+            raise ConfigError(f"{', '.join(blind)} scores no objective: {flag} {text} would not be used; drop it "
+                              "or pick a planner that scores")
+        general, named = split_component_params(text, flag)
+        for name, items in named.items():
+            if name not in names:
+                raise ConfigError(f"{flag} {name}.{items[0]}: {kind} {name} is not among the {kind}s run "
+                                  f"({', '.join(names)})")
+        tables = experiment.setdefault(key, {})
+        for name in names:
+            items = general + named.get(name, [])
+            if not items:
+                continue
+            if key == "field_params" and is_field_file(name):
+                raise ConfigError(f"--field-param: field {name} is a file, and a field file takes no parameters")
+            try:
+                tables.setdefault(name, {}).update(parse_params(",".join(items), registry.get(name)))
+            except ComponentError as err:
+                hint = f" (give a parameter to one {kind} as NAME.PARAM=VALUE)" if general and len(names) > 1 else ""
+                raise ConfigError(f"{flag}: {err}{hint}") from None
+    return experiment, where
+
+
+def check_loaded(key: str, names: list) -> None:
+    """ComponentError (one line, why) if one of the components ``names`` of the experiment's
+    ``key`` (objectives, planners, worlds, field) is a plug-in that failed to load."""
+    registries = {"objectives": (OBJECTIVES, PLANNERS), "planners": (PLANNERS,), "worlds": (WORLDS,),
+                  "field": (FIELDS,)}[key]
+    known = method_names() if key == "objectives" else registries[0].names()
+    for name in names:
+        if not isinstance(name, str) or name in known or (key == "field" and is_field_file(name)):
+            continue
+        for registry in registries:
+            failure = registry.failure(name)
+            if failure is not None:
+                raise ComponentError(failure)
+
+
+def command_line_configs(args) -> tuple[list, str | None]:
+    """The validated runs the command line asks for (each warning printed once), and the
+    experiment file's output directory (None if it names none)."""
+    if not getattr(args, "no_progress", False):  # a long field build says so first
+        set_build_notices(lambda line: print(line, file=sys.stderr, flush=True))
+    experiment, where = command_line_experiment(args)
+    notice = ""  # every run's settings are checked before the first starts: seconds for a large study
+    if getattr(args, "settings_sweep", False) and not getattr(args, "no_progress", False) and sys.stderr.isatty():
+        runs = runs_about(experiment)
+        if runs >= CHECK_NOTICE_RUNS:  # a status line on the terminal, erased when the check ends
+            notice = f"{args.command}: checking the settings of about {runs} runs..."
+            sys.stderr.write(notice)
+            sys.stderr.flush()
+    try:
+        configs = experiment_configs(experiment, where)
+    finally:
+        if notice:  # a refusal after it is still one line
+            sys.stderr.write("\r" + " " * len(notice) + "\r")
+            sys.stderr.flush()
+    plugin_warnings.release()  # before the runs begin, once every input is checked
+    for config in configs:
+        for warning in config.warnings():
+            if warning not in _WARNED:
+                _WARNED.add(warning)
+                print(f"rover-ipp: warning: {warning}", file=sys.stderr)
+    return configs, experiment.get("out")
+
+
+_WARNED: set[str] = set()  # each warning once per process
+CHECK_NOTICE_RUNS = 100  # a study of this many runs or more says, on a terminal, that it checks them
+
+
+def runs_about(experiment: dict) -> int:
+    """Methods x planners x worlds x seeds of an experiment, before any is checked (its
+    settings' grids left out): the size a long check announces."""
+    runs = 1
+    for key, names in (("objectives", method_names), ("planners", PLANNERS.names), ("worlds", WORLDS.names)):
+        value = experiment.get(key)
+        runs *= len(names()) if value == "all" else len(value) if isinstance(value, list) else 1
+    seeds = experiment.get("seeds", 1)
+    return runs * (seeds if isinstance(seeds, int) else len(seeds) if isinstance(seeds, list) else 1)

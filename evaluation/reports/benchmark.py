@@ -1,10 +1,10 @@
 """The benchmark's report: ``benchmark.md`` and ``benchmark.png`` from a benchmark folder.
 
 :func:`read_benchmark` reads the folder's parts and matches every run to the suite
-(:func:`evaluation.studies.benchmark.part_scores`); :func:`report_text` and
+(:func:`evaluation.reports.scores.part_scores`); :func:`report_text` and
 :func:`report_figure` draw from what it read; :func:`write_report` writes both. The statistics
 (normalised scores, ranks, bootstrap and Wilson intervals, the Pareto front, the claims) are
-:mod:`evaluation.studies.benchmark`'s.
+:mod:`evaluation.reports.scores`'.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..studies import benchmark as bm
+from . import scores as bm  # the benchmark's statistics
 
 FAMILY_ORDER = ("gp-prior", "bumps", "ridges", "crater-floors")
 

@@ -1,6 +1,6 @@
 """The slope map: the ground a rover may not cross, drawn under the paths of figures and videos.
 
-A point is *forbidden* when the rover's footprint there (:data:`evaluation.core.mission.HUSKY_FOOTPRINT`,
+A point is *forbidden* when the rover's footprint there (:data:`evaluation.core.planning.HUSKY_FOOTPRINT`,
 its four wheel contacts) tilts by more than the slope limit at its worst heading
 (:func:`planners.traversability.worst_footprint_tilt`): the ground a plan may not be sure to
 cross. A run without a limit (``max_slope`` 90) is shown the ground steeper than the default
@@ -24,6 +24,12 @@ import numpy as np
 
 from planners.energy import TerrainGrid
 from planners.traversability import MAX_SLOPE_LIMIT_DEG, tilt_degrees, worst_footprint_tilt
+from rover_env.terrain import TERRAIN_KINDS
+
+from ..core.components import terrain_grid_of
+from ..core.config import DEFAULT_MAX_SLOPE_DEG, recorded_file_problem
+from ..core.mission import episode_seeds
+from ..core.planning import HUSKY_FOOTPRINT
 
 SLOPE_MAP_RESOLUTION = 200  # grid points a side (0.1 m on the 20 m domain, half the terrain's 0.2 m cells)
 FORBIDDEN_RGBA = (0.86, 0.08, 0.08, 0.45)  # the overlay's red, semi-transparent
@@ -78,9 +84,6 @@ def slope_map(terrain: TerrainGrid | None, max_slope_deg: float, domain,
     ``domain`` (``[[x0, x1], [y0, y1]]`` m) for a limit of ``max_slope_deg`` degrees (90: no
     limit, and the default limit is shown), or None on flat ground (``terrain`` None, or every
     height equal)."""
-    from ..core.config import DEFAULT_MAX_SLOPE_DEG
-    from ..core.mission import HUSKY_FOOTPRINT
-
     if not (isinstance(max_slope_deg, (int, float)) and math.isfinite(max_slope_deg)
             and 0.0 < max_slope_deg <= MAX_SLOPE_LIMIT_DEG):
         raise ValueError(f"max_slope must be a number of degrees in (0, {MAX_SLOPE_LIMIT_DEG:g}], got {max_slope_deg!r}")
@@ -103,9 +106,6 @@ def config_terrain(config: dict) -> TerrainGrid | None:
     a ``.npy`` file; on ``rover_env.terrain.EXTENT`` both ways), or None: flat, or a config
     without a terrain (an older version's). A terrain file that cannot be read raises
     TerrainError (one line)."""
-    from ..core.components import terrain_grid_of
-    from ..core.mission import episode_seeds
-
     return terrain_grid_of(config.get("terrain"), episode_seeds(config["seed"])[0])
 
 
@@ -113,10 +113,6 @@ def terrain_file_problem(result: dict) -> str | None:
     """Why a result's terrain file cannot be trusted now (``"no such file"``, ``"its content
     changed since the run"``), or None (a named terrain, or the file still has the recorded
     sha256): the slope map is drawn from it, as the field is (``plots.field_problem``)."""
-    from rover_env.terrain import TERRAIN_KINDS
-
-    from ..core.config import recorded_file_problem
-
     spec = result["config"].get("terrain")
     return None if spec is None or spec in TERRAIN_KINDS else recorded_file_problem(result, "terrain")
 
@@ -124,8 +120,6 @@ def terrain_file_problem(result: dict) -> str | None:
 def result_slope_map(result: dict, domain, resolution: int = SLOPE_MAP_RESOLUTION) -> SlopeMap | None:
     """:func:`slope_map` of the terrain and ``max_slope`` a result's config records (None: flat
     ground; a config without ``max_slope`` had the default limit)."""
-    from ..core.config import DEFAULT_MAX_SLOPE_DEG
-
     config = result["config"]
     return slope_map(config_terrain(config), float(config.get("max_slope", DEFAULT_MAX_SLOPE_DEG)), domain, resolution)
 

@@ -49,7 +49,7 @@ class VideoOptions:
     still: Path | None = None
 
     def validate(self) -> "VideoOptions":
-        from ..core.config import ConfigError
+        from ..core.config import ConfigError  # the CLI's parser reads this module's cameras
 
         if self.camera not in VIDEO_CAMERAS:
             raise ConfigError(f"unknown camera {self.camera!r}; allowed: {', '.join(VIDEO_CAMERAS)}")

@@ -10,15 +10,18 @@ core, the reports). This module imports only the standard library.
 Besides :class:`Study`: the study commands' shared arguments and checks
 (:func:`add_study_arguments`, :func:`check_study_arguments`, :func:`study_folder`,
 :func:`run_then_report`) and the small command-line helpers the CLI shares with them
-(:func:`out_dir`, :func:`comma_items`, :func:`comma_list`, :func:`check_flag`, :func:`read_results_folders`).
+(:func:`out_dir`, :func:`comma_list` over :func:`evaluation.core.flags.comma_items`, :func:`read_results_folders`).
 """
 
 from __future__ import annotations
 
+import argparse
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+
+from ..core.flags import check_flag, comma_items
 
 
 def no_configs(**settings) -> list:
@@ -112,26 +115,6 @@ def out_dir(text: str) -> Path:
     return Path(text)
 
 
-def comma_items(text: str, flag: str, what: str = "names") -> list[str]:
-    """The items of the comma list ``text`` given as ``flag``: ``what`` (names) separated by
-    single commas (spaces around one are dropped), each once. The one parser of the command
-    line's lists: an empty list (``--fields=``), an empty item (``aefe,``, ``kinematic,,mujoco``)
-    or an item given twice is a one-line ConfigError naming ``flag`` and the item."""
-    from ..core.config import ConfigError
-
-    items = [v.strip() for v in text.split(",")]
-    if not text.strip():
-        raise ConfigError(f"{flag} is empty (give {what} separated by single commas)")
-    if "" in items:
-        raise ConfigError(f"{flag}: empty item in {text!r} (give {what} separated by single commas)")
-    seen = set()
-    for item in items:
-        if item in seen:
-            raise ConfigError(f"{flag}: {item} is given twice")
-        seen.add(item)
-    return items
-
-
 def comma_list(text: str, allowed, what: str, flag: str | None = None) -> list[str]:
     """``all`` or a comma list (:func:`comma_items`) of names of ``allowed``, given as ``flag``
     (default ``--<what>s``); ConfigError on another name, an empty item or a repeat."""
@@ -142,21 +125,6 @@ def comma_list(text: str, allowed, what: str, flag: str | None = None) -> list[s
         if name not in allowed:
             raise ConfigError(f"unknown {what} {name!r}; allowed: a comma list of {', '.join(allowed)}")
     return names
-
-
-def check_flag(parameter, flag: str, value) -> None:
-    """``value`` given as ``flag`` checked against the setting ``parameter``: the one-line
-    error names the flag the user typed (``--sensor-noise``), not the setting."""
-    import dataclasses
-
-    from planners import ComponentError
-
-    from ..core.config import ConfigError
-
-    try:
-        dataclasses.replace(parameter, name=flag).check(value)
-    except ComponentError as err:
-        raise ConfigError(str(err)) from None
 
 
 def add_study_arguments(parser, out: Path | None, budget_help: str) -> None:
@@ -284,3 +252,83 @@ def read_results_folders(directory: Path, prog: str = "rover-ipp plot"):
               f"{'them' if len(older) > 1 else 'it'} with this version to include {'them' if len(older) > 1 else 'it'}",
               file=sys.stderr)
     return found, variants, older
+
+
+# ---- the episode settings as flags (run, sweep, demo, compare-planners) --------------------------
+
+def start_position(text: str):
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"start must be X,Y in metres, got {text!r}") from None
+    return (x, y)
+
+
+def setting_type(parameter):
+    return {int: int, float: float, str: str}[parameter.type]
+
+
+def add_episode_settings(p: argparse.ArgumentParser, sweep: bool = False, defaults: dict | None = None,
+                         planners: bool = True) -> None:
+    """The episode settings as flags, from :meth:`EpisodeConfig.settings` (one declaration),
+    for ``run``, ``sweep``, ``compare-planners`` and ``demo``.
+
+    Every flag defaults to None ("not given"), so that an experiment file's values hold unless
+    a flag is given beside it; the help states the real default. ``sweep``: the components and
+    seeds as comma lists and a count (``--objectives``, ``--seeds``), else one of each
+    (``--objective``, ``--seed``). ``defaults``: the command's own experiment defaults (e.g.
+    ``{"worlds": ["mujoco"]}``); ``planners``: whether the planner can be chosen."""
+    # the settings' declarations load numpy and the planners: only when a command's flags are
+    # declared, not when the CLI starts or a study's module loads
+    from planners import PLANNERS
+
+    from ..core.components import WORLDS, method_names
+    from ..core.config import COMPONENT_PARAMS, EpisodeConfig
+    from ..core.experiment import PARAM_FLAGS, SHIPPED
+
+    d, defaults = EpisodeConfig(), dict(defaults or {})
+    p.set_defaults(settings_sweep=sweep, settings_defaults=defaults)
+
+    def default_of(key: str, single: str) -> str:
+        value = defaults.get(key, single)
+        return value if isinstance(value, (str, int)) else ",".join(map(str, value))
+
+    objectives = ", ".join(method_names())
+    if sweep:
+        p.add_argument("--objectives", default=None, help=f"'all' or a comma list of methods: {objectives} "
+                       f"(default {default_of('objectives', 'all')})")
+        if planners:
+            p.add_argument("--planners", default=None, help=f"comma list of planners: {', '.join(PLANNERS.names())} "
+                           f"(default {default_of('planners', d.planner)})")
+        p.add_argument("--world", dest="worlds", default=None, help=f"comma list of worlds: "
+                       f"{', '.join(WORLDS.names())} (default {default_of('worlds', d.world)})")
+        p.add_argument("--seeds", type=int, default=None, help=f"seeds 0..S-1 (default {default_of('seeds', 20)})")
+    else:
+        p.add_argument("--objective", default=None, help=f"the method: {objectives} "
+                       f"(default {default_of('objectives', d.objective)})")
+        if planners:
+            p.add_argument("--planner", default=None, help=f"planner: {', '.join(PLANNERS.names())} "
+                           f"(default {default_of('planners', d.planner)})")
+        p.add_argument("--world", default=None, help=f"world: {', '.join(WORLDS.names())} "
+                       f"(default {default_of('worlds', d.world)})")
+        p.add_argument("--seed", type=int, default=None, help=f"episode seed >= 0 (default {default_of('seeds', 0)})")
+    p.add_argument("--config", default=None, help="an experiment TOML file, or the name of a shipped one ("
+                   f"{', '.join(SHIPPED)}); flags given beside it override its values; its relative paths (out, "
+                   "a field or terrain file) are from the file's folder")
+    p.add_argument("--start", type=start_position, default=None, help="start X,Y in m (default: domain centre)")
+    for parameter, flag in EpisodeConfig.settings():
+        if flag is None:
+            continue
+        allowed = "" if parameter.type is str and not parameter.spec.choices else f"; {parameter.allowed()}"
+        text = f"{parameter.spec.help}{allowed} (default {parameter.default})"
+        if parameter.type is bool:
+            p.add_argument(flag, dest=parameter.name, action="store_const", const=True, default=None,
+                           help=parameter.spec.help)
+        else:
+            p.add_argument(flag, dest=parameter.name, type=setting_type(parameter), default=None,
+                           help=text.replace("%", "%%"))
+    for key, flag in PARAM_FLAGS.items():
+        kind = COMPONENT_PARAMS[key][0]
+        p.add_argument(flag, dest=key, default=None, metavar="NAME=VALUE,...",
+                       help=f"parameters of the {kind}{'s' if sweep else ''} (rover-ipp components lists them)"
+                            + (f"; {kind.upper()}.NAME=VALUE gives one to that {kind} alone" if sweep else ""))

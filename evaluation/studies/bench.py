@@ -11,7 +11,7 @@
   product, its time by BLAS ``trmm`` (what the scoring runs), beside a plain square numpy
   matmul on this machine;
 * ``gp_gradient``: the MAP loss + gradient, hand-written numpy against ``jax.jit(value_and_grad)``;
-* ``gp_fit``: one MAP fit (:func:`planners.gp.fit_gp`, constant mean) at N readings of the
+* ``gp_fit``: one MAP fit (:func:`planners.gp_fit.fit_gp`, constant mean) at N readings of the
   paper's field, with the screened starts (the default) and with the fixed starts only;
 * ``large_belief``: at N = 500, 1,000 and 2,000 readings of the large site, for the exact and
   the sparse belief: a warm refit on the geometric schedule, the screened fit it replaces, and a
@@ -193,7 +193,7 @@ def bench_energy_plan_cycle(num_observations: int = 60, repeats: int = 21) -> di
 
     from ..core.config import DEFAULT_MAX_SLOPE_DEG
     from ..core.energy import calibrated_coefficients, energy_model
-    from ..core.mission import slope_limit
+    from ..core.planning import slope_limit
 
     field, posterior = _belief(num_observations)
     model = energy_model(calibrated_coefficients()[0], 2.0, 20.0)
@@ -250,7 +250,8 @@ def bench_fantasy_matmul(sizes=(60, 500), queries: int = 90, repeats: int = 201)
 def bench_gp_gradient(sizes=(20, 50, 100, 200), repeats: int = 51) -> dict:
     import numpy as np
 
-    from planners.gp import negative_log_posterior, normalise
+    from planners.gp import normalise
+    from planners.gp_fit import negative_log_posterior
     from planners.gp_jax import value_and_grad_jit
 
     jitted = value_and_grad_jit()

@@ -6,7 +6,7 @@ that has them (``pip install torch botorch`` beside rover-ipp), outside the test
 For each data set it builds BoTorch's ``SingleTaskGP`` (``Normalize`` inputs over the domain,
 ``Standardize`` outputs, its default priors, constraints and ``ConstantMean``), in float64, and:
 
-* **same hyperparameters**: loads :func:`planners.gp.fit_gp`'s lengthscales, noise and constant
+* **same hyperparameters**: loads :func:`planners.gp_fit.fit_gp`'s lengthscales, noise and constant
   into BoTorch's model, and compares the latent posterior mean and variance at 400 points
   (field units), and BoTorch's own loss ``-N * mll`` with this project's loss at that point;
 * **MAP**: fits BoTorch's model with ``fit_gpytorch_mll`` and evaluates both fits under this
@@ -96,7 +96,8 @@ def _our_loss_at(points, values, lengthscales, noise, constant) -> float:
     """This project's MAP loss at ``(l, s2, c)``, the constant not profiled."""
     import numpy as np
 
-    from planners.gp import negative_log_posterior, normalise
+    from planners.gp import normalise
+    from planners.gp_fit import negative_log_posterior
 
     mean, std = values.mean(), values.std(ddof=1)
     targets = (values - mean) / std - constant
@@ -112,7 +113,7 @@ def check(name, points, values) -> dict:
     from botorch.fit import fit_gpytorch_mll
     from gpytorch.mlls import ExactMarginalLogLikelihood
 
-    from planners.gp import fit_gp
+    from planners.gp_fit import fit_gp
 
     ours = fit_gp(np.asarray(DOMAIN), points, values)
     hyper = ours.posterior.hyperparameters

@@ -227,14 +227,14 @@ def run_study(out: Path, configs: list[EpisodeConfig] | None = None, starts: int
 
 def add_arguments(parser) -> None:
     """``rover-ipp compare-planners``' flags: its own, then the episode settings of a sweep."""
-    from ..cli import _add_settings  # the CLI's episode flags, declared once for every command
+    from .base import add_episode_settings  # the CLI's episode flags, declared once for every command
 
     parser.add_argument("--casadi-starts", type=int, default=8, help="the challengers' CasADi starts a cycle "
                         "(default %(default)s)")
     parser.add_argument("--out", type=_out_dir, default=Path("results/compare"),
                         help="output directory (default %(default)s)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (on stderr)")
-    _add_settings(parser, sweep=True, defaults=copy.deepcopy(DEFAULTS), planners=False)
+    add_episode_settings(parser, sweep=True, defaults=copy.deepcopy(DEFAULTS), planners=False)
 
 
 def command(args) -> int:
@@ -242,13 +242,13 @@ def command(args) -> int:
     from planners import OBJECTIVES
     from planners.casadi_planner import MAX_STARTS, symbolic_objective_problem
 
-    from ..cli import _configs  # the episodes the command line's settings describe
+    from ..core.experiment import command_line_configs  # the episodes the command line's settings describe
     from ..core.config import ConfigError, check_at_most
 
     if args.casadi_starts < 1:
         raise ConfigError(f"--casadi-starts must be >= 1, got {args.casadi_starts}")
     check_at_most("--casadi-starts", args.casadi_starts, MAX_STARTS, "memory grows as starts x readings")
-    configs, _ = _configs(args)
+    configs, _ = command_line_configs(args)
     for config in configs:
         if config.objective is None:
             raise ConfigError(f"compare-planners replays the cycles of a scored objective; planner {config.planner} "

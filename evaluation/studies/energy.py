@@ -177,7 +177,7 @@ def drive_segments(count: int, seed: int = 0, progress=None) -> dict:
     from planners.paths import SplineBasis
     from rover_env.fields import default_field
 
-    from ..core.mission import terrain_grid
+    from ..core.planning import terrain_grid
 
     features_of = EnergyModel((1.0,) * len(ENERGY_FEATURES))  # its features, not its prices
     basis, rng = SplineBasis(HORIZON), np.random.default_rng(seed)

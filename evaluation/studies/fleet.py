@@ -9,7 +9,7 @@ against the team's distance, mean and SEM over seeds.
 
 Every mission records its clock beside its metrics: MuJoCo's physics time, or, in the
 kinematic world, a lone rover's or a team's steps timed by the same speed model
-(:func:`rover_env.kinematic.drive_time`), so the two compare alike.
+(:func:`rover_env.motion.drive_time`), so the two compare alike.
 
 The study's interface is :data:`STUDY` (:class:`~evaluation.studies.base.Study`). This module
 imports only the standard library and light modules when it loads; its functions import the

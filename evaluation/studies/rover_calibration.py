@@ -52,7 +52,7 @@ def table(calibration: dict) -> str:
 
 
 run_study, add_arguments, command = measurement_study(
-    "rover_env.skid_steer:calibrate_rover", table, "rover_env.skid_steer:CALIBRATION_FILE",
+    "rover_env.skid_steer:calibrate_rover", table, "rover_env.husky:CALIBRATION_FILE",
     "the package's calibration (assets/husky_calibration.json), which the heading "
     "controller steers with")
 

@@ -19,7 +19,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from . import LISTED
-from .base import Study, check_flag, comma_list, out_dir, read_results_folders, study_folder
+from ..core.flags import check_flag
+from .base import Study, comma_list, out_dir, read_results_folders, study_folder
 
 if TYPE_CHECKING:
     from ..core.config import EpisodeConfig

@@ -115,7 +115,7 @@ def figure(limits: dict):
 
 
 run_study, add_arguments, command = measurement_study(
-    "rover_env.skid_steer:slope_limits", table, "rover_env.skid_steer:SLOPES_FILE",
+    "rover_env.skid_steer:slope_limits", table, "rover_env.husky:SLOPES_FILE",
     "the package's slope measurement (assets/husky_slopes.json), on which the planners' "
     "slope limit rests")
 
@@ -125,7 +125,7 @@ STUDY = Study(*LISTED["slope_limits"], configs=no_configs, run=run_study, report
 
 
 if __name__ == "__main__":  # python -m evaluation.studies.slope_limits FIGURE.png: the shipped measurement drawn
-    from rover_env.skid_steer import shipped_slope_limits
+    from rover_env.husky import shipped_slope_limits
 
     if len(sys.argv) != 2:
         sys.exit("usage: python -m evaluation.studies.slope_limits FIGURE.png")

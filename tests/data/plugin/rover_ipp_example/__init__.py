@@ -13,7 +13,7 @@ import numpy as np
 
 from planners import Param, PlanResult
 from rover_env import Arrival, WorldSpec
-from rover_env.kinematic import sobol_points, walk_polyline
+from rover_env.motion import sobol_points, walk_polyline
 
 
 @dataclass(frozen=True)
