@@ -46,7 +46,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from .core.config import ConfigError, file_sha256
+from .core.config import ConfigError
+from .core.inputs import file_sha256
 
 if TYPE_CHECKING:
     import numpy as np

@@ -161,7 +161,7 @@ def test_the_circle_check_catches_a_circle_planted_through_a_lazy_import(tmp_pat
 
 
 def test_the_world_factorys_keywords_are_the_loops_and_the_settings_declared_for_worlds():
-    from evaluation.core.config import world_setting_names
+    from evaluation.core.settings import world_setting_names
     from rover_env.contract import ENERGY_KEYWORDS, WORLD_FACTORY_KEYWORDS
 
     assert set(WORLD_FACTORY_KEYWORDS) == {"field", "seed", "starts", "budget", *world_setting_names(), *ENERGY_KEYWORDS}

@@ -9,7 +9,7 @@ import pytest
 
 from evaluation.reports import scores as bs  # the benchmark's statistics
 from evaluation.studies import benchmark as bm
-from evaluation.core.config import file_sha256
+from evaluation.core.inputs import file_sha256
 from evaluation.suite import load_suite
 
 

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from evaluation.cli import main
-from evaluation.core.config import (ENERGY_DEFAULTS, MAX_ENERGY_BUDGET_WH, READING_DEFAULTS, ConfigError,
-                                    EpisodeConfig)
+from evaluation.core.config import ConfigError, EpisodeConfig
+from evaluation.core.settings import ENERGY_DEFAULTS, MAX_ENERGY_BUDGET_WH, READING_DEFAULTS
 from evaluation.core.energy import SHIPPED_FILE, calibrated_coefficients, read_coefficients
 
 ROOT = Path(__file__).resolve().parents[1]

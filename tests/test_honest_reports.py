@@ -149,7 +149,8 @@ def test_world_sensitivity_horizon_and_fleet_tables_blank_what_no_run_reached(ru
     from evaluation.studies import horizons
     from evaluation.studies.compare import replay_all
     from evaluation.core.experiment import experiment_configs
-    from evaluation.reports.plots import fallbacks_cell, world_table
+    from evaluation.reports.plots import fallbacks_cell
+    from evaluation.reports.worlds_table import world_table
     from evaluation.studies.sensitivity import sensitivity_table
 
     out, _ = runs

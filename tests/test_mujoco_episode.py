@@ -181,7 +181,7 @@ def test_plans_shorter_than_the_goal_tolerance_leave_the_rover_in_place_and_end_
 
 
 def test_world_table_gives_means_sems_and_differences_of_methods_run_in_both_worlds(runs):
-    from evaluation.reports.plots import world_table
+    from evaluation.reports.worlds_table import world_table
 
     kinematic = [run_episode(EpisodeConfig(objective="aefe", seed=s, budget=BUDGET, sensor_noise_std=NOISE,
                                            fixed_noise=True)) for s in (3, 4)]

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from evaluation.core.components import build_field
-from evaluation.core.config import DEFAULT_MAX_SLOPE_DEG, EpisodeConfig
+from evaluation.core.config import EpisodeConfig
+from evaluation.core.settings import DEFAULT_MAX_SLOPE_DEG
 from evaluation.core.mission import episode_seeds, make_world, run_episode
 from evaluation.core.planning import HUSKY_FOOTPRINT, terrain_grid
 from evaluation.reports.slope_map import config_terrain, result_slope_map, slope_map

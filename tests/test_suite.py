@@ -7,7 +7,7 @@ import shutil
 import numpy as np
 import pytest
 
-from evaluation.core.config import file_sha256
+from evaluation.core.inputs import file_sha256
 from evaluation.suite import (FAMILIES, MANIFEST, METRIC_RESOLUTION, SuiteError, generate_suite, gp_prior_grid,
                               load_suite, suite_folder)
 from rover_env.fields import load_field

@@ -11,7 +11,8 @@ import math
 import numpy as np
 import pytest
 
-from evaluation.core.config import DEFAULT_MAX_SLOPE_DEG, EpisodeConfig
+from evaluation.core.config import EpisodeConfig
+from evaluation.core.settings import DEFAULT_MAX_SLOPE_DEG
 from evaluation.core.mission import run_episode
 from rover_env.terrain import (CRATER_FLOOR, cell_slopes_deg, crater_heights, crater_ice_bumps, crater_ice_field,
                                crater_layout, grid_axes, start_slope_problem)

@@ -92,6 +92,52 @@ def mujoco_world(field, seed, *, starts, budget, num_initial, sensor_noise_std, 
                                                           "budget": budget}))
 
 
+# What each world can do, read from its spec (WorldSpec): one line saying why it cannot, or None.
+
+def terrain_problem(world: str) -> str | None:
+    """Why the world called ``world`` takes no ``terrain`` (its spec's ``terrain``), as one
+    line; None when it does."""
+    if WORLDS.get(world).spec.terrain:
+        return None
+    grounded = [w for w in WORLDS.names() if WORLDS.get(w).spec.terrain]
+    return (f"terrain is a setting of the {' and '.join(grounded) or 'no'} world{'s' if len(grounded) > 1 else ''}; "
+            f"the {world} world has no ground to "
+            f"set ({'use --world ' + grounded[0] + ' or ' if grounded else ''}leave --terrain out)")
+
+
+def energy_problem(world: str) -> str | None:
+    """Why the world called ``world`` cannot run an energy budget or a reading that takes time
+    or power (its spec declares no energy budgets: ``WorldSpec.budget_kinds``), as one line;
+    None when it can."""
+    if "energy" in WORLDS.get(world).spec.budget_kinds:
+        return None
+    able = [w for w in WORLDS.names() if "energy" in WORLDS.get(w).spec.budget_kinds]
+    return (f"the {world} world measures no energy (it declares no energy budgets): an energy budget, "
+            f"--reading-time and --reading-power need the {' or '.join(able) or 'no'} world")
+
+
+def filming_problem(world: str) -> str | None:
+    """Why the world called ``world`` cannot be filmed (its spec's ``filmable``), as one line;
+    None when it can."""
+    if WORLDS.get(world).spec.filmable:
+        return None
+    filmable = [w for w in WORLDS.names() if WORLDS.get(w).spec.filmable]
+    return (f"the {world} world cannot be filmed (it has no scene to render); a video needs the "
+            f"{' or '.join(filmable) or 'no'} world" + (f" (add --world {filmable[0]})" if filmable else ""))
+
+
+def team_problem(world: str, rovers: int) -> str | None:
+    """Why the world called ``world`` cannot hold ``rovers`` rovers (its spec's
+    ``max_rovers``), as one line; None when it can."""
+    most = WORLDS.get(world).spec.max_rovers
+    if rovers <= most:
+        return None
+    teams = [w for w in WORLDS.names() if WORLDS.get(w).spec.max_rovers >= rovers]
+    held = "a lone rover only" if most == 1 else f"at most {most} rovers"
+    return (f"the {world} world holds {held}, not {rovers}" +
+            (f"; use --world {' or '.join(teams)}" if teams else ""))
+
+
 FIELDS.register("default", label="default", factory=default_field)
 FIELDS.register("crater-ice", label="crater ice", factory=crater_ice_field)
 FIELDS.register("large-bumps", label="large site", factory=large_site_field)

@@ -34,7 +34,8 @@ from planners import OBJECTIVES, PLANNERS, ComponentError, parse_params, plugin_
 from rover_env.fields import set_build_notices
 
 from .components import FIELDS, WORLDS, is_field_file, method_names
-from .config import COMPONENT_PARAMS, ConfigError, EpisodeConfig
+from .config import ConfigError, EpisodeConfig
+from .settings import COMPONENT_PARAMS
 from .flags import check_flag, comma_items
 
 EXPERIMENTS_DIR = Path(__file__).resolve().parents[1] / "experiments"  # evaluation/experiments

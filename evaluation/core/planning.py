@@ -19,7 +19,8 @@ from rover_env.fleet import SEPARATION
 from rover_env.husky import TRACK, WHEELBASE
 
 from .belief import Belief
-from .config import DEFAULT_MAX_SLOPE_DEG, ConfigError, EpisodeConfig
+from .config import ConfigError, EpisodeConfig
+from .settings import DEFAULT_MAX_SLOPE_DEG
 
 
 HUSKY_FOOTPRINT = Footprint(WHEELBASE / 2, TRACK / 2)  # m: the wheel contacts about the rover's centre

@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.config import ConfigError, filming_problem
+from ..core.components import filming_problem
+from ..core.config import ConfigError
 from ..core.planning import planned_path
 from ..core.recording import EpisodeObserver, MissionStart
 from .video import EpisodeVideo, VideoOptions

@@ -12,8 +12,8 @@ from ..core.provenance import warn_if_provenance_differs
 from ..runs.results_io import OutputError, ensure_writable_dir, figure_png, write_bytes_atomic, write_text_atomic
 from ..studies import all_studies
 from ..studies.base import read_results_folders
-from .plots import (X_AXES, along_table, axis_problem, comparison_plot, field_problem, final_table, run_plot,
-                    world_table)
+from .plots import X_AXES, along_table, axis_problem, comparison_plot, field_problem, final_table, run_plot
+from .worlds_table import world_table
 
 
 def plot_command(args) -> int:

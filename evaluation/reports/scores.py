@@ -92,7 +92,7 @@ def part_scores(results: list[dict], suite, part: str, keep=None) -> tuple[dict,
     picks the runs to read. The runs of one arm and field must share every setting but the
     seed, and the version (a folder mixing two invocations, say two budgets, is refused, never
     pooled)."""
-    from ..core.config import file_sha256
+    from ..core.inputs import file_sha256
 
     by_sha = suite.by_sha256()
     terrains = {f.id: None if f.terrain is None else file_sha256(f.terrain) for f in suite.fields}

@@ -27,7 +27,8 @@ from planners.traversability import MAX_SLOPE_LIMIT_DEG, tilt_degrees, worst_foo
 from rover_env.terrain import TERRAIN_KINDS
 
 from ..core.components import terrain_grid_of
-from ..core.config import DEFAULT_MAX_SLOPE_DEG, recorded_file_problem
+from ..core.inputs import recorded_file_problem
+from ..core.settings import DEFAULT_MAX_SLOPE_DEG
 from ..core.mission import episode_seeds
 from ..core.planning import HUSKY_FOOTPRINT
 

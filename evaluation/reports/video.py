@@ -195,7 +195,7 @@ def environment_slope_map(env, grid_x, grid_y, max_slope: float | None = None):
     unless set), or None on flat ground or a physics without a terrain."""
     from planners.energy import TerrainGrid
 
-    from ..core.config import DEFAULT_MAX_SLOPE_DEG
+    from ..core.settings import DEFAULT_MAX_SLOPE_DEG
     from .slope_map import slope_map
 
     terrain_grid = getattr(env.physics, "terrain_grid", None)

@@ -16,8 +16,9 @@ from tqdm import tqdm
 from planners import OBJECTIVES, PLANNERS
 from planners.calibration import cache_path, planning_rates
 
-from ..core.components import FIELDS, WORLDS
-from ..core.config import ConfigError, EpisodeConfig, check_at_most, filming_problem
+from ..core.components import FIELDS, WORLDS, filming_problem
+from ..core.config import ConfigError, EpisodeConfig
+from ..core.settings import check_at_most
 from ..core.experiment import MAX_SEEDS, command_line_configs
 from ..core.flags import check_flag, comma_items
 from ..core.mission import run_episode

@@ -44,7 +44,7 @@ LISTED = {
                                  "against EFE per Wh with and without the slope limit, kinematic and MuJoCo; writes "
                                  "energy.md"),
 }
-NOT_STUDIES = ("base",)  # the package's modules that hold no study
+NOT_STUDIES = ("base", "bench_worlds")  # the package's modules that hold no study
 
 
 def study_modules() -> list[str]:

@@ -142,7 +142,8 @@ def add_study_arguments(parser, out: Path | None, budget_help: str) -> None:
 
 def check_study_arguments(args, counts=("seeds", "workers")) -> None:
     """ConfigError (one line) on a count below 1 or a bad budget."""
-    from ..core.config import ConfigError, EpisodeConfig, check_at_most
+    from ..core.config import ConfigError, EpisodeConfig
+    from ..core.settings import check_at_most
     from ..core.experiment import MAX_SEEDS
     from ..runs.sweep import MAX_WORKERS
 
@@ -283,7 +284,8 @@ def add_episode_settings(p: argparse.ArgumentParser, sweep: bool = False, defaul
     from planners import PLANNERS
 
     from ..core.components import WORLDS, method_names
-    from ..core.config import COMPONENT_PARAMS, EpisodeConfig
+    from ..core.config import EpisodeConfig
+    from ..core.settings import COMPONENT_PARAMS
     from ..core.experiment import PARAM_FLAGS, SHIPPED
 
     d, defaults = EpisodeConfig(), dict(defaults or {})

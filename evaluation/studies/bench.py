@@ -48,20 +48,12 @@ from typing import TYPE_CHECKING
 
 from . import LISTED
 from .base import Study, comma_list, no_configs
+from .bench_worlds import (bench_cli_startup, bench_demo, bench_explore_physics, bench_field_benchmark,
+                           bench_kinematic_episode, bench_mujoco_episode, bench_rendering, bench_sweep,
+                           bench_team_mujoco_episode, median_time)
 
 if TYPE_CHECKING:
     import numpy as np
-
-
-def _median_time(fn, repeats: int) -> float:
-    import numpy as np
-
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
 
 
 def _belief(num_observations: int, seed: int = 0):
@@ -191,7 +183,7 @@ def bench_energy_plan_cycle(num_observations: int = 60, repeats: int = 21) -> di
     from planners import DEPlanner, PlanningProblem, TerrainGrid, TrajectoryScorer, make_objective
     from rover_env.terrain import EXTENT, crater_heights, crater_layout, procedural_heights
 
-    from ..core.config import DEFAULT_MAX_SLOPE_DEG
+    from ..core.settings import DEFAULT_MAX_SLOPE_DEG
     from ..core.energy import calibrated_coefficients, energy_model
     from ..core.planning import slope_limit
 
@@ -237,12 +229,12 @@ def bench_fantasy_matmul(sizes=(60, 500), queries: int = 90, repeats: int = 201)
     rng = np.random.default_rng(0)
     for n in sizes:
         cross, inv = rng.normal(size=(queries, n)), np.tril(rng.normal(size=(n, n)))
-        seconds = _median_time(lambda: cross @ inv.T, repeats)
-        triangular = _median_time(lambda: times_lower_transposed(cross, inv), repeats)
+        seconds = median_time(lambda: cross @ inv.T, repeats)
+        triangular = median_time(lambda: times_lower_transposed(cross, inv), repeats)
         out[str(n)] = {"median_s": seconds, "gflops": 2.0 * queries * n * n / seconds / 1e9,
                        "trmm_median_s": triangular}
     a, b = rng.normal(size=(1024, 1024)), rng.normal(size=(1024, 1024))
-    seconds = _median_time(lambda: a @ b, 15)
+    seconds = median_time(lambda: a @ b, 15)
     out["numpy_matmul_1024"] = {"median_s": seconds, "gflops": 2.0 * 1024**3 / seconds / 1e9}
     return out
 
@@ -267,8 +259,8 @@ def bench_gp_gradient(sizes=(20, 50, 100, 200), repeats: int = 51) -> dict:
         compile_s = time.perf_counter() - t0
         out[str(n)] = {
             "jax_first_call_s": compile_s,
-            "numpy_s": _median_time(lambda: negative_log_posterior(theta, inputs, targets), repeats),
-            "jax_s": _median_time(jax_call, repeats),
+            "numpy_s": median_time(lambda: negative_log_posterior(theta, inputs, targets), repeats),
+            "jax_s": median_time(jax_call, repeats),
         }
     return out
 
@@ -285,7 +277,7 @@ def bench_gp_fit(sizes=(60, 300), repeats: int = 7) -> dict:
         points = rng.uniform(0.0, 20.0, (n, 2))
         values = field(points) + 0.3 * rng.normal(size=n)
         domain = np.asarray(field.domain)
-        out[str(n)] = {f"{starts}_median_s": _median_time(lambda: fit_gp(domain, points, values, starts=starts), repeats)
+        out[str(n)] = {f"{starts}_median_s": median_time(lambda: fit_gp(domain, points, values, starts=starts), repeats)
                        for starts in ("screened", "fixed")}
     return out
 
@@ -333,7 +325,7 @@ def bench_large_belief(sizes=(500, 1000, 2000), growth: float = 0.1, repeats: in
                                                 fitted.posterior.best_observed_value)
             planner, rng = DEPlanner(), np.random.default_rng(0)
             planner.plan(scorer, rng)
-            row[belief] = {"refit_median_s": _median_time(refit, repeats), "refit_nfev": fitted.nfev,
+            row[belief] = {"refit_median_s": median_time(refit, repeats), "refit_nfev": fitted.nfev,
                            "refit_screened": fitted.screened, "screened_fit_s": screened_s,
                            "de_cycle_median_s": float(np.median([planner.plan(scorer, rng).time_s
                                                                  for _ in range(2 * repeats + 1)]))}
@@ -354,176 +346,6 @@ def bench_large_mission() -> dict:
         result = run_episode(config)
         out[belief] = {"wall_s": result["wall_time_s"], "readings": len(result["samples"]),
                        "refits": result["final_gp"]["refits"], "final_rmse": result["metrics"]["rmse"][-1]}
-    return out
-
-
-def bench_mujoco_episode(repeats: int = 3) -> dict:
-    import numpy as np
-
-    from ..core.config import EpisodeConfig
-    from ..core.mission import run_episode
-
-    factors, walls, planning = [], [], []
-    for seed in range(repeats):
-        result = run_episode(EpisodeConfig(objective="aefe", world="mujoco", seed=seed))
-        factors.append(result["physics"]["simulated_seconds"] / result["wall_time_s"])
-        walls.append(result["wall_time_s"])
-        planning.append(sum(result["plan_times_s"]) / result["wall_time_s"])
-    return {"realtime_factor_median": float(np.median(factors)), "wall_median_s": float(np.median(walls)),
-            "planning_share_median": float(np.median(planning)), "seeds": list(range(repeats))}
-
-
-def bench_team_mujoco_episode(repeats: int = 3, rovers: int = 4) -> dict:
-    """A 200 m aEFE mission of ``rovers`` rovers in MuJoCo (team budget), no video: mission
-    seconds per wall-clock second, planning included."""
-    import numpy as np
-
-    from ..core.config import EpisodeConfig
-    from ..core.mission import run_episode
-
-    factors, walls, planning, contacts = [], [], [], []
-    for seed in range(repeats):
-        result = run_episode(EpisodeConfig(objective="aefe", world="mujoco", rovers=rovers, seed=seed))
-        factors.append(result["physics"]["simulated_seconds"] / result["wall_time_s"])
-        walls.append(result["wall_time_s"])
-        planning.append(sum(result["plan_times_s"]) / result["wall_time_s"])
-        contacts.append(result["physics"]["rover_contacts"])
-    return {"rovers": rovers, "realtime_factor_median": float(np.median(factors)),
-            "wall_median_s": float(np.median(walls)), "planning_share_median": float(np.median(planning)),
-            "rover_contacts": contacts, "seeds": list(range(repeats))}
-
-
-def bench_demo() -> dict:
-    import subprocess
-    import sys
-    import tempfile
-
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        done = subprocess.run([sys.executable, "-m", "evaluation.cli", "demo", "--out", tmp, "--no-progress"],
-                              capture_output=True, text=True)
-        seconds = time.perf_counter() - t0
-    if done.returncode != 0:
-        raise RuntimeError(f"the demo failed (exit status {done.returncode}): {done.stderr.strip()[-300:]}")
-    return {"wall_s": seconds}
-
-
-def bench_kinematic_episode(repeats: int = 3) -> dict:
-    import numpy as np
-
-    from ..core.config import EpisodeConfig
-    from ..core.mission import run_episode
-
-    times = [run_episode(EpisodeConfig(objective="aefe", seed=s))["wall_time_s"] for s in range(repeats)]
-    return {"median_s": float(np.median(times)), "seeds": list(range(repeats))}
-
-
-def bench_sweep(seeds: int = 20, workers: int = 2) -> dict:
-    import tempfile
-
-    from ..core.components import method_names
-    from ..core.config import EpisodeConfig
-    from ..runs.sweep import run_sweep
-
-    configs = [EpisodeConfig(objective=m, seed=s) for m in method_names() for s in range(seeds)]
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        summary = run_sweep(configs, tmp, workers=workers, show_progress=False)
-        seconds = time.perf_counter() - t0
-    return {"wall_s": seconds, "runs": len(summary.ran), "failed": len(summary.failed),
-            "workers": workers}
-
-
-def bench_field_benchmark(workers: int = 2, seeds: int = 5) -> dict:
-    """A stratified sample of the benchmark's paper part on the whole suite (``rover-ipp
-    benchmark --parts paper --split all``: 7 methods x 40 fields x 5 seeds, 1,400 missions):
-    the 7 methods on the first test field of each family, seed 0, on ``workers`` processes.
-    The whole part's time is projected from the sample's missions, each weighted by its
-    family's size x ``seeds``: their summed mission times / ``workers``."""
-    import tempfile
-
-    from ..runs.results_io import scan_results
-    from ..runs.sweep import run_sweep
-    from ..suite import load_suite
-    from .benchmark import METHODS, paper_configs
-
-    suite = load_suite("v1")
-    sample = {}
-    for field in suite.select("test"):
-        sample.setdefault(field.family, field.id)
-    size = {family: sum(f.family == family for f in suite.fields) for family in sample}
-    family_of = {str(f.path): f.family for f in suite.fields}
-    configs = paper_configs("test", 1, only=list(sample.values()))
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        summary = run_sweep(configs, tmp, workers=workers, show_progress=False)
-        seconds = time.perf_counter() - t0
-        runs = [r for _, r in scan_results(tmp)[0]]
-    work = sum(r["wall_time_s"] * size[family_of[r["config"]["field"]]] * seeds for r in runs)
-    return {"fields": list(sample.values()), "runs": len(summary.ran), "failed": len(summary.failed),
-            "workers": workers, "wall_s": seconds, "mission_s": sum(r["wall_time_s"] for r in runs),
-            "projected_missions": sum(size.values()) * seeds * len(METHODS), "projected_min": work / workers / 60}
-
-
-def _scripted_segments(env, rng: np.random.Generator):
-    """Yield straight 32-waypoint segments of 2-5 m from the rover's position, in the domain."""
-    import numpy as np
-
-    while True:
-        position = env.physics.position()
-        angle, length = rng.uniform(0, 2 * np.pi), rng.uniform(2.0, 5.0)
-        target = np.clip(position + length * np.array([np.cos(angle), np.sin(angle)]), 0.5, 19.5)
-        yield np.linspace(position, target, 32)
-
-
-def bench_explore_physics(budget: float = 60.0, repeats: int = 3) -> dict:
-    import numpy as np
-
-    import rover_env
-
-    factors = []
-    for seed in range(repeats):
-        env = rover_env.load("explore", task_kwargs={"random": seed, "budget": budget})
-        timestep, segments = env.reset(), _scripted_segments(env, np.random.default_rng(seed))
-        sim0, t0 = env.physics.data.time, time.perf_counter()
-        while not timestep.last():
-            timestep = env.step(next(segments))
-        factors.append((env.physics.data.time - sim0) / (time.perf_counter() - t0))
-    return {"realtime_factor_median": float(np.median(factors)), "budget_m": budget,
-            "episodes": repeats}
-
-
-def bench_rendering(frames: int = 20, width: int = 640, height: int = 480) -> dict:
-    import rover_env
-    from rover_env.rendering import CAMERAS, render_frame
-
-    env = rover_env.load("explore", task_kwargs={"random": 0})
-    env.reset()
-    out = {}
-    for camera in CAMERAS:
-        render_frame(env.physics, camera, width, height)  # context and first upload
-        seconds = _median_time(lambda: render_frame(env.physics, camera, width, height), frames)
-        out[camera] = {"median_s": seconds, "fps": 1.0 / seconds, "size": [width, height]}
-    return out
-
-
-CLI_LINES = {"help": ["--help"], "bad_budget": ["run", "--budget", "-5"],
-             "unknown_objective": ["sweep", "--objectives", "nope"]}
-
-
-def bench_cli_startup(repeats: int = 7) -> dict:
-    """Wall-clock seconds from starting ``python -m evaluation.cli`` to its answer, for
-    ``--help`` and two bad inputs (one line, exit 2), beside a bare ``python -c pass``."""
-    import subprocess
-    import sys
-
-    def answer(args):
-        return lambda: subprocess.run([sys.executable, *args], capture_output=True, check=False)
-
-    out = {"python_alone_s": _median_time(answer(["-c", "pass"]), repeats)}
-    for name, line in CLI_LINES.items():
-        seconds = _median_time(answer(["-m", "evaluation.cli", *line]), repeats)
-        out[name] = {"median_s": seconds, "to_python_alone": seconds / out["python_alone_s"]}
     return out
 
 

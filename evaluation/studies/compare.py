@@ -183,7 +183,8 @@ def replay_all(configs: list[EpisodeConfig], out_dir: Path, starts: int = 8, rep
     Each replay records its :func:`~evaluation.core.provenance.provenance`; if the pooled replays'
     differ, one warning line on stderr says so, as ``WARN_AS: warning: ...`` (None: no
     warning, for a caller that warns over more than these)."""
-    from ..core.config import HASH_CHARS, EpisodeConfig
+    from ..core.config import EpisodeConfig
+    from ..core.settings import HASH_CHARS
     from ..core.provenance import provenance, warn_if_provenance_differs
     from ..runs.results_io import ensure_writable_dir, read_json_object, write_json_atomic, write_text_atomic
 
@@ -243,7 +244,8 @@ def command(args) -> int:
     from planners.casadi_planner import MAX_STARTS, symbolic_objective_problem
 
     from ..core.experiment import command_line_configs  # the episodes the command line's settings describe
-    from ..core.config import ConfigError, check_at_most
+    from ..core.config import ConfigError
+    from ..core.settings import check_at_most
 
     if args.casadi_starts < 1:
         raise ConfigError(f"--casadi-starts must be >= 1, got {args.casadi_starts}")

@@ -73,14 +73,10 @@ def min_segments() -> int:
     coefficients (5 x 5 = 25 to train on, 10 held out: 35).
 
     Why 5 a coefficient: a least-squares fit of F coefficients to n segments has n - F residuals
-    to tell noise from signal, and the Huber reweighting takes its scale (a median absolute
-    deviation) from them. With n close to F the fit follows its few segments' noise exactly (2
-    training segments for 5 coefficients fitted them to 6e-17 and missed the held-out one by
-    110%; from 12, 8 for 5 missed by a held-out p90 of 107%), and the common rule for a regression, 5 to 10
-    observations a coefficient, is where its coefficients' variance settles. 5 keeps the
-    smallest run to a few seconds of physics (35 segments: 5 s here), and the held-out 10 are
-    still enough for a p90 to compare fits by; the decision to install a fit
-    (:func:`install`) guards the rest."""
+    to tell noise from signal (the Huber reweighting takes its scale from them); near n = F it
+    follows its segments' noise (2 for 5 coefficients missed the held-out one by 110%, 8 by a p90
+    of 107%). 5 to 10 observations a coefficient is the common rule; 5 keeps the smallest run to
+    seconds (35 segments: 5 s), and :func:`install` guards the rest."""
     from planners.energy import ENERGY_FEATURES
 
     need, total = SEGMENTS_PER_COEFFICIENT * len(ENERGY_FEATURES), 2

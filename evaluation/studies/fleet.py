@@ -201,8 +201,8 @@ def add_arguments(parser) -> None:
 
 def command(args) -> int:
     """``rover-ipp fleet``: the input and the world checked, the study run (resuming), its report."""
-    from ..core.components import WORLDS
-    from ..core.config import ConfigError, team_problem
+    from ..core.components import WORLDS, team_problem
+    from ..core.config import ConfigError
 
     check_study_arguments(args)
     if args.world not in WORLDS.names():

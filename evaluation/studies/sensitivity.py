@@ -57,7 +57,8 @@ def variant_label(results: list[dict]) -> str:
     nothing), e.g. ``gp_mean = zero``; a field or terrain file by its name."""
     from dataclasses import asdict, fields
 
-    from ..core.config import COMPONENT_PARAMS, ENERGY_DEFAULTS, TEAM_DEFAULTS, EpisodeConfig
+    from ..core.config import EpisodeConfig
+    from ..core.settings import COMPONENT_PARAMS, ENERGY_DEFAULTS, TEAM_DEFAULTS
 
     # a lone rover's record leaves the team out, a distance budget's the energy settings, an
     # exact-belief run the belief's (resolved, in the runs' world: the settings an unset value
@@ -313,7 +314,8 @@ def add_arguments(parser) -> None:
 
 def command(args) -> int:
     """``rover-ipp sensitivity``: every input checked, then each variant's sweep."""
-    from ..core.config import ConfigError, EpisodeConfig, check_at_most
+    from ..core.config import ConfigError, EpisodeConfig
+    from ..core.settings import check_at_most
     from ..core.experiment import MAX_SEEDS
     from ..runs.sweep import MAX_WORKERS
 

@@ -39,7 +39,8 @@ PAIRS = (("per-Wh, slope limit", "per-metre"), ("per-Wh, slope limit", "per-Wh")
 
 def mission_configs(world: str, seeds: int, budget: float = BUDGET_WH) -> list:
     """The missions in ``world``: each method, arm and seed on the crater terrain."""
-    from ..core.config import DEFAULT_MAX_SLOPE_DEG, EpisodeConfig
+    from ..core.config import EpisodeConfig
+    from ..core.settings import DEFAULT_MAX_SLOPE_DEG
 
     configs = []
     for method in METHODS:
@@ -60,7 +61,7 @@ def study_configs(seeds: int = 20, budget: float = BUDGET_WH, mujoco_seeds: int 
 
 def arm_of(config: dict) -> str:
     """The arm of a mission's config."""
-    from ..core.config import DEFAULT_MAX_SLOPE_DEG
+    from ..core.settings import DEFAULT_MAX_SLOPE_DEG
 
     plan_cost, max_slope = config.get("plan_cost"), config.get("max_slope", DEFAULT_MAX_SLOPE_DEG)
     for arm, (cost, slope) in ARMS.items():
@@ -143,7 +144,7 @@ def energy_report(out: Path, seeds: int | None = None) -> str:
     """``energy.md`` (returned) and ``energy.png`` from a study folder."""
     import numpy as np
 
-    from ..core.config import DEFAULT_MAX_SLOPE_DEG
+    from ..core.settings import DEFAULT_MAX_SLOPE_DEG
     from ..core.provenance import warn_if_provenance_differs
     from ..reports.plots import mean_sem, mean_sem_cell
     from ..runs.results_io import figure_png, write_bytes_atomic, write_text_atomic
@@ -284,7 +285,7 @@ def terrain_figure():
     from planners.energy import TerrainGrid
     from rover_env.terrain import EXTENT, crater_heights, crater_ice_field, crater_layout, height_at
 
-    from ..core.config import DEFAULT_MAX_SLOPE_DEG
+    from ..core.settings import DEFAULT_MAX_SLOPE_DEG
     from ..reports.slope_map import draw_slope_map, slope_map
 
     domain = np.array([[0.0, 20.0], [0.0, 20.0]])
