@@ -329,10 +329,15 @@ def _run_dask(todo: list[EpisodeConfig], workers: int, scheduler: str | None,
 
 def _kill_local_workers(cluster) -> None:
     """SIGKILL the worker processes of a LocalCluster this sweep started (its nannies would
-    wait seconds for workers busy in a run)."""
+    wait seconds for workers busy in a run), each nanny told first not to start another: a
+    worker it restarted would be stopped mid-start by the cluster's close, and print a
+    traceback after the interrupted line (seen under load)."""
     import signal
 
     for nanny in list(getattr(cluster, "workers", {}).values()):
+        close_gracefully = getattr(nanny, "close_gracefully", None)
+        if callable(close_gracefully):
+            close_gracefully(reason="rover-ipp sweep interrupted")
         pid = getattr(nanny, "pid", None)
         if pid:
             try:
