@@ -6,10 +6,14 @@ CLI's module: one line and exit status 130, never a traceback (the CLI's ``main`
 once it runs). Importing the package for anything else changes nothing.
 """
 
+import _thread
 import os
 import signal
 import sys
+import threading
+import time
 
+REDELIVER_S = 1.0  # s: an interrupt not taken by then is delivered to the main thread again
 
 
 def _is_the_command_line(argv: list[str]) -> bool:
@@ -45,3 +49,47 @@ def _interrupted_while_starting(signum, frame) -> None:
 
 if STARTED_AS_PROGRAM:
     signal.signal(signal.SIGINT, _interrupted_while_starting)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (``kill PID``, a scheduler's stop), taken as a Ctrl-C is: the command stops its
+    workers, keeps what is finished and ends with the same line, exit status 143 (128 + 15)."""
+
+
+_pending: list[int] = []  # the signal of an interrupt raised but not yet taken
+
+
+def interrupt(signum, frame) -> None:
+    """The CLI's SIGINT and SIGTERM handler: KeyboardInterrupt (:class:`Terminated` for SIGTERM)
+    in the main thread, delivered again every :data:`REDELIVER_S` until it is taken
+    (:func:`interrupt_taken`). Python swallows an exception raised inside a weakref callback or a
+    ``__del__``, and a library's bare ``except:`` does too: a Ctrl-C that arrived while a module
+    loaded (a module lock's callback) was lost in about 1 of 4 tries, and the run went on to
+    finish, exit status 0."""
+    if not _pending:
+        _pending.append(signum)
+        threading.Thread(target=_deliver_again, args=(signum,), daemon=True).start()
+    raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+def quiet_interrupts(unraisable) -> None:
+    """``sys.unraisablehook`` while the CLI runs: an interrupt Python swallowed in a weakref
+    callback or ``__del__`` is not printed (it is delivered again, :func:`interrupt`); anything
+    else is, as by default."""
+    if not isinstance(unraisable.exc_value, KeyboardInterrupt):
+        sys.__unraisablehook__(unraisable)
+
+
+def interrupt_taken() -> None:
+    """The interrupt under way is being handled (its clean-up has begun, or the CLI's last line
+    is written): it is not delivered again."""
+    _pending.clear()
+
+
+def _deliver_again(signum: int) -> None:
+    while True:
+        time.sleep(REDELIVER_S)
+        if not _pending:
+            return
+        _thread.interrupt_main(signum)
+

@@ -23,7 +23,7 @@ import signal
 import sys
 
 
-from . import STARTED_AS_PROGRAM, interrupted_message
+from . import STARTED_AS_PROGRAM, Terminated, interrupt, interrupt_taken, interrupted_message, quiet_interrupts
 
 
 def _command_of(argv: list[str]) -> str | None:
@@ -308,15 +308,6 @@ def failed_plugin(err: BaseException):
     return None
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM (``kill PID``, a scheduler's stop), taken as a Ctrl-C is: the command stops its
-    workers, keeps what is finished and ends with the same line, exit status 143 (128 + 15)."""
-
-
-def _terminated(signum, frame) -> None:
-    raise Terminated()
-
-
 def main(argv=None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
     import threading
@@ -326,8 +317,9 @@ def main(argv=None) -> int:
     argv = _joined_values([a for a in argv if a != "--debug"])
     command = _command_of(argv)
     in_main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler) if in_main_thread else None
-    previous_term = signal.signal(signal.SIGTERM, _terminated) if in_main_thread else None
+    previous = signal.signal(signal.SIGINT, interrupt) if in_main_thread else None
+    previous_term = signal.signal(signal.SIGTERM, interrupt) if in_main_thread else None
+    previous_hook, sys.unraisablehook = sys.unraisablehook, quiet_interrupts
     from planners import plugin_warnings
 
     try:
@@ -337,6 +329,7 @@ def main(argv=None) -> int:
         plugin_warnings.release()
         return status
     except KeyboardInterrupt as err:  # Ctrl-C, or SIGTERM (Terminated)
+        interrupt_taken()
         status = 128 + (signal.SIGTERM if isinstance(err, Terminated) else signal.SIGINT)
         print(interrupted_message(command), file=sys.stderr)
         if STARTED_AS_PROGRAM:  # the last word: no library's exit handler may add a traceback after it
@@ -363,6 +356,8 @@ def main(argv=None) -> int:
               f"{'' if debug else ' (rerun with --debug for the traceback)'}", file=sys.stderr)
         return 1
     finally:
+        interrupt_taken()
+        sys.unraisablehook = previous_hook
         plugin_warnings.discard()  # warnings held past an interruption are not kept for later
         if in_main_thread:
             signal.signal(signal.SIGINT, previous)

@@ -39,6 +39,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .. import interrupt_taken
 from ..core.config import EpisodeConfig
 from .results_io import (TEMP_MARKER, OutputError, directory_lock, ensure_writable_dir, read_result,
                          write_json_atomic)
@@ -260,6 +261,7 @@ def _pool_pass(configs: list[EpisodeConfig], workers: int, collector: _Collector
             else:
                 collector.finished(config, result)
     except BaseException:  # a write that failed, or Ctrl-C: stop the workers now
+        interrupt_taken()  # a Ctrl-C is being handled: not delivered again mid-clean-up
         _terminate(pool)
         raise
     pool.shutdown(wait=True)
@@ -317,6 +319,7 @@ def _run_dask(todo: list[EpisodeConfig], workers: int, scheduler: str | None,
                                  f"`dask worker {scheduler}`") from None
         _submit_and_collect(client, todo, collector, task)
     except BaseException:
+        interrupt_taken()  # a Ctrl-C is being handled: not delivered again mid-clean-up
         if cluster is not None:  # our own workers: their runs are lost anyway, stop them now
             _kill_local_workers(cluster)
         raise
